@@ -1,0 +1,41 @@
+"""forcealloc — optimal foot-force distribution for legged robots.
+
+Every classical force-distribution method, written declaratively over one shared stance
+description and measured against the others::
+
+    import forcealloc as fa
+    s = fa.Stance(contacts=[fa.Contact((0.3, 0.2, -0.25), mu=0.6), ...],
+                  load=fa.Wrench(force=(0, 0, -250)))
+    sol = fa.solve(s, method="socp_cone")
+    sol.forces, sol.status, sol.required_mu
+
+Conventions are those of SPEC §2 (see :mod:`forcealloc.stance`).  The core never imports a
+formulation at import time; ``forcealloc.formulations`` is loaded on first use.
+"""
+
+from __future__ import annotations
+
+from .errors import (ForceAllocError, MethodNotFound, NoSolutionFound, NotApplicable,
+                     ProblemError, SolverError)
+from .friction import FrictionRequirement, required_friction
+from .registry import MethodSpec, get_method, method_names, methods, register
+from .solution import Solution
+from .solve import solve
+from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
+
+__version__ = "0.1.0.dev0"
+
+__all__ = [
+    "Contact", "Stance", "Wrench", "Solution", "FrictionRequirement",
+    "solve", "required_friction", "methods", "method_names", "get_method", "register",
+    "MethodSpec", "contact_frame", "grasp_matrix", "cache_info",
+    "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
+    "NoSolutionFound", "__version__",
+]
+
+
+def cache_info() -> dict[str, int]:
+    """How many parametrised CVXPY problems were built and re-used (see SPEC §8)."""
+    from .formulations import _cvxpy
+
+    return _cvxpy.cache_info()

@@ -1,0 +1,180 @@
+"""``required_friction``: the least friction with which a stance can be held at all.
+
+For a stance with friction coefficients μᵢ, find the smallest common scale λ ≥ 0 such that
+some distribution G satisfies equilibrium, the normal bounds, the torque limits and
+
+    cone      ‖(t1ᵢ·fᵢ, t2ᵢ·fᵢ)‖ ≤ λ μᵢ nᵢ·fᵢ        or
+    pyramid   |t_kᵢ·fᵢ| ≤ λ (μᵢ/√2) nᵢ·fᵢ,
+
+and that distribution (the minimum-norm one at λ).  The returned λ is always certified: its
+distribution is checked against every constraint; a solver failure during the bisection
+counts as "not feasible", so λ can only err upwards, by at most the final bracket width.  The feasible set grows monotonically
+with λ, so λ is found by bisection on a parametrised feasibility problem (each step a re-solve
+of one compiled CVXPY problem).  The bracket comes from a frictionless solve: its forces'
+own friction ratios bound λ from above; λ = 0 is tested first.  When even unlimited friction
+cannot hold the stance the result is ``infeasible`` and says which family is to blame
+(torque limits, or the geometry / normal bounds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ProblemError, SolverError
+from .solution import FEASIBILITY_RTOL, violations
+from .stance import Stance
+
+__all__ = ["required_friction", "FrictionRequirement"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionRequirement:
+    """Result of :func:`required_friction`.
+
+    Attributes
+    ----------
+    mu:
+        λ · max μᵢ — the smallest ground friction coefficient that holds the stance when all
+        contacts share one μ (NaN when infeasible for any friction).
+    scale:
+        λ, the factor on every contact's μ.
+    mu_per_contact:
+        (n,) λ μᵢ.
+    forces:
+        (n, 3) a distribution feasible at λ (the minimum-norm one), NaN when infeasible.
+    status:
+        ``"optimal"`` or ``"infeasible"``.
+    cone:
+        ``"exact"`` or ``"pyramid"``.
+    message:
+        Why, when infeasible.
+    """
+
+    mu: float
+    scale: float
+    mu_per_contact: np.ndarray
+    forces: np.ndarray
+    status: str
+    cone: str
+    message: str = ""
+    iterations: int = 0
+    stance: Stance | None = field(default=None, repr=False)
+
+    def __float__(self) -> float:
+        return float(self.mu)
+
+    def explain(self) -> str:
+        if self.status != "optimal":
+            return self.message
+        return (f"it needs friction mu >= {self.mu:.6g} ({self.cone} cone; "
+                f"{self.scale:.4g} x the given mu)")
+
+
+def _feasible(stance: Stance, shape, sigma, lam, L, q, friction):
+    from forcealloc.formulations import _cvxpy as C
+
+    try:
+        status, forces, _ = C.solve_parametric(stance, shape, "CLARABEL", None, mu_scale=lam,
+                                               L=L, q=q, sigma=sigma)
+    except SolverError:
+        # a numerical failure right at the feasibility boundary: not a *verified* feasible
+        # point, so the bisection treats it as infeasible (its upper end stays certified)
+        return None
+    if status != "optimal" or forces is None:
+        return None
+    scaled = stance.with_mu(stance.mu * lam) if friction != "none" and lam > 0 else stance
+    viol = violations(scaled, forces, friction=friction if lam > 0 else "none",
+                      contacts=stance.free)
+    tol = 10 * FEASIBILITY_RTOL * sigma
+    if any(v > tol for k, v in viol.items() if k != "count"):
+        return None
+    if lam == 0 and friction != "none":
+        loc = stance.local_forces(forces)[stance.free]
+        if np.max(np.abs(loc[:, :2])) > tol:
+            return None
+    return forces
+
+
+def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7,
+                      max_iter: int = 200) -> FrictionRequirement:
+    """The smallest friction (common scale λ on every μᵢ) with a feasible distribution.
+
+    Parameters
+    ----------
+    stance:
+        The stance; fixed contacts are imposed, normal bounds and torque limits honoured.
+    cone:
+        ``"exact"`` (Coulomb cone) or ``"pyramid"`` (inscribed pyramid, μ/√2 per axis).
+    rtol:
+        Relative width of the final bisection bracket.
+
+    Returns
+    -------
+    FrictionRequirement
+        ``.mu`` (float(result) too), ``.forces``, ``.status``.
+    """
+    if not isinstance(stance, Stance):
+        raise ProblemError(f"required_friction() takes an fa.Stance, got {type(stance).__name__}")
+    if cone not in ("exact", "pyramid"):
+        raise ProblemError(f"cone must be 'exact' or 'pyramid', got {cone!r}")
+    from forcealloc.formulations import _cvxpy as C
+
+    friction = "cone" if cone == "exact" else "pyramid"
+    sigma = stance.scale()
+    m3 = 3 * len(stance.free)
+    L, q = np.eye(m3), np.zeros(m3)
+    nan = np.full((stance.n, 3), np.nan)
+    mus = stance.mu
+
+    def result(lam, forces, status="optimal", message="", it=0):
+        return FrictionRequirement(mu=lam * float(np.max(mus)) if math.isfinite(lam) else math.nan,
+                                   scale=lam, mu_per_contact=lam * mus,
+                                   forces=forces, status=status, cone=cone, message=message,
+                                   iterations=it, stance=stance)
+
+    free_shape = C.Shape.of(stance, None, "quad")
+    f0 = _feasible(stance, free_shape, sigma, 1.0, L, q, "none")
+    if f0 is None:
+        untorqued = stance.replace(contacts=tuple(c.replace(tau_max=None) for c in stance.contacts))
+        why = ("the torque limits cannot deliver the load (it is feasible without them)"
+               if _feasible(untorqued, C.Shape.of(untorqued, None, "quad"), sigma, 1.0, L, q, "none")
+               is not None else
+               "the contact geometry and normal bounds cannot carry the load (e.g. the load "
+               "line falls outside the support polygon, or the contacts are too few or collinear)")
+        return result(math.nan, nan, "infeasible", "infeasible for any friction: " + why)
+    shape = C.Shape.of(stance, friction, "quad")
+    it = 1
+    g0 = _feasible(stance, shape, sigma, 0.0, L, q, friction)
+    it += 1
+    if g0 is not None:
+        return result(0.0, g0, it=it)
+    # upper bracket from the frictionless distribution's own ratios
+    loc = stance.local_forces(f0)[stance.free]
+    ft = np.hypot(loc[:, 0], loc[:, 1]) if friction == "cone" else np.max(np.abs(loc[:, :2]), axis=1)
+    coef = mus[stance.free] if friction == "cone" else mus[stance.free] / math.sqrt(2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(loc[:, 2] > 0, ft / (coef * loc[:, 2]), np.inf)
+    hi = float(np.max(r)) * (1 + 1e-6) + 1e-12 if np.all(np.isfinite(r)) else 1.0
+    g_hi = _feasible(stance, shape, sigma, hi, L, q, friction)
+    it += 1
+    while g_hi is None:
+        hi *= 2.0
+        if hi > 1e9 or it > max_iter:
+            return result(math.nan, nan, "infeasible",
+                          "no finite friction found to hold the stance (the friction cones "
+                          "only admit it in the limit)", it)
+        g_hi = _feasible(stance, shape, sigma, hi, L, q, friction)
+        it += 1
+    lo = 0.0
+    while hi - lo > rtol * hi and it < max_iter:
+        mid = 0.5 * (lo + hi)
+        g = _feasible(stance, shape, sigma, mid, L, q, friction)
+        it += 1
+        if g is None:
+            lo = mid
+        else:
+            hi, g_hi = mid, g
+    return result(hi, g_hi, it=it)

@@ -1,0 +1,177 @@
+"""Name → method registry.
+
+Each module of ``forcealloc.formulations`` calls :func:`register` at import time with a
+:class:`MethodSpec`.  The core never imports a formulation at *its* import time: the
+formulations package is imported lazily, the first time the registry is consulted
+(:func:`get_method`, :func:`methods`).  Third-party packages can add methods through the
+``forcealloc.formulations`` entry-point group (each entry point is imported, and registers).
+"""
+
+from __future__ import annotations
+
+import importlib
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from .errors import MethodNotFound, ProblemError
+
+__all__ = ["MethodSpec", "RawResult", "register", "get_method", "methods", "method_names"]
+
+
+@dataclass
+class RawResult:
+    """What a formulation hands back to :func:`forcealloc.solve` (before metrics/checks).
+
+    ``forces`` are (n, 3) in the body frame for *all* contacts of the stance (fixed ones
+    included), or None when the solve produced nothing.
+    """
+
+    forces: Any
+    status: str
+    objective: float
+    solver: str
+    solve_time: float = float("nan")
+    message: str = ""
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """Capability metadata and entry point of one method.
+
+    Attributes
+    ----------
+    name:
+        Registry name (SPEC §4).
+    kind:
+        ``"LP"``, ``"QP"``, ``"SOCP"``, ``"reduced QP"`` or ``"closed-form"``.
+    backend:
+        ``"cvxpy"``, ``"casadi"`` or ``"numpy"``.
+    reference:
+        Paper and equation numbers.
+    friction:
+        Friction model the method enforces (``"cone"``, ``"pyramid"``) or ``"none"``; an
+        ``optimal`` claim is checked against it.
+    solve:
+        ``solve(stance, solver, options) -> RawResult``.
+    default_solver:
+        Solver used when ``solver=None`` (None for closed forms).
+    solvers:
+        Solvers the method accepts.
+    options:
+        {option name: one-line description, with default}.
+    level_ground_only:
+        Raises :class:`~forcealloc.NotApplicable` on tilted normals.
+    min_contacts:
+        Fewest free contacts the method can treat.
+    summary:
+        What it solves, in one line.
+    """
+
+    name: str
+    kind: str
+    backend: str
+    reference: str
+    friction: str
+    solve: Callable[..., RawResult]
+    default_solver: str | None = None
+    solvers: tuple[str, ...] = ()
+    options: Mapping[str, str] = field(default_factory=dict)
+    level_ground_only: bool = False
+    min_contacts: int = 1
+    summary: str = ""
+
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            known = ", ".join(sorted(self.options)) or "(none)"
+            raise ProblemError(
+                f"method {self.name!r} has no option(s) {', '.join(map(repr, unknown))}; "
+                f"its options are: {known}"
+            )
+
+
+_REGISTRY: dict[str, MethodSpec] = {}
+_LOADED = False
+_LOCK = threading.RLock()
+
+
+def register(spec: MethodSpec) -> MethodSpec:
+    """Add a method to the registry (replacing a previous registration of the same name)."""
+    if not isinstance(spec, MethodSpec):
+        raise TypeError("register() takes a MethodSpec")
+    with _LOCK:
+        _REGISTRY[spec.name] = spec
+    return spec
+
+
+def _ensure_loaded() -> None:
+    global _LOADED
+    if _LOADED:
+        return
+    with _LOCK:
+        if _LOADED:
+            return
+        importlib.import_module("forcealloc.formulations")
+        try:
+            from importlib.metadata import entry_points
+
+            for ep in entry_points(group="forcealloc.formulations"):
+                ep.load()
+        except Exception:  # pragma: no cover - a broken third-party plugin must not break us
+            import warnings
+
+            warnings.warn("a forcealloc.formulations entry point failed to load", stacklevel=2)
+        _LOADED = True
+
+
+def method_names() -> list[str]:
+    """Registered method names, in registration order."""
+    _ensure_loaded()
+    return list(_REGISTRY)
+
+
+def get_method(name: str) -> MethodSpec:
+    """The :class:`MethodSpec` registered under ``name``; unknown names list the known ones."""
+    _ensure_loaded()
+    if not isinstance(name, str):
+        raise MethodNotFound(f"method must be a registry name (str), got {name!r}; "
+                             f"known methods: {', '.join(_REGISTRY)}")
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(_REGISTRY), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise MethodNotFound(
+            f"unknown method {name!r}.{hint} Known methods: {', '.join(_REGISTRY)} "
+            "(see forcealloc.methods())"
+        ) from None
+
+
+def methods():
+    """All registered methods as a pandas DataFrame.
+
+    Columns: ``name, kind, backend, default_solver, solvers, friction, level_ground_only,
+    reference, summary``.
+    """
+    import pandas as pd
+
+    _ensure_loaded()
+    rows = [
+        {
+            "name": s.name,
+            "kind": s.kind,
+            "backend": s.backend,
+            "default_solver": s.default_solver or "",
+            "solvers": ", ".join(s.solvers),
+            "friction": s.friction,
+            "level_ground_only": s.level_ground_only,
+            "reference": s.reference,
+            "summary": s.summary,
+        }
+        for s in _REGISTRY.values()
+    ]
+    return pd.DataFrame(rows)

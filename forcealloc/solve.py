@@ -1,0 +1,149 @@
+"""``forcealloc.solve``: one stance, one method, one :class:`~forcealloc.Solution`.
+
+The method's formulation builds (or re-uses) its problem and solves it; this module does
+what is common to every method: argument checks, applicability, wrapping of backend
+failures, metrics, and the *truthfulness check* — an ``optimal`` claim is verified against
+the method's own constraints (equilibrium, its friction model on the free contacts, normal
+bounds, torque limits) to a relative tolerance of 1e-6 of the stance's force scale, and
+downgraded to ``inaccurate`` with the violation in the message when it fails.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from .errors import ForceAllocError, NoSolutionFound, NotApplicable, ProblemError, SolverError
+from .registry import RawResult, get_method
+from .solution import FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
+from .stance import Stance
+
+__all__ = ["solve"]
+
+
+def _check_stance(stance: Any) -> Stance:
+    if not isinstance(stance, Stance):
+        raise ProblemError(
+            f"solve() takes an fa.Stance, got {type(stance).__name__}; "
+            "build one with fa.Stance(contacts=[fa.Contact(...), ...], load=fa.Wrench(...))"
+        )
+    return stance
+
+
+def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
+          strict: bool = False, diagnose: bool = True, **options: Any) -> Solution:
+    """Distribute the stance's load over its contacts with one registered method.
+
+    Parameters
+    ----------
+    stance:
+        The :class:`~forcealloc.Stance`.
+    method:
+        Registry name (see :func:`forcealloc.methods`).
+    solver:
+        Backend solver (e.g. ``"CLARABEL"``, ``"OSQP"``, ``"HIGHS"``); the method's default
+        when None.
+    strict:
+        Raise :class:`~forcealloc.NoSolutionFound` (carrying stance and solution) unless the
+        status is ``optimal``; backend failures raise :class:`~forcealloc.SolverError`.
+    diagnose:
+        On an ``infeasible`` friction-constrained solve, compute the friction the stance
+        would need (:func:`forcealloc.required_friction`) and put it in the message and in
+        ``extras["required_friction"]``.
+    **options:
+        Method options (see each method's docstring / ``fa.methods()``).
+
+    Returns
+    -------
+    Solution
+        Never None.  A failed solve has a non-``optimal`` status and a message saying why.
+    """
+    t0 = time.perf_counter()
+    _check_stance(stance)
+    spec = get_method(method)
+    spec.check_options(options)
+    if spec.level_ground_only and not stance.is_level:
+        tilted = [stance.names[i] for i, c in enumerate(stance.contacts) if not c.is_level]
+        raise NotApplicable(
+            f"method {spec.name!r} is defined for level ground (normals +z) only; contacts "
+            f"{', '.join(tilted)} have tilted normals — use socp_cone, qp_pyramid or lp_pyramid"
+        )
+    if len(stance.free) < spec.min_contacts:
+        raise NotApplicable(
+            f"method {spec.name!r} needs at least {spec.min_contacts} free contacts, the stance "
+            f"has {len(stance.free)}"
+        )
+    solver_name = solver or spec.default_solver or "closed-form"
+    try:
+        raw = spec.solve(stance, solver, dict(options))
+    except (ProblemError, NotApplicable):
+        raise
+    except SolverError as exc:
+        if strict:
+            raise
+        raw = RawResult(None, "error", math.nan, str(solver_name), message=str(exc))
+    except ForceAllocError:
+        raise
+    except Exception as exc:  # never leak a backend exception unwrapped
+        if strict:
+            raise SolverError(f"{spec.name} failed: {type(exc).__name__}: {exc}") from exc
+        raw = RawResult(None, "error", math.nan, str(solver_name),
+                        message=f"{type(exc).__name__}: {exc}")
+    return _finish(stance, spec, raw, t0, strict=strict, diagnose=diagnose)
+
+
+def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
+            diagnose: bool) -> Solution:
+    status = raw.status if raw.status in STATUSES else "error"
+    message = raw.message
+    extras = dict(raw.extras)
+    if raw.forces is None:
+        forces = np.full((stance.n, 3), np.nan)
+    else:
+        forces = np.asarray(raw.forces, dtype=float).reshape(stance.n, 3)
+        if status == "optimal" and not np.all(np.isfinite(forces)):
+            status, message = "inaccurate", "solver returned non-finite forces"
+    if status == "optimal":
+        viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
+        extras["violations"] = viol
+        tol = FEASIBILITY_RTOL * stance.scale()
+        bad = {k: v for k, v in viol.items() if k != "count" and not v <= tol}
+        if bad:
+            status = "inaccurate"
+            message = ("solver claimed optimal but the forces violate "
+                       + ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
+                       + f" (tolerance {tol:.3g}); tighten the solver tolerances or try another solver")
+    if status == "infeasible" and not message:
+        message = f"no force distribution satisfies the {spec.name} constraints"
+        if diagnose and spec.friction in ("cone", "pyramid"):
+            from .friction import required_friction
+
+            try:
+                req = required_friction(stance, cone="exact" if spec.friction == "cone" else "pyramid")
+            except ForceAllocError:  # pragma: no cover - diagnosis must never mask the result
+                req = None
+            if req is not None:
+                extras["required_friction"] = req
+                message += "; " + req.explain()
+    elif status == "unbounded" and not message:
+        message = "the objective is unbounded (internal forces can grow without limit; bound fz_max)"
+    sol = Solution(
+        forces=forces,
+        status=status,  # type: ignore[arg-type]
+        objective=float(raw.objective) if raw.objective is not None else math.nan,
+        method=spec.name,
+        solver=raw.solver,
+        solve_time=float(raw.solve_time) if raw.solve_time is not None else math.nan,
+        wall_time=time.perf_counter() - t0,
+        residual=stance.residual(forces),
+        friction_ratio=friction_ratio(stance, forces),
+        message=message,
+        extras=extras,
+        stance=stance,
+    )
+    if strict and status != "optimal":
+        raise NoSolutionFound(f"{spec.name}: status {status}: {message}", stance=stance, solution=sol)
+    return sol

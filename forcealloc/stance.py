@@ -1,0 +1,466 @@
+"""The shared stance description: contacts, load wrench, previous and fixed forces.
+
+Conventions (SPEC §2)
+---------------------
+* SI units; body frame x forward, y left, z up, origin at the body's centre of mass.
+* ``Contact.position`` p_i is the contact point in the body frame; ``Contact.normal`` n_i
+  fixes the contact frame R_i = [t1 t2 n] (columns): t1 is the body x axis projected on the
+  contact plane and normalised (the body y axis instead when n is within 25° of x), and
+  t2 = n × t1.  On level ground t1 = x, t2 = y, n = z.
+* A force f_i is the ground reaction *on the foot*, in the body frame.
+* The load W = (F, M) is everything acting on the body besides the feet; equilibrium is
+  Chen's eq. (1), ``A G + W = 0``, with G = [f_1; ...; f_n] and
+
+      A = [ I_3  ...  I_3 ]        B_i = [p_i]_x  (so B_i f_i = p_i × f_i).
+          [ B_1  ...  B_n ]
+
+* Friction cone ‖(f_t1, f_t2)‖ ≤ μ_i f_n; inscribed pyramid |f_t1|, |f_t2| ≤ (μ_i/√2) f_n.
+* Normal bounds fz_min_i ≤ f_n ≤ fz_max_i; torque limits |T_i f_i| ≤ tau_max_i elementwise.
+
+Every object here is a frozen dataclass whose arrays are read-only copies, validated on
+construction: bad input raises :class:`~forcealloc.errors.ProblemError` saying what to fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .errors import ProblemError
+
+__all__ = ["Contact", "Wrench", "Stance", "contact_frame", "skew", "grasp_matrix"]
+
+#: A normal within this angle of the body x axis takes t1 from the body y axis instead.
+FRAME_SWITCH_ANGLE = math.radians(25.0)
+#: Normals closer to +z than this (in radians) count as level ground.
+LEVEL_TOLERANCE = 1e-9
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+def _vector(value: Any, name: str, size: int, *, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(
+            f"{what}: {name} must be a sequence of {size} numbers, got {value!r}"
+        ) from exc
+    if a.shape != (size,):
+        raise ProblemError(
+            f"{what}: {name} must have shape ({size},), got shape {a.shape}; "
+            f"pass {size} numbers, e.g. {name}=({', '.join(['0.0'] * size)})"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ProblemError(f"{what}: {name} must be finite, got {a.tolist()} (NaN or inf)")
+    return _readonly(a)
+
+
+def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"{what}: {name} must be a number, got {value!r}") from exc
+    if math.isnan(x) or (math.isinf(x) and not allow_inf):
+        raise ProblemError(f"{what}: {name} must be a finite number, got {x}")
+    return x
+
+
+def skew(p: Sequence[float]) -> np.ndarray:
+    """The cross-product matrix [p]_x, so that ``skew(p) @ f == np.cross(p, f)`` (Chen's B_i)."""
+    x, y, z = p
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def contact_frame(normal: Sequence[float]) -> np.ndarray:
+    """Contact frame R = [t1 t2 n] (columns) for a unit normal n (SPEC §2).
+
+    t1 is the body x axis projected onto the contact plane and normalised; when n is within
+    25° of the x axis that projection is ill-conditioned and the body y axis is used instead.
+    t2 = n × t1 completes a right-handed frame.
+    """
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    ex = np.array([1.0, 0.0, 0.0])
+    ref = ex if abs(n @ ex) < math.cos(FRAME_SWITCH_ANGLE) else np.array([0.0, 1.0, 0.0])
+    t1 = ref - (ref @ n) * n
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    return np.column_stack([t1, t2, n])
+
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """One foot contact.
+
+    Parameters
+    ----------
+    position:
+        Contact point p_i in the body frame [m].
+    mu:
+        Coulomb friction coefficient μ_i > 0.
+    normal:
+        Outward ground normal (any non-zero length; stored normalised).  Default +z.
+    fz_min, fz_max:
+        Bounds on the normal force f_n [N]; defaults 0 and +inf.  ``fz_min`` may be -inf
+        (adhesive foot, no lower bound) and ``fz_max`` +inf (no upper bound).
+    torque_map:
+        Optional (k, 3) matrix T_i mapping the contact force (body frame) to the leg's k joint
+        torques, τ_i = T_i f_i (for Chen's legs T_i = J_iᵀ R_i, eq. 31).
+    tau_max:
+        Joint torque limits |τ_i| ≤ tau_max (scalar or (k,), entries > 0, inf = no limit);
+        needs ``torque_map``.  ``None`` with a torque map means torques are reported only.
+    name:
+        Free-form label ("LF", "leg 3", a URDF frame name, ...).
+    """
+
+    position: np.ndarray
+    mu: float
+    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    fz_min: float = 0.0
+    fz_max: float = math.inf
+    torque_map: np.ndarray | None = None
+    tau_max: np.ndarray | None = None
+    name: str | None = None
+
+    def __post_init__(self) -> None:
+        what = f"Contact {self.name!r}" if self.name else "Contact"
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        set_("position", _vector(self.position, "position", 3, what=what))
+        mu = _scalar(self.mu, "mu", what=what)
+        if mu <= 0.0:
+            raise ProblemError(
+                f"{what}: mu must be > 0 (a friction coefficient), got {mu}; "
+                "for a frictionless contact use a small positive mu such as 1e-6"
+            )
+        set_("mu", mu)
+        n = _vector(self.normal, "normal", 3, what=what)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12:
+            raise ProblemError(
+                f"{what}: normal must be a non-zero vector, got {n.tolist()}; "
+                "use (0, 0, 1) for level ground"
+            )
+        set_("normal", _readonly(n / norm))
+        lo = _scalar(self.fz_min, "fz_min", what=what, allow_inf=True)
+        hi = _scalar(self.fz_max, "fz_max", what=what, allow_inf=True)
+        if lo == math.inf:
+            raise ProblemError(f"{what}: fz_min must be finite or -inf, got +inf")
+        if hi == -math.inf:
+            raise ProblemError(f"{what}: fz_max must be finite or +inf, got -inf")
+        if lo > hi:
+            raise ProblemError(
+                f"{what}: fz_min ({lo}) > fz_max ({hi}); the normal-force bounds are empty, "
+                "swap them or lower fz_min"
+            )
+        set_("fz_min", lo)
+        set_("fz_max", hi)
+        T = self.torque_map
+        if T is not None:
+            try:
+                T = np.asarray(T, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ProblemError(f"{what}: torque_map must be a (k, 3) array of numbers") from exc
+            if T.ndim != 2 or T.shape[1] != 3 or T.shape[0] < 1:
+                raise ProblemError(
+                    f"{what}: torque_map must have shape (k, 3) (k joints × 3 force components), "
+                    f"got shape {T.shape}"
+                )
+            if not np.all(np.isfinite(T)):
+                raise ProblemError(f"{what}: torque_map must be finite (it has NaN or inf)")
+            set_("torque_map", _readonly(T))
+        tm = self.tau_max
+        if tm is not None:
+            if T is None:
+                raise ProblemError(
+                    f"{what}: tau_max given without torque_map; pass torque_map=T_i (k×3) "
+                    "so the torques τ_i = T_i f_i can be limited"
+                )
+            try:
+                tm = np.asarray(tm, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ProblemError(f"{what}: tau_max must be a number or (k,) numbers") from exc
+            if tm.ndim == 0:
+                tm = np.full(T.shape[0], float(tm))
+            if tm.shape != (T.shape[0],):
+                raise ProblemError(
+                    f"{what}: tau_max must be a scalar or have shape ({T.shape[0]},) to match "
+                    f"torque_map's {T.shape[0]} rows, got shape {tm.shape}"
+                )
+            if np.any(np.isnan(tm)) or np.any(tm <= 0.0):
+                raise ProblemError(
+                    f"{what}: tau_max entries must be > 0 (use inf for no limit), got {tm.tolist()}"
+                )
+            set_("tau_max", _readonly(tm))
+        if self.name is not None and not isinstance(self.name, str):
+            raise ProblemError(f"{what}: name must be a string, got {type(self.name).__name__}")
+
+    @property
+    def frame(self) -> np.ndarray:
+        """Contact frame R_i = [t1 t2 n] (columns), see :func:`contact_frame`."""
+        return contact_frame(self.normal)
+
+    @property
+    def is_level(self) -> bool:
+        """True when the normal is +z (level ground)."""
+        return bool(abs(self.normal[0]) <= LEVEL_TOLERANCE and abs(self.normal[1]) <= LEVEL_TOLERANCE
+                    and self.normal[2] > 0)
+
+    def replace(self, **changes: Any) -> "Contact":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class Wrench:
+    """A force [N] and a moment about the body origin [N·m], both in the body frame."""
+
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force", _vector(self.force, "force", 3, what="Wrench"))
+        object.__setattr__(self, "moment", _vector(self.moment, "moment", 3, what="Wrench"))
+
+    @classmethod
+    def gravity(cls, mass: float, g: float = 9.81) -> "Wrench":
+        """The weight of a body of ``mass`` kg with its CoM at the origin: F = (0, 0, −m g)."""
+        m = _scalar(mass, "mass", what="Wrench.gravity")
+        if m <= 0:
+            raise ProblemError(f"Wrench.gravity: mass must be > 0, got {m}")
+        return cls(force=(0.0, 0.0, -m * g))
+
+    @property
+    def vector(self) -> np.ndarray:
+        """W = [F; M] (6,)."""
+        return np.concatenate([self.force, self.moment])
+
+    def __add__(self, other: "Wrench") -> "Wrench":
+        return Wrench(self.force + other.force, self.moment + other.moment)
+
+    def __repr__(self) -> str:
+        return f"Wrench(force={self.force.tolist()}, moment={self.moment.tolist()})"
+
+
+def grasp_matrix(positions: np.ndarray) -> np.ndarray:
+    """Chen's A of eq. (1) (6 × 3n) for contact positions (n, 3): A G = [Σ f_i; Σ p_i × f_i]."""
+    P = np.asarray(positions, dtype=float).reshape(-1, 3)
+    A = np.zeros((6, 3 * len(P)))
+    for i, p in enumerate(P):
+        A[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        A[3:, 3 * i : 3 * i + 3] = skew(p)
+    return A
+
+
+@dataclass(frozen=True, eq=False)
+class Stance:
+    """Which feet touch the ground, where, and what load the body carries.
+
+    Parameters
+    ----------
+    contacts:
+        The supporting contacts (at least one).
+    load:
+        The wrench W acting on the body besides the feet; equilibrium is ``A G + W = 0``.
+    previous:
+        (n, 3) forces of the previous sample (same contact order), for continuity terms.
+    fixed:
+        {contact index: (3,) force}: forces imposed on some contacts (e.g. Chen's δ(t) blend
+        of a leg that just touched down); the methods distribute the rest.
+    tangential:
+        (n, 2) prescribed tangential forces (f_t1, f_t2) per contact (Jung–Baek family).
+    time:
+        Optional sample time [s] (set by gaits).
+    """
+
+    contacts: tuple[Contact, ...]
+    load: Wrench = field(default_factory=Wrench)
+    previous: np.ndarray | None = None
+    fixed: Mapping[int, np.ndarray] | None = None
+    tangential: np.ndarray | None = None
+    time: float | None = None
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        contacts = self.contacts
+        if isinstance(contacts, Contact):
+            contacts = (contacts,)
+        try:
+            contacts = tuple(contacts)
+        except TypeError as exc:
+            raise ProblemError("Stance: contacts must be a sequence of fa.Contact") from exc
+        if len(contacts) == 0:
+            raise ProblemError(
+                "Stance: contacts is empty; a stance needs at least one fa.Contact "
+                "(three non-collinear ones for a general load)"
+            )
+        for i, c in enumerate(contacts):
+            if not isinstance(c, Contact):
+                raise ProblemError(
+                    f"Stance: contacts[{i}] is a {type(c).__name__}, not an fa.Contact; "
+                    "build it with fa.Contact(position=..., mu=...)"
+                )
+        set_("contacts", contacts)
+        if not isinstance(self.load, Wrench):
+            raise ProblemError(
+                f"Stance: load must be an fa.Wrench, got {type(self.load).__name__}; "
+                "use fa.Wrench(force=(Fx, Fy, Fz), moment=(Mx, My, Mz))"
+            )
+        n = len(contacts)
+        if self.previous is not None:
+            set_("previous", self._matrix(self.previous, "previous", (n, 3)))
+        if self.tangential is not None:
+            set_("tangential", self._matrix(self.tangential, "tangential", (n, 2)))
+        if self.fixed is not None:
+            if not isinstance(self.fixed, Mapping):
+                raise ProblemError(
+                    "Stance: fixed must be a dict {contact index: (3,) force}, "
+                    f"got {type(self.fixed).__name__}"
+                )
+            fixed = {}
+            for k, v in self.fixed.items():
+                if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < n:
+                    raise ProblemError(
+                        f"Stance: fixed has key {k!r}; keys must be contact indices 0..{n - 1}"
+                    )
+                fixed[int(k)] = _vector(v, f"fixed[{k}]", 3, what="Stance")
+            if len(fixed) == n:
+                raise ProblemError(
+                    "Stance: every contact is fixed, nothing is left to distribute; "
+                    "leave at least one contact out of `fixed`"
+                )
+            set_("fixed", dict(sorted(fixed.items())) if fixed else None)
+        if self.time is not None:
+            set_("time", _scalar(self.time, "time", what="Stance"))
+
+    @staticmethod
+    def _matrix(value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"Stance: {name} must be an array of numbers {shape}") from exc
+        if a.shape != shape:
+            raise ProblemError(
+                f"Stance: {name} must have shape {shape} (one row per contact), got {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ProblemError(
+                f"Stance: {name} must be finite (it has NaN or inf); use 0 for a contact "
+                "without a previous/prescribed force"
+            )
+        return _readonly(a)
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of contacts."""
+        return len(self.contacts)
+
+    def __len__(self) -> int:
+        return len(self.contacts)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) contact positions."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> np.ndarray:
+        """(n, 3) unit normals."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def frames(self) -> np.ndarray:
+        """(n, 3, 3) contact frames R_i = [t1 t2 n] (columns)."""
+        return np.array([c.frame for c in self.contacts])
+
+    @property
+    def mu(self) -> np.ndarray:
+        """(n,) friction coefficients."""
+        return np.array([c.mu for c in self.contacts])
+
+    @property
+    def names(self) -> list[str]:
+        """Contact names (``"c<i>"`` where a contact has none)."""
+        return [c.name if c.name is not None else f"c{i}" for i, c in enumerate(self.contacts)]
+
+    @property
+    def is_level(self) -> bool:
+        """True when every normal is +z."""
+        return all(c.is_level for c in self.contacts)
+
+    @property
+    def free(self) -> list[int]:
+        """Indices of contacts whose forces are to be distributed (not in ``fixed``)."""
+        fixed = self.fixed or {}
+        return [i for i in range(self.n) if i not in fixed]
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """W = [F; M] (6,)."""
+        return self.load.vector
+
+    def grasp_matrix(self) -> np.ndarray:
+        """Chen's A (6 × 3n) of eq. (1), see :func:`grasp_matrix`."""
+        return grasp_matrix(self.positions)
+
+    def fixed_forces(self) -> np.ndarray:
+        """(n, 3) array with the fixed forces in their rows and zeros elsewhere."""
+        out = np.zeros((self.n, 3))
+        for k, v in (self.fixed or {}).items():
+            out[k] = v
+        return out
+
+    def reduced_load(self) -> np.ndarray:
+        """W̃ = W + A_fixed G_fixed (Chen eq. 14): the load the free contacts must carry."""
+        return self.wrench + self.grasp_matrix() @ self.fixed_forces().reshape(-1)
+
+    def residual(self, forces: np.ndarray) -> float:
+        """Equilibrium residual ‖A G + W‖∞ of (n, 3) forces."""
+        G = np.asarray(forces, dtype=float).reshape(-1)
+        return float(np.max(np.abs(self.grasp_matrix() @ G + self.wrench)))
+
+    def local_forces(self, forces: np.ndarray) -> np.ndarray:
+        """(n, 3) forces in the contact frames: columns (f_t1, f_t2, f_n)."""
+        F = np.asarray(forces, dtype=float).reshape(self.n, 3)
+        return np.einsum("nji,nj->ni", self.frames, F)
+
+    def torques(self, forces: np.ndarray) -> list[np.ndarray | None]:
+        """Joint torques τ_i = T_i f_i per contact (``None`` where there is no torque map)."""
+        F = np.asarray(forces, dtype=float).reshape(self.n, 3)
+        return [None if c.torque_map is None else c.torque_map @ F[i]
+                for i, c in enumerate(self.contacts)]
+
+    def scale(self) -> float:
+        """A force scale [N] of the stance (load, fixed forces, finite lower bounds), ≥ tiny.
+
+        Used to non-dimensionalise problems so the solvers see O(1) data whatever the load.
+        """
+        P = self.positions
+        ell = max(float(np.max(np.linalg.norm(P, axis=1))), 1e-3)
+        cands = [np.max(np.abs(self.load.force)), np.max(np.abs(self.load.moment)) / ell]
+        if self.fixed:
+            cands.append(max(float(np.max(np.abs(v))) for v in self.fixed.values()))
+        cands.extend(abs(c.fz_min) for c in self.contacts if math.isfinite(c.fz_min))
+        s = float(max(cands))
+        return s if s > 0.0 else 1.0
+
+    def replace(self, **changes: Any) -> "Stance":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_mu(self, mu: float | Iterable[float]) -> "Stance":
+        """A copy with every contact's μ replaced (one value or one per contact)."""
+        mus = np.broadcast_to(np.asarray(mu, dtype=float), (self.n,))
+        return self.replace(contacts=tuple(c.replace(mu=float(m)) for c, m in zip(self.contacts, mus)))
+
+    def __repr__(self) -> str:
+        return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "
+                f"level={self.is_level})")

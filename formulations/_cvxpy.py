@@ -1,0 +1,460 @@
+"""Shared machinery of the CVXPY formulations: one parametrised problem per *shape*.
+
+The LP, QP and SOCP methods all state the same constraint families over the free contacts
+of a stance (fixed contacts are moved into the load, Chen eq. 14):
+
+    equilibrium      A_f g = b                    (A_f: Chen's A of the free contacts,
+                                                   b = −(W + A_fixed G_fixed)/σ)
+    friction         cone     ‖(t1ᵢ·gᵢ, t2ᵢ·gᵢ)‖ ≤ μᵢ nᵢ·gᵢ
+                     pyramid  ±t_kᵢ·gᵢ ≤ (μᵢ/√2) nᵢ·gᵢ − s      (s = 0 unless maximised)
+    normal bounds    fz_minᵢ/σ ≤ nᵢ·gᵢ ≤ fz_maxᵢ/σ   (finite bounds only)
+    torque limits    |Tᵢ gᵢ| ≤ tau_maxᵢ/σ           (finite limits only)
+
+in the non-dimensional forces g = G/σ, σ = :meth:`Stance.scale` (so solvers see O(1) data
+from milli-newtons to mega-newtons).  Every number that changes from stance to stance is a
+``cp.Parameter`` and every expression is DPP, so a problem is canonicalised once per
+:class:`Shape` and re-solved with new parameter values afterwards (SPEC §8).  Products that
+would not be DPP are folded into single parameters (μᵢ nᵢ, the factor L of Q, ...).
+
+The objective is one of
+    ``quad``      ½‖L g‖² + qᵀg   with LᵀL = Q + w_c I and q = (p + Q_free,fixed G_fixed − w_c G_prev)/σ
+                  (the physical objective ½GᵀQG + pᵀG + ½w_c‖G − G_prev‖², divided by σ²,
+                  up to a constant)
+    ``margin``    maximise s ≥ 0  (Klein & Kittivatcharapong's friction margin)
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import warnings
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+import cvxpy as cp
+
+from forcealloc.errors import ProblemError, SolverError
+from forcealloc.registry import RawResult
+from forcealloc.stance import Stance, grasp_matrix
+
+from ._polish import ConicData, polish
+
+__all__ = ["Shape", "ParametricProblem", "get_problem", "cache_info", "clear_cache",
+           "solve_parametric", "quadratic_objective", "CVXPY_STATUS"]
+
+SQRT2 = math.sqrt(2.0)
+
+#: CVXPY status → forcealloc status.
+CVXPY_STATUS = {
+    cp.OPTIMAL: "optimal",
+    cp.OPTIMAL_INACCURATE: "inaccurate",
+    cp.INFEASIBLE: "infeasible",
+    cp.INFEASIBLE_INACCURATE: "inaccurate",
+    cp.UNBOUNDED: "unbounded",
+    cp.UNBOUNDED_INACCURATE: "inaccurate",
+    cp.USER_LIMIT: "inaccurate",
+    cp.SOLVER_ERROR: "error",
+}
+
+def _osqp_polish_key() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return "polishing" if int(version("osqp").split(".")[0]) >= 1 else "polish"
+    except (PackageNotFoundError, ValueError):  # pragma: no cover
+        return "polish"
+
+
+_OSQP_POLISH = _osqp_polish_key()
+
+#: Tight defaults so that first-order solvers reach the 1e-6 agreement the tests demand.
+DEFAULT_SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
+    "OSQP": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200_000, _OSQP_POLISH: True},
+    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000},
+    "CLARABEL": {},
+    "HIGHS": {},
+}
+
+#: Settings tried, in order, when a solve with default settings ends in a numerical failure
+#: (not a status): Clarabel's equilibration can stall on problems whose equalities pin the
+#: forces down completely (e.g. two free feet and a fixed one), without it they certify.
+RETRY_OPTIONS: dict[str, list[dict[str, Any]]] = {
+    "CLARABEL": [{"equilibrate_enable": False}, {"equilibrate_enable": False, "max_iter": 1000,
+                                                 "static_regularization_constant": 1e-7}],
+}
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Everything that changes the *structure* of the problem (not its numbers)."""
+
+    m: int                              # free contacts
+    lo: tuple[bool, ...]                # contact has a finite fz_min
+    hi: tuple[bool, ...]                # contact has a finite fz_max
+    torque_rows: tuple[int, ...]        # finite torque-limit rows per contact
+    friction: str | None                # "cone" | "pyramid" | None
+    objective: str                      # "quad" | "margin"
+
+    @classmethod
+    def of(cls, stance: Stance, friction: str | None, objective: str) -> "Shape":
+        free = [stance.contacts[i] for i in stance.free]
+        rows = []
+        for c in free:
+            if c.torque_map is None or c.tau_max is None:
+                rows.append(0)
+            else:
+                rows.append(int(np.sum(np.isfinite(c.tau_max))))
+        return cls(
+            m=len(free),
+            lo=tuple(math.isfinite(c.fz_min) for c in free),
+            hi=tuple(math.isfinite(c.fz_max) for c in free),
+            torque_rows=tuple(rows),
+            friction=friction,
+            objective=objective,
+        )
+
+
+class ParametricProblem:
+    """A DPP CVXPY problem for one :class:`Shape`; ``update`` then ``solve`` per stance."""
+
+    def __init__(self, shape: Shape):
+        self.shape = shape
+        self.lock = threading.Lock()
+        m = shape.m
+        self.G = G = cp.Variable(3 * m, name="g")
+        f = cp.reshape(G, (m, 3), order="C")
+        self.A = cp.Parameter((6, 3 * m), name="A")
+        self.b = cp.Parameter(6, name="b")
+        self.N = cp.Parameter((m, 3), name="normals")
+        cons = [self.A @ G == self.b]
+        fn = cp.sum(cp.multiply(self.N, f), axis=1)
+        if shape.friction is not None:
+            self.T1 = cp.Parameter((m, 3), name="t1")
+            self.T2 = cp.Parameter((m, 3), name="t2")
+            self.MuN = cp.Parameter((m, 3), name="mu_n")
+            ft1 = cp.sum(cp.multiply(self.T1, f), axis=1)
+            ft2 = cp.sum(cp.multiply(self.T2, f), axis=1)
+            mfn = cp.sum(cp.multiply(self.MuN, f), axis=1)
+        if shape.objective == "margin":
+            self.s = cp.Variable(name="s")
+            if shape.friction != "pyramid":
+                raise ValueError("the margin objective is defined for the pyramid")
+            cons += [ft1 <= mfn - self.s, -ft1 <= mfn - self.s,
+                     ft2 <= mfn - self.s, -ft2 <= mfn - self.s, self.s >= 0]
+        elif shape.friction == "pyramid":
+            cons += [ft1 <= mfn, -ft1 <= mfn, ft2 <= mfn, -ft2 <= mfn]
+        elif shape.friction == "cone":
+            cons += [cp.SOC(mfn, cp.vstack([ft1, ft2]), axis=0)]
+        lo_idx = [i for i, v in enumerate(shape.lo) if v]
+        hi_idx = [i for i, v in enumerate(shape.hi) if v]
+        self.lo = cp.Parameter(len(lo_idx), name="fz_min") if lo_idx else None
+        self.hi = cp.Parameter(len(hi_idx), name="fz_max") if hi_idx else None
+        if lo_idx:
+            cons.append(fn[lo_idx] >= self.lo)
+        if hi_idx:
+            cons.append(fn[hi_idx] <= self.hi)
+        K = sum(shape.torque_rows)
+        if K:
+            rows = np.repeat(np.arange(m), shape.torque_rows)
+            self.Tq = cp.Parameter((K, 3), name="torque_map")
+            self.tmax = cp.Parameter(K, nonneg=True, name="tau_max")
+            tau = cp.sum(cp.multiply(self.Tq, f[rows, :]), axis=1)
+            cons += [tau <= self.tmax, -tau <= self.tmax]
+        if shape.objective == "quad":
+            self.L = cp.Parameter((3 * m, 3 * m), name="L")
+            self.q = cp.Parameter(3 * m, name="q")
+            obj = cp.Minimize(0.5 * cp.sum_squares(self.L @ G) + self.q @ G)
+        else:
+            obj = cp.Maximize(self.s)
+        self.constraints = cons
+        self.problem = cp.Problem(obj, cons)
+        if not self.problem.is_dcp(dpp=True):  # pragma: no cover - a programming error
+            raise AssertionError("forcealloc problem is not DPP")
+        self.solves = 0
+        self._last_opts = None
+
+    # ----------------------------------------------------------------------------------
+    def update(self, stance: Stance, *, mu_scale: float = 1.0, sigma: float,
+               L: np.ndarray | None = None, q: np.ndarray | None = None) -> None:
+        """Write the stance's numbers (scaled by 1/σ) into the parameters."""
+        shape = self.shape
+        free = stance.free
+        contacts = [stance.contacts[i] for i in free]
+        self.A.value = grasp_matrix(stance.positions[free])
+        self.b.value = -stance.reduced_load() / sigma
+        R = np.array([c.frame for c in contacts])  # (m, 3, 3), columns t1 t2 n
+        self.N.value = R[:, :, 2]
+        if shape.friction is not None:
+            self.T1.value = R[:, :, 0]
+            self.T2.value = R[:, :, 1]
+            c = np.array([ct.mu for ct in contacts]) * mu_scale
+            if shape.friction == "pyramid":
+                c = c / SQRT2
+            self.MuN.value = c[:, None] * R[:, :, 2]
+        if self.lo is not None:
+            self.lo.value = np.array([ct.fz_min for ct in contacts if math.isfinite(ct.fz_min)]) / sigma
+        if self.hi is not None:
+            self.hi.value = np.array([ct.fz_max for ct in contacts if math.isfinite(ct.fz_max)]) / sigma
+        if sum(shape.torque_rows):
+            Ts, ts = [], []
+            for ct in contacts:
+                if ct.torque_map is None or ct.tau_max is None:
+                    continue
+                keep = np.isfinite(ct.tau_max)
+                Ts.append(ct.torque_map[keep])
+                ts.append(ct.tau_max[keep])
+            self.Tq.value = np.vstack(Ts)
+            self.tmax.value = np.concatenate(ts) / sigma
+        if shape.objective == "quad":
+            self.L.value = L
+            self.q.value = q
+
+    def solve(self, solver: str, solver_options: Mapping[str, Any] | None = None):
+        """Solve with the current parameter values.
+
+        CVXPY re-uses a cached solver object between calls (``warm_start``) and merges new
+        options into the *old* settings, so options would leak from one call to the next;
+        the cached solver is only re-used while the options are unchanged.
+        """
+        opts = dict(DEFAULT_SOLVER_OPTIONS.get(solver, {}))
+        opts.update(solver_options or {})
+        key = (solver, repr(sorted(opts.items())))
+        warm = key == self._last_opts
+        self._last_opts = key
+        self.solves += 1
+        with warnings.catch_warnings():
+            # statuses are reported by forcealloc itself; CVXPY's "may be inaccurate" warning
+            # and overflow while it evaluates a diverged point would only be noise
+            warnings.simplefilter("ignore", UserWarning)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return self.problem.solve(solver=solver, warm_start=warm, **opts)
+
+
+# --- cache ----------------------------------------------------------------------------
+_CACHE: "OrderedDict[Shape, ParametricProblem]" = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+_STATS = {"builds": 0, "hits": 0}
+MAX_CACHED = 256
+
+
+def get_problem(shape: Shape) -> ParametricProblem:
+    """The cached problem of ``shape`` (built on first use)."""
+    with _CACHE_LOCK:
+        prob = _CACHE.get(shape)
+        if prob is not None:
+            _STATS["hits"] += 1
+            _CACHE.move_to_end(shape)
+            return prob
+    prob = ParametricProblem(shape)
+    with _CACHE_LOCK:
+        _STATS["builds"] += 1
+        _CACHE[shape] = prob
+        while len(_CACHE) > MAX_CACHED:
+            _CACHE.popitem(last=False)
+    return prob
+
+
+def cache_info() -> dict[str, int]:
+    """{"builds", "hits", "size"}: how many parametrised problems were built / reused."""
+    with _CACHE_LOCK:
+        return {**_STATS, "size": len(_CACHE)}
+
+
+def clear_cache() -> None:
+    """Forget every cached problem (the counters too)."""
+    with _CACHE_LOCK:
+        _CACHE.clear()
+        _STATS.update(builds=0, hits=0)
+
+
+# --- objective ------------------------------------------------------------------------
+def _square(value: Any, n3: int, name: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = float(a) * np.eye(n3)
+    elif a.shape == (n3,):
+        a = np.diag(a)
+    if a.shape != (n3, n3):
+        raise ProblemError(f"{name} must be a scalar, ({n3},) diagonal or ({n3}, {n3}) matrix, "
+                           f"got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ProblemError(f"{name} must be finite")
+    return a
+
+
+def quadratic_objective(stance: Stance, options: Mapping[str, Any]):
+    """Parse ``Q``, ``p``, ``w_c`` options into (Q, p, w_c) over all 3n force components.
+
+    ``Q``: scalar, (3n,) diagonal or (3n, 3n) symmetric PSD (default I); ``p``: (3n,)
+    (default 0); ``w_c`` ≥ 0 continuity weight against ``stance.previous`` (default 0).
+    """
+    n3 = 3 * stance.n
+    Q = _square(options.get("Q", 1.0), n3, "Q")
+    if not np.allclose(Q, Q.T, rtol=1e-10, atol=1e-12 * max(1.0, np.max(np.abs(Q)))):
+        raise ProblemError("Q must be symmetric; pass (Q + Q.T) / 2")
+    Q = 0.5 * (Q + Q.T)
+    p = np.asarray(options.get("p", np.zeros(n3)), dtype=float)
+    if p.ndim == 0:
+        p = np.full(n3, float(p))
+    if p.shape != (n3,) or not np.all(np.isfinite(p)):
+        raise ProblemError(f"p must be a finite ({n3},) vector (3 components per contact)")
+    w_c = options.get("w_c", 0.0)
+    try:
+        w_c = float(w_c)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"w_c must be a number >= 0, got {w_c!r}") from exc
+    if not math.isfinite(w_c) or w_c < 0:
+        raise ProblemError(f"w_c (continuity weight) must be finite and >= 0, got {w_c}")
+    if w_c > 0 and stance.previous is None:
+        raise ProblemError("w_c > 0 needs Stance.previous (the previous sample's (n, 3) forces); "
+                           "pass previous=... or set w_c=0")
+    return Q, p, w_c
+
+
+def physical_quadratic(stance: Stance, forces: np.ndarray, Q, p, w_c) -> float:
+    """½GᵀQG + pᵀG + ½w_c‖G − G_prev‖² of (n, 3) forces."""
+    G = np.asarray(forces, dtype=float).reshape(-1)
+    val = 0.5 * G @ Q @ G + p @ G
+    if w_c:
+        d = G - stance.previous.reshape(-1)
+        val += 0.5 * w_c * d @ d
+    return float(val)
+
+
+def scaled_quadratic(stance: Stance, sigma: float, Q, p, w_c):
+    """(L, q) of the scaled objective over the free contacts (see module docstring)."""
+    free = stance.free
+    cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
+    fixed_idx = np.array([3 * i + k for i in (stance.fixed or {}) for k in range(3)], dtype=int)
+    Qf = Q[np.ix_(cols, cols)] + w_c * np.eye(len(cols))
+    q = p[cols].copy()
+    if fixed_idx.size:
+        q += Q[np.ix_(cols, fixed_idx)] @ stance.fixed_forces().reshape(-1)[fixed_idx]
+    if w_c:
+        q -= w_c * stance.previous.reshape(-1)[cols]
+    lam, V = np.linalg.eigh(Qf)
+    if lam.min() < -1e-9 * max(1.0, abs(lam.max())):
+        raise ProblemError(f"Q must be positive semidefinite (smallest eigenvalue {lam.min():.3g})")
+    L = np.sqrt(np.clip(lam, 0.0, None))[:, None] * V.T
+    return L, q / sigma
+
+
+# --- the same problem as plain arrays (for polishing and fast paths) --------------------
+def conic_data(stance: Stance, shape: Shape, sigma: float, *, mu_scale: float = 1.0,
+               L: np.ndarray | None = None, q: np.ndarray | None = None) -> ConicData:
+    """The parametric problem of ``shape`` at this stance as numpy arrays (scaled units).
+
+    Same constraint families, same order of contacts, same σ as :class:`ParametricProblem`;
+    only defined for the ``quad`` objective.
+    """
+    free = stance.free
+    contacts = [stance.contacts[i] for i in free]
+    m = len(free)
+    N = 3 * m
+    E = grasp_matrix(stance.positions[free])
+    e = -stance.reduced_load() / sigma
+    rows, rhs, cones, blocks = [], [], [], []
+
+    def row(i, v):
+        r = np.zeros(N)
+        r[3 * i:3 * i + 3] = v
+        return r
+
+    for i, ct in enumerate(contacts):
+        R = ct.frame
+        t1, t2, n = R[:, 0], R[:, 1], R[:, 2]
+        if shape.friction == "pyramid":
+            k = ct.mu * mu_scale / SQRT2
+            for t in (t1, -t1, t2, -t2):
+                rows.append(row(i, t - k * n)); rhs.append(0.0)
+        elif shape.friction == "cone":
+            T = np.zeros((2, N))
+            T[0, 3 * i:3 * i + 3], T[1, 3 * i:3 * i + 3] = t1, t2
+            cones.append((T, row(i, ct.mu * mu_scale * n)))
+            blocks.append(np.arange(3 * i, 3 * i + 3))
+        if math.isfinite(ct.fz_min):
+            rows.append(row(i, -n)); rhs.append(-ct.fz_min / sigma)
+        if math.isfinite(ct.fz_max):
+            rows.append(row(i, n)); rhs.append(ct.fz_max / sigma)
+        if ct.torque_map is not None and ct.tau_max is not None:
+            for Tk, tk in zip(ct.torque_map, ct.tau_max):
+                if math.isfinite(tk):
+                    rows.append(row(i, Tk)); rhs.append(tk / sigma)
+                    rows.append(row(i, -Tk)); rhs.append(tk / sigma)
+    H = L.T @ L if L is not None else np.zeros((N, N))
+    return ConicData(H=H, q=np.zeros(N) if q is None else np.asarray(q, float), E=E, e=e,
+                     C=np.array(rows).reshape(-1, N), d=np.array(rhs), cones=cones,
+                     cone_blocks=blocks)
+
+
+# --- one solve ------------------------------------------------------------------------
+def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=None, *,
+                     mu_scale: float = 1.0, L=None, q=None, sigma: float | None = None,
+                     polish_result: bool = True):
+    """Update and solve the cached problem of ``shape``.
+
+    Returns ``(status, forces (n, 3) or None, extras)`` with forces in newtons (fixed
+    contacts included) and extras holding ``s`` (margin, N), the solver's own time, the
+    CVXPY status and whether the optimum was polished (:mod:`._polish`, ``quad`` only).
+    """
+    sigma = stance.scale() if sigma is None else sigma
+    prob = get_problem(shape)
+    with prob.lock:
+        prob.update(stance, mu_scale=mu_scale, sigma=sigma, L=L, q=q)
+        attempts = [solver_options]
+        if solver in RETRY_OPTIONS and not solver_options:
+            attempts += RETRY_OPTIONS[solver]
+        for k, opts in enumerate(attempts):
+            failure = None
+            try:
+                prob.solve(solver, opts)
+                cvx_status = prob.problem.status
+            except cp.error.SolverError as exc:
+                cvx_status, failure = cp.SOLVER_ERROR, exc
+            except Exception as exc:  # backend bug or bad option: wrap, never leak
+                raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
+            status = CVXPY_STATUS.get(cvx_status, "error")
+            if status in ("optimal", "infeasible", "unbounded"):
+                break
+        if status == "error" and failure is not None:
+            raise SolverError(f"{solver} failed ({failure}); tried settings {attempts}") from failure
+        stats = prob.problem.solver_stats
+        extras: dict[str, Any] = {
+            "retries": k,
+            "cvxpy_status": cvx_status,
+            "solver_time": float(stats.solve_time) if stats and stats.solve_time is not None else math.nan,
+            "iterations": stats.num_iters if stats else None,
+        }
+        forces = None
+        if status in ("optimal", "inaccurate") and prob.G.value is not None:
+            g = np.array(prob.G.value, dtype=float)
+            if status == "optimal" and polish_result and shape.objective == "quad":
+                data = conic_data(stance, shape, sigma, mu_scale=mu_scale, L=L, q=q)
+                g, extras["polished"] = polish(data, g)
+            forces = stance.fixed_forces()
+            forces[stance.free] = g.reshape(-1, 3) * sigma
+            if shape.objective == "margin":
+                extras["s"] = float(prob.s.value) * sigma
+    return status, forces, extras
+
+
+def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]) -> str:
+    """Normalise and check a solver name against the method's list and what is installed."""
+    name = (solver or default).upper()
+    if name not in allowed:
+        raise ProblemError(f"solver {solver!r} is not supported by this method; "
+                           f"choose one of: {', '.join(allowed)}")
+    if name not in cp.installed_solvers():
+        raise SolverError(f"solver {name} is not installed (installed: "
+                          f"{', '.join(cp.installed_solvers())}); pip install it or pick another")
+    return name
+
+
+def raw(status, forces, objective, solver, extras, message="") -> RawResult:
+    return RawResult(forces=forces, status=status, objective=objective, solver=solver,
+                     solve_time=extras.get("solver_time", math.nan), message=message,
+                     extras=extras)

@@ -1,0 +1,55 @@
+r"""``qp_pyramid`` — minimum-effort forces inside the inscribed friction pyramid (a QP).
+
+References: M. A. Nahon, J. Angeles, "Real-time force optimization in parallel kinematic
+chains under inequality constraints", IEEE T-RA 8(4) (1992); X. Chen et al. (2000),
+eqs. (5), (16)–(19).
+
+Mathematics
+-----------
+Over G = [f_1; …; f_n]:
+
+    minimise    ½ GᵀQG + pᵀG + ½ w_c ‖G − G_prev‖²                    (Chen eq. 16/17)
+    subject to  A G + W = 0                                            (Chen eq. 1/18)
+                |t_kᵢ·fᵢ| ≤ (μᵢ/√2) nᵢ·fᵢ,  k = 1, 2                   (Chen eq. 5, μ' = √2μ/2)
+                fz_minᵢ ≤ nᵢ·fᵢ ≤ fz_maxᵢ                              (Chen eq. 4)
+                −τ_max,ᵢ ≤ Tᵢ fᵢ ≤ τ_max,ᵢ                             (Chen eq. 3/19)
+
+with fixed contacts moved into the load.  The pyramid is the *inscribed* one (its corners
+touch the cone), so every feasible point is inside the exact cone and the optimum is ≥ the
+``socp_cone`` optimum.  Deviation from Chen eq. (5): written with |·| so the pyramid is
+two-sided (the text's f_xi ≤ μ' f_zi drops the lower faces).  Solved in σ-scaled forces.
+
+Options: ``Q``, ``p``, ``w_c``, ``solver_options`` as for ``socp_cone``.
+"""
+
+from __future__ import annotations
+
+from forcealloc.registry import MethodSpec, register
+
+from . import _cvxpy as C
+
+NAME = "qp_pyramid"
+SOLVERS = ("CLARABEL", "OSQP", "SCS")
+
+
+def solve(stance, solver, options):
+    Q, p, w_c = C.quadratic_objective(stance, options)
+    sigma = stance.scale()
+    L, q = C.scaled_quadratic(stance, sigma, Q, p, w_c)
+    name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
+    shape = C.Shape.of(stance, "pyramid", "quad")
+    status, forces, extras = C.solve_parametric(stance, shape, name, options.get("solver_options"),
+                                                L=L, q=q, sigma=sigma)
+    obj = C.physical_quadratic(stance, forces, Q, p, w_c) if forces is not None else float("nan")
+    return C.raw(status, forces, obj, name, extras)
+
+
+SPEC = register(MethodSpec(
+    name=NAME, kind="QP", backend="cvxpy",
+    reference="Nahon & Angeles 1992; Chen et al. 2000 eqs. (5), (16)-(19)",
+    friction="pyramid", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,
+    options={"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
+             "w_c": "continuity weight against Stance.previous (default 0)",
+             "solver_options": "dict of solver options"},
+    summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the inscribed friction pyramid",
+))

@@ -1,0 +1,59 @@
+r"""``socp_cone`` — minimum-effort forces inside the exact Coulomb cone (an SOCP).
+
+References: M. S. Lobo, L. Vandenberghe, S. Boyd, H. Lebret, "Applications of second-order
+cone programming", Linear Algebra Appl. 284 (1998) — grasping-force optimisation as an
+SOCP; S. Boyd, B. Wegbreit, "Fast computation of optimal contact forces", IEEE T-RO 23(6)
+(2007).  Objective and constraint families as in Chen et al. (2000), eqs. (1)–(4), (16).
+
+Mathematics
+-----------
+Over G = [f_1; …; f_n] (body frame, ground reaction on each foot):
+
+    minimise    ½ GᵀQG + pᵀG + ½ w_c ‖G − G_prev‖²                    (Chen eq. 16)
+    subject to  A G + W = 0                                            (Chen eq. 1)
+                ‖(t1ᵢ·fᵢ, t2ᵢ·fᵢ)‖ ≤ μᵢ nᵢ·fᵢ                          (Chen eq. 2, exact cone)
+                fz_minᵢ ≤ nᵢ·fᵢ ≤ fz_maxᵢ                              (Chen eq. 4, generalised)
+                −τ_max,ᵢ ≤ Tᵢ fᵢ ≤ τ_max,ᵢ                             (Chen eq. 3, Tᵢ = Jᵢᵀ Rᵢ)
+
+with fixed contacts (``Stance.fixed``) moved into the load (Chen eq. 14).  Defaults Q = I,
+p = 0, w_c = 0: the minimum-norm ("minimum internal force") distribution.
+
+Deviations: the friction cone is exact (no pyramid); Chen's p and Q of eq. (16) built from
+leg Jacobians are accepted as the general ``Q``/``p`` options rather than computed here.
+The problem is solved in forces scaled by σ (:meth:`Stance.scale`) and reported in newtons.
+
+Options: ``Q`` (scalar, (3n,) or (3n, 3n) PSD), ``p`` ((3n,)), ``w_c`` (≥ 0, needs
+``Stance.previous``), ``solver_options`` (dict passed to the solver).
+"""
+
+from __future__ import annotations
+
+from forcealloc.registry import MethodSpec, register
+
+from . import _cvxpy as C
+
+NAME = "socp_cone"
+SOLVERS = ("CLARABEL", "SCS")
+
+
+def solve(stance, solver, options):
+    Q, p, w_c = C.quadratic_objective(stance, options)
+    sigma = stance.scale()
+    L, q = C.scaled_quadratic(stance, sigma, Q, p, w_c)
+    name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
+    shape = C.Shape.of(stance, "cone", "quad")
+    status, forces, extras = C.solve_parametric(stance, shape, name, options.get("solver_options"),
+                                                L=L, q=q, sigma=sigma)
+    obj = C.physical_quadratic(stance, forces, Q, p, w_c) if forces is not None else float("nan")
+    return C.raw(status, forces, obj, name, extras)
+
+
+SPEC = register(MethodSpec(
+    name=NAME, kind="SOCP", backend="cvxpy",
+    reference="Lobo et al. 1998; Boyd & Wegbreit 2007; objective Chen et al. 2000 eq. (16)",
+    friction="cone", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,
+    options={"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
+             "w_c": "continuity weight against Stance.previous (default 0)",
+             "solver_options": "dict of solver options"},
+    summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the exact friction cone",
+))

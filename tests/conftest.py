@@ -1,0 +1,65 @@
+"""Shared fixtures and random-stance generators for the test suite."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import forcealloc as fa
+
+
+def tilted_normal(rng: np.random.Generator, max_angle_deg: float = 30.0) -> np.ndarray:
+    """A random unit normal within ``max_angle_deg`` of +z."""
+    theta = math.radians(max_angle_deg) * math.sqrt(rng.uniform())
+    phi = rng.uniform(0, 2 * math.pi)
+    return np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
+
+
+def random_stance(seed: int, *, n: int | None = None, level: bool | None = None,
+                  torque: bool | None = None, bounds: bool | None = None,
+                  fixed: bool = False, mu: tuple[float, float] = (0.4, 1.0)) -> fa.Stance:
+    """A random (usually feasible) stance: 3–6 feet around the CoM, a body weight with
+    small horizontal pushes and moments, optional tilted normals, torque maps, bounds and a
+    fixed contact.  Everything is drawn from ``seed``."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 7)) if n is None else n
+    level = bool(rng.uniform() < 0.5) if level is None else level
+    torque = bool(rng.uniform() < 0.5) if torque is None else torque
+    bounds = bool(rng.uniform() < 0.5) if bounds is None else bounds
+    angles = np.linspace(0, 2 * math.pi, n, endpoint=False) + rng.uniform(-0.3, 0.3, n)
+    radius = rng.uniform(0.25, 0.45, n)
+    contacts = []
+    for i in range(n):
+        p = (radius[i] * math.cos(angles[i]), radius[i] * math.sin(angles[i]),
+             -0.25 + rng.uniform(-0.03, 0.03))
+        kw = {}
+        if not level:
+            kw["normal"] = tilted_normal(rng)
+        if torque and rng.uniform() < 0.7:
+            kw["torque_map"] = rng.normal(size=(3, 3)) * 0.25
+            kw["tau_max"] = rng.uniform(40.0, 120.0, 3)
+        if bounds:
+            kw["fz_min"] = rng.uniform(0.0, 5.0)
+            kw["fz_max"] = rng.uniform(300.0, 600.0) if rng.uniform() < 0.7 else math.inf
+        contacts.append(fa.Contact(p, mu=float(rng.uniform(*mu)), name=f"c{i}", **kw))
+    load = fa.Wrench(force=(rng.uniform(-20, 20), rng.uniform(-20, 20), -rng.uniform(150, 300)),
+                     moment=rng.uniform(-5, 5, 3))
+    fix = None
+    if fixed:
+        k = int(rng.integers(0, n))
+        fix = {k: np.array([0.0, 0.0, rng.uniform(5.0, 30.0)])}
+    prev = rng.normal(scale=20.0, size=(n, 3)) + np.array([0, 0, 200.0 / n])
+    return fa.Stance(contacts=contacts, load=load, fixed=fix, previous=prev)
+
+
+def four_feet(mu: float = 0.6, z: float = -0.243, **kw) -> list[fa.Contact]:
+    """Chen's initial foot positions (legs 1..4)."""
+    feet = [(-0.3, 0.2, z), (0.3, 0.2, z), (-0.3, -0.2, z), (0.3, -0.2, z)]
+    return [fa.Contact(p, mu=mu, name=f"leg {i + 1}", **kw) for i, p in enumerate(feet)]
+
+
+@pytest.fixture
+def quad_stance() -> fa.Stance:
+    return fa.Stance(contacts=four_feet(), load=fa.Wrench(force=(-5, 10, -250), moment=(1, 0, 0)))
