@@ -6,9 +6,11 @@ some distribution G satisfies equilibrium, the normal bounds, the torque limits 
     cone      ‖(t1ᵢ·fᵢ, t2ᵢ·fᵢ)‖ ≤ λ μᵢ nᵢ·fᵢ        or
     pyramid   |t_kᵢ·fᵢ| ≤ λ (μᵢ/√2) nᵢ·fᵢ,
 
-and that distribution (the minimum-norm one at λ).  The returned λ is always certified: its
-distribution is checked against every constraint; a solver failure during the bisection
-counts as "not feasible", so λ can only err upwards, by at most the final bracket width.  The feasible set grows monotonically
+and that distribution (the minimum-norm one at λ).  The returned λ is always certified: it is
+the friction the returned distribution itself needs (max over contacts of its tangential
+need over μᵢ nᵢ·fᵢ), and that distribution is checked against every other constraint; a
+solver failure during the bisection counts as "not feasible", so λ can only err upwards, by
+at most the final bracket width.  The feasible set grows monotonically
 with λ, so λ is found by bisection on a parametrised feasibility problem (each step a re-solve
 of one compiled CVXPY problem).  The bracket comes from a frictionless solve: its forces'
 own friction ratios bound λ from above; λ = 0 is tested first.  When even unlimited friction
@@ -73,29 +75,45 @@ class FrictionRequirement:
                 f"{self.scale:.4g} x the given mu)")
 
 
+def _achieved_scale(stance: Stance, forces: np.ndarray, friction: str) -> float:
+    """max over free contacts of (friction need)/(μᵢ): the λ this distribution really needs."""
+    loc = stance.local_forces(forces)[stance.free]
+    mus = stance.mu[stance.free]
+    if friction == "cone":
+        ft, coef = np.hypot(loc[:, 0], loc[:, 1]), mus
+    else:
+        ft, coef = np.max(np.abs(loc[:, :2]), axis=1), mus / math.sqrt(2.0)
+    # a foot carrying less than the feasibility tolerance is unloaded (at the cone's apex):
+    # the ratio of two numerical zeros is noise, not a friction need
+    unloaded = np.linalg.norm(loc, axis=1) <= FEASIBILITY_RTOL * stance.scale()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(unloaded, 0.0, np.where(loc[:, 2] > 0, ft / (coef * loc[:, 2]), np.inf))
+    return float(np.max(r)) if r.size else 0.0
+
+
 def _feasible(stance: Stance, shape, sigma, lam, L, q, friction):
+    """(forces, λ they need) of a verified distribution feasible at scale λ, or None."""
     from forcealloc.formulations import _cvxpy as C
 
     try:
         status, forces, _ = C.solve_parametric(stance, shape, "CLARABEL", None, mu_scale=lam,
-                                               L=L, q=q, sigma=sigma)
+                                               L=L, q=q, sigma=sigma, polish_result=False)
     except SolverError:
         # a numerical failure right at the feasibility boundary: not a *verified* feasible
         # point, so the bisection treats it as infeasible (its upper end stays certified)
         return None
     if status != "optimal" or forces is None:
         return None
-    scaled = stance.with_mu(stance.mu * lam) if friction != "none" and lam > 0 else stance
-    viol = violations(scaled, forces, friction=friction if lam > 0 else "none",
-                      contacts=stance.free)
+    viol = violations(stance, forces, friction="none", contacts=stance.free)
     tol = 10 * FEASIBILITY_RTOL * sigma
     if any(v > tol for k, v in viol.items() if k != "count"):
         return None
-    if lam == 0 and friction != "none":
-        loc = stance.local_forces(forces)[stance.free]
-        if np.max(np.abs(loc[:, :2])) > tol:
-            return None
-    return forces
+    if friction == "none":
+        return forces, math.inf
+    need = _achieved_scale(stance, forces, friction)
+    if need > lam * (1 + 1e-5) + 1e-9:
+        return None
+    return forces, need
 
 
 def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7,
@@ -147,34 +165,33 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
         return result(math.nan, nan, "infeasible", "infeasible for any friction: " + why)
     shape = C.Shape.of(stance, friction, "quad")
     it = 1
-    g0 = _feasible(stance, shape, sigma, 0.0, L, q, friction)
+    zero = _feasible(stance, shape, sigma, 0.0, L, q, friction)
     it += 1
-    if g0 is not None:
-        return result(0.0, g0, it=it)
-    # upper bracket from the frictionless distribution's own ratios
-    loc = stance.local_forces(f0)[stance.free]
-    ft = np.hypot(loc[:, 0], loc[:, 1]) if friction == "cone" else np.max(np.abs(loc[:, :2]), axis=1)
-    coef = mus[stance.free] if friction == "cone" else mus[stance.free] / math.sqrt(2.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(loc[:, 2] > 0, ft / (coef * loc[:, 2]), np.inf)
-    hi = float(np.max(r)) * (1 + 1e-6) + 1e-12 if np.all(np.isfinite(r)) else 1.0
-    g_hi = _feasible(stance, shape, sigma, hi, L, q, friction)
+    if zero is not None and zero[1] <= 0.0:
+        return result(0.0, zero[0], it=it)
+    # upper bracket: what the frictionless distribution itself needs
+    hi = _achieved_scale(stance, f0[0], friction)
+    hi = hi * (1 + 1e-6) + 1e-12 if math.isfinite(hi) else 1.0
+    best = _feasible(stance, shape, sigma, hi, L, q, friction)
     it += 1
-    while g_hi is None:
+    while best is None:
         hi *= 2.0
         if hi > 1e9 or it > max_iter:
             return result(math.nan, nan, "infeasible",
                           "no finite friction found to hold the stance (the friction cones "
                           "only admit it in the limit)", it)
-        g_hi = _feasible(stance, shape, sigma, hi, L, q, friction)
+        best = _feasible(stance, shape, sigma, hi, L, q, friction)
         it += 1
-    lo = 0.0
-    while hi - lo > rtol * hi and it < max_iter:
+    g_best, need_best = best
+    lo, hi = 0.0, min(hi, need_best)
+    while hi - lo > rtol * hi and hi > 1e-10 and it < max_iter:
         mid = 0.5 * (lo + hi)
-        g = _feasible(stance, shape, sigma, mid, L, q, friction)
+        got = _feasible(stance, shape, sigma, mid, L, q, friction)
         it += 1
-        if g is None:
+        if got is None:
             lo = mid
         else:
-            hi, g_hi = mid, g
-    return result(hi, g_hi, it=it)
+            hi = mid
+            if got[1] < need_best:  # the distribution's *own* need: a certified value
+                g_best, need_best = got
+    return result(need_best if need_best > 1e-10 else 0.0, g_best, it=it)

@@ -1,0 +1,105 @@
+"""Registry, lazy loading of formulations, compilation re-use."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import forcealloc as fa
+from conftest import random_stance
+
+
+def test_core_does_not_import_formulations_at_import_time():
+    code = ("import sys, forcealloc; "
+            "assert 'forcealloc.formulations' not in sys.modules, 'imported eagerly'; "
+            "assert 'cvxpy' not in sys.modules, 'cvxpy imported eagerly'; "
+            "forcealloc.methods(); assert 'forcealloc.formulations' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_methods_table():
+    df = fa.methods()
+    assert {"socp_cone", "qp_pyramid", "lp_pyramid"} <= set(df["name"])
+    assert {"name", "kind", "backend", "default_solver", "reference"} <= set(df.columns)
+    row = df.set_index("name").loc["socp_cone"]
+    assert row.kind == "SOCP" and row.backend == "cvxpy" and row.default_solver == "CLARABEL"
+    assert df.set_index("name").loc["lp_pyramid"].kind == "LP"
+
+
+def test_unknown_method_lists_known_names(quad_stance):
+    with pytest.raises(fa.MethodNotFound) as exc:
+        fa.solve(quad_stance, method="socp_cones")
+    msg = str(exc.value)
+    assert "socp_cones" in msg and "Did you mean 'socp_cone'" in msg
+    for name in ("lp_pyramid", "qp_pyramid", "socp_cone"):
+        assert name in msg
+    assert isinstance(exc.value, KeyError) and isinstance(exc.value, fa.ForceAllocError)
+
+
+def test_every_method_module_documents_its_mathematics():
+    import importlib
+
+    for name in fa.method_names():
+        mod = importlib.import_module(f"forcealloc.formulations.{name}")
+        doc = mod.__doc__ or ""
+        assert "Mathematics" in doc and "eq" in doc, name
+        assert "eviation" in doc, f"{name} must say where it deviates from the paper"
+
+
+@pytest.mark.parametrize("method", ["socp_cone", "qp_pyramid", "lp_pyramid"])
+def test_same_shape_stances_are_compiled_once(method, monkeypatch):
+    """Count CVXPY canonicalisations (SolvingChain.apply), not time."""
+    from cvxpy.reductions.solvers.solving_chain import SolvingChain
+
+    calls = {"n": 0}
+    orig = SolvingChain.apply
+
+    def counting(self, *a, **k):
+        calls["n"] += 1
+        return orig(self, *a, **k)
+
+    monkeypatch.setattr(SolvingChain, "apply", counting)
+    stances = [random_stance(seed, n=4, level=False, torque=False, bounds=False) for seed in range(12)]
+    before = fa.cache_info()["builds"]
+    sols = [fa.solve(s, method=method) for s in stances]
+    assert all(s.status in ("optimal", "infeasible") for s in sols)
+    assert calls["n"] <= 1            # at most the first solve canonicalises
+    assert fa.cache_info()["builds"] - before <= 1
+    # and the re-used problem gives the same answer as a fresh one
+    from forcealloc.formulations import _cvxpy
+
+    monkeypatch.setattr(SolvingChain, "apply", orig)
+    _cvxpy.clear_cache()
+    fresh = fa.solve(stances[-1], method=method)
+    assert fresh.status == sols[-1].status
+    if fresh.status == "optimal":
+        assert fresh.objective == pytest.approx(sols[-1].objective, rel=1e-7, abs=1e-9)
+
+
+def test_different_shapes_get_different_problems():
+    from forcealloc.formulations import _cvxpy
+
+    _cvxpy.clear_cache()
+    fa.solve(random_stance(1, n=3, torque=False, bounds=False), method="qp_pyramid")
+    fa.solve(random_stance(1, n=5, torque=False, bounds=False), method="qp_pyramid")
+    assert fa.cache_info()["builds"] == 2
+
+
+def test_solver_options_do_not_leak_between_calls(quad_stance):
+    """CVXPY merges options into a cached solver's old settings; we must not."""
+    a = fa.solve(quad_stance, method="socp_cone", solver_options={"max_iter": 1})
+    assert a.status in ("inaccurate", "error")
+    b = fa.solve(quad_stance, method="socp_cone")
+    assert b.status == "optimal"
+
+
+def test_backend_failure_is_wrapped(quad_stance):
+    sol = fa.solve(quad_stance, method="socp_cone", solver_options={"no_such_setting": 1})
+    assert sol.status == "error" and sol.message
+    assert np.all(np.isnan(sol.forces))
+    with pytest.raises(fa.SolverError) as exc:
+        fa.solve(quad_stance, method="socp_cone", strict=True, solver_options={"no_such_setting": 1})
+    assert exc.value.__cause__ is not None
