@@ -65,6 +65,10 @@ class MethodSpec:
         Raises :class:`~forcealloc.NotApplicable` on tilted normals.
     min_contacts:
         Fewest free contacts the method can treat.
+    enforces:
+        Constraint families the method guarantees besides equilibrium (``"friction"``,
+        ``"normal_min"``, ``"normal_max"``, ``"torque"``); an ``optimal`` claim is verified
+        against exactly these, and violations of the others are reported, not hidden.
     summary:
         What it solves, in one line.
     """
@@ -81,6 +85,7 @@ class MethodSpec:
     level_ground_only: bool = False
     min_contacts: int = 1
     summary: str = ""
+    enforces: tuple[str, ...] = ("friction", "normal_min", "normal_max", "torque")
 
     def check_options(self, options: Mapping[str, Any]) -> None:
         unknown = sorted(set(options) - set(self.options))

@@ -95,6 +95,37 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
     return _finish(stance, spec, raw, t0, strict=strict, diagnose=diagnose)
 
 
+def _physical_notes(stance: Stance, forces: np.ndarray, families: set[str]) -> str:
+    """'friction: slipping at leg 2 (ratio 0.7 > mu 0.5); normal-force bounds: ...' notes for
+    the violated constraint families among ``families``."""
+    L = stance.local_forces(forces)
+    names = stance.names
+    tol = 1e-9 * stance.scale()
+    notes = []
+    if "friction" in families:
+        ratio = friction_ratio(stance, forces)
+        slip = [f"{names[i]} (ratio {ratio[i]:.3g} > mu {stance.mu[i]:.3g})"
+                for i in stance.free if ratio[i] > stance.mu[i] * (1 + 1e-9)]
+        if slip:
+            notes.append("friction: slipping at " + ", ".join(slip))
+    out = []
+    if "normal_min" in families:
+        out += [f"{names[i]} ({L[i, 2]:.4g} N < fz_min {stance.contacts[i].fz_min:.4g} N)"
+                for i in stance.free if L[i, 2] < stance.contacts[i].fz_min - tol]
+    if "normal_max" in families:
+        out += [f"{names[i]} ({L[i, 2]:.4g} N > fz_max {stance.contacts[i].fz_max:.4g} N)"
+                for i in stance.free if L[i, 2] > stance.contacts[i].fz_max + tol]
+    if out:
+        notes.append("normal-force bounds: " + ", ".join(out))
+    if "torque" in families:
+        tq = [names[i] for i, (c, t) in enumerate(zip(stance.contacts, stance.torques(forces)))
+              if i in stance.free and t is not None and c.tau_max is not None
+              and np.any(np.abs(t) > c.tau_max * (1 + 1e-9))]
+        if tq:
+            notes.append("torque limits: exceeded at " + ", ".join(tq))
+    return "; ".join(notes)
+
+
 def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
             diagnose: bool) -> Solution:
     status = raw.status if raw.status in STATUSES else "error"
@@ -110,12 +141,25 @@ def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
         viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
         extras["violations"] = viol
         tol = FEASIBILITY_RTOL * stance.scale()
-        bad = {k: v for k, v in viol.items() if k != "count" and not v <= tol}
+        checked = ("equilibrium",) + tuple(spec.enforces)
+        bad = {k: v for k, v in viol.items() if k in checked and not v <= tol}
         if bad:
             status = "inaccurate"
             message = ("solver claimed optimal but the forces violate "
                        + ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
                        + f" (tolerance {tol:.3g}); tighten the solver tolerances or try another solver")
+    if status == "optimal":
+        # what the forces do physically (exact cone, f_n bounds, torques), whatever the method
+        # enforces: methods that ignore friction or f_n >= 0 say so here instead of hiding it
+        phys = violations(stance, forces, friction="cone")
+        extras["physical_violations"] = phys
+        ignored = {"friction", "normal_min", "normal_max", "torque"} - set(spec.enforces)
+        if spec.friction == "none":
+            ignored.add("friction")
+        if phys["count"] and any(phys[k] > 0 for k in ignored):
+            notes = _physical_notes(stance, forces, ignored)
+            if notes:
+                message = (message + "; " if message else "") + "this method does not enforce " + notes
     if status == "infeasible" and not message:
         message = f"no force distribution satisfies the {spec.name} constraints"
         if diagnose and spec.friction in ("cone", "pyramid"):

@@ -5,6 +5,18 @@ project called ``formulations`` exists, so this is never a top-level import pack
 Importing this package imports every method module; the core imports it lazily.
 """
 
-from . import lp_pyramid, qp_pyramid, socp_cone  # noqa: F401  (registration side effects)
+from . import (  # noqa: F401  (registration side effects, in SPEC §4 order)
+    pseudo_inverse,
+    jung_baek_target,
+    jung_baek_opt,
+    lp_pyramid,
+    compact_dual_lp,
+    qp_pyramid,
+    socp_cone,
+    chen_reduced_qp,
+    analytical_equal_ratio,
+)
 
-__all__ = ["lp_pyramid", "qp_pyramid", "socp_cone"]
+__all__ = ["pseudo_inverse", "jung_baek_target", "jung_baek_opt", "lp_pyramid",
+           "compact_dual_lp", "qp_pyramid", "socp_cone", "chen_reduced_qp",
+           "analytical_equal_ratio"]

@@ -25,6 +25,7 @@ The objective is one of
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -226,12 +227,18 @@ class ParametricProblem:
         warm = key == self._last_opts
         self._last_opts = key
         self.solves += 1
-        with warnings.catch_warnings():
-            # statuses are reported by forcealloc itself; CVXPY's "may be inaccurate" warning
-            # and overflow while it evaluates a diverged point would only be noise
-            warnings.simplefilter("ignore", UserWarning)
-            warnings.simplefilter("ignore", RuntimeWarning)
+        with quiet():
             return self.problem.solve(solver=solver, warm_start=warm, **opts)
+
+
+@contextlib.contextmanager
+def quiet():
+    """Silence CVXPY's "solution may be inaccurate" warning and overflow warnings while it
+    evaluates a diverged point: forcealloc reports statuses itself."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 # --- cache ----------------------------------------------------------------------------
@@ -348,8 +355,9 @@ def conic_data(stance: Stance, shape: Shape, sigma: float, *, mu_scale: float = 
                L: np.ndarray | None = None, q: np.ndarray | None = None) -> ConicData:
     """The parametric problem of ``shape`` at this stance as numpy arrays (scaled units).
 
-    Same constraint families, same order of contacts, same σ as :class:`ParametricProblem`;
-    only defined for the ``quad`` objective.
+    Same constraint families, same order of contacts, same σ as :class:`ParametricProblem`
+    (``ConicData.kinds`` names the family of each inequality row).  ``L``/``q`` default to
+    a zero objective.
     """
     free = stance.free
     contacts = [stance.contacts[i] for i in free]
@@ -357,12 +365,14 @@ def conic_data(stance: Stance, shape: Shape, sigma: float, *, mu_scale: float = 
     N = 3 * m
     E = grasp_matrix(stance.positions[free])
     e = -stance.reduced_load() / sigma
-    rows, rhs, cones, blocks = [], [], [], []
+    rows, rhs, cones, blocks, kinds = [], [], [], [], []
 
-    def row(i, v):
+    def add(i, v, b, kind):
         r = np.zeros(N)
         r[3 * i:3 * i + 3] = v
-        return r
+        rows.append(r)
+        rhs.append(b)
+        kinds.append(kind)
 
     for i, ct in enumerate(contacts):
         R = ct.frame
@@ -370,25 +380,27 @@ def conic_data(stance: Stance, shape: Shape, sigma: float, *, mu_scale: float = 
         if shape.friction == "pyramid":
             k = ct.mu * mu_scale / SQRT2
             for t in (t1, -t1, t2, -t2):
-                rows.append(row(i, t - k * n)); rhs.append(0.0)
+                add(i, t - k * n, 0.0, "friction")
         elif shape.friction == "cone":
             T = np.zeros((2, N))
             T[0, 3 * i:3 * i + 3], T[1, 3 * i:3 * i + 3] = t1, t2
-            cones.append((T, row(i, ct.mu * mu_scale * n)))
+            c = np.zeros(N)
+            c[3 * i:3 * i + 3] = ct.mu * mu_scale * n
+            cones.append((T, c))
             blocks.append(np.arange(3 * i, 3 * i + 3))
         if math.isfinite(ct.fz_min):
-            rows.append(row(i, -n)); rhs.append(-ct.fz_min / sigma)
+            add(i, -n, -ct.fz_min / sigma, "normal_min")
         if math.isfinite(ct.fz_max):
-            rows.append(row(i, n)); rhs.append(ct.fz_max / sigma)
+            add(i, n, ct.fz_max / sigma, "normal_max")
         if ct.torque_map is not None and ct.tau_max is not None:
             for Tk, tk in zip(ct.torque_map, ct.tau_max):
                 if math.isfinite(tk):
-                    rows.append(row(i, Tk)); rhs.append(tk / sigma)
-                    rows.append(row(i, -Tk)); rhs.append(tk / sigma)
+                    add(i, Tk, tk / sigma, "torque")
+                    add(i, -Tk, tk / sigma, "torque")
     H = L.T @ L if L is not None else np.zeros((N, N))
     return ConicData(H=H, q=np.zeros(N) if q is None else np.asarray(q, float), E=E, e=e,
                      C=np.array(rows).reshape(-1, N), d=np.array(rhs), cones=cones,
-                     cone_blocks=blocks)
+                     cone_blocks=blocks, kinds=kinds)
 
 
 # --- one solve ------------------------------------------------------------------------
@@ -442,9 +454,41 @@ def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=N
     return status, forces, extras
 
 
+_HIGHS_BANNER_SHOWN = False
+
+
+def _swallow_highs_banner() -> None:
+    """HiGHS prints a copyright banner to the C-level stdout the first time a ``Highs`` object
+    is made in a process; make that first one here with stdout pointed at /dev/null so it does
+    not land in the middle of tables and progress bars."""
+    global _HIGHS_BANNER_SHOWN
+    if _HIGHS_BANNER_SHOWN:
+        return
+    _HIGHS_BANNER_SHOWN = True
+    try:
+        import os
+        import sys
+
+        import highspy
+
+        sys.stdout.flush()
+        saved = os.dup(1)
+        try:
+            with open(os.devnull, "w") as null:
+                os.dup2(null.fileno(), 1)
+                highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+    except Exception:  # pragma: no cover - cosmetic only
+        pass
+
+
 def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]) -> str:
     """Normalise and check a solver name against the method's list and what is installed."""
     name = (solver or default).upper()
+    if name == "HIGHS":
+        _swallow_highs_banner()
     if name not in allowed:
         raise ProblemError(f"solver {solver!r} is not supported by this method; "
                            f"choose one of: {', '.join(allowed)}")

@@ -43,12 +43,13 @@ class ConicData:
     d: np.ndarray
     cones: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     cone_blocks: list[np.ndarray] = field(default_factory=list)  # variable indices of cone k
+    kinds: list[str] = field(default_factory=list)  # family of each row of C
 
     def objective(self, g: np.ndarray) -> float:
         return float(0.5 * g @ self.H @ g + self.q @ g)
 
     def max_violation(self, g: np.ndarray) -> float:
-        v = [np.max(np.abs(self.E @ g - self.e))]
+        v = [float(np.max(np.abs(self.E @ g - self.e), initial=0.0))]
         if len(self.d):
             v.append(np.max(self.C @ g - self.d))
         for T, c in self.cones:

@@ -1,0 +1,80 @@
+r"""Level-ground decompositions shared by the Jung–Baek family and the equal-ratio method.
+
+On level ground (every normal +z) the six equilibrium equations of Chen's eq. (1) split into
+
+* the **horizontal subsystem** (F_x, F_y, M_z), in the tangential forces only:
+
+      Σ f_xi = −F̃_x,   Σ f_yi = −F̃_y,   Σ (x_i f_yi − y_i f_xi) = −M̃_z;
+
+* the **vertical subsystem** (F_z, M_x, M_y) — Jung & Baek's eq. (3), ``A f_z = w`` — in the
+  normal forces, once the tangential forces are known:
+
+      A = [1 … 1; x_1 … x_n; y_1 … y_n],
+      w = [−F̃_z;  M̃_y + Σ z_i f_xi;  −M̃_x + Σ z_i f_yi],
+
+  from (p × f)_x = y f_z − z f_y and (p × f)_y = z f_x − x f_z.  W̃ = W + A_fixed G_fixed is
+  the load of the free contacts (fixed ones moved into the load).  Jung & Baek write w as
+  [W f_T g_T] with the transfer legs' forces inside f_T, g_T; here those legs' reactions
+  are part of the load W, so the same rows come out with SPEC §2's signs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forcealloc.stance import Stance
+
+__all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble"]
+
+
+def horizontal_matrix(P: np.ndarray) -> np.ndarray:
+    """(3, 2m) map from [f_x1, f_y1, …] to (Σ f_x, Σ f_y, Σ x f_y − y f_x)."""
+    m = len(P)
+    H = np.zeros((3, 2 * m))
+    H[0, 0::2] = 1.0
+    H[1, 1::2] = 1.0
+    H[2, 0::2] = -P[:, 1]
+    H[2, 1::2] = P[:, 0]
+    return H
+
+
+def horizontal_min_norm(stance: Stance) -> np.ndarray:
+    """(m, 2) minimum-norm tangential forces of the free contacts balancing (F̃_x, F̃_y, M̃_z)."""
+    free = stance.free
+    P = stance.positions[free]
+    Wt = stance.reduced_load()
+    rhs = -np.array([Wt[0], Wt[1], Wt[5]])
+    ft = np.linalg.pinv(horizontal_matrix(P)) @ rhs
+    return ft.reshape(-1, 2)
+
+
+def tangential_forces(stance: Stance) -> tuple[np.ndarray, str]:
+    """(m, 2) tangential forces of the free contacts and where they came from."""
+    if stance.tangential is not None:
+        return np.asarray(stance.tangential)[stance.free], "prescribed"
+    return horizontal_min_norm(stance), "min-norm"
+
+
+def horizontal_residual(stance: Stance, ft: np.ndarray) -> float:
+    """‖H f_t + (F̃_x, F̃_y, M̃_z)‖∞ of (m, 2) tangential forces."""
+    Wt = stance.reduced_load()
+    H = horizontal_matrix(stance.positions[stance.free])
+    return float(np.max(np.abs(H @ ft.reshape(-1) + np.array([Wt[0], Wt[1], Wt[5]]))))
+
+
+def vertical_system(stance: Stance, ft: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Jung–Baek eq. (3): (A (3, m), w (3,)) with A f_z = w for the free contacts."""
+    free = stance.free
+    P = stance.positions[free]
+    Wt = stance.reduced_load()
+    A = np.vstack([np.ones(len(free)), P[:, 0], P[:, 1]])
+    w = np.array([-Wt[2], Wt[4] + P[:, 2] @ ft[:, 0], -Wt[3] + P[:, 2] @ ft[:, 1]])
+    return A, w
+
+
+def assemble(stance: Stance, ft: np.ndarray, fz: np.ndarray) -> np.ndarray:
+    """(n, 3) forces: fixed ones as imposed, free ones (f_x, f_y, f_z)."""
+    forces = stance.fixed_forces()
+    forces[stance.free, :2] = ft
+    forces[stance.free, 2] = fz
+    return forces

@@ -1,0 +1,90 @@
+r"""``analytical_equal_ratio`` — the "Analytical Method": every foot at the global ratio.
+
+References: H. Y. Liu, B. C. Wen, "Force distribution for the legs of a quadruped walking
+vehicle", J. Robotic Systems 14(1) (1997) 1–8, as described by Chen et al. (2000), §3
+(Fig. 5) — building on Gardner, Srinivasan & Waldron (1990): the largest tangential/normal
+ratio is smallest when every foot has the global ratio.
+
+Mathematics
+-----------
+Level ground only.  With the load of the free contacts W̃ = (F̃, M̃) (fixed contacts moved
+into the load) the global ratios are k_x = F̃_x / F̃_z and k_y = F̃_y / F̃_z; every foot gets
+
+    f_xi = k_x f_zi,   f_yi = k_y f_zi,                      (Chen eqs. 6 and 9 together)
+
+so the tangential/normal ratio √(k_x² + k_y²) is the same at every foot, and equilibrium
+(Chen eq. 1) leaves four equations in the normal forces f_z (the two horizontal force
+equations are implied):
+
+    Σ f_zi                          = −F̃_z
+    Σ (y_i − z_i k_y) f_zi           = −M̃_x
+    Σ (z_i k_x − x_i) f_zi           = −M̃_y
+    Σ (x_i k_y − y_i k_x) f_zi       = −M̃_z
+
+solved for f_z by (minimum-norm) least squares — determined for four feet, overdetermined
+for three.  The method ignores f_z ≥ 0 and the torque limits: a negative normal force (a
+foot pulling on the ground, Chen Fig. 5) is reported through the metrics and the message,
+not hidden.  When the four equations have no exact solution (three feet and an M̃_z that is
+incompatible with the ratio) the stance is ``infeasible`` for this method;
+``extras["least_squares_forces"]`` keeps the least-squares answer and its residual.
+
+Deviation: Liu & Wen derive the ratio for loads without horizontal components (Chen's
+criticism); the general k_x, k_y above are Chen's eqs. (6), (9) applied to both axes, which
+reduces to their method when F̃_x = F̃_y = 0.  ``objective`` = the common ratio √(k_x²+k_y²).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from forcealloc.registry import MethodSpec, RawResult, register
+
+from . import _level
+
+NAME = "analytical_equal_ratio"
+
+
+def equal_ratio(stance):
+    """(kx, ky, fz (m,), residual) of the equal-ratio least-squares solution."""
+    free = stance.free
+    P = stance.positions[free]
+    Wt = stance.reduced_load()
+    Fz = Wt[2]
+    if abs(Fz) <= 1e-12 * stance.scale():
+        return math.nan, math.nan, None, math.inf
+    kx, ky = Wt[0] / Fz, Wt[1] / Fz
+    x, y, z = P[:, 0], P[:, 1], P[:, 2]
+    M = np.vstack([np.ones(len(free)), y - z * ky, z * kx - x, x * ky - y * kx])
+    rhs = -np.array([Fz, Wt[3], Wt[4], Wt[5]])
+    fz = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return kx, ky, fz, float(np.max(np.abs(M @ fz - rhs)))
+
+
+def solve(stance, solver, options):
+    t0 = time.perf_counter()
+    kx, ky, fz, res = equal_ratio(stance)
+    if fz is None:
+        return RawResult(None, "infeasible", math.nan, "closed-form", message=(
+            "the load has no vertical component: the global ratio F_t/F_z is undefined"))
+    ft = np.column_stack([kx * fz, ky * fz])
+    forces = _level.assemble(stance, ft, fz)
+    dt = time.perf_counter() - t0
+    extras = {"k_x": kx, "k_y": ky}
+    if res > 1e-9 * stance.scale():
+        extras["least_squares_forces"] = forces
+        extras["least_squares_residual"] = res
+        return RawResult(None, "infeasible", math.nan, "closed-form", dt, extras=extras, message=(
+            f"no distribution with every foot at the global ratio balances the load "
+            f"(least-squares residual {res:.3g}); use a method that lets the ratios differ"))
+    return RawResult(forces, "optimal", math.hypot(kx, ky), "closed-form", dt, extras=extras)
+
+
+SPEC = register(MethodSpec(
+    name=NAME, kind="closed-form", backend="numpy",
+    reference="Liu & Wen 1997 (Chen et al. 2000, 'Analytical Method', Fig. 5)",
+    friction="none", solve=solve, options={}, level_ground_only=True, min_contacts=3, enforces=(),
+    summary="every foot at the global ratio F_t/F_z, normal forces by least squares",
+))

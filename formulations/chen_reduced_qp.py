@@ -1,0 +1,280 @@
+r"""``chen_reduced_qp`` — Chen et al.'s global-ratio QP, reduced by row reduction.
+
+Reference: X. Chen, K. Watanabe, K. Kiguchi, K. Izumi, "Optimal force distribution for the
+legs of a quadruped robot", Machine Intelligence & Robotic Control 2(1) (2000), eqs. (6)–(28).
+
+Mathematics
+-----------
+Level ground only.  Fixed contacts (Chen's δ(t)-blended leg, eq. 12) are moved into the
+load, W̃ = W + A_j f_j (eqs. 13–15).  With the global ratios k_x = F̃_x/F̃_z, k_y = F̃_y/F̃_z
+one tangential axis a (the one of larger |k|, or ``axis=``) is tied to the normal forces and
+the other, b, is kept inside a reduced friction band:
+
+    f_ai = k f_zi                         (6)/(9),   k = k_a
+    |f_bi| ≤ μ*_i f_zi,  μ*_i = √(μ_i² − k²)  (7)/(10) and (8)
+
+which keeps every foot inside its exact cone: f_a² + f_b² ≤ (k² + μ*²) f_z² = μ² f_z².  The
+equalities — equilibrium Ã G̃ + W̃ = 0 (eq. 15) and the m ratio rows — have rank m + 5 (one
+ratio row is implied by the force balance: Chen's "only eight independent equations",
+eq. 11).  Row reduction (eqs. 20–24, :func:`forcealloc.linalg.row_reduce`) gives
+
+    Ĝ = Ĝ0 + N x,       x ∈ ℝ^(2m−5)                             (24)
+
+and the QP of eqs. (16)–(19) becomes, in x,
+
+    minimise  ½ xᵀ(NᵀQN)x + (Nᵀ(QĜ0 + p))ᵀx + const     (25), (27): a0 = ½NᵀQN, a1 = pᵀN + Ĝ0ᵀQN
+    subject to (BN) x ≤ C − BĜ0                          (26): B stacks ±e_b − μ* e_z,
+                                                              −e_z (f_z ≥ fz_min, eq. 4),
+                                                              ±J_iᵀR_i (torque limits, eq. 3)
+
+With three free feet dim x = 1 and the optimum is the vertex −a1/(2a0) clipped to the
+interval [b1, b2] of eq. (28) — closed form, no solver.  With four free feet (dim x = 3) the
+small reduced QP is solved declaratively (CVXPY) and polished to its active-set KKT point.
+
+Deviations: (i) eq. (7)/(10) are printed one-sided (f_y ≤ μ* f_z); the two-sided band
+|f_b| ≤ μ* f_z is what keeps the foot in its cone, and is used.  (ii) k is taken from the
+load of the *free* feet W̃, which equals the body's ratio whenever the fixed leg's force is
+itself at the global ratio (Chen's δ(t) f_j(t_k⁻)), and keeps the equalities consistent when it
+is not.  (iii) Complete pivoting chooses the basic variables (Chen takes the first eight
+columns); same solution set.  (iv) Normal-force upper bounds fz_max, when finite, are added to
+(26).  (v) Chen's p and Q from leg Jacobians (eq. 16) are accepted as the general ``Q``/``p``
+options; defaults Q = I, p = 0 as in his examples (§4.1).  (vi) μ ≤ |k| makes μ* imaginary:
+the stance is ``infeasible`` with that reason.  Solved in load-scaled units.
+
+Options: ``axis`` ("x" | "y"), ``Q``, ``p``, ``w_c`` (as ``qp_pyramid``), ``closed_form``
+(None = when dim x = 1; False = always the generic QP), ``solver``/``solver_options`` for
+the generic QP.  ``extras``: axis, k, mu_star, dim, interval (dim 1), x, sizes.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+import cvxpy as cp
+
+from forcealloc.errors import NotApplicable, ProblemError, SolverError
+from forcealloc.linalg import row_reduce
+from forcealloc.registry import MethodSpec, RawResult, register
+from forcealloc.stance import grasp_matrix
+
+from . import _cvxpy as C
+from ._polish import ConicData, polish
+
+NAME = "chen_reduced_qp"
+SOLVERS = ("CLARABEL", "OSQP", "SCS")
+
+_CACHE: dict[tuple[int, int], tuple] = {}
+_LOCK = threading.Lock()
+
+
+def _qp(dim: int, rows: int):
+    key = (dim, rows)
+    with _LOCK:
+        if key not in _CACHE:
+            x = cp.Variable(dim, name="x")
+            L = cp.Parameter((dim, dim), name="L")
+            g = cp.Parameter(dim, name="g")
+            M = cp.Parameter((rows, dim), name="BN")
+            r = cp.Parameter(rows, name="C_minus_BG0")
+            prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(L @ x) + g @ x), [M @ x <= r])
+            _CACHE[key] = (prob, x, L, g, M, r, threading.Lock())
+        return _CACHE[key]
+
+
+def reduced_problem(stance, options):
+    """Everything of eqs. (6)–(28) for this stance, in σ-scaled units (a dict)."""
+    Q, p, w_c = C.quadratic_objective(stance, options)
+    sigma = stance.scale()
+    L, q = C.scaled_quadratic(stance, sigma, Q, p, w_c)
+    free = stance.free
+    contacts = [stance.contacts[i] for i in free]
+    m = len(free)
+    Wt = stance.reduced_load() / sigma
+    out = {"Q": Q, "p": p, "w_c": w_c, "sigma": sigma}
+    if not Wt[2] < -1e-12:
+        out["infeasible"] = ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
+                             "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
+        return out
+    kx, ky = Wt[0] / Wt[2], Wt[1] / Wt[2]
+    axis = options.get("axis")
+    if axis is None:
+        axis = "y" if abs(ky) >= abs(kx) else "x"
+    if axis not in ("x", "y"):
+        raise ProblemError(f"axis must be 'x', 'y' or None, got {axis!r}")
+    a, b = (0, 1) if axis == "x" else (1, 0)
+    k = kx if axis == "x" else ky
+    mu = stance.mu[free]
+    out.update(axis=axis, k=k, k_x=kx, k_y=ky)
+    if np.any(mu <= abs(k)):
+        bad = [stance.names[free[i]] for i in np.flatnonzero(mu <= abs(k))]
+        out["infeasible"] = (f"mu <= |k_{axis}| = {abs(k):.4g} at {', '.join(bad)}: the global ratio "
+                             "alone exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
+        return out
+    mus = np.sqrt(mu ** 2 - k ** 2)
+    out["mu_star"] = mus
+    n3 = 3 * m
+    ratio = np.zeros((m, n3))
+    for i in range(m):
+        ratio[i, 3 * i + a] = 1.0
+        ratio[i, 3 * i + 2] = -k
+    E = np.vstack([grasp_matrix(stance.positions[free]), ratio])
+    e = np.concatenate([-Wt, np.zeros(m)])
+    rr = row_reduce(E, e)
+    out["rr"] = rr
+    if rr.inconsistency > 0:
+        out["infeasible"] = ("the equilibrium and global-ratio equations have no common solution "
+                             f"(inconsistency {rr.inconsistency * sigma:.3g}); the contacts are "
+                             "degenerate (collinear or coincident)")
+        return out
+    rows, rhs = [], []
+
+    def add(i, v, c):
+        r = np.zeros(n3)
+        r[3 * i:3 * i + 3] = v
+        rows.append(r)
+        rhs.append(c)
+
+    for i, ct in enumerate(contacts):
+        eb = np.eye(3)[b]
+        ez = np.eye(3)[2]
+        add(i, eb - mus[i] * ez, 0.0)
+        add(i, -eb - mus[i] * ez, 0.0)
+        if math.isfinite(ct.fz_min):
+            add(i, -ez, -ct.fz_min / sigma)
+        if math.isfinite(ct.fz_max):
+            add(i, ez, ct.fz_max / sigma)
+        if ct.torque_map is not None and ct.tau_max is not None:
+            for Tk, tk in zip(ct.torque_map, ct.tau_max):
+                if math.isfinite(tk):
+                    add(i, Tk, tk / sigma)
+                    add(i, -Tk, tk / sigma)
+    B = np.array(rows).reshape(-1, n3)
+    Cv = np.array(rhs)
+    H = L.T @ L
+    out.update(
+        B=B, C=Cv, H=H, q=q, L=L,
+        BN=B @ rr.N, r=Cv - B @ rr.G0,
+        Hr=rr.N.T @ H @ rr.N, gr=rr.N.T @ (H @ rr.G0 + q),
+        sizes={"forces": n3, "equalities": E.shape[0], "rank": rr.rank, "reduced": rr.dim,
+               "inequalities": len(Cv)},
+    )
+    return out
+
+
+def interval(BN: np.ndarray, r: np.ndarray) -> tuple[float, float]:
+    """[b1, b2] of eq. (28): the x with BN x ≤ r for a single variable x (empty if b1 > b2)."""
+    col = BN[:, 0]
+    tol = 1e-13 * max(1.0, float(np.max(np.abs(col)))) if col.size else 0.0
+    lo, hi = -math.inf, math.inf
+    for c, v in zip(col, r):
+        if c > tol:
+            hi = min(hi, v / c)
+        elif c < -tol:
+            lo = max(lo, v / c)
+        elif v < -1e-12:
+            return math.inf, -math.inf  # 0·x ≤ v < 0: no x at all
+    return lo, hi
+
+
+def solve(stance, solver, options):
+    t0 = time.perf_counter()
+    if solver is not None:
+        C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)  # reject unknown names even if unused
+    red = reduced_problem(stance, options)
+    extras = {k: red[k] for k in ("axis", "k", "mu_star", "sizes") if k in red}
+    name = "closed-form"
+    if "infeasible" in red:
+        return RawResult(None, "infeasible", math.nan, name, message=red["infeasible"], extras=extras)
+    rr, sigma = red["rr"], red["sigma"]
+    dim = rr.dim
+    closed = options.get("closed_form", None)
+    if closed is True and dim != 1:
+        raise NotApplicable(f"closed_form=True needs exactly one free variable; this stance has {dim} "
+                            "(three free feet give one)")
+    use_closed = dim == 1 and closed is not False
+    solve_time = math.nan
+    if dim == 0:
+        x = np.zeros(0)
+        if np.any(red["r"] < -1e-9):
+            return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
+                "the equalities fix the forces completely and they violate the inequalities (26)"))
+    elif use_closed:
+        b1, b2 = interval(red["BN"], red["r"])
+        extras["interval"] = (b1 * sigma, b2 * sigma)
+        if b1 > b2:
+            return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
+                f"the constraints (26) leave an empty interval [b1, b2] = [{b1 * sigma:.4g}, "
+                f"{b2 * sigma:.4g}] N for the design variable (eq. 28)"))
+        a0, a1 = 0.5 * float(red["Hr"][0, 0]), float(red["gr"][0])
+        if a0 > 1e-14:
+            xv = -a1 / (2.0 * a0)
+        elif a1 > 0:
+            xv = -math.inf
+        elif a1 < 0:
+            xv = math.inf
+        else:
+            xv = 0.0
+        xs = min(max(xv, b1), b2)
+        if not math.isfinite(xs):
+            return RawResult(None, "unbounded", math.nan, name, extras=extras,
+                             message="the reduced objective is linear and the interval open on its descent side")
+        x = np.array([xs])
+        extras["vertex"] = xv * sigma
+        solve_time = time.perf_counter() - t0
+    else:
+        name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
+        prob, xv, Lp, gp, Mp, rp, lock = _qp(dim, len(red["r"]))
+        lam, V = np.linalg.eigh(red["Hr"])
+        with lock:
+            Lp.value = np.sqrt(np.clip(lam, 0, None))[:, None] * V.T
+            gp.value = red["gr"]
+            Mp.value = red["BN"]
+            rp.value = red["r"]
+            opts = {**C.DEFAULT_SOLVER_OPTIONS.get(name, {}), **(options.get("solver_options") or {})}
+            try:
+                with C.quiet():
+                    prob.solve(solver=name, **opts)
+            except cp.error.SolverError as exc:
+                raise SolverError(f"{name} failed on the reduced QP: {exc}") from exc
+            except Exception as exc:
+                raise SolverError(f"{name} raised {type(exc).__name__}: {exc}") from exc
+            status = C.CVXPY_STATUS.get(prob.status, "error")
+            stats = prob.solver_stats
+            solve_time = float(stats.solve_time) if stats and stats.solve_time is not None else math.nan
+            x = None if xv.value is None else np.asarray(xv.value, dtype=float).copy()
+        if status not in ("optimal", "inaccurate") or x is None:
+            return RawResult(None, status, math.nan, name, solve_time, extras=extras)
+        if status == "optimal":
+            data = ConicData(H=red["Hr"], q=red["gr"], E=np.zeros((0, dim)), e=np.zeros(0),
+                             C=red["BN"], d=red["r"])
+            x, extras["polished"] = polish(data, x)
+        if status != "optimal":
+            G = rr.G0 + rr.N @ x
+            forces = stance.fixed_forces()
+            forces[stance.free] = G.reshape(-1, 3) * sigma
+            return RawResult(forces, status, math.nan, name, solve_time, extras=extras)
+    G = rr.G0 + rr.N @ x
+    forces = stance.fixed_forces()
+    forces[stance.free] = G.reshape(-1, 3) * sigma
+    extras["x"] = x * sigma
+    obj = C.physical_quadratic(stance, forces, red["Q"], red["p"], red["w_c"])
+    return RawResult(forces, "optimal", obj, name, solve_time, extras=extras)
+
+
+SPEC = register(MethodSpec(
+    name=NAME, kind="reduced QP", backend="numpy+cvxpy",
+    reference="Chen et al. 2000 eqs. (6)-(28)", friction="cone", solve=solve,
+    default_solver="closed-form / CLARABEL", solvers=SOLVERS,
+    options={"axis": "tangential axis tied to the global ratio ('x'|'y'; default: larger |k|)",
+             "Q": "objective Hessian (default I)", "p": "linear term (default 0)",
+             "w_c": "continuity weight against Stance.previous (default 0)",
+             "closed_form": "None: closed form when dim x = 1; False: always the generic QP",
+             "solver_options": "dict of solver options (generic QP)"},
+    level_ground_only=True, min_contacts=3,
+    summary="f_a = k f_z on the larger-ratio axis, |f_b| <= mu* f_z; equalities eliminated, "
+            "closed form when dim x = 1",
+))

@@ -1,0 +1,87 @@
+r"""``jung_baek_target`` — Jung & Baek's target-vector normal forces.
+
+Reference: K. S. Jung, Y. S. Baek (2000), §4.1, eqs. (5)–(6).
+
+Mathematics
+-----------
+Level ground only; tangential forces as in ``pseudo_inverse``.  Among all solutions of the
+vertical subsystem A f_z = w (eq. 3) take the one nearest a target vector p, eq. (5):
+
+    f_z = A⁺w + (I − A⁺A) p,                           (5)
+    p   = α F_act + (1 − α) A⁺w,   α + β = 1,           (6)
+
+so that the normal forces "trace the actuator forces" of the support legs.  F_act,i is
+leg i's tangential demand ‖f_t,i‖ (its driving force).  ``objective`` = ½‖f_z − p‖², what
+eq. (5) minimises.  With α = 0, p = A⁺w lies in the row space of A and the result equals the
+pseudo-inverse solution.
+
+Deviations and interpretations: (i) the text prints eq. (5) as A⁺w + [I − AᵀA]p; the
+null-space projector is I − A⁺A (as in eq. (7) of the same paper), which is what is used.
+(ii) "with the norm of the pseudo-inverse solution kept constantly": with ``normalize=True``
+(default) F_act is rescaled to ‖A⁺w‖ before mixing, so α weighs directions of equal size;
+``normalize=False`` uses the demands in newtons.  (iii) F_act uses the tangential magnitude
+(the paper's legs drive along x only, where it is |f_x|).
+
+Options: ``alpha`` (default 0.5, in [0, 1]), ``normalize`` (default True).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from forcealloc.errors import ProblemError
+from forcealloc.registry import MethodSpec, RawResult, register
+
+from . import _level
+from .pseudo_inverse import horizontal_check, pseudo_inverse_normals
+
+NAME = "jung_baek_target"
+
+
+def parse_alpha(options):
+    alpha = options.get("alpha", 0.5)
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}") from exc
+    if not 0.0 <= alpha <= 1.0:
+        raise ProblemError(f"alpha (weight of the actuator forces, eq. 6) must be in [0, 1], got {alpha}")
+    return alpha
+
+
+def target_normals(stance, options):
+    """(ft, source, A, w, f_z, p, F_act) of the target-vector solution, eqs. (5)-(6)."""
+    alpha = parse_alpha(options)
+    ft, source, A, w, Ap, fz_pi = pseudo_inverse_normals(stance)
+    F_act = np.hypot(ft[:, 0], ft[:, 1])
+    if options.get("normalize", True):
+        na = float(np.linalg.norm(F_act))
+        F_act = F_act * (float(np.linalg.norm(fz_pi)) / na) if na > 0 else F_act
+    p = alpha * F_act + (1.0 - alpha) * fz_pi
+    fz = fz_pi + (np.eye(len(fz_pi)) - Ap @ A) @ p
+    return ft, source, A, w, fz, p, F_act
+
+
+def solve(stance, solver, options):
+    t0 = time.perf_counter()
+    ft, source, A, w, fz, p, F_act = target_normals(stance, options)
+    bad = horizontal_check(stance, ft, source)
+    if bad is not None:
+        return bad
+    forces = _level.assemble(stance, ft, fz)
+    d = fz - p
+    return RawResult(forces, "optimal", 0.5 * float(d @ d), "closed-form", time.perf_counter() - t0,
+                     extras={"tangential": source, "target": p, "F_act": F_act})
+
+
+SPEC = register(MethodSpec(
+    name=NAME, kind="closed-form", backend="numpy",
+    reference="Jung & Baek 2000 eqs. (5)-(6)", friction="none", solve=solve,
+    options={"alpha": "weight of the actuator forces in the target (default 0.5)",
+             "normalize": "scale F_act to the norm of A⁺w before mixing (default True)"},
+    level_ground_only=True, min_contacts=3, enforces=(),
+    summary="f_z = A⁺w + (I − A⁺A)p with target p = αF_act + (1−α)A⁺w",
+))
