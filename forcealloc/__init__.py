@@ -22,6 +22,9 @@ from .registry import MethodSpec, get_method, method_names, methods, register
 from .solution import Solution
 from .solve import solve
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
+from .gaits import GaitCycle
+from .cycle import CycleSolution, solve_cycle
+from . import examples, gaits, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
 
@@ -30,7 +33,8 @@ __all__ = [
     "solve", "required_friction", "methods", "method_names", "get_method", "register",
     "MethodSpec", "contact_frame", "grasp_matrix", "cache_info",
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
-    "NoSolutionFound", "__version__",
+    "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
+    "robots", "examples",
 ]
 
 

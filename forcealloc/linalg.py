@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RowReduction", "row_reduce"]
+__all__ = ["RowReduction", "row_reduce", "horizontal_matrix", "horizontal_min_norm"]
 
 
 @dataclass(frozen=True)
@@ -98,3 +98,22 @@ def row_reduce(A: np.ndarray, b: np.ndarray, *, rtol: float = 1e-10) -> RowReduc
     if inconsistency <= 1e3 * tol * rhs_scale:
         inconsistency = 0.0
     return RowReduction(G0=G0, N=N, basic=basic, free=free, rank=rank, inconsistency=inconsistency)
+
+
+def horizontal_matrix(positions: np.ndarray) -> np.ndarray:
+    """(3, 2n) map from level-ground tangential forces [f_x1, f_y1, …] to (Σ f_x, Σ f_y,
+    Σ x f_y − y f_x): the horizontal subsystem (F_x, F_y, M_z) of Chen's eq. (1)."""
+    P = np.asarray(positions, dtype=float).reshape(-1, 3)
+    H = np.zeros((3, 2 * len(P)))
+    H[0, 0::2] = 1.0
+    H[1, 1::2] = 1.0
+    H[2, 0::2] = -P[:, 1]
+    H[2, 1::2] = P[:, 0]
+    return H
+
+
+def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """(n, 2) minimum-norm tangential forces balancing (F_x, F_y, M_z) of the load ``wrench``."""
+    W = np.asarray(wrench, dtype=float)
+    rhs = -np.array([W[0], W[1], W[5]])
+    return (np.linalg.pinv(horizontal_matrix(positions)) @ rhs).reshape(-1, 2)

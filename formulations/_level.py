@@ -22,30 +22,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from forcealloc import linalg
 from forcealloc.stance import Stance
 
 __all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble"]
 
 
-def horizontal_matrix(P: np.ndarray) -> np.ndarray:
-    """(3, 2m) map from [f_x1, f_y1, …] to (Σ f_x, Σ f_y, Σ x f_y − y f_x)."""
-    m = len(P)
-    H = np.zeros((3, 2 * m))
-    H[0, 0::2] = 1.0
-    H[1, 1::2] = 1.0
-    H[2, 0::2] = -P[:, 1]
-    H[2, 1::2] = P[:, 0]
-    return H
-
-
 def horizontal_min_norm(stance: Stance) -> np.ndarray:
     """(m, 2) minimum-norm tangential forces of the free contacts balancing (F̃_x, F̃_y, M̃_z)."""
-    free = stance.free
-    P = stance.positions[free]
-    Wt = stance.reduced_load()
-    rhs = -np.array([Wt[0], Wt[1], Wt[5]])
-    ft = np.linalg.pinv(horizontal_matrix(P)) @ rhs
-    return ft.reshape(-1, 2)
+    return linalg.horizontal_min_norm(stance.positions[stance.free], stance.reduced_load())
 
 
 def tangential_forces(stance: Stance) -> tuple[np.ndarray, str]:
@@ -58,7 +43,7 @@ def tangential_forces(stance: Stance) -> tuple[np.ndarray, str]:
 def horizontal_residual(stance: Stance, ft: np.ndarray) -> float:
     """‖H f_t + (F̃_x, F̃_y, M̃_z)‖∞ of (m, 2) tangential forces."""
     Wt = stance.reduced_load()
-    H = horizontal_matrix(stance.positions[stance.free])
+    H = linalg.horizontal_matrix(stance.positions[stance.free])
     return float(np.max(np.abs(H @ ft.reshape(-1) + np.array([Wt[0], Wt[1], Wt[5]]))))
 
 

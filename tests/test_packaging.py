@@ -26,7 +26,8 @@ import forcealloc, forcealloc.formulations as f
 assert importlib.util.find_spec("formulations") is None, "a top-level `formulations` was installed"
 import forcealloc as fa
 names = set(fa.methods()["name"])
-assert {"socp_cone", "qp_pyramid", "lp_pyramid"} <= names, names
+assert {"socp_cone", "qp_pyramid", "lp_pyramid", "chen_reduced_qp"} <= names, names
+fa.robots.chen_quadruped(); fa.examples.chen_crawl("I", samples=20)
 print(pathlib.Path(forcealloc.__file__).resolve())
 print(pathlib.Path(f.__file__).resolve())
 """
@@ -60,8 +61,9 @@ def test_install_gives_forcealloc_formulations(tmp_path, editable):
                     "--no-index", "-q", str(wheel)], check=True, cwd=tmp_path, capture_output=True)
     outer = [p for p in site.getsitepackages() + [sysconfig.get_paths()["purelib"]] if Path(p).is_dir()]
     envvars = dict(os.environ, PYTHONPATH=os.pathsep.join(outer), PYTHONNOUSERSITE="1")
-    out = subprocess.run([str(py), "-c", CHECK], check=True, cwd=tmp_path, env=envvars,
+    out = subprocess.run([str(py), "-c", CHECK], cwd=tmp_path, env=envvars,
                          capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
     core, forms = (Path(line) for line in out.stdout.split())
     if editable:
         assert core == ROOT / "forcealloc" / "__init__.py"

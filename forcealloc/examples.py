@@ -1,0 +1,53 @@
+"""The papers' examples as ready-made gait cycles.
+
+``chen_crawl(case)``
+    Chen et al. §4 exactly as SPEC §5 fixes it: the quadruped of :mod:`forcealloc.robots.chen`,
+    feet at (∓0.3, ±0.2, −0.243) at t = 0 when leg 3 lifts, crawl along +Y, swing order
+    3 → 1 → 4 → 2, stride 0.2 m per cycle, β = 0.8 (swing T/5, four-leg phase T/20), next
+    foot heights z = (−0.243, −0.238, −0.243, −0.248), μ = 0.05, constant body load
+    case I F = (0, 0, −250) N, M = 0; case II F = (−5, 10, −250) N, M = (1, 0, 0) N·m;
+    Chen's δ(t) blend of the touched-down leg.  ``case="fig5"``: the Fig. 5 load, printed as
+    "F_z = 200 N, F_y = 20 N"; F_z is the weight's magnitude (the cases print −250 for the
+    same quantity), so the load is F = (0, 20, −200) N.  Fig. 5 gives no μ: 0.2 is used, above
+    the 0.1 global ratio, so that friction-respecting methods have a solution to compare with.
+``jung_baek_wave(speed, duty_factor, stroke)``
+    Jung & Baek's hexapod in a wave gait at constant speed (loads from the pantograph
+    legs' dynamics, see :mod:`forcealloc.robots.jung_baek`).
+"""
+
+from __future__ import annotations
+
+from .errors import ProblemError
+from .gaits import GaitCycle, crawl, wave
+from .robots import chen_quadruped, jung_baek_hexapod
+from .stance import Wrench
+
+__all__ = ["chen_crawl", "jung_baek_wave", "CHEN_LOADS"]
+
+CHEN_LOADS = {
+    "I": Wrench(force=(0.0, 0.0, -250.0)),
+    "II": Wrench(force=(-5.0, 10.0, -250.0), moment=(1.0, 0.0, 0.0)),
+    "fig5": Wrench(force=(0.0, 20.0, -200.0)),
+}
+CHEN_LANDING_Z = (-0.243, -0.238, -0.243, -0.248)
+
+
+def chen_crawl(case: str = "I", samples: int = 200, *, mu: float | None = None,
+               period: float = 1.0) -> GaitCycle:
+    """Chen's crawl (see the module docstring); ``samples`` per cycle (multiples of 20 put a
+    sample on every lift-off and touch-down)."""
+    if case not in CHEN_LOADS:
+        raise ProblemError(f"case must be one of {', '.join(CHEN_LOADS)}, got {case!r}")
+    mu = (0.2 if case == "fig5" else 0.05) if mu is None else mu
+    return crawl(chen_quadruped(), mu=mu, load=CHEN_LOADS[case], sequence=[2, 0, 3, 1], stride=0.2,
+                 duty_factor=0.8, period=period, samples=samples, direction=(0.0, 1.0, 0.0),
+                 landing_heights=CHEN_LANDING_Z, blend="delta", name=f"chen_crawl_{case}")
+
+
+def jung_baek_wave(speed: float = 1.6, duty_factor: float = 2 / 3, stroke: float | None = None,
+                   samples: int = 240, *, mu: float = 1.0, reaction: str = "momentum",
+                   swing_height: float = 0.1) -> GaitCycle:
+    """Jung & Baek's wave gait (defaults: Fig. 12's v = 1.6 m/s, β = 2/3; stroke 0.82 × pitch)."""
+    return wave(jung_baek_hexapod(), mu=mu, speed=speed, duty_factor=duty_factor, stroke=stroke,
+                samples=samples, reaction=reaction, swing_height=swing_height,
+                name=f"jung_baek_wave_v{speed:g}_b{duty_factor:.3g}")

@@ -1,0 +1,304 @@
+"""Periodic gaits as sequences of timed stances: crawl (Chen) and wave (Jung & Baek).
+
+A gait is built in two steps, kinematics then loads:
+
+1. a *schedule* — which legs support at every instant (lift-off / touch-down events), and
+   every foot's position, velocity and acceleration in the body frame while the body moves
+   at constant speed along ``direction``: a supporting foot is fixed in the world
+   (p_body(t) = p_touchdown − v (t − t_touchdown)), a transfer foot follows
+   :func:`forcealloc.trajectory.swing` in the world frame (5th-order polynomials, zero
+   vertical velocity at touch-down) from its lift-off point to its next foothold;
+2. the robot turns the schedule into :class:`~forcealloc.Stance` objects: contacts of the
+   supporting feet (with torque maps), and the load (constant, or from the legs' dynamics).
+
+Samples are t_k = k T / N, k = 0 … N−1 (no duplicate end point).  Transfer intervals are
+half-open, [lift-off, touch-down): at a lift-off instant the leg is already in transfer, at a
+touch-down instant it supports (carrying, under Chen's δ blend, zero force).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .errors import ProblemError
+from .linalg import horizontal_min_norm
+from .stance import Stance, Wrench
+from .trajectory import swing
+
+__all__ = ["GaitCycle", "Event", "crawl", "wave", "schedule"]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A lift-off or touch-down of one leg."""
+
+    time: float
+    leg: int
+    kind: str  # "lift-off" | "touch-down"
+
+
+@dataclass(frozen=True, eq=False)
+class GaitCycle:
+    """One gait cycle as timed stances.
+
+    Attributes
+    ----------
+    times:
+        (T,) sample times [s].
+    period:
+        Cycle time [s].
+    legs:
+        Leg names (paper numbering).
+    support:
+        (T, L) bool: leg supports at the sample.
+    feet, feet_velocity, feet_acceleration:
+        (T, L, 3) body-frame foot kinematics.
+    stances:
+        (T,) stances; the contacts of sample k are the supporting legs in leg order.
+    events:
+        Lift-off and touch-down events within [0, period).
+    duty_factor:
+        The requested duty factor β.
+    blend:
+        Continuity scheme the gait is meant for ("delta" for Chen's δ(t) blend, or None).
+    stance_at:
+        ``stance_at(t, support_mask)`` builds the stance at any time (used by the δ blend to
+        solve the three-leg stance at the next lift-off).
+    extras:
+        Robot-specific data (leg states, actuator forces, ...).
+    """
+
+    times: np.ndarray
+    period: float
+    legs: tuple[str, ...]
+    support: np.ndarray
+    feet: np.ndarray
+    feet_velocity: np.ndarray
+    feet_acceleration: np.ndarray
+    stances: tuple[Stance, ...]
+    events: tuple[Event, ...]
+    duty_factor: float
+    blend: str | None = None
+    stance_at: Callable[[float, np.ndarray], Stance] | None = field(default=None, repr=False)
+    extras: dict[str, Any] = field(default_factory=dict, repr=False)
+    name: str = ""
+
+    def __len__(self) -> int:
+        return len(self.stances)
+
+    def __iter__(self):
+        return iter(self.stances)
+
+    def __getitem__(self, k):
+        return self.stances[k]
+
+    def contact_legs(self, k: int) -> list[int]:
+        """Leg indices of the contacts of sample k."""
+        return [int(i) for i in np.flatnonzero(self.support[k])]
+
+    def phase_labels(self) -> np.ndarray:
+        """(T, L) "support" / "transfer"."""
+        return np.where(self.support, "support", "transfer")
+
+    def measured_duty_factors(self) -> np.ndarray:
+        """(L,) support time / period, from the events (exact)."""
+        L = len(self.legs)
+        swing_time = np.zeros(L)
+        for leg in range(L):
+            lifts = sorted(e.time for e in self.events if e.leg == leg and e.kind == "lift-off")
+            downs = sorted(e.time for e in self.events if e.leg == leg and e.kind == "touch-down")
+            for t0 in lifts:
+                later = [t for t in downs if t > t0] or [d + self.period for d in downs]
+                swing_time[leg] += min(later) - t0
+        return 1.0 - swing_time / self.period
+
+    def switch_samples(self) -> list[tuple[int, int, str]]:
+        """(sample, leg, kind) for every sample at which a leg starts supporting or swinging."""
+        out = []
+        T = len(self.times)
+        for k in range(T):
+            prev = self.support[k - 1] if k > 0 else self.support[-1]
+            for leg in np.flatnonzero(self.support[k] != prev):
+                out.append((k, int(leg), "touch-down" if self.support[k, leg] else "lift-off"))
+        return out
+
+
+# --- schedule ---------------------------------------------------------------------------
+def _intervals(lift: np.ndarray, swing_time: float, period: float):
+    return [(float(l % period), float(l % period) + swing_time) for l in lift]
+
+
+def schedule(feet0: np.ndarray, lift_times: Sequence[float], *, swing_time: float, period: float,
+             speed: float, direction, stride_world: float, times: np.ndarray,
+             swing_height: float, landing_heights=None):
+    """Foot kinematics of a periodic gait (see the module docstring).
+
+    Leg i lifts at ``lift_times[i] + n T`` for ``swing_time`` and lands ``stride_world``
+    further along ``direction`` in the world (at height ``landing_heights[i]`` if given).
+    ``feet0[i]`` is the foothold leg i stands on at t = 0 — or, if it is in transfer at t = 0,
+    the foothold it lifted from; the world frame is the body frame at t = 0.  Valid for any
+    t ≥ 0.  Returns (support (T, L), p, v, a (T, L, 3) in the body frame, events in [0, T)).
+    """
+    feet0 = np.asarray(feet0, dtype=float)
+    L = len(feet0)
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    vb = speed * d
+    times = np.asarray(times, dtype=float)
+    T = len(times)
+    support = np.ones((T, L), dtype=bool)
+    p = np.zeros((T, L, 3))
+    v = np.zeros((T, L, 3))
+    a = np.zeros((T, L, 3))
+    events = []
+    for i in range(L):
+        t_l = float(lift_times[i]) % period
+        events.append(Event(t_l, i, "lift-off"))
+        events.append(Event((t_l + swing_time) % period, i, "touch-down"))
+        n0 = math.floor((0.0 - t_l) / period)
+        tau0 = -t_l - n0 * period
+        anchor = n0 if tau0 < swing_time else n0 + 1
+
+        def foothold(m):
+            f = feet0[i] + (m - anchor) * stride_world * d
+            if landing_heights is not None and m > anchor:
+                f = f.copy()
+                f[2] = float(landing_heights[i])
+            return f
+
+        for k, t in enumerate(times):
+            n = math.floor((t - t_l) / period + 1e-12)
+            tau = t - t_l - n * period
+            if tau < swing_time - 1e-12:
+                pw, vw, aw = swing(foothold(n), foothold(n + 1), swing_time, [tau], height=swing_height)
+                pw, vw, aw = pw[0], vw[0], aw[0]
+                support[k, i] = False
+            else:
+                pw, vw, aw = foothold(n + 1), np.zeros(3), np.zeros(3)
+            p[k, i] = pw - vb * t
+            v[k, i] = vw - vb
+            a[k, i] = aw
+    events.sort(key=lambda e: (e.time, e.kind != "lift-off", e.leg))
+    return support, p, v, a, tuple(events)
+
+
+def _times(period: float, samples: int) -> np.ndarray:
+    if not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ProblemError(f"samples must be an integer >= 2, got {samples!r}")
+    return np.arange(samples) * (period / samples)
+
+
+# --- crawl --------------------------------------------------------------------------------
+def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
+          sequence: Sequence[int] | None = None, stride: float = 0.2, duty_factor: float = 0.8,
+          period: float = 1.0, samples: int = 200, direction=(0.0, 1.0, 0.0),
+          feet0=None, landing_heights=None, swing_height: float = 0.03,
+          blend: str | None = "delta", name: str = "crawl") -> GaitCycle:
+    """Quasi-static crawl: one leg swings at a time, in ``sequence`` (leg indices, 0-based).
+
+    Each swing lasts (1 − β) T; the swings start T/L apart, leaving four-leg phases of
+    T/L − (1 − β) T between them (Chen: β = 0.8, swing T/5, four-leg phase T/20).  The body
+    moves ``stride`` per cycle along ``direction``; a swinging foot lands ``stride`` further
+    in the world.  ``load`` is one Wrench or a function of time.
+    """
+    feet0 = np.asarray(robot.nominal_feet if feet0 is None else feet0, dtype=float)
+    L = len(feet0)
+    sequence = list(range(L)) if sequence is None else list(sequence)
+    if sorted(sequence) != list(range(L)):
+        raise ProblemError(f"sequence must be a permutation of the legs 0..{L - 1}, got {sequence}")
+    if not 1 - 1 / L <= duty_factor < 1:
+        raise ProblemError(f"a crawl of {L} legs needs {1 - 1 / L:.3g} <= duty_factor < 1 "
+                           f"(one leg in the air at a time), got {duty_factor}")
+    swing_time = (1 - duty_factor) * period
+    lift = np.zeros(L)
+    for k, leg in enumerate(sequence):
+        lift[leg] = k * period / L
+    times = _times(period, samples)
+    speed = stride / period
+    support, p, v, a, events = schedule(
+        feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=direction,
+        stride_world=stride, times=times, swing_height=swing_height, landing_heights=landing_heights)
+    load_fn = load if callable(load) else (lambda t: load)
+
+    def positions_at(t):
+        sup, pp, _, _, _ = schedule(feet0, lift, swing_time=swing_time, period=period, speed=speed,
+                                    direction=direction, stride_world=stride, times=[t],
+                                    swing_height=swing_height, landing_heights=landing_heights)
+        return sup[0], pp[0]
+
+    def stance_at(t, mask=None):
+        sup, pp = positions_at(t)
+        mask = sup if mask is None else np.asarray(mask, dtype=bool)
+        return robot.stance(pp, mu, load_fn(t), legs=list(np.flatnonzero(mask)), time=float(t))
+
+    stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
+                                 time=float(t)) for k, t in enumerate(times))
+    return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
+                     feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
+                     duty_factor=duty_factor, blend=blend, stance_at=stance_at, name=name,
+                     extras={"speed": speed, "stride": stride, "sequence": sequence})
+
+
+# --- wave ---------------------------------------------------------------------------------
+def wave_phases(duty_factor: float, n_side: int = 3) -> np.ndarray:
+    """Lift-off phases (fractions of T) of a wave gait, legs ordered front→rear per side,
+    left side first: rear legs lift first, each next leg forward lifts when the one behind it
+    lands ((1 − β) T later), the right side half a cycle after the left."""
+    tr = 1.0 - duty_factor
+    left = [((n_side - 1 - j) * tr) % 1.0 for j in range(n_side)]      # j = 0 front … rear
+    right = [(x + 0.5) % 1.0 for x in left]
+    return np.array(left + right)
+
+
+def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | None = None,
+         samples: int = 240, swing_height: float = 0.1, reaction: str = "momentum",
+         tangential: str = "min-norm", name: str = "wave") -> GaitCycle:
+    """Jung & Baek's wave gait for a six-legged robot at constant body speed ``speed`` [m/s].
+
+    Each foot travels ``stroke`` (default 0.82 × body pitch, Fig. 7's optimum) backwards in
+    the body frame while supporting, for β T, so T = stroke / (β v); it is in transfer for
+    (1 − β) T.  Loads come from the legs' dynamics (``robot.loads``, ``reaction`` as there);
+    the supporting legs' tangential demands — the minimum-norm split of the horizontal load
+    (F_x, F_y, M_z) — are recorded in ``Stance.tangential``.
+    """
+    if not 0.5 <= duty_factor < 1:
+        raise ProblemError(f"a statically stable wave gait needs 1/2 <= duty_factor < 1, got {duty_factor}")
+    if not speed > 0:
+        raise ProblemError(f"speed must be > 0 m/s, got {speed}")
+    stroke = 0.82 * robot.pitch if stroke is None else float(stroke)
+    if not stroke > 0:
+        raise ProblemError(f"stroke must be > 0 m, got {stroke}")
+    period = stroke / (duty_factor * speed)
+    swing_time = (1 - duty_factor) * period
+    phases = wave_phases(duty_factor)
+    lift = phases * period
+    # feet centred on the hips over the support stroke: a foot lands stroke/2 ahead of its
+    # hip and lifts stroke/2 behind it.  feet0 = the foothold at t = 0 (see `schedule`)
+    feet0 = robot.nominal_feet.copy()
+    for i in range(6):
+        tau0 = (0.0 - lift[i]) % period                       # time since its last lift-off
+        if tau0 >= swing_time:                                # supporting since tau0 − swing
+            feet0[i, 0] += stroke / 2 - speed * (tau0 - swing_time)
+        else:                                                 # lifted tau0 ago, stroke/2 behind
+            feet0[i, 0] += -stroke / 2 - speed * tau0
+    times = _times(period, samples)
+    support, p, v, a, events = schedule(
+        feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=(1, 0, 0),
+        stride_world=stroke + speed * swing_time, times=times, swing_height=swing_height)
+    loads, states = robot.loads(p, v, a, support, reaction=reaction)
+    stances = []
+    for k, t in enumerate(times):
+        legs = list(np.flatnonzero(support[k]))
+        s = robot.stance(p[k], mu, loads[k], legs, time=float(t))
+        if tangential == "min-norm":
+            s = s.replace(tangential=horizontal_min_norm(s.positions, s.wrench))
+        stances.append(s)
+    return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
+                     feet=p, feet_velocity=v, feet_acceleration=a, stances=tuple(stances),
+                     events=events, duty_factor=duty_factor, blend=None, name=name,
+                     extras={"speed": speed, "stroke": stroke, "leg_states": states,
+                             "actuator_forces": states["Q"], "reaction": reaction})

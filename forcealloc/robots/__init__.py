@@ -1,0 +1,7 @@
+"""Robot models: Chen's quadruped, Jung–Baek's pantograph hexapod (and URDF robots)."""
+
+from .chen import ChenLeg, ChenQuadruped, chen_quadruped
+from .jung_baek import JungBaekHexapod, PantographLeg, jung_baek_hexapod
+
+__all__ = ["ChenLeg", "ChenQuadruped", "chen_quadruped", "JungBaekHexapod", "PantographLeg",
+           "jung_baek_hexapod"]

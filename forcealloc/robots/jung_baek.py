@@ -1,0 +1,253 @@
+r"""Jung & Baek's six-legged robot with pantograph legs (Jung & Baek 2000, §2, Table 1).
+
+Pantograph geometry (derived from Table 1)
+------------------------------------------
+Table 1 lists links of 0.7, 1.0, 0.2 and 0.56 m and magnifying ratios 5 (x) and 4 (y).
+They fit exactly one pantograph: points B (on the vertical y-actuator), A (on the
+horizontal x-actuator) and the foot F stay collinear with BA : AF = 1 : 4, so that
+
+    F = 5 A − 4 B,
+
+i.e. moving A by Δx (B fixed) moves the foot 5Δx, moving B by Δy (A fixed) moves it −4Δy —
+the ratios q/p = 5 and t/s = 4 of the text.  The links are: 1 = B–K (0.7 m, upper link),
+2 = K–F (1.0 m, lower link carrying the foot), 3 = N–A (0.2 m) with N on link 1 at
+0.2·0.7 = 0.14 m from B, 4 = A–M (0.56 m = 0.8·0.7) with M on link 2 at 0.2 m from K; N-K-M-A
+is the parallelogram.  The sliders are orthogonal (the "90° skew angle"): A moves along the
+body x axis at the hip's height, B along the vertical through the hip, so x and z of the foot
+are decoupled.  The knee K closes the triangle B–K–F (|BK| = 0.7, |KF| = 1.0) on the rear
+side.  Links are the uniform rods of Table 1 (masses 0.84, 1.2, 0.24, 0.672 kg; I_yy about
+their centres), moving in the leg's vertical x–z plane.
+
+Leg dynamics (Jung & Baek eq. 1)
+--------------------------------
+With the actuator coordinates q = (x, y) (A's x and B's z relative to the hip) the link
+centres c_i(q) and angles θ_i(q) are built symbolically in CasADi; the generalised
+(actuator) forces follow from the principle of virtual work (equivalently Lagrange's
+equations)
+
+    Q(q, q̇, q̈) = Σ_i m_i J_ciᵀ (c̈_i − g) + I_i J_θiᵀ θ̈_i,   c̈_i = J_ci q̈ + J̇_ci q̇,
+
+which has the structure of eq. (1): the x-equation A(·)ẍ + B(·)ẋ + C(y)x = F_x and its
+y counterpart.  Q_x is the x-actuator force of Fig. 6.  The body moves at constant velocity,
+so the body frame is inertial and accelerations in it are absolute.
+
+What enters the load (SPEC §5)
+------------------------------
+``reaction="momentum"`` (default): the leg's net action on the body is the rate of change of
+its linear and angular momentum plus its weight, by D'Alembert
+
+    F_leg = Σ m_i (g − c̈_i),    M_leg = Σ c_i × m_i (g − c̈_i) − Σ I_i θ̈_i ŷ,
+
+for every leg, supporting or in transfer.  This is Newton–Euler for the whole robot (body +
+legs), exact whatever the internal forces; the actuator forces alone omit the guides'
+and pivots' constraint forces.  ``reaction="actuator"`` instead applies the transfer legs'
+actuator reactions −Q_x (at A, along x) and −Q_y (at B, along z) to the body, as Jung & Baek
+describe f_T, g_T, and neglects the supporting legs' inertia.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import ProblemError
+from ..stance import Contact, Stance, Wrench
+
+__all__ = ["PantographLeg", "JungBaekHexapod", "jung_baek_hexapod"]
+
+G = 9.81
+#: Table 1: (length m, mass kg, I_yy kg m²) of links 1..4.
+TABLE1 = ((0.7, 0.84, 0.035), (1.0, 1.2, 0.101), (0.2, 0.24, 0.001), (0.56, 0.672, 0.018))
+BODY_MASS = 53.0
+BODY_PITCH = 0.94
+
+
+@dataclass(frozen=True)
+class PantographLeg:
+    """The pantograph of Table 1 in its vertical plane, actuator coordinates q = (x, y).
+
+    ``x``: A's horizontal position relative to the hip; ``y``: B's height above the hip.
+    A moves at the hip's height (z = 0), B on the vertical through the hip (x = 0).
+    """
+
+    links: tuple = TABLE1
+    ratio_x: float = 5.0
+    ratio_y: float = 4.0
+
+    @property
+    def mass(self) -> float:
+        return float(sum(m for _, m, _ in self.links))
+
+    def inputs(self, foot_xz):
+        """(x, y) putting the foot at (foot_x, foot_z) relative to the hip: F = 5A − 4B."""
+        fx, fz = np.asarray(foot_xz, dtype=float)[..., 0], np.asarray(foot_xz, dtype=float)[..., 1]
+        return np.stack([fx / self.ratio_x, -fz / self.ratio_y], axis=-1)
+
+    @cached_property
+    def _functions(self):
+        import casadi as ca
+
+        q = ca.SX.sym("q", 2)
+        qd = ca.SX.sym("qd", 2)
+        qdd = ca.SX.sym("qdd", 2)
+        (l1, m1, i1), (l2, m2, i2), (l3, m3, i3), (l4, m4, i4) = self.links
+        Apt = ca.vertcat(q[0], 0)
+        Bpt = ca.vertcat(0, q[1])
+        F = self.ratio_x * Apt - (self.ratio_x - 1) * Bpt
+        # knee K: |BK| = l1, |KF| = l2, on the rear side of BF
+        BF = F - Bpt
+        dist = ca.sqrt(ca.dot(BF, BF))
+        u = BF / dist
+        along = (l1 ** 2 - l2 ** 2 + dist ** 2) / (2 * dist)
+        h = ca.sqrt(ca.fmax(l1 ** 2 - along ** 2, 0))
+        nrm = ca.vertcat(-u[1], u[0])          # u rotated +90° in the x–z plane: +x when BF points down
+        K = Bpt + along * u - h * nrm          # the knee on the rear side
+        r = l3 / l2                            # 0.2: KM / KF and BN / BK
+        N = Bpt + r * (K - Bpt)
+        M = K + r * (F - K)
+        centres = [(Bpt + K) / 2, (K + F) / 2, (N + Apt) / 2, (Apt + M) / 2]
+        ends = [(Bpt, K), (K, F), (N, Apt), (Apt, M)]
+        angles = [ca.atan2(e1[1] - e0[1], e1[0] - e0[0]) for e0, e1 in ends]
+        masses = [m1, m2, m3, m4]
+        inert = [i1, i2, i3, i4]
+        c = ca.vertcat(*centres)               # (8,) x, z of each centre
+        th = ca.vertcat(*angles)               # (4,)
+        Jc = ca.jacobian(c, q)
+        Jt = ca.jacobian(th, q)
+        cd = Jc @ qd
+        thd = Jt @ qd
+        cdd = Jc @ qdd + ca.jacobian(cd, q) @ qd
+        thdd = Jt @ qdd + ca.jacobian(thd, q) @ qd
+        g = ca.DM([0.0, -G] * 4)
+        mvec = ca.DM(np.repeat(masses, 2))
+        Q = Jc.T @ (mvec * (cdd - g)) + Jt.T @ (ca.DM(inert) * thdd)
+        lengths = ca.vertcat(ca.norm_2(K - Bpt), ca.norm_2(F - K), ca.norm_2(Apt - N), ca.norm_2(M - Apt))
+        f = ca.Function("pantograph", [q, qd, qdd], [Q, c, cdd, thdd, F, K, lengths],
+                        ["q", "qd", "qdd"], ["Q", "c", "cdd", "thdd", "foot", "knee", "lengths"])
+        return f, np.array(masses), np.array(inert)
+
+    def evaluate(self, q, qd, qdd):
+        """Vectorised over samples: dict of Q (k,2), c (k,4,2), cdd (k,4,2), thdd (k,4), foot (k,2)."""
+        f, _, _ = self._functions
+        q, qd, qdd = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (q, qd, qdd))
+        k = q.shape[0]
+        fm = f.map(k)
+        out = fm(q.T, qd.T, qdd.T)
+        names = ["Q", "c", "cdd", "thdd", "foot", "knee", "lengths"]
+        res = {n: np.array(v).T for n, v in zip(names, out)}
+        res["c"] = res["c"].reshape(k, 4, 2)
+        res["cdd"] = res["cdd"].reshape(k, 4, 2)
+        if np.any(np.abs(res["lengths"] - np.array([l for l, _, _ in self.links])) > 1e-6):
+            raise ProblemError("pantograph out of its workspace (the knee triangle cannot close): "
+                               "shorten the stroke or the body height")
+        return res
+
+    @property
+    def masses(self) -> np.ndarray:
+        return self._functions[1]
+
+    @property
+    def inertias(self) -> np.ndarray:
+        return self._functions[2]
+
+
+class JungBaekHexapod:
+    """Jung & Baek's hexapod: 53 kg body, six Table-1 pantograph legs, body pitch 0.94 m.
+
+    Leg numbering (Fig. 3 is not in the text; chosen here): 1 left-front, 2 left-middle,
+    3 left-rear, 4 right-front, 5 right-middle, 6 right-rear, x forward.  Hips at
+    x = +0.94, 0, −0.94 and y = ±``half_width``, at the body's height; feet below the hips at
+    z = −``height``.  ``half_width`` = 0.35 m and ``height`` = 1.2 m are not given by the paper
+    and are chosen so that the pantograph works mid-range.
+    """
+
+    leg_names = tuple(f"leg {i}" for i in range(1, 7))
+
+    def __init__(self, body_mass: float = BODY_MASS, pitch: float = BODY_PITCH,
+                 half_width: float = 0.35, height: float = 1.2):
+        self.body_mass = float(body_mass)
+        self.pitch = float(pitch)
+        self.half_width = float(half_width)
+        self.height = float(height)
+        self.leg = PantographLeg()
+        xs = [pitch, 0.0, -pitch]
+        self.hips = np.array([(x, half_width, 0.0) for x in xs] + [(x, -half_width, 0.0) for x in xs])
+        self.nominal_feet = self.hips + np.array([0.0, 0.0, -height])
+
+    @property
+    def total_mass(self) -> float:
+        return self.body_mass + 6 * self.leg.mass
+
+    def __repr__(self) -> str:
+        return (f"JungBaekHexapod(body={self.body_mass} kg, pitch={self.pitch} m, legs 6 × "
+                f"{self.leg.mass:.3f} kg)")
+
+    def contact(self, leg: int, position, mu: float) -> Contact:
+        """Level contact; torque map = the static actuator forces (Q_x, Q_y) = (5 f_x, −4 f_z)
+        that balance a ground reaction through the pantograph (no limits: Table 1 gives none)."""
+        T = np.array([[self.leg.ratio_x, 0.0, 0.0], [0.0, 0.0, -self.leg.ratio_y]])
+        return Contact(position, mu=mu, torque_map=T, name=self.leg_names[leg])
+
+    def leg_states(self, feet, feet_v, feet_a):
+        """Pantograph evaluation for every leg and sample: feet (k, 6, 3) body frame → dict of
+        arrays with a leading (k, 6) shape."""
+        feet, feet_v, feet_a = (np.asarray(v, dtype=float) for v in (feet, feet_v, feet_a))
+        k = feet.shape[0]
+        rel = feet - self.hips[None]
+        xz = rel[..., [0, 2]].reshape(-1, 2)
+        vxz = feet_v[..., [0, 2]].reshape(-1, 2)
+        axz = feet_a[..., [0, 2]].reshape(-1, 2)
+        q = self.leg.inputs(xz)
+        qd = self.leg.inputs(vxz)
+        qdd = self.leg.inputs(axz)
+        res = self.leg.evaluate(q, qd, qdd)
+        out = {n: v.reshape((k, 6) + v.shape[1:]) for n, v in res.items()}
+        out["q"] = q.reshape(k, 6, 2)
+        return out
+
+    def loads(self, feet, feet_v, feet_a, support, reaction: str = "momentum"):
+        """Per-sample load on the body (list of Wrench) and the states used."""
+        st = self.leg_states(feet, feet_v, feet_a)
+        k = feet.shape[0]
+        m = self.leg.masses
+        I = self.leg.inertias
+        gvec = np.array([0.0, 0.0, -G])
+        loads = []
+        for t in range(k):
+            F = self.body_mass * gvec
+            M = np.zeros(3)
+            for i in range(6):
+                hip = self.hips[i]
+                if reaction == "momentum":
+                    for j in range(4):
+                        c = hip + np.array([st["c"][t, i, j, 0], 0.0, st["c"][t, i, j, 1]])
+                        acc = np.array([st["cdd"][t, i, j, 0], 0.0, st["cdd"][t, i, j, 1]])
+                        f = m[j] * (gvec - acc)
+                        F = F + f
+                        M = M + np.cross(c, f)
+                        M[1] -= I[j] * st["thdd"][t, i, j]
+                elif reaction == "actuator":
+                    if support[t, i]:
+                        continue
+                    Qx, Qy = st["Q"][t, i]
+                    A = hip + np.array([st["q"][t, i, 0], 0.0, 0.0])
+                    Bp = hip + np.array([0.0, 0.0, st["q"][t, i, 1]])
+                    fa, fb = np.array([-Qx, 0.0, 0.0]), np.array([0.0, 0.0, -Qy])
+                    F = F + fa + fb
+                    M = M + np.cross(A, fa) + np.cross(Bp, fb)
+                else:
+                    raise ProblemError(f"reaction must be 'momentum' or 'actuator', got {reaction!r}")
+            loads.append(Wrench(F, M))
+        return loads, st
+
+    def stance(self, feet, mu: float, load: Wrench, legs, **kw) -> Stance:
+        feet = np.asarray(feet, dtype=float)
+        return Stance(contacts=[self.contact(i, feet[i], mu) for i in legs], load=load, **kw)
+
+
+def jung_baek_hexapod(**kw) -> JungBaekHexapod:
+    """Jung & Baek's hexapod (see :class:`JungBaekHexapod` for the parameters chosen here)."""
+    return JungBaekHexapod(**kw)
