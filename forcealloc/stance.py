@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -202,10 +203,10 @@ class Contact:
         if self.name is not None and not isinstance(self.name, str):
             raise ProblemError(f"{what}: name must be a string, got {type(self.name).__name__}")
 
-    @property
+    @cached_property
     def frame(self) -> np.ndarray:
-        """Contact frame R_i = [t1 t2 n] (columns), see :func:`contact_frame`."""
-        return contact_frame(self.normal)
+        """Contact frame R_i = [t1 t2 n] (columns), see :func:`contact_frame` (read-only)."""
+        return _readonly(contact_frame(self.normal))
 
     @property
     def is_level(self) -> bool:
@@ -366,25 +367,25 @@ class Stance:
     def __len__(self) -> int:
         return len(self.contacts)
 
-    @property
+    @cached_property
     def positions(self) -> np.ndarray:
-        """(n, 3) contact positions."""
-        return np.array([c.position for c in self.contacts])
+        """(n, 3) contact positions (read-only)."""
+        return _readonly(np.array([c.position for c in self.contacts]))
 
-    @property
+    @cached_property
     def normals(self) -> np.ndarray:
-        """(n, 3) unit normals."""
-        return np.array([c.normal for c in self.contacts])
+        """(n, 3) unit normals (read-only)."""
+        return _readonly(np.array([c.normal for c in self.contacts]))
 
-    @property
+    @cached_property
     def frames(self) -> np.ndarray:
-        """(n, 3, 3) contact frames R_i = [t1 t2 n] (columns)."""
-        return np.array([c.frame for c in self.contacts])
+        """(n, 3, 3) contact frames R_i = [t1 t2 n] (columns) (read-only)."""
+        return _readonly(np.array([c.frame for c in self.contacts]))
 
-    @property
+    @cached_property
     def mu(self) -> np.ndarray:
-        """(n,) friction coefficients."""
-        return np.array([c.mu for c in self.contacts])
+        """(n,) friction coefficients (read-only)."""
+        return _readonly(np.array([c.mu for c in self.contacts]))
 
     @property
     def names(self) -> list[str]:
@@ -408,8 +409,12 @@ class Stance:
         return self.load.vector
 
     def grasp_matrix(self) -> np.ndarray:
-        """Chen's A (6 × 3n) of eq. (1), see :func:`grasp_matrix`."""
-        return grasp_matrix(self.positions)
+        """Chen's A (6 × 3n) of eq. (1), see :func:`grasp_matrix` (read-only)."""
+        return self._grasp
+
+    @cached_property
+    def _grasp(self) -> np.ndarray:
+        return _readonly(grasp_matrix(self.positions))
 
     def fixed_forces(self) -> np.ndarray:
         """(n, 3) array with the fixed forces in their rows and zeros elsewhere."""
