@@ -24,6 +24,7 @@ from .solve import solve
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
 from .gaits import GaitCycle
 from .cycle import CycleSolution, solve_cycle
+from .metrics import compare, cycle_metrics, walkable_mu
 from . import examples, gaits, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -34,7 +35,7 @@ __all__ = [
     "MethodSpec", "contact_frame", "grasp_matrix", "cache_info",
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
-    "robots", "examples",
+    "robots", "examples", "compare", "cycle_metrics", "walkable_mu",
 ]
 
 

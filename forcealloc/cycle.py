@@ -161,7 +161,8 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options) -> dict[int, tu
 
 
 def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", solver: str | None = None,
-                *, continuity: str = "auto", diagnose: bool = False, **options) -> CycleSolution:
+                *, continuity: str = "auto", diagnose: bool = False, stop_on_failure: bool = False,
+                **options) -> CycleSolution:
     """Solve every sample of a gait cycle (or a list of stances) with one method.
 
     Parameters
@@ -175,6 +176,9 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     diagnose:
         Passed to :func:`forcealloc.solve` (off by default: it costs a bisection per
         infeasible sample).
+    stop_on_failure:
+        Stop at the first sample that is not ``optimal`` (feasibility searches); the result
+        then covers the samples up to and including it, and ``extras["stopped_at"]`` says where.
     """
     from .registry import get_method
 
@@ -215,9 +219,15 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
             prev_leg_forces[contact_legs] = sol.forces
         elif k > 0:
             prev_leg_forces = np.nan_to_num(forces[k - 1])
+        if stop_on_failure and sol.status != "optimal":
+            break
+    n = len(sols)
+    extras = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
+    if n < Tn:
+        extras["stopped_at"] = n - 1
     return CycleSolution(
-        forces=forces, status=np.array([s.status for s in sols]), solutions=tuple(sols),
-        times=times, legs=legs, support=support, method=spec.name,
+        forces=forces[:n], status=np.array([s.status for s in sols]), solutions=tuple(sols),
+        times=times[:n], legs=legs, support=support[:n], method=spec.name,
         continuity="+".join([x for x, on in (("delta", use_delta), ("previous", use_prev)) if on]) or "none",
-        extras={"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}},
+        extras=extras,
     )

@@ -96,6 +96,15 @@ class GaitCycle:
     def __getitem__(self, k):
         return self.stances[k]
 
+    def with_mu(self, mu: float) -> "GaitCycle":
+        """The same cycle on ground of friction ``mu`` (every contact, every sample)."""
+        import dataclasses
+
+        at = self.stance_at
+        return dataclasses.replace(
+            self, stances=tuple(s.with_mu(mu) for s in self.stances),
+            stance_at=None if at is None else (lambda t, mask=None: at(t, mask).with_mu(mu)))
+
     def contact_legs(self, k: int) -> list[int]:
         """Leg indices of the contacts of sample k."""
         return [int(i) for i in np.flatnonzero(self.support[k])]

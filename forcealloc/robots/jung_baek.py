@@ -40,9 +40,11 @@ its linear and angular momentum plus its weight, by D'Alembert
 
 for every leg, supporting or in transfer.  This is Newton–Euler for the whole robot (body +
 legs), exact whatever the internal forces; the actuator forces alone omit the guides'
-and pivots' constraint forces.  ``reaction="actuator"`` instead applies the transfer legs'
-actuator reactions −Q_x (at A, along x) and −Q_y (at B, along z) to the body, as Jung & Baek
-describe f_T, g_T, and neglects the supporting legs' inertia.
+and pivots' constraint forces.  ``reaction="actuator"`` is the paper's reading ("the driving force of the leg on the
+transfer phase ... is transmitted to the body"): each leg's weight acts at its hip and each
+transfer leg adds the reaction −Q_x of its x actuator, along x at A (hip height); the legs'
+vertical inertia, the guides' constraint forces and the supporting legs' inertia are
+neglected.  It is kept to show how much the choice matters, not as the physics.
 """
 
 from __future__ import annotations
@@ -230,14 +232,16 @@ class JungBaekHexapod:
                         M = M + np.cross(c, f)
                         M[1] -= I[j] * st["thdd"][t, i, j]
                 elif reaction == "actuator":
-                    if support[t, i]:
-                        continue
-                    Qx, Qy = st["Q"][t, i]
-                    A = hip + np.array([st["q"][t, i, 0], 0.0, 0.0])
-                    Bp = hip + np.array([0.0, 0.0, st["q"][t, i, 1]])
-                    fa, fb = np.array([-Qx, 0.0, 0.0]), np.array([0.0, 0.0, -Qy])
-                    F = F + fa + fb
-                    M = M + np.cross(A, fa) + np.cross(Bp, fb)
+                    # the paper's reading: each leg's weight at its hip, and for a transfer leg
+                    # the reaction −Q_x of its x actuator, along x at A (at the hip's height)
+                    w = self.leg.mass * gvec
+                    F = F + w
+                    M = M + np.cross(hip, w)
+                    if not support[t, i]:
+                        A = hip + np.array([st["q"][t, i, 0], 0.0, 0.0])
+                        fa = np.array([-st["Q"][t, i, 0], 0.0, 0.0])
+                        F = F + fa
+                        M = M + np.cross(A, fa)
                 else:
                     raise ProblemError(f"reaction must be 'momentum' or 'actuator', got {reaction!r}")
             loads.append(Wrench(F, M))

@@ -1,0 +1,98 @@
+"""The harness metrics on hand-built cycles with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import forcealloc as fa
+from conftest import four_feet
+
+
+def equal_ratio_stance(k, mu=0.9, fz=(50.0, 70.0, 60.0, 40.0)):
+    """Loads built from forces at ratio k along x: every method's required μ is exactly k."""
+    fz = np.asarray(fz)
+    G = np.column_stack([k * fz, 0 * fz, fz])
+    s = fa.Stance(contacts=four_feet(mu=mu))
+    W = -s.grasp_matrix() @ G.reshape(-1)
+    return s.replace(load=fa.Wrench(force=W[:3], moment=W[3:]))
+
+
+def test_known_walkable_mu_and_required_mu():
+    ks = [0.1, 0.3, 0.2]
+    stances = [equal_ratio_stance(k) for k in ks]
+    wmu = fa.walkable_mu(stances, "socp_cone", rtol=1e-4)
+    assert wmu == pytest.approx(0.3, rel=2e-4)
+    assert wmu >= 0.3 * (1 - 1e-6)           # bisection returns the feasible end
+    # the pyramid needs √2 more along an axis
+    assert fa.walkable_mu(stances, "qp_pyramid", rtol=1e-4) == pytest.approx(0.3 * math.sqrt(2), rel=2e-4)
+    cs = fa.solve_cycle(stances, "socp_cone")
+    # at μ = 0.9 the min-effort forces need more than the least possible friction, never less
+    assert 0.3 - 1e-9 <= fa.cycle_metrics(cs, periodic=False)["required_mu"] <= 0.9
+    # and for a method that ignores μ, walkable = required
+    assert fa.walkable_mu(stances, "analytical_equal_ratio") == pytest.approx(0.3, rel=1e-9)
+
+
+def test_known_force_jump():
+    a = fa.Stance(contacts=four_feet(), load=fa.Wrench(force=(0, 0, -200)))
+    b = a.replace(load=fa.Wrench(force=(0, 0, -240)))
+    cs = fa.solve_cycle([a, b, a], "pseudo_inverse")
+    m = fa.cycle_metrics(cs, periodic=False)
+    assert m["max_jump"] == pytest.approx(10.0)       # 40 N over four equal feet
+    assert m["switch_jump"] == 0.0
+    assert m["min_normal"] == pytest.approx(50.0)
+
+
+def test_known_switch_jumps_on_a_periodic_cycle():
+    c = fa.examples.chen_crawl("I", samples=40)
+    cs = fa.solve_cycle(c, "chen_reduced_qp")
+    m = fa.cycle_metrics(cs)
+    # touch-downs start from 0 (δ blend): the switch jump is the force a lifting leg drops
+    manual = 0.0
+    for k, leg, kind in c.switch_samples():
+        if kind == "lift-off":
+            manual = max(manual, float(np.linalg.norm(cs.forces[k - 1, leg])))
+        else:
+            assert np.linalg.norm(cs.forces[k, leg]) == pytest.approx(0.0, abs=1e-12)
+    assert m["switch_jump"] == pytest.approx(manual)
+    assert manual > 0
+
+
+def test_known_violation_count():
+    # pseudo-inverse ignores friction: with a lateral load and μ below the ratio, each of the
+    # four feet slips in each of the three samples -> 12 violations
+    stances = [equal_ratio_stance(0.3, mu=0.2)] * 3
+    cs = fa.solve_cycle(stances, "pseudo_inverse")
+    m = fa.cycle_metrics(cs, periodic=False)
+    ratios = cs.friction_ratio
+    assert np.all(ratios > 0.2)
+    assert m["violations"] == 12
+
+
+def test_compare_table_columns_and_gap():
+    stances = [equal_ratio_stance(k, mu=0.6) for k in (0.1, 0.2)]
+    df = fa.compare(stances, methods=["socp_cone", "qp_pyramid", "pseudo_inverse"], rtol=1e-3)
+    assert list(df["method"]) == ["socp_cone", "qp_pyramid", "pseudo_inverse"]
+    for col in ["method", "required_mu", "walkable_mu", "min_normal", "violations", "max_jump",
+                "switch_jump", "objective_gap", "time_median", "time_p95"]:
+        assert col in df.columns
+    gap = df.set_index("method")["objective_gap"]
+    assert gap["socp_cone"] == pytest.approx(0.0, abs=1e-9)   # least effort (the cone is widest)
+    assert gap["qp_pyramid"] >= -1e-9
+    with pytest.raises(fa.ProblemError, match="method_options"):
+        fa.compare(stances, methods=["socp_cone"], method_options={"qp_pyramid": {}})
+
+
+def test_compare_skips_level_only_methods_on_tilted_ground():
+    s = equal_ratio_stance(0.1)
+    tilted = s.replace(contacts=[c.replace(normal=(0.05, 0, 1)) for c in s.contacts])
+    df = fa.compare([tilted], walkable=False)
+    assert "chen_reduced_qp" not in set(df["method"]) and "socp_cone" in set(df["method"])
+
+
+def test_stop_on_failure_truncates_and_says_so():
+    stances = [equal_ratio_stance(0.1), equal_ratio_stance(0.5, mu=0.2), equal_ratio_stance(0.1)]
+    cs = fa.solve_cycle(stances, "socp_cone", stop_on_failure=True)
+    assert len(cs) == 2 and cs.extras["stopped_at"] == 1 and not cs.ok
