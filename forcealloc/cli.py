@@ -1,7 +1,11 @@
 """The ``forcealloc`` console script.
 
-Sub-commands available so far:
+Sub-commands:
 
+``forcealloc reproduce [--out DIR] [--quick] [--only NAME ...]``
+    Regenerate the papers' figures and tables, the paper's value beside ours (the main job).
+``forcealloc compare --robot chen|jung_baek [--gait crawl|wave] [--methods ...]``
+    The formulation-comparison table of one gait cycle.
 ``forcealloc methods``
     The method registry as a table (name, kind, backend, default solver, reference).
 ``forcealloc solve-demo``
@@ -55,10 +59,65 @@ def _cmd_solve_demo(args: argparse.Namespace) -> int:
     return worst
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from forcealloc.benchmarks.reproduce import reproduce
+
+    df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only)
+    with pd.option_context("display.max_colwidth", 60, "display.width", 220):
+        print(df[["figure", "quantity", "paper", "ours", "verdict"]].to_string(index=False))
+    from pathlib import Path
+
+    n_png = len(list(Path(args.out).glob("*.png")))
+    n_tab = len(list(Path(args.out).glob("*.csv")))
+    print(f"\nwrote {n_png} figures and {n_tab} tables to {args.out}/ (REPORT.md has the reasons)")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    import forcealloc as fa
+
+    if args.robot == "chen":
+        if args.gait not in (None, "crawl"):
+            raise SystemExit("the chen robot walks the crawl gait (--gait crawl)")
+        cycle = fa.examples.chen_crawl(args.case, samples=args.samples or 200)
+    else:
+        if args.gait not in (None, "wave"):
+            raise SystemExit("the jung_baek robot walks the wave gait (--gait wave)")
+        cycle = fa.examples.jung_baek_wave(args.speed, args.duty_factor, samples=args.samples or 240)
+    methods = args.methods or None
+    df = fa.compare(cycle, methods=methods, walkable=not args.no_walkable)
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
+        print(df.to_string(index=False))
+    if args.out:
+        df.to_csv(args.out, index=False)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="forcealloc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")
+    p = sub.add_parser("reproduce", help="regenerate the papers' figures and tables (the main job)")
+    p.add_argument("--out", default="reproduce-out", help="output folder (default reproduce-out)")
+    p.add_argument("--quick", action="store_true", help="coarse samples and sweeps (about a minute)")
+    p.add_argument("--only", nargs="*", help="run only reproductions whose name contains these")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reproduce)
+    p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle")
+    p.add_argument("--robot", choices=["chen", "jung_baek"], default="chen")
+    p.add_argument("--gait", choices=["crawl", "wave"], default=None)
+    p.add_argument("--case", default="II", help="Chen's load case: I, II or fig5")
+    p.add_argument("--speed", type=float, default=1.6, help="wave gait body speed [m/s]")
+    p.add_argument("--duty-factor", type=float, default=2 / 3, help="wave gait duty factor")
+    p.add_argument("--samples", type=int, default=None)
+    p.add_argument("--methods", nargs="*", help="registry names (default: all applicable)")
+    p.add_argument("--no-walkable", action="store_true", help="skip the walkable-μ bisection")
+    p.add_argument("--out", default=None, help="also write the table as CSV")
+    p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("methods", help="list the registered force-distribution methods")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.set_defaults(func=_cmd_methods)

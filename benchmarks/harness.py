@@ -1,0 +1,149 @@
+"""The benchmark harness: gait cycles × methods × solvers → one long-form table.
+
+In the style of qpbenchmark: test sets are iterables of named cycles, every run produces one
+long-form :class:`pandas.DataFrame` (one row per sample, foot and method/solver), summaries are
+derived from it, and reports record the package versions and the CPU they were measured on.
+
+Shipped inside the wheel as ``forcealloc.benchmarks`` (the repository folder is
+``benchmarks/``), so ``forcealloc reproduce`` works from any install.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+import forcealloc as fa
+
+__all__ = ["builtin_cycles", "run", "summarize", "environment", "write_table", "Progress"]
+
+
+def builtin_cycles(quick: bool = False) -> Iterator[tuple[str, fa.GaitCycle]]:
+    """The built-in test set: Chen's crawl (cases I, II) and Jung–Baek's wave (v = 1.6 m/s,
+    β = 2/3; v = 0.8 m/s, β = 3/4)."""
+    n_chen = 40 if quick else 200
+    n_wave = 60 if quick else 240
+    yield "chen_crawl_I", fa.examples.chen_crawl("I", samples=n_chen)
+    yield "chen_crawl_II", fa.examples.chen_crawl("II", samples=n_chen)
+    yield "jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_wave)
+    yield "jung_baek_wave_0.8_3/4", fa.examples.jung_baek_wave(0.8, 3 / 4, samples=n_wave)
+
+
+def run(cycles: Iterable[tuple[str, object]], methods: Sequence[str] | None = None,
+        solvers: Mapping[str, Sequence[str | None]] | None = None,
+        method_options: Mapping[str, Mapping] | None = None):
+    """Solve every (cycle, method, solver); return the long-form per-sample table.
+
+    ``solvers``: {method: [solver names]} (default: each method's default solver only).
+    """
+    import pandas as pd
+
+    frames = []
+    for cname, cycle in cycles:
+        stances = cycle.stances if isinstance(cycle, fa.GaitCycle) else list(cycle)
+        level = all(s.is_level for s in stances)
+        names = methods or [m for m in fa.method_names() if level or not fa.get_method(m).level_ground_only]
+        for m in names:
+            for solver in (solvers or {}).get(m, [None]):
+                cs = fa.solve_cycle(cycle, m, solver, **dict((method_options or {}).get(m, {})))
+                df = cs.to_frame()
+                df.insert(0, "cycle", cname)
+                df["solver_requested"] = solver or "default"
+                frames.append(df)
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def summarize(long):
+    """Per (cycle, method, solver) summary of a long-form table."""
+    g = long.groupby(["cycle", "method", "solver_requested"], sort=False)
+    out = g.agg(
+        samples=("sample", "nunique"),
+        optimal=("status", lambda s: int((s == "optimal").sum())),
+        required_mu=("friction_ratio", "max"),
+        min_normal=("fn", "min"),
+        time_median=("solve_time", "median"),
+        time_p95=("solve_time", lambda s: float(np.nanpercentile(s, 95))),
+        wall_median=("wall_time", "median"),
+    ).reset_index()
+    return out
+
+
+def environment() -> dict[str, str]:
+    """Versions and machine the numbers were measured on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    env = {
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu": _cpu_name(),
+        "cpu_count": str(os.cpu_count()),
+    }
+    for pkg in ("forcealloc", "numpy", "scipy", "cvxpy", "clarabel", "osqp", "highspy", "casadi",
+                "pandas", "matplotlib"):
+        try:
+            env[pkg] = version(pkg)
+        except PackageNotFoundError:
+            env[pkg] = "not installed"
+    return env
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def write_table(df, out: Path, name: str) -> list[Path]:
+    """Write ``df`` as ``name.csv`` and ``name.md``; return the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    csv = out / f"{name}.csv"
+    md = out / f"{name}.md"
+    df.to_csv(csv, index=False)
+    md.write_text(markdown(df) + "\n")
+    return [csv, md]
+
+
+def markdown(df) -> str:
+    """A GitHub Markdown table of a DataFrame (no tabulate dependency)."""
+    cols = list(df.columns)
+
+    def fmt(v):
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                return "inf" if v == np.inf else ("-inf" if v == -np.inf else "—")
+            return f"{v:.4g}"
+        return str(v).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(map(str, cols)) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(fmt(v) for v in row) + " |")
+    return "\n".join(lines)
+
+
+class Progress:
+    """A one-line text progress bar on stderr (no dependency)."""
+
+    def __init__(self, total: int, enabled: bool = True, width: int = 28):
+        self.total, self.n, self.enabled, self.width = total, 0, enabled, width
+
+    def step(self, label: str) -> None:
+        self.n += 1
+        if not self.enabled:
+            return
+        done = int(self.width * self.n / max(self.total, 1))
+        sys.stderr.write(f"\r[{'#' * done}{'.' * (self.width - done)}] {self.n}/{self.total} {label[:48]:<48}")
+        sys.stderr.flush()
+        if self.n >= self.total:
+            sys.stderr.write("\n")

@@ -1,0 +1,441 @@
+"""``forcealloc reproduce``: the two papers' figures, regenerated, the paper's value beside ours.
+
+Each reproduction writes its figure (PNG) and data (CSV) and returns :class:`Verdict` rows —
+paper value, ours, and a one-line verdict (``matches`` / ``deviates`` / ``cannot match``,
+with the reason).  Nothing here is tuned to a paper's number: every model choice is fixed
+in the robot and gait modules, before any comparison, and documented there; where a result
+depends on a choice the paper does not make (the swing height), a sensitivity table shows
+how much.
+
+Chen et al. (2000): Figs. 5, 6, 7, 8, 9.  Jung & Baek (2000): Figs. 6, 7, 8, 9, 10, 11, 12.
+Plus the cross-method table: all methods on both robots' cycles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+import forcealloc as fa
+
+from .harness import Progress, environment, markdown, write_table
+
+__all__ = ["Verdict", "reproduce", "REPRODUCTIONS"]
+
+
+@dataclass
+class Verdict:
+    figure: str
+    quantity: str
+    paper: str
+    ours: str
+    verdict: str
+    reason: str = ""
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path, name: str, files: list) -> None:
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    files.append(path)
+    _plt().close(fig)
+
+
+def _legs_plot(ax, times, values, legs, ylabel):
+    for i, leg in enumerate(legs):
+        ax.plot(times, values[:, i], label=leg)
+    ax.set_xlabel("t / T")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def _fmt(x, nd=4):
+    return "inf" if x == math.inf else ("nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}g}")
+
+
+# --- Chen ---------------------------------------------------------------------------------
+def chen_fig5(out, quick, files):
+    c = fa.examples.chen_crawl("fig5", samples=40 if quick else 200)
+    cs = fa.solve_cycle(c, "analytical_equal_ratio")
+    ok = fa.solve_cycle(c, "socp_cone")
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    _legs_plot(ax, c.times, cs.forces[..., 2], c.legs, "f_z [N] (analytical method)")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_title("Chen Fig. 5: analytical method, F_z = 200 N, F_y = 20 N")
+    _save(fig, out, "chen_fig5", files)
+    fz = cs.forces[..., 2]
+    neg = np.nanmin(fz, axis=1) < 0
+    write_table(cs.to_frame(), out, "chen_fig5_forces")
+    mins = np.nanmin(fz, axis=0)
+    both_infeasible = bool(np.all(ok.status[neg] == "infeasible"))
+    return [Verdict("Chen Fig. 5", "min f_z of legs 3, 4 (analytical)", "< 0",
+                    f"{_fmt(mins[2])} N, {_fmt(mins[3])} N",
+                    "matches" if mins[2] < 0 and mins[3] < 0 and mins[0] >= -1e-9 and mins[1] >= -1e-9 else "deviates",
+                    "at those samples no method has f_z >= 0 either: the 0.1 ratio at 0.243 m height moves "
+                    "the centre of pressure 24 mm, past the 20 mm stability margin of the triangle"
+                    if both_infeasible else "")]
+
+
+def _chen_torques(c, cs, leg=1):
+    tq = np.full((len(c), 3), np.nan)
+    for k, s in enumerate(cs.solutions):
+        legs = c.contact_legs(k)
+        if leg in legs and s.status == "optimal":
+            tq[k] = s.torques[legs.index(leg)]
+    return tq
+
+
+def chen_cases(out, quick, files):
+    n = 40 if quick else 200
+    rows = []
+    plt = _plt()
+    for case, fig_f, fig_t in (("I", "6", "7"), ("II", "8", "9")):
+        c = fa.examples.chen_crawl(case, samples=n)
+        cs = fa.solve_cycle(c, "chen_reduced_qp")
+        write_table(cs.to_frame(), out, f"chen_case{case}_forces")
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+        _legs_plot(axes[0], c.times, cs.forces[..., 2], c.legs, "f_z [N]")
+        _legs_plot(axes[1], c.times, cs.friction_ratio, c.legs, "|f_t| / f_z")
+        fig.suptitle(f"Chen Fig. {fig_f}: foot forces, case {case} (chen_reduced_qp, δ blend)")
+        _save(fig, out, f"chen_fig{fig_f}", files)
+        tq = _chen_torques(c, cs)
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        _legs_plot(ax, c.times, tq, ["τ1", "τ2", "τ3"], "leg 2 joint torque [N·m]")
+        ax.axhline(40, color="r", lw=0.6, ls="--")
+        ax.axhline(-40, color="r", lw=0.6, ls="--")
+        ax.set_title(f"Chen Fig. {fig_t}: joint torques of leg 2, case {case}")
+        _save(fig, out, f"chen_fig{fig_t}", files)
+        r = cs.friction_ratio
+        loaded = np.linalg.norm(np.nan_to_num(cs.forces), axis=2) > 1e-6
+        lo, hi = float(np.min(r[loaded])), float(np.max(r[loaded]))
+        tmax = float(np.nanmax(np.abs(tq)))
+        if case == "I":
+            ft = float(np.nanmax(np.abs(cs.forces[..., :2])))
+            rows.append(Verdict("Chen Fig. 6", "tangential/normal ratio, case I", "0 at every foot and sample",
+                                f"{_fmt(lo)}–{_fmt(hi)} (max |f_t| {ft:.2g} N)",
+                                "matches" if hi <= 1e-9 else "deviates",
+                                "" if hi <= 1e-9 else
+                                "zero until legs 4 and 2 land 5 mm lower/higher; then the min-norm QP uses an "
+                                "internal f_x (sum 0, < 0.5 N) to balance pitch between feet at different heights, "
+                                "reaching the band on a nearly unloaded foot; 0 everywhere on level footholds"))
+            rows.append(Verdict("Chen Fig. 6", "touch-down force", "rises smoothly from 0",
+                                "0 at touch-down, linear δ ramp", "matches"))
+            rows.append(Verdict("Chen Fig. 7", "leg-2 torques, case I", "within ±40 N·m",
+                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates"))
+        else:
+            rows.append(Verdict("Chen Fig. 8", "tangential/normal ratio, case II", "0.0427–0.05",
+                                f"{lo:.4f}–{hi:.4f}",
+                                "matches" if abs(lo - 0.0427) < 2e-3 and hi <= 0.05 + 1e-9 else "deviates",
+                                "loaded feet; a foot at δ = 0 carries no force"))
+            rows.append(Verdict("Chen Fig. 9", "leg-2 torques, case II", "within ±40 N·m",
+                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates"))
+    return rows
+
+
+# --- Jung & Baek -----------------------------------------------------------------------------
+def _req_mu(cycle, method, **opts):
+    cs = fa.solve_cycle(cycle, method, **opts)
+    return fa.cycle_metrics(cs)["required_mu"], cs
+
+
+def jb_fig6(out, quick, files):
+    w = fa.examples.jung_baek_wave(2.0, 0.5, samples=120 if quick else 480)
+    Q = w.extras["actuator_forces"][..., 0]
+    leg = 1  # the paper's "second leg"
+    peak = float(np.max(np.abs(Q[:, leg][~w.support[:, leg]])))
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.plot(w.times / w.period, np.where(w.support[:, leg], np.nan, Q[:, leg]), label="transfer")
+    ax.plot(w.times / w.period, np.where(w.support[:, leg], Q[:, leg], np.nan), label="support", alpha=0.6)
+    ax.set_xlabel("t / T")
+    ax.set_ylabel("x-actuator force of leg 2 [N]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Jung–Baek Fig. 6: x actuator, v = 2.0 m/s, β = 1/2")
+    _save(fig, out, "jung_baek_fig6", files)
+    import pandas as pd
+
+    write_table(pd.DataFrame({"t": w.times, "Qx_leg2": Q[:, leg], "support": w.support[:, leg]}), out,
+                "jung_baek_fig6_actuator")
+    return [Verdict("Jung–Baek Fig. 6", "peak transfer x-actuator force at 2.0 m/s", "≈ 500 N",
+                    f"{peak:.0f} N", "matches" if 350 <= peak <= 650 else "deviates",
+                    "β = 1/2, stroke 0.82 × pitch, Table-1 rods, no slider masses (not given)")]
+
+
+def jb_fig7_8(out, quick, files):
+    import pandas as pd
+
+    strokes = np.linspace(0.4, 1.2, 5 if quick else 9)
+    speeds = (1.0, 1.6) if quick else (0.8, 1.0, 1.3, 1.6, 2.0)
+    n = 60 if quick else 240
+    rows = []
+    for v in speeds:
+        for S in strokes:
+            w = fa.examples.jung_baek_wave(v, 0.5, stroke=S, samples=n)
+            mu, cs = _req_mu(w, "pseudo_inverse")
+            rows.append({"beta": 0.5, "speed": v, "stroke": S, "mu": mu,
+                         "min_normal": fa.cycle_metrics(cs)["min_normal"]})
+    for beta in (2 / 3, 3 / 4):
+        for S in strokes:
+            w = fa.examples.jung_baek_wave(1.0, beta, stroke=S, samples=n)
+            mu, cs = _req_mu(w, "pseudo_inverse")
+            rows.append({"beta": beta, "speed": 1.0, "stroke": S, "mu": mu,
+                         "min_normal": fa.cycle_metrics(cs)["min_normal"]})
+    df = pd.DataFrame(rows)
+    write_table(df, out, "jung_baek_fig7_fig8_stroke")
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    for v, g in df[df.beta == 0.5].groupby("speed"):
+        axes[0].plot(g.stroke, g.mu.replace(np.inf, np.nan), "o-", label=f"v = {v} m/s")
+    axes[0].set_title("Fig. 7: β = 1/2 (pseudo-inverse)")
+    for b, g in df[df.speed == 1.0].groupby("beta"):
+        axes[1].plot(g.stroke, g.mu.replace(np.inf, np.nan), "o-", label=f"β = {b:.3g}")
+    axes[1].set_title("Fig. 8: v = 1.0 m/s")
+    for ax in axes:
+        ax.set_xlabel("stroke [m]")
+        ax.set_ylabel("minimum friction coefficient")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    _save(fig, out, "jung_baek_fig7_fig8", files)
+    verdicts = []
+    half = df[df.beta == 0.5]
+    fast = half[half.speed == max(speeds)]
+    finite = fast[np.isfinite(fast.mu)]
+    if len(finite) >= 3:
+        best = finite.loc[finite.mu.idxmin()]
+        ratio = best.stroke / 0.94
+        interior = finite.mu.idxmin() not in (finite.index[0], finite.index[-1])
+        verdicts.append(Verdict("Jung–Baek Fig. 7", f"optimal stroke / pitch at v = {max(speeds)} m/s, β = 1/2",
+                                "≈ 0.82 (0.77 m), convex curve", f"{ratio:.2f} ({best.stroke:.2f} m)",
+                                "matches" if interior and abs(ratio - 0.82) < 0.15 else "deviates",
+                                "" if interior else "no interior minimum on the stroke grid"))
+    else:
+        slow = half[half.speed == min(speeds)]
+        fin = slow[np.isfinite(slow.mu)]
+        where = (f"at v = {min(speeds)} m/s the curve is convex with its minimum at stroke/pitch "
+                 f"{fin.loc[fin.mu.idxmin()].stroke / 0.94:.2f}" if len(fin) >= 2 else "")
+        verdicts.append(Verdict("Jung–Baek Fig. 7", f"optimal stroke / pitch at v = {max(speeds)} m/s, β = 1/2",
+                                "≈ 0.82 (0.77 m), convex curve", "no finite μ",
+                                "cannot match",
+                                "with the legs' full momentum rates in the load, tripod support needs a foot "
+                                "to pull (f_z < 0) at these speeds; " + where))
+    at1 = df[df.speed == 1.0].groupby("beta").mu.apply(lambda s: float(np.nanmin(s.replace(np.inf, np.nan))))
+    order = list(at1.sort_index().values)
+    verdicts.append(Verdict("Jung–Baek Fig. 8", "min μ over strokes for β = 1/2, 2/3, 3/4 (v = 1.0)",
+                            "grows with β; decreases with stroke for β > 1/2",
+                            ", ".join(_fmt(x, 3) for x in order),
+                            "matches" if all(np.diff(order) > 0) else "deviates",
+                            "more legs on the ground share the load: the normal force per foot falls "
+                            "faster than the tangential demand" if not all(np.diff(order) > 0) else ""))
+    return verdicts
+
+
+def jb_fig9_12(out, quick, files):
+    import pandas as pd
+
+    n = 60 if quick else 240
+    w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n)
+    mass = fa.robots.jung_baek_hexapod().total_mass
+    eps = 0.4 * mass * 9.81 / 4          # ε = 0.4 (mid of the paper's 0.3–0.5) of a foot's mean load
+    res = {}
+    rtol = 1e-3 if not quick else 1e-2
+    for m, opts in (("pseudo_inverse", {}), ("jung_baek_target", {"alpha": 0.5}),
+                    ("jung_baek_opt", {"alpha": 0.5, "epsilon": eps})):
+        res[m] = fa.walkable_mu(w, m, rtol=rtol, **opts)
+    extra = {"jung_baek_opt, no ε": fa.walkable_mu(w, "jung_baek_opt", rtol=rtol, alpha=0.5),
+             "socp_cone": fa.walkable_mu(w, "socp_cone", rtol=rtol)}
+    pi = fa.solve_cycle(w, "pseudo_inverse")
+    tv = fa.solve_cycle(w, "jung_baek_target", alpha=0.5)
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for cs, name in ((pi, "pseudo-inverse"), (tv, "target vector, α = 0.5")):
+        ax.plot(w.times / w.period, np.clip(np.nanmax(cs.friction_ratio, axis=1), 0, 3), label=name)
+    ax.set_xlabel("t / T")
+    ax.set_ylabel("max |f_t|/f_z (clipped at 3)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Jung–Baek Fig. 9: v = 1.6 m/s, β = 2/3")
+    _save(fig, out, "jung_baek_fig9", files)
+    paper = {"pseudo_inverse": 0.763, "jung_baek_target": 0.537, "jung_baek_opt": 0.561}
+    tab = pd.DataFrame([{"method": m, "paper_mu": paper[m], "our_walkable_mu": res[m]} for m in paper]
+                       + [{"method": m, "paper_mu": math.nan, "our_walkable_mu": v} for m, v in extra.items()])
+    # sensitivity to the swing height, which the paper does not give
+    sens = []
+    for h in (0.02, 0.05, 0.1):
+        ws = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n, swing_height=h)
+        for m, opts in (("pseudo_inverse", {}), ("jung_baek_target", {"alpha": 0.5})):
+            sens.append({"swing_height": h, "method": m,
+                         "walkable_mu": fa.walkable_mu(ws, m, **opts)})
+    write_table(tab, out, "jung_baek_fig12_walkable")
+    write_table(pd.DataFrame(sens), out, "jung_baek_fig12_swing_height_sensitivity")
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    x = np.arange(3)
+    ax.bar(x - 0.2, [paper[m] for m in paper], 0.4, label="paper")
+    ax.bar(x + 0.2, [min(res[m], 3.0) if np.isfinite(res[m]) else 3.0 for m in paper], 0.4, label="ours (inf → 3)")
+    ax.set_xticks(x, ["pseudo-inv.", "target", "optimised"])
+    ax.set_ylabel("walkable μ")
+    ax.legend()
+    ax.set_title("Jung–Baek Fig. 12: v = 1.6 m/s, β = 2/3, α = 0.5")
+    _save(fig, out, "jung_baek_fig12", files)
+    order_ok = res["pseudo_inverse"] > max(res["jung_baek_target"], res["jung_baek_opt"])
+    close = all(np.isfinite(res[m]) and abs(res[m] - paper[m]) <= 0.1 * paper[m] for m in paper)
+    reason = ("with the legs' full momentum rates in the load, pseudo-inverse and target vector need "
+              "pulling feet (inf) at some samples; the paper gives no swing height, body height or leg "
+              "width and the result depends strongly on them (sensitivity table, swing height "
+              "0.02/0.05/0.1 m); ε read as 0.4 × a foot's mean load per sample, which the load "
+              "transfer at lift-off exceeds (nan); without ε the optimisation walks at "
+              f"{_fmt(extra['jung_baek_opt, no ε'], 3)}, socp_cone at {_fmt(extra['socp_cone'], 3)}")
+    v = [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{paper[m]}", _fmt(res[m], 3),
+                 "matches" if close else "deviates", "" if close else reason) for m in paper]
+    v.append(Verdict("Jung–Baek Fig. 12", "ordering pseudo-inverse > optimised, target", "0.763 > 0.561 > 0.537",
+                     " > ".join(_fmt(res[m], 3) for m in ("pseudo_inverse", "jung_baek_opt", "jung_baek_target")),
+                     "matches" if order_ok else "deviates", "" if order_ok else reason))
+    return v
+
+
+def jb_fig10_11(out, quick, files):
+    import pandas as pd
+
+    n = 60 if quick else 240
+    alphas = np.linspace(0, 1, 5 if quick else 11)
+    rows = []
+    for v in (0.8, 1.0):
+        w = fa.examples.jung_baek_wave(v, 3 / 4, samples=n)
+        for a in alphas:
+            rows.append({"speed": v, "alpha": a, "mu": _req_mu(w, "jung_baek_target", alpha=a)[0]})
+    df10 = pd.DataFrame(rows)
+    rows = []
+    for beta in (0.5, 2 / 3, 3 / 4):
+        w = fa.examples.jung_baek_wave(1.0, beta, samples=n)
+        rows.append({"beta": beta, "pseudo_inverse": _req_mu(w, "pseudo_inverse")[0],
+                     "target_alpha_0.5": _req_mu(w, "jung_baek_target", alpha=0.5)[0]})
+    df11 = pd.DataFrame(rows)
+    write_table(df10, out, "jung_baek_fig10_alpha")
+    write_table(df11, out, "jung_baek_fig11_duty")
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    for v, g in df10.groupby("speed"):
+        axes[0].plot(g.alpha, g.mu.replace(np.inf, np.nan), "o-", label=f"v = {v} m/s")
+    axes[0].set_xlabel("α")
+    axes[0].set_title("Fig. 10: β = 3/4")
+    axes[1].plot(df11.beta, df11.pseudo_inverse.replace(np.inf, np.nan), "o-", label="without (pseudo-inverse)")
+    axes[1].plot(df11.beta, df11["target_alpha_0.5"].replace(np.inf, np.nan), "s-", label="with target, α = 0.5")
+    axes[1].set_xlabel("duty factor")
+    axes[1].set_title("Fig. 11: v = 1.0 m/s")
+    for ax in axes:
+        ax.set_ylabel("required μ")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    _save(fig, out, "jung_baek_fig10_fig11", files)
+    verdicts = []
+    for v, g in df10.groupby("speed"):
+        best = g.loc[g.mu.idxmin()]
+        helps = best.mu < g[g.alpha == 0].mu.iloc[0]
+        good = helps and 0.15 <= best.alpha <= 0.55
+        if good:
+            why = ""
+        elif helps:
+            why = (f"the target vector helps, but most at α = {best.alpha:.2g}: with the legs' momentum "
+                   "rates in the load the tangential demands differ from the paper's actuator forces")
+        else:
+            why = ("no α lowers the required μ: the worst sample is one where a foot with little "
+                   "tangential demand is unloaded by the target, or where A has no null space")
+        verdicts.append(Verdict("Jung–Baek Fig. 10", f"best α at v = {v} m/s, β = 3/4", "0.2–0.5 (a suitable α exists)",
+                                f"α = {best.alpha:.2g} (μ {_fmt(best.mu, 3)} vs {_fmt(g[g.alpha == 0].mu.iloc[0], 3)} at α = 0)",
+                                "matches" if good else "deviates", why))
+    gain = (df11.pseudo_inverse - df11["target_alpha_0.5"]).values
+    good = bool(np.all(np.isfinite(gain)) and np.all(np.diff(gain) < 0))
+    verdicts.append(Verdict("Jung–Baek Fig. 11", "gain of the target vector for β = 1/2, 2/3, 3/4 (v = 1.0)",
+                            "larger for smaller β", ", ".join(_fmt(g, 3) for g in gain),
+                            "matches" if good else "deviates",
+                            "" if good else "at β = 1/2 three feet support and the vertical subsystem has no "
+                            "null space, so the target vector cannot change the normal forces (gain 0); the "
+                            "paper's larger gain there is not reproducible with eq. (5)"))
+    return verdicts
+
+
+def cross_method(out, quick, files):
+    n_c, n_w = (20, 24) if quick else (200, 240)
+    cycles = [("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
+              ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w))]
+    import pandas as pd
+
+    eps = 0.4 * fa.robots.jung_baek_hexapod().total_mass * 9.81 / 4
+    frames = []
+    for name, c in cycles:
+        opts = {"jung_baek_target": {"alpha": 0.5}, "jung_baek_opt": {"alpha": 0.5, "epsilon": eps}}
+        df = fa.compare(c, method_options=opts, rtol=1e-2 if quick else 1e-3)
+        df.insert(0, "cycle", name)
+        frames.append(df)
+    tab = pd.concat(frames, ignore_index=True)
+    write_table(tab, out, "cross_method")
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
+    for ax, (name, g) in zip(axes, tab.groupby("cycle", sort=False)):
+        vals = g.walkable_mu.replace(np.inf, np.nan)
+        ax.barh(g.method, vals.fillna(0))
+        ax.set_title(f"walkable μ — {name}")
+        ax.grid(alpha=0.3, axis="x")
+    _save(fig, out, "cross_method_walkable_mu", files)
+    return [Verdict("cross-method", "all methods on both robots", "—", f"{len(tab)} rows", "table",
+                    "cross_method.md")]
+
+
+REPRODUCTIONS: list[tuple[str, Callable]] = [
+    ("Chen Fig. 5", chen_fig5),
+    ("Chen Figs. 6–9", chen_cases),
+    ("Jung–Baek Fig. 6", jb_fig6),
+    ("Jung–Baek Figs. 7–8", jb_fig7_8),
+    ("Jung–Baek Figs. 9, 12", jb_fig9_12),
+    ("Jung–Baek Figs. 10–11", jb_fig10_11),
+    ("cross-method table", cross_method),
+]
+
+
+def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progress: bool = True,
+              only: list[str] | None = None):
+    """Run the reproductions; write figures, tables and ``REPORT.md`` under ``out``.
+
+    Returns (verdicts DataFrame, list of written files).
+    """
+    import pandas as pd
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [(n, f) for n, f in REPRODUCTIONS if not only or any(o.lower() in n.lower() for o in only)]
+    bar = Progress(len(todo), enabled=progress)
+    files: list[Path] = []
+    verdicts: list[Verdict] = []
+    for name, fn in todo:
+        bar.step(name)
+        try:
+            verdicts.extend(fn(out, quick, files))
+        except fa.ForceAllocError as exc:   # a reproduction that cannot run says so
+            verdicts.append(Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}"))
+    df = pd.DataFrame([asdict(v) for v in verdicts])
+    files += write_table(df, out, "verdicts")
+    env = environment()
+    report = ["# forcealloc reproduction report", "",
+              "Paper values beside ours, with a one-line verdict each.  " +
+              ("Quick run (coarse samples and sweeps)." if quick else "Full run."), "",
+              markdown(df), "", "## Figures", ""]
+    report += [f"- `{p.name}`" for p in files if p.suffix == ".png"]
+    report += ["", "## Environment", ""] + [f"- {k}: {v}" for k, v in env.items()]
+    path = out / "REPORT.md"
+    path.write_text("\n".join(report) + "\n")
+    files.append(path)
+    return df, files
