@@ -156,6 +156,18 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     free_shape = C.Shape.of(stance, None, "quad")
     f0 = _feasible(stance, free_shape, sigma, 1.0, L, q, "none")
     if f0 is None:
+        A = stance.positions[stance.free]
+        from .stance import grasp_matrix
+
+        Af = grasp_matrix(A)
+        rank = int(np.linalg.matrix_rank(Af, tol=1e-9 * max(1.0, float(np.max(np.abs(Af))))))
+        Wt = stance.reduced_load()
+        g = np.linalg.lstsq(Af, -Wt, rcond=None)[0]
+        if rank < 6 and np.max(np.abs(Af @ g + Wt)) > 1e-9 * sigma:
+            return result(math.nan, nan, "infeasible", (
+                f"infeasible for any friction: the contacts are collinear or too few (grasp matrix "
+                f"rank {rank} < 6) and the load has a component they cannot balance (e.g. a moment "
+                "about the line through the feet); add a contact off that line"))
         untorqued = stance.replace(contacts=tuple(c.replace(tau_max=None) for c in stance.contacts))
         why = ("the torque limits cannot deliver the load (it is feasible without them)"
                if _feasible(untorqued, C.Shape.of(untorqued, None, "quad"), sigma, 1.0, L, q, "none")
