@@ -25,6 +25,7 @@ from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
 from .gaits import GaitCycle
 from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
+from .sweep import sweep
 from . import examples, gaits, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -35,7 +36,7 @@ __all__ = [
     "MethodSpec", "contact_frame", "grasp_matrix", "cache_info",
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
-    "robots", "examples", "compare", "cycle_metrics", "walkable_mu",
+    "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep",
 ]
 
 

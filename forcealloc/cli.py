@@ -6,6 +6,8 @@ Sub-commands:
     Regenerate the papers' figures and tables, the paper's value beside ours (the main job).
 ``forcealloc compare --robot chen|jung_baek [--gait crawl|wave] [--methods ...]``
     The formulation-comparison table of one gait cycle.
+``forcealloc sweep CONFIG.toml [--scheduler tcp://HOST:PORT] [--out results.parquet] [--resume]``
+    A built-in parameter study (see :mod:`forcealloc.studies`), serially or on Dask.
 ``forcealloc methods``
     The method registry as a table (name, kind, backend, default solver, reference).
 ``forcealloc solve-demo``
@@ -97,6 +99,31 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    import forcealloc as fa
+    from forcealloc.studies import bind, load_config
+
+    fn, grid, options = load_config(args.config)
+    client = None
+    if args.scheduler:
+        from dask.distributed import Client
+
+        client = Client(args.scheduler)
+    try:
+        table = fa.sweep(bind(fn, options), grid, client=client, progress=not args.no_progress,
+                         out=args.out, resume=args.resume)
+    finally:
+        if client is not None:
+            client.close()
+    with pd.option_context("display.width", 220, "display.max_columns", 20):
+        print(table.to_string(index=False))
+    failed = int((table["error"] != "").sum())
+    print(f"\n{len(table)} points, {failed} with errors; results in {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="forcealloc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="store_true", help="print the version and exit")
@@ -118,6 +145,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-walkable", action="store_true", help="skip the walkable-μ bisection")
     p.add_argument("--out", default=None, help="also write the table as CSV")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("sweep", help="run a parameter study from a TOML file (serially or on Dask)")
+    p.add_argument("config", help="study file (TOML), see forcealloc.studies")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--out", default="results.parquet", help="results file (parquet)")
+    p.add_argument("--resume", action="store_true", help="keep points already written, compute the rest")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("methods", help="list the registered force-distribution methods")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.set_defaults(func=_cmd_methods)

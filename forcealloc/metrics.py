@@ -8,7 +8,8 @@ Definitions (one gait cycle, one method; "solved" = samples whose status is ``op
     the smallest ground μ (one value for every foot) at which the method returns
     ``optimal`` at *every* sample of the cycle.  For methods that take μ (they enforce
     friction: LP, QP, SOCP, Chen, ``jung_baek_opt``) it is found by bisection on μ, re-solving
-    the whole cycle (continuity schemes included) at each step; for methods whose forces
+    the whole cycle (continuity schemes included) at each step, down to μ = 1e-4 (a cycle
+    walkable there is reported as walkable at 1e-4); for methods whose forces
     ignore μ (pseudo-inverse, target vector, analytical) it equals ``required_mu`` when every
     sample is solved.  NaN when no μ up to 16 × the cycle's works.
 ``min_normal``
@@ -49,7 +50,8 @@ from .registry import get_method, method_names
 
 __all__ = ["cycle_metrics", "walkable_mu", "compare", "effort_per_sample"]
 
-MU_METHODS_NEED = "friction"
+#: Walkable μ below this is reported as this bound (the bisection stops there).
+MU_FLOOR = 1e-4
 
 
 def effort_per_sample(cs: CycleSolution) -> np.ndarray:
@@ -144,7 +146,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
         if hi > 16 * mu0:
             return math.nan
     lo = 0.0
-    while hi - lo > rtol * hi:
+    # below MU_FLOOR the ground is frictionless for every practical purpose: stop there
+    while hi - lo > rtol * hi and hi > MU_FLOOR:
         mid = 0.5 * (lo + hi)
         if _all_optimal(_with_mu(cycle, mid), method, solver, options):
             hi = mid

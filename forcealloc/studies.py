@@ -1,0 +1,88 @@
+"""Built-in sweep studies (module-level, so Dask can ship them to workers) and their TOML form.
+
+A study config::
+
+    study = "walkable_mu_wave"          # one of STUDIES
+    [grid]                              # swept parameters (lists)
+    speed = [0.8, 1.6]
+    duty_factor = [0.5, 0.6667]
+    stroke = [0.6, 0.77]
+    method = ["pseudo_inverse", "jung_baek_target"]
+    [options]                           # fixed keyword arguments of the study
+    samples = 60
+    rtol = 0.01
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from .errors import ProblemError
+
+__all__ = ["walkable_mu_wave", "walkable_mu_crawl", "STUDIES", "load_config"]
+
+
+def walkable_mu_wave(speed: float, duty_factor: float, method: str, stroke: float | None = None,
+                     alpha: float | None = None, samples: int = 120, rtol: float = 1e-2,
+                     swing_height: float = 0.1, epsilon: float | None = None) -> dict[str, Any]:
+    """Walkable and required μ of ``method`` over Jung–Baek's wave gait at one grid point."""
+    import forcealloc as fa
+
+    cycle = fa.examples.jung_baek_wave(speed, duty_factor, stroke=stroke, samples=int(samples),
+                                       swing_height=swing_height)
+    opts: dict[str, Any] = {}
+    if alpha is not None and method in ("jung_baek_target", "jung_baek_opt"):
+        opts["alpha"] = float(alpha)
+    if epsilon is not None and method == "jung_baek_opt":
+        opts["epsilon"] = float(epsilon)
+    cs = fa.solve_cycle(cycle, method, **opts)
+    m = fa.cycle_metrics(cs)
+    return {"walkable_mu": fa.walkable_mu(cycle, method, rtol=rtol, solution=cs, **opts),
+            "required_mu": m["required_mu"], "min_normal": m["min_normal"],
+            "period": cycle.period, "solved": m["solved"]}
+
+
+def walkable_mu_crawl(case: str, method: str, samples: int = 100, rtol: float = 1e-2) -> dict[str, Any]:
+    """Walkable and required μ of ``method`` over Chen's crawl (load case I, II or fig5)."""
+    import forcealloc as fa
+
+    cycle = fa.examples.chen_crawl(case, samples=int(samples))
+    cs = fa.solve_cycle(cycle, method)
+    m = fa.cycle_metrics(cs)
+    return {"walkable_mu": fa.walkable_mu(cycle, method, rtol=rtol, solution=cs),
+            "required_mu": m["required_mu"], "min_normal": m["min_normal"], "solved": m["solved"]}
+
+
+STUDIES = {"walkable_mu_wave": walkable_mu_wave, "walkable_mu_crawl": walkable_mu_crawl}
+
+
+def load_config(path: str | Path):
+    """(study function, grid, fixed options) of a TOML study file."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    p = Path(path)
+    if not p.exists():
+        raise ProblemError(f"sweep config {p} does not exist")
+    try:
+        cfg = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"{p} is not valid TOML: {exc}") from exc
+    name = cfg.get("study")
+    if name not in STUDIES:
+        raise ProblemError(f"{p}: study must be one of {', '.join(STUDIES)}, got {name!r}")
+    grid = cfg.get("grid")
+    if not isinstance(grid, dict) or not grid:
+        raise ProblemError(f"{p}: a [grid] table of parameter lists is required")
+    options = cfg.get("options", {})
+    return STUDIES[name], grid, options
+
+
+def bind(fn, options):
+    """A picklable fn(**point) with fixed options (functools.partial of a module function)."""
+    import functools
+
+    return functools.partial(fn, **options)

@@ -1,0 +1,211 @@
+"""``fa.sweep``: evaluate a function over a parameter grid, serially or on a Dask cluster.
+
+``sweep(fn, grid)`` calls ``fn(**point)`` for every point of the Cartesian product of
+``grid`` (a dict name → values, in that order) and returns one row per point: the point's
+values, then what ``fn`` returned (a dict), then ``error`` (empty when it succeeded).
+
+* Serially without a client; with a ``dask.distributed.Client`` the points are submitted in
+  chunks (at most ``chunk`` tasks in flight), results are gathered back into grid order, a
+  task whose worker dies is retried (``retries``), and a point that still fails is reported in
+  its row — never dropped.  An exception raised *by fn* is not retried: it is the point's
+  answer (``error`` = its type and message).
+* With ``out=`` every finished chunk is written at once (``<out>.parts/part-NNNNN.parquet``)
+  and the whole table is consolidated into ``out`` at the end; ``resume=True`` reads the parts
+  already written and evaluates only the points that are missing, so an interrupted sweep
+  loses nothing and recomputes nothing.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from .errors import ProblemError
+
+__all__ = ["sweep", "grid_points"]
+
+
+def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """The Cartesian product of ``grid`` as a list of dicts, last key varying fastest."""
+    if not isinstance(grid, Mapping) or not grid:
+        raise ProblemError("grid must be a non-empty dict {parameter name: list of values}")
+    names = list(grid)
+    values = []
+    for k in names:
+        v = grid[k]
+        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+            v = [v]
+        v = list(v)
+        if not v:
+            raise ProblemError(f"grid[{k!r}] is empty; give at least one value")
+        values.append(v)
+    return [dict(zip(names, combo)) for combo in itertools.product(*values)]
+
+
+def _key(point: Mapping[str, Any]) -> str:
+    return json.dumps({k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
+                       for k, v in point.items()}, sort_keys=True, default=str)
+
+
+def _evaluate(fn: Callable, point: dict) -> dict:
+    """Run one point; an exception of fn becomes the row's ``error``."""
+    t0 = time.perf_counter()
+    try:
+        res = fn(**point)
+        if res is None:
+            res = {}
+        if not isinstance(res, Mapping):
+            res = {"value": res}
+        row = {**point, **dict(res), "error": ""}
+    except Exception as exc:  # noqa: BLE001 - reported in the table, by design
+        row = {**point, "error": f"{type(exc).__name__}: {exc}"}
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _evaluate_chunk(fn: Callable, points: list[dict]) -> list[dict]:
+    return [_evaluate(fn, p) for p in points]
+
+
+class _Bar:
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.done, self.enabled, self.t0 = total, 0, enabled, time.perf_counter()
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if self.enabled:
+            w = 30
+            k = int(w * self.done / max(self.total, 1))
+            sys.stderr.write(f"\rsweep [{'#' * k}{'.' * (w - k)}] {self.done}/{self.total} "
+                             f"{time.perf_counter() - self.t0:6.1f} s")
+            sys.stderr.flush()
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+
+
+def _parts_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def _read_parts(out: Path):
+    import pandas as pd
+
+    d = _parts_dir(out)
+    files = sorted(d.glob("part-*.parquet")) if d.exists() else []
+    if not files:
+        return pd.DataFrame(), 0
+    return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True), len(files)
+
+
+def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]], client=None,
+          progress: bool = True, *, chunk: int | None = None, retries: int = 2,
+          out: str | Path | None = None, resume: bool = False):
+    """Evaluate ``fn(**point)`` over the grid; see the module docstring.
+
+    Parameters
+    ----------
+    fn:
+        A picklable function (module-level) returning a dict of results.
+    grid:
+        {parameter: values}; the rows come back in the product's order.
+    client:
+        A ``dask.distributed.Client`` (or None for a serial sweep).
+    chunk:
+        Points per task (default: spread over ~4 tasks per worker, at most 16 points).
+    retries:
+        Times a task is resubmitted when its worker dies.
+    out, resume:
+        Write finished chunks as they arrive and consolidate into ``out`` (parquet);
+        ``resume`` skips points already written there.
+    """
+    import pandas as pd
+
+    points = grid_points(grid)
+    names = list(grid)
+    out_path = Path(out) if out is not None else None
+    done_rows = pd.DataFrame()
+    n_parts = 0
+    if out_path is not None:
+        parts = _parts_dir(out_path)
+        if resume:
+            done_rows, n_parts = _read_parts(out_path)
+        elif parts.exists():
+            for f in parts.glob("part-*.parquet"):
+                f.unlink()
+        parts.mkdir(parents=True, exist_ok=True)
+    done_keys = set()
+    if len(done_rows):
+        done_keys = {_key({k: r[k] for k in names}) for r in done_rows.to_dict("records")}
+    todo = [(i, p) for i, p in enumerate(points) if _key(p) not in done_keys]
+    bar = _Bar(len(points), progress)
+    bar.update(len(points) - len(todo))
+    results: dict[int, dict] = {}
+
+    def record(batch: list[tuple[int, dict]]):
+        nonlocal n_parts
+        for i, row in batch:
+            results[i] = row
+        if out_path is not None and batch:
+            pd.DataFrame([r for _, r in batch]).to_parquet(
+                _parts_dir(out_path) / f"part-{n_parts:05d}.parquet", index=False)
+            n_parts += 1
+        bar.update(len(batch))
+
+    if client is None:
+        step = chunk or 1
+        for s in range(0, len(todo), step):
+            batch = todo[s:s + step]
+            record([(i, _evaluate(fn, p)) for i, p in batch])
+    else:
+        record_distributed(client, fn, todo, chunk, retries, record)
+    rows = done_rows.to_dict("records") if len(done_rows) else []
+    by_key = {_key({k: r[k] for k in names}): r for r in rows}
+    for i, r in results.items():
+        by_key[_key(points[i])] = r
+    table = pd.DataFrame([by_key[_key(p)] for p in points])
+    cols = names + [c for c in table.columns if c not in names and c not in ("error", "seconds")] + ["error", "seconds"]
+    table = table[[c for c in cols if c in table.columns]]
+    table["error"] = table["error"].fillna("")
+    if out_path is not None:
+        table.to_parquet(out_path, index=False)
+    return table
+
+
+def record_distributed(client, fn, todo, chunk, retries, record):
+    """Submit ``todo`` in chunks with bounded in-flight tasks; report worker failures as rows."""
+    from dask.distributed import as_completed
+
+    try:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:  # pragma: no cover
+        n_workers = 1
+    size = chunk or max(1, min(16, math.ceil(len(todo) / (4 * n_workers)) or 1))
+    batches = [todo[s:s + size] for s in range(0, len(todo), size)]
+    in_flight = 2 * n_workers
+    pending = {}
+    it = iter(batches)
+
+    def submit(b):
+        fut = client.submit(_evaluate_chunk, fn, [p for _, p in b], retries=retries, pure=False)
+        pending[fut] = b
+
+    for b in itertools.islice(it, in_flight):
+        submit(b)
+    ac = as_completed(list(pending))
+    for fut in ac:
+        b = pending.pop(fut)
+        try:
+            rows = fut.result()
+            record(list(zip([i for i, _ in b], rows)))
+        except Exception as exc:  # worker died after every retry, or the task could not run
+            msg = f"worker failure after {retries} retries: {type(exc).__name__}: {exc}"
+            record([(i, {**p, "error": msg, "seconds": math.nan}) for i, p in b])
+        nxt = next(it, None)
+        if nxt is not None:
+            submit(nxt)
+            ac.add(list(pending)[-1])
