@@ -371,7 +371,8 @@ def jb_fig10_11(out, quick, files):
 def cross_method(out, quick, files):
     n_c, n_w = (20, 24) if quick else (200, 240)
     cycles = [("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
-              ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w))]
+              ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w)),
+              ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_c))]
     import pandas as pd
 
     eps = 0.4 * fa.robots.jung_baek_hexapod().total_mass * 9.81 / 4
@@ -384,14 +385,14 @@ def cross_method(out, quick, files):
     tab = pd.concat(frames, ignore_index=True)
     write_table(tab, out, "cross_method")
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.4))
     for ax, (name, g) in zip(axes, tab.groupby("cycle", sort=False)):
         vals = g.walkable_mu.replace(np.inf, np.nan)
         ax.barh(g.method, vals.fillna(0))
         ax.set_title(f"walkable μ — {name}")
         ax.grid(alpha=0.3, axis="x")
     _save(fig, out, "cross_method_walkable_mu", files)
-    return [Verdict("cross-method", "all methods on both robots", "—", f"{len(tab)} rows", "table",
+    return [Verdict("cross-method", "all methods on both robots and Go1", "—", f"{len(tab)} rows", "table",
                     "cross_method.md")]
 
 

@@ -82,7 +82,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     import forcealloc as fa
 
-    if args.robot == "chen":
+    if args.robot in ("go1", "solo12"):
+        gait = args.gait or "crawl"
+        make = fa.examples.urdf_crawl if gait == "crawl" else fa.examples.urdf_trot
+        cycle = make(args.robot, samples=args.samples or 80)
+    elif args.robot == "chen":
         if args.gait not in (None, "crawl"):
             raise SystemExit("the chen robot walks the crawl gait (--gait crawl)")
         cycle = fa.examples.chen_crawl(args.case, samples=args.samples or 200)
@@ -135,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle")
-    p.add_argument("--robot", choices=["chen", "jung_baek"], default="chen")
-    p.add_argument("--gait", choices=["crawl", "wave"], default=None)
+    p.add_argument("--robot", choices=["chen", "jung_baek", "go1", "solo12"], default="chen")
+    p.add_argument("--gait", choices=["crawl", "wave", "trot"], default=None)
     p.add_argument("--case", default="II", help="Chen's load case: I, II or fig5")
     p.add_argument("--speed", type=float, default=1.6, help="wave gait body speed [m/s]")
     p.add_argument("--duty-factor", type=float, default=2 / 3, help="wave gait duty factor")

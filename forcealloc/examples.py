@@ -22,7 +22,7 @@ from .gaits import GaitCycle, crawl, wave
 from .robots import chen_quadruped, jung_baek_hexapod
 from .stance import Wrench
 
-__all__ = ["chen_crawl", "jung_baek_wave", "CHEN_LOADS"]
+__all__ = ["chen_crawl", "jung_baek_wave", "urdf_crawl", "urdf_trot", "CHEN_LOADS"]
 
 CHEN_LOADS = {
     "I": Wrench(force=(0.0, 0.0, -250.0)),
@@ -51,3 +51,28 @@ def jung_baek_wave(speed: float = 1.6, duty_factor: float = 2 / 3, stroke: float
     return wave(jung_baek_hexapod(), mu=mu, speed=speed, duty_factor=duty_factor, stroke=stroke,
                 samples=samples, reaction=reaction, swing_height=swing_height,
                 name=f"jung_baek_wave_v{speed:g}_b{duty_factor:.3g}")
+
+
+def urdf_crawl(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: float = 0.08,
+               period: float = 2.0) -> GaitCycle:
+    """A quasi-static crawl (rear-left, front-left, rear-right, front-right, β = 0.8) of a real
+    robot from example-robot-data over its SRDF standing stance, carrying its own weight.
+    The body does not sway, so three-leg phases whose support triangle misses the CoM are
+    infeasible — the per-sample statuses say which."""
+    from .robots import load
+
+    robot = load(name)
+    return crawl(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), sequence=[2, 0, 3, 1],
+                 stride=stride, duty_factor=0.8, period=period, samples=samples, direction=(1.0, 0.0, 0.0),
+                 blend="delta", name=f"{name}_crawl")
+
+
+def urdf_trot(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: float = 0.1,
+              duty_factor: float = 0.6, period: float = 0.6) -> GaitCycle:
+    """A quasi-static trot of a real robot over its standing stance (see ``fa.gaits.trot``)."""
+    from .gaits import trot
+    from .robots import load
+
+    robot = load(name)
+    return trot(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), stride=stride,
+                duty_factor=duty_factor, period=period, samples=samples, name=f"{name}_trot")

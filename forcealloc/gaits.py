@@ -29,7 +29,7 @@ from .linalg import horizontal_min_norm
 from .stance import Stance, Wrench
 from .trajectory import swing
 
-__all__ = ["GaitCycle", "Event", "crawl", "wave", "schedule"]
+__all__ = ["GaitCycle", "Event", "crawl", "trot", "wave", "schedule"]
 
 
 @dataclass(frozen=True)
@@ -214,6 +214,7 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     moves ``stride`` per cycle along ``direction``; a swinging foot lands ``stride`` further
     in the world.  ``load`` is one Wrench or a function of time.
     """
+    robot = robot.legged() if hasattr(robot, "legged") else robot
     feet0 = np.asarray(robot.nominal_feet if feet0 is None else feet0, dtype=float)
     L = len(feet0)
     sequence = list(range(L)) if sequence is None else list(sequence)
@@ -250,6 +251,40 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
                      duty_factor=duty_factor, blend=blend, stance_at=stance_at, name=name,
                      extras={"speed": speed, "stride": stride, "sequence": sequence})
+
+
+# --- trot ---------------------------------------------------------------------------------
+def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((0, 3), (1, 2)),
+         stride: float = 0.1, duty_factor: float = 0.6, period: float = 0.6, samples: int = 120,
+         direction=(1.0, 0.0, 0.0), swing_height: float = 0.03, name: str = "trot") -> GaitCycle:
+    """Quasi-static trot of a quadruped: the diagonal ``pairs`` swing half a cycle apart, each
+    for (1 − β) T.  With β > 1/2 there are four-leg phases between the two-leg ones; a two-leg
+    phase is only statically feasible when the load line meets the diagonal, which is what the
+    per-sample statuses then show (nothing is hidden)."""
+    robot = robot.legged() if hasattr(robot, "legged") else robot
+    feet0 = np.asarray(robot.nominal_feet, dtype=float)
+    L = len(feet0)
+    if sorted(i for pr in pairs for i in pr) != list(range(L)):
+        raise ProblemError(f"pairs must partition the legs 0..{L - 1}, got {pairs}")
+    if not 0.5 <= duty_factor < 1:
+        raise ProblemError(f"a trot needs 1/2 <= duty_factor < 1, got {duty_factor}")
+    lift = np.zeros(L)
+    for k, pr in enumerate(pairs):
+        for leg in pr:
+            lift[leg] = k * period / len(pairs)
+    swing_time = (1 - duty_factor) * period
+    times = _times(period, samples)
+    speed = stride / period
+    support, p, v, a, events = schedule(feet0, lift, swing_time=swing_time, period=period, speed=speed,
+                                        direction=direction, stride_world=stride, times=times,
+                                        swing_height=swing_height)
+    load_fn = load if callable(load) else (lambda t: load)
+    stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
+                                 time=float(t)) for k, t in enumerate(times))
+    return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
+                     feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
+                     duty_factor=duty_factor, blend=None, name=name,
+                     extras={"speed": speed, "stride": stride, "pairs": pairs})
 
 
 # --- wave ---------------------------------------------------------------------------------

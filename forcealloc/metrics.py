@@ -39,6 +39,7 @@ Definitions (one gait cycle, one method; "solved" = samples whose status is ``op
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -199,7 +200,8 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         efforts[m] = effort_per_sample(cs)
         rows.append(row)
     E = np.array([efforts[m] for m in methods])
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():   # samples no method solved are all-NaN columns
+        warnings.simplefilter("ignore", RuntimeWarning)
         best = np.nanmin(np.where(np.isfinite(E), E, np.nan), axis=0) if len(E) else None
     for row, e in zip(rows, E):
         solved = np.isfinite(e)

@@ -2,6 +2,7 @@
 
 from .chen import ChenLeg, ChenQuadruped, chen_quadruped
 from .jung_baek import JungBaekHexapod, PantographLeg, jung_baek_hexapod
+from .urdf import UrdfRobot, from_urdf, load
 
 __all__ = ["ChenLeg", "ChenQuadruped", "chen_quadruped", "JungBaekHexapod", "PantographLeg",
-           "jung_baek_hexapod"]
+           "jung_baek_hexapod", "UrdfRobot", "from_urdf", "load"]
