@@ -15,7 +15,6 @@ A study config::
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-import time
 import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -496,6 +495,36 @@ def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]
         raise SolverError(f"solver {name} is not installed (installed: "
                           f"{', '.join(cp.installed_solvers())}); pip install it or pick another")
     return name
+
+
+def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -> tuple[str, float]:
+    """Solve a (small, method-specific) CVXPY problem with forcealloc's defaults; return
+    (forcealloc status, solver-reported time).  Backend exceptions become SolverError."""
+    opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
+    try:
+        with quiet():
+            problem.solve(solver=solver, **opts)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"{solver} failed{' on ' + what if what else ''}: {exc}") from exc
+    except Exception as exc:
+        raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
+    stats = problem.solver_stats
+    t = float(stats.solve_time) if stats and stats.solve_time is not None else math.nan
+    return CVXPY_STATUS.get(problem.status, "error"), t
+
+
+def solve_quadratic(stance, solver, options, *, friction: str, solvers: tuple[str, ...]) -> RawResult:
+    """The whole solve of ``qp_pyramid`` / ``socp_cone``: parse Q, p, w_c; scale; solve the
+    cached problem of this shape; report the physical objective."""
+    Q, p, w_c = quadratic_objective(stance, options)
+    sigma = stance.scale()
+    L, q = scaled_quadratic(stance, sigma, Q, p, w_c)
+    name = cvxpy_solver_name(solver, "CLARABEL", solvers)
+    shape = Shape.of(stance, friction, "quad")
+    status, forces, extras = solve_parametric(stance, shape, name, options.get("solver_options"),
+                                              L=L, q=q, sigma=sigma)
+    obj = physical_quadratic(stance, forces, Q, p, w_c) if forces is not None else math.nan
+    return raw(status, forces, obj, name, extras)
 
 
 def raw(status, forces, objective, solver, extras, message="") -> RawResult:

@@ -56,7 +56,7 @@ import numpy as np
 
 import cvxpy as cp
 
-from forcealloc.errors import NotApplicable, ProblemError, SolverError
+from forcealloc.errors import NotApplicable, ProblemError
 from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
 from forcealloc.stance import grasp_matrix
@@ -234,17 +234,7 @@ def solve(stance, solver, options):
             gp.value = red["gr"]
             Mp.value = red["BN"]
             rp.value = red["r"]
-            opts = {**C.DEFAULT_SOLVER_OPTIONS.get(name, {}), **(options.get("solver_options") or {})}
-            try:
-                with C.quiet():
-                    prob.solve(solver=name, **opts)
-            except cp.error.SolverError as exc:
-                raise SolverError(f"{name} failed on the reduced QP: {exc}") from exc
-            except Exception as exc:
-                raise SolverError(f"{name} raised {type(exc).__name__}: {exc}") from exc
-            status = C.CVXPY_STATUS.get(prob.status, "error")
-            stats = prob.solver_stats
-            solve_time = float(stats.solve_time) if stats and stats.solve_time is not None else math.nan
+            status, solve_time = C.run(prob, name, options.get("solver_options"), "the reduced QP")
             x = None if xv.value is None else np.asarray(xv.value, dtype=float).copy()
         if status not in ("optimal", "inaccurate") or x is None:
             return RawResult(None, status, math.nan, name, solve_time, extras=extras)

@@ -53,7 +53,6 @@ import numpy as np
 
 import cvxpy as cp
 
-from forcealloc.errors import SolverError
 from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
 
@@ -120,17 +119,8 @@ def solve(stance, solver, options):
     prob, u, eq, Bp, cp_, lock = _dual_problem(*B.shape)
     with lock:
         Bp.value, cp_.value = B, c
-        try:
-            with C.quiet():
-                prob.solve(solver=name, **{**C.DEFAULT_SOLVER_OPTIONS.get(name, {}),
-                                           **(options.get("solver_options") or {})})
-        except cp.error.SolverError as exc:
-            raise SolverError(f"{name} failed on the compact dual: {exc}") from exc
-        except Exception as exc:
-            raise SolverError(f"{name} raised {type(exc).__name__}: {exc}") from exc
+        _, extras["solver_time"] = C.run(prob, name, options.get("solver_options"), "the compact dual")
         status = prob.status
-        stats = prob.solver_stats
-        extras["solver_time"] = float(stats.solve_time) if stats and stats.solve_time is not None else math.nan
         extras["dual_status"] = status
         if status == cp.OPTIMAL:
             y = -np.asarray(eq.dual_value, dtype=float).reshape(-1)

@@ -45,7 +45,7 @@ import numpy as np
 
 import cvxpy as cp
 
-from forcealloc.errors import ProblemError, SolverError
+from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _cvxpy as C
@@ -136,17 +136,7 @@ def solve(stance, solver, options):
                              - fplus[list(np.flatnonzero(hi))]) / sigma
         if prob.eps is not None:
             prob.eps.value = eps / sigma
-        opts = {**C.DEFAULT_SOLVER_OPTIONS.get(name, {}), **(options.get("solver_options") or {})}
-        try:
-            with C.quiet():
-                prob.problem.solve(solver=name, **opts)
-        except cp.error.SolverError as exc:
-            raise SolverError(f"{name} failed on the Jung–Baek QP: {exc}") from exc
-        except Exception as exc:
-            raise SolverError(f"{name} raised {type(exc).__name__}: {exc}") from exc
-        status = C.CVXPY_STATUS.get(prob.problem.status, "error")
-        stats = prob.problem.solver_stats
-        t_solver = float(stats.solve_time) if stats and stats.solve_time is not None else math.nan
+        status, t_solver = C.run(prob.problem, name, options.get("solver_options"), "the Jung–Baek QP")
         df = None if prob.df.value is None else np.asarray(prob.df.value, dtype=float) * sigma
     if status not in ("optimal", "inaccurate") or df is None:
         msg = ""

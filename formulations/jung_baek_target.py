@@ -27,7 +27,6 @@ Options: ``alpha`` (default 0.5, in [0, 1]), ``normalize`` (default True).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

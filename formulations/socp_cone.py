@@ -37,15 +37,7 @@ SOLVERS = ("CLARABEL", "SCS")
 
 
 def solve(stance, solver, options):
-    Q, p, w_c = C.quadratic_objective(stance, options)
-    sigma = stance.scale()
-    L, q = C.scaled_quadratic(stance, sigma, Q, p, w_c)
-    name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
-    shape = C.Shape.of(stance, "cone", "quad")
-    status, forces, extras = C.solve_parametric(stance, shape, name, options.get("solver_options"),
-                                                L=L, q=q, sigma=sigma)
-    obj = C.physical_quadratic(stance, forces, Q, p, w_c) if forces is not None else float("nan")
-    return C.raw(status, forces, obj, name, extras)
+    return C.solve_quadratic(stance, solver, options, friction="cone", solvers=SOLVERS)
 
 
 SPEC = register(MethodSpec(

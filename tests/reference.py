@@ -16,7 +16,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import lsq_linear
 
-import forcealloc as fa
 
 
 def _frames(stance):
@@ -117,7 +116,6 @@ def highs_margin_lp(stance):
     """max s s.t. equilibrium, (μ/√2) n·f − |t_k·f| ≥ s, s ≥ 0, bounds, torque: highspy API."""
     n3 = 3 * stance.n
     E, e, C, d = linear_constraints(stance, "none")
-    rows, rhs = [C], [d]
     # pyramid rows with the margin: t·f − k n·f + s ≤ 0
     P = []
     for i, (c, (t1, t2, nn)) in enumerate(zip(stance.contacts, _frames(stance))):

@@ -164,10 +164,16 @@ def test_chen_touch_down_force_rises_from_zero(crawl_II, chen_II):
         fz = ramp[:, 2]
         assert np.all(np.diff(fz) > 0)                      # rises ...
         np.testing.assert_allclose(np.diff(fz), np.diff(fz)[0], rtol=1e-9)   # ... linearly (δ)
-        # and reaches the three-leg value at the next lift-off
-        nxt = k + 10
-        target = chen_II.extras["blend"][k + 9][1] / 0.9
-        assert np.all(np.isfinite(target)) and nxt <= 200
+        # ... towards leg j's force in the three-leg solution at the next lift-off (eq. 12)
+        t_k, k_leg = min((e.time, e.leg) for e in crawl_II.events
+                         if e.kind == "lift-off" and e.time > crawl_II.times[k] + 1e-12) \
+            if k < 150 else (1.0, 2)
+        mask = np.ones(4, bool)
+        mask[k_leg] = False
+        three = fa.solve(crawl_II.stance_at(t_k, mask), method="chen_reduced_qp")
+        f_target = three.forces[list(np.flatnonzero(mask)).index(leg)]
+        delta = (crawl_II.times[k + 9] - crawl_II.times[k]) / (t_k - crawl_II.times[k])
+        np.testing.assert_allclose(chen_II.forces[k + 9, leg], delta * f_target, atol=1e-9)
 
 
 def test_chen_leg2_torques_within_limits(crawl_II, chen_II):

@@ -49,7 +49,6 @@ neglected.  It is kept to show how much the choice matters, not as the physics.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 

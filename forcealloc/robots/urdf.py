@@ -22,7 +22,6 @@ configurations) that the ``example-robot-data`` package ships as data.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Sequence
 
