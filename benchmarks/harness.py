@@ -21,7 +21,8 @@ import numpy as np
 
 import forcealloc as fa
 
-__all__ = ["builtin_cycles", "run", "summarize", "environment", "write_table", "Progress"]
+__all__ = ["builtin_cycles", "run", "summarize", "environment", "write_table", "write_report",
+           "Progress"]
 
 
 def builtin_cycles(quick: bool = False) -> Iterator[tuple[str, fa.GaitCycle]]:
@@ -130,6 +131,23 @@ def markdown(df) -> str:
     for row in df.itertuples(index=False):
         lines.append("| " + " | ".join(fmt(v) for v in row) + " |")
     return "\n".join(lines)
+
+
+def write_report(long, out: str | Path, name: str = "harness") -> list[Path]:
+    """The long table as CSV, its summary as CSV + Markdown, and ``name.md`` with the
+    environment (package versions, CPU) the numbers were measured on."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(long)
+    files = [out / f"{name}_long.csv"]
+    long.to_csv(files[0], index=False)
+    files += write_table(summary, out, f"{name}_summary")
+    env = environment()
+    text = [f"# forcealloc benchmark: {name}", "", markdown(summary), "", "## Environment", ""]
+    text += [f"- {k}: {v}" for k, v in env.items()]
+    (out / f"{name}.md").write_text("\n".join(text) + "\n")
+    files.append(out / f"{name}.md")
+    return files
 
 
 class Progress:
