@@ -33,7 +33,7 @@ Definitions (one gait cycle, one method; "solved" = samples whose status is ``op
     not comparable with each other, so the common effort yardstick is used.)
 ``time_*``
     median / p95 / max of the solver-reported time per stance (compute time for closed forms)
-    and median / p95 of the wall time per ``solve`` call [s].
+    and median / p95 / max of the wall time per ``solve`` call [s].
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def cycle_metrics(cs: CycleSolution, *, periodic: bool = True) -> dict[str, Any]
         "switch_jump": switch,
         "effort": float(np.nanmean(eff)) if ok.any() else math.nan,
         "time_median": q(st, 50), "time_p95": q(st, 95), "time_max": q(st, 100),
-        "wall_median": q(wt, 50), "wall_p95": q(wt, 95),
+        "wall_median": q(wt, 50), "wall_p95": q(wt, 95), "wall_max": q(wt, 100),
     }
 
 
@@ -209,6 +209,6 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
                                 if solved.any() else math.nan)
     cols = ["method", "kind", "samples", "solved", "required_mu", "walkable_mu", "min_normal",
             "violations", "max_jump", "switch_jump", "effort", "objective_gap", "time_median",
-            "time_p95", "time_max", "wall_median", "wall_p95"]
+            "time_p95", "time_max", "wall_median", "wall_p95", "wall_max"]
     df = pd.DataFrame(rows)[cols]
     return (df, sols) if return_solutions else df
