@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import ProblemError, SolverError
 from .solution import FEASIBILITY_RTOL, violations
-from .stance import Stance
+from .stance import Stance, grasp_matrix
 
 __all__ = ["required_friction", "FrictionRequirement"]
 
@@ -156,10 +156,7 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     free_shape = C.Shape.of(stance, None, "quad")
     f0 = _feasible(stance, free_shape, sigma, 1.0, L, q, "none")
     if f0 is None:
-        A = stance.positions[stance.free]
-        from .stance import grasp_matrix
-
-        Af = grasp_matrix(A)
+        Af = grasp_matrix(stance.positions[stance.free])
         rank = int(np.linalg.matrix_rank(Af, tol=1e-9 * max(1.0, float(np.max(np.abs(Af))))))
         Wt = stance.reduced_load()
         g = np.linalg.lstsq(Af, -Wt, rcond=None)[0]

@@ -148,14 +148,11 @@ def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
             message = ("solver claimed optimal but the forces violate "
                        + ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
                        + f" (tolerance {tol:.3g}); tighten the solver tolerances or try another solver")
-    if status == "optimal":
         # what the forces do physically (exact cone, f_n bounds, torques), whatever the method
         # enforces: methods that ignore friction or f_n >= 0 say so here instead of hiding it
         phys = violations(stance, forces, friction="cone")
         extras["physical_violations"] = phys
         ignored = {"friction", "normal_min", "normal_max", "torque"} - set(spec.enforces)
-        if spec.friction == "none":
-            ignored.add("friction")
         if phys["count"] and any(phys[k] > 0 for k in ignored):
             notes = _physical_notes(stance, forces, ignored)
             if notes:

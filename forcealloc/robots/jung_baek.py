@@ -210,41 +210,37 @@ class JungBaekHexapod:
         return out
 
     def loads(self, feet, feet_v, feet_a, support, reaction: str = "momentum"):
-        """Per-sample load on the body (list of Wrench) and the states used."""
+        """Per-sample load on the body (list of Wrench) and the states used (vectorised)."""
+        if reaction not in ("momentum", "actuator"):
+            raise ProblemError(f"reaction must be 'momentum' or 'actuator', got {reaction!r}")
         st = self.leg_states(feet, feet_v, feet_a)
         k = feet.shape[0]
-        m = self.leg.masses
-        I = self.leg.inertias
         gvec = np.array([0.0, 0.0, -G])
-        loads = []
-        for t in range(k):
-            F = self.body_mass * gvec
-            M = np.zeros(3)
-            for i in range(6):
-                hip = self.hips[i]
-                if reaction == "momentum":
-                    for j in range(4):
-                        c = hip + np.array([st["c"][t, i, j, 0], 0.0, st["c"][t, i, j, 1]])
-                        acc = np.array([st["cdd"][t, i, j, 0], 0.0, st["cdd"][t, i, j, 1]])
-                        f = m[j] * (gvec - acc)
-                        F = F + f
-                        M = M + np.cross(c, f)
-                        M[1] -= I[j] * st["thdd"][t, i, j]
-                elif reaction == "actuator":
-                    # the paper's reading: each leg's weight at its hip, and for a transfer leg
-                    # the reaction −Q_x of its x actuator, along x at A (at the hip's height)
-                    w = self.leg.mass * gvec
-                    F = F + w
-                    M = M + np.cross(hip, w)
-                    if not support[t, i]:
-                        A = hip + np.array([st["q"][t, i, 0], 0.0, 0.0])
-                        fa = np.array([-st["Q"][t, i, 0], 0.0, 0.0])
-                        F = F + fa
-                        M = M + np.cross(A, fa)
-                else:
-                    raise ProblemError(f"reaction must be 'momentum' or 'actuator', got {reaction!r}")
-            loads.append(Wrench(F, M))
-        return loads, st
+
+        def xz(a):  # (..., 2) plane coordinates -> (..., 3) body vectors (y = 0)
+            return np.stack([a[..., 0], np.zeros(a.shape[:-1]), a[..., 1]], axis=-1)
+
+        F = np.tile(self.body_mass * gvec, (k, 1))
+        M = np.zeros((k, 3))
+        if reaction == "momentum":
+            c = self.hips[None, :, None, :] + xz(st["c"])                   # (k, 6, 4, 3)
+            f = self.leg.masses[None, None, :, None] * (gvec - xz(st["cdd"]))
+            F += f.sum(axis=(1, 2))
+            M += np.cross(c, f).sum(axis=(1, 2))
+            M[:, 1] -= (self.leg.inertias[None, None, :] * st["thdd"]).sum(axis=(1, 2))
+        else:
+            # the paper's reading: each leg's weight at its hip, and for a transfer leg the
+            # reaction −Q_x of its x actuator, along x at A (at the hip's height)
+            w = self.leg.mass * gvec
+            F += 6 * w
+            M += np.cross(self.hips, w).sum(axis=0)
+            transfer = ~np.asarray(support, dtype=bool)                        # (k, 6)
+            A = self.hips[None] + xz(np.stack([st["q"][..., 0], np.zeros((k, 6))], axis=-1))
+            fa = np.zeros((k, 6, 3))
+            fa[..., 0] = np.where(transfer, -st["Q"][..., 0], 0.0)
+            F += fa.sum(axis=1)
+            M += np.cross(A, fa).sum(axis=1)
+        return [Wrench(F[t], M[t]) for t in range(k)], st
 
     def stance(self, feet, mu: float, load: Wrench, legs, **kw) -> Stance:
         feet = np.asarray(feet, dtype=float)
