@@ -26,6 +26,7 @@ The objective is one of
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import threading
 import warnings
@@ -483,6 +484,13 @@ def _swallow_highs_banner() -> None:
         pass
 
 
+@functools.lru_cache(maxsize=1)
+def installed_solvers() -> frozenset[str]:
+    """CVXPY's installed solvers, looked up once per process: ``cp.installed_solvers()``
+    probes every solver's import on each call (≈ 4 ms, as long as the solve itself)."""
+    return frozenset(cp.installed_solvers())
+
+
 def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]) -> str:
     """Normalise and check a solver name against the method's list and what is installed."""
     name = (solver or default).upper()
@@ -491,9 +499,9 @@ def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]
     if name not in allowed:
         raise ProblemError(f"solver {solver!r} is not supported by this method; "
                            f"choose one of: {', '.join(allowed)}")
-    if name not in cp.installed_solvers():
+    if name not in installed_solvers():
         raise SolverError(f"solver {name} is not installed (installed: "
-                          f"{', '.join(cp.installed_solvers())}); pip install it or pick another")
+                          f"{', '.join(sorted(installed_solvers()))}); pip install it or pick another")
     return name
 
 
