@@ -18,17 +18,38 @@ Continuity schemes (``continuity=``)
 
 Every sample is returned with its own status — nothing is dropped; forces of swinging legs
 are NaN.
+
+Backends (``backend=``)
+-----------------------
+``"cvxpy"`` — the reference: every sample through :func:`forcealloc.solve` (the declarative
+    formulation, one compiled problem per shape).
+``"fast"`` — the method's batch function (``MethodSpec.batch``): the samples are grouped by
+    structure (:func:`forcealloc.batch.group`) and each group is solved at once — numpy closed
+    forms, or the batched interior-point method of ``formulations/_ipm.py`` for the LP, QP
+    and SOCP.  Every ``optimal`` answer passes the same truthfulness check as ``solve``
+    (:func:`forcealloc.batch.verify`); samples the fast path cannot certify (rank-deficient
+    contacts, no convergence, unboundedness) are solved on the reference path, so no status
+    is guessed.  Needs a method with a fast path, no ``solver=`` (the fast path is its own
+    solver), only options it honours, and no ``"previous"`` continuity (which chains the
+    samples).
+``"auto"`` (default) — ``"fast"`` when those conditions hold, else ``"cvxpy"``;
+    ``CycleSolution.backend`` says what ran.
+
+On the fast path the per-sample :class:`~forcealloc.Solution` objects are built lazily (on
+first access of ``CycleSolution.solutions``), with the same checks and messages as
+``solve``; a sample's ``wall_time`` is its share of the batch's wall time.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import ProblemError
+from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .solution import Solution
 from .solve import solve
@@ -50,35 +71,50 @@ class CycleSolution:
         samples whose solve failed).
     status:
         (T,) status per sample.
-    solutions:
-        The per-sample :class:`~forcealloc.Solution` objects.
     times, legs, support:
         As in the cycle (for a plain list of stances: legs are contact positions).
     method, continuity:
         What was solved, and how consecutive samples were coupled.
+    objective, solve_time, wall_time:
+        (T,) per sample: the method's objective, the solver-reported time and the wall time
+        [s] (on the fast path, the batch's wall time shared out over its samples).
+    backend:
+        ``"cvxpy"`` or ``"fast"`` (the module docstring); ``extras["fallback"]`` lists the
+        samples the fast path handed to the reference path.
+    solutions:
+        The per-sample :class:`~forcealloc.Solution` objects (built on first access on the
+        fast path).
     """
 
     forces: np.ndarray
     status: np.ndarray
-    solutions: tuple[Solution, ...]
     times: np.ndarray
     legs: tuple[str, ...]
     support: np.ndarray
     method: str
     continuity: str
+    objective: np.ndarray
+    solve_time: np.ndarray
+    wall_time: np.ndarray
+    backend: str = "cvxpy"
     extras: dict[str, Any] = field(default_factory=dict)
+    _items: tuple = field(default=(), repr=False)
 
     def __len__(self) -> int:
-        return len(self.solutions)
+        return len(self.status)
+
+    @property
+    def solutions(self) -> tuple[Solution, ...]:
+        cached = self.__dict__.get("_solutions")
+        if cached is None:
+            cached = tuple(it if isinstance(it, Solution) else it() for it in self._items)
+            object.__setattr__(self, "_solutions", cached)
+        return cached
 
     @property
     def ok(self) -> bool:
         """True when every sample is optimal."""
         return bool(np.all(self.status == "optimal"))
-
-    @property
-    def objective(self) -> np.ndarray:
-        return np.array([s.objective for s in self.solutions])
 
     @property
     def friction_ratio(self) -> np.ndarray:
@@ -160,9 +196,90 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options) -> dict[int, tu
     return out
 
 
+def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options):
+    """Chen's δ blend applied to the cycle's stances: ({sample: (leg, force)}, stances with the
+    blended leg fixed).  Cached on the cycle per (method, solver, options) when the options
+    are plain values, so re-solving a cycle does not re-solve the blend targets."""
+    try:
+        key = (spec.name, solver, tuple(sorted((k, v) for k, v in options.items())))
+        hash(key)
+    except TypeError:
+        key = None
+    cache = gc.__dict__.setdefault("_blend_cache", {})
+    if key is not None and key in cache:
+        return cache[key]
+    fixed = _delta_fixed(gc, spec.name, solver, options)
+    out = []
+    for k, s in enumerate(stances):
+        if k in fixed:
+            leg, f = fixed[k]
+            if np.all(np.isfinite(f)):
+                s = s.replace(fixed={list(np.flatnonzero(gc.support[k])).index(leg): f})
+        out.append(s)
+    result = (fixed, out)
+    if key is not None:
+        cache[key] = result
+    return result
+
+
+def _batchable(spec, solver, options, use_prev) -> str:
+    """'' when the fast path can run, else why not."""
+    if spec.batch is None:
+        return f"method {spec.name!r} has no fast path"
+    if use_prev:
+        return "'previous' continuity chains the samples (each needs the last one's forces)"
+    if solver is not None and str(solver) != spec.batch_solver:
+        return (f"solver={solver!r} was asked for; the fast path runs {spec.batch_solver!r} "
+                "(pass solver=None)")
+    extra = [k for k, v in options.items()
+             if k not in spec.batch_options and not (k == "w_c" and not v)]
+    if extra:
+        return f"option(s) {', '.join(extra)} are not supported by the fast path"
+    return ""
+
+
+def _fast(stances: list[Stance], spec, options, diagnose: bool):
+    """Run the method's batch function over the stances: per sample (status, forces,
+    objective, solver time, item) where item builds the Solution lazily; None for samples
+    handed back to the reference path."""
+    from . import batch as B
+    from .registry import RawResult
+    from .solve import _finish
+
+    t0 = time.perf_counter()
+    out: list[Any] = [None] * len(stances)
+    for grp in B.group(stances):
+        res = spec.batch(grp, options)
+        status = np.asarray(res.status, dtype=object).copy()
+        opt = status == "optimal"
+        if opt.any():
+            good = B.verify(grp, res.forces, spec.friction, spec.enforces)
+            status[opt & ~good] = B.FALLBACK
+        for r, k in enumerate(grp.index):
+            st = status[r]
+            if st == B.FALLBACK:
+                continue
+            out[k] = (st, res.forces[r], float(res.objective[r]), res.solver,
+                      res.messages.get(r, ""), {name: v[r] for name, v in res.extras.items()})
+    wall = (time.perf_counter() - t0) / max(1, sum(o is not None for o in out))
+
+    def lazy(stance, st, F, obj, solver, msg, ext):  # noqa: PLR0913
+        def build():
+            raw = RawResult(F if st == "optimal" else None, st, obj, solver, math.nan, msg,
+                            {**ext, "backend": "fast"})
+            sol = _finish(stance, spec, raw, time.perf_counter(), strict=False, diagnose=diagnose)
+            return replace(sol, wall_time=wall, solve_time=wall)
+        return build
+
+    items: list[Any] = []
+    for k, o in enumerate(out):
+        items.append(None if o is None else (o[0], o[1], o[2], lazy(stances[k], *o)))
+    return items, wall
+
+
 def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", solver: str | None = None,
-                *, continuity: str = "auto", diagnose: bool = False, stop_on_failure: bool = False,
-                **options) -> CycleSolution:
+                *, continuity: str = "auto", backend: str = "auto", diagnose: bool = False,
+                stop_on_failure: bool = False, **options) -> CycleSolution:
     """Solve every sample of a gait cycle (or a list of stances) with one method.
 
     Parameters
@@ -173,6 +290,9 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
         As for :func:`forcealloc.solve`.
     continuity:
         ``"auto"``, ``"delta"``, ``"previous"``, ``"delta+previous"`` or ``"none"`` (module doc).
+    backend:
+        ``"auto"`` (default), ``"fast"`` or ``"cvxpy"`` (module doc).  ``"fast"`` raises
+        :class:`~forcealloc.NotApplicable` with the reason when the fast path cannot run.
     diagnose:
         Passed to :func:`forcealloc.solve` (off by default: it costs a bisection per
         infeasible sample).
@@ -184,50 +304,87 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
 
     stances, times, legs, support, gc = _as_cycle(cycle)
     spec = get_method(method)
+    spec.check_options(options)
     if continuity not in ("auto", "delta", "previous", "delta+previous", "none"):
         raise ProblemError(f"continuity must be 'auto', 'delta', 'previous', 'delta+previous' or 'none', "
                            f"got {continuity!r}")
+    if backend not in ("auto", "fast", "cvxpy"):
+        raise ProblemError(f"backend must be 'auto', 'fast' or 'cvxpy', got {backend!r}")
     use_prev = "previous" in continuity or (
         continuity == "auto" and (spec.name == "jung_baek_opt" or options.get("w_c", 0)))
     use_delta = "delta" in continuity or (continuity == "auto" and gc is not None and gc.blend == "delta")
     if use_delta and gc is None:
         raise ProblemError("the delta blend needs a GaitCycle (its events and stance_at)")
-    fixed = _delta_fixed(gc, method, solver, options) if use_delta else {}
+    why_not = _batchable(spec, solver, options, use_prev) if backend != "cvxpy" else "backend='cvxpy'"
+    if backend == "fast" and why_not:
+        raise NotApplicable(f"backend='fast' cannot run: {why_not}; use backend='auto' or 'cvxpy'")
+    use_fast = not why_not
+    if use_delta:
+        fixed, stances = _blended(gc, stances, spec, solver, options)
+    else:
+        fixed = {}
     Tn, L = support.shape
     forces = np.full((Tn, L, 3), np.nan)
-    sols = []
+    status = np.empty(Tn, dtype=object)
+    objective = np.full(Tn, np.nan)
+    solve_time = np.full(Tn, np.nan)
+    wall_time = np.full(Tn, np.nan)
+    items: list[Any] = []
+    fast_items, fast_wall = _fast(stances, spec, options, diagnose) if use_fast else (None, math.nan)
+    fallback: list[int] = []
     prev_leg_forces = None
+    n = 0
     for k, s in enumerate(stances):
         contact_legs = list(np.flatnonzero(support[k]))
-        if k in fixed:
-            leg, f = fixed[k]
-            if np.all(np.isfinite(f)):
-                s = s.replace(fixed={contact_legs.index(leg): f})
+        if fast_items is not None and fast_items[k] is not None:
+            st, F, obj, build = fast_items[k]
+            item: Any = build
+            f_k = F
+        else:
+            if fast_items is not None:
+                fallback.append(k)
+            if use_prev:
+                if prev_leg_forces is None:
+                    warm = {key: v for key, v in options.items() if key not in _CONTINUITY_OPTIONS}
+                    first = solve(s, method=method, solver=solver, diagnose=False, **warm)
+                    prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
+                else:
+                    prev = np.nan_to_num(prev_leg_forces[contact_legs])
+                s = s.replace(previous=prev)
+            sol = solve(s, method=method, solver=solver, diagnose=diagnose, **options)
+            st, obj, item, f_k = sol.status, sol.objective, sol, sol.forces
+            solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time
+        status[k] = st
+        objective[k] = obj
+        forces[k, contact_legs] = f_k
+        if not isinstance(item, Solution):
+            wall_time[k] = np.nan  # filled below
+        items.append(item)
+        n = k + 1
         if use_prev:
-            if prev_leg_forces is None:
-                warm = {key: v for key, v in options.items() if key not in _CONTINUITY_OPTIONS}
-                first = solve(s, method=method, solver=solver, diagnose=False, **warm)
-                prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
-            else:
-                prev = np.nan_to_num(prev_leg_forces[contact_legs])
-            s = s.replace(previous=prev)
-        sol = solve(s, method=method, solver=solver, diagnose=diagnose, **options)
-        sols.append(sol)
-        forces[k, contact_legs] = sol.forces
-        prev_leg_forces = np.zeros((L, 3))
-        if sol.status == "optimal":
-            prev_leg_forces[contact_legs] = sol.forces
-        elif k > 0:
-            prev_leg_forces = np.nan_to_num(forces[k - 1])
-        if stop_on_failure and sol.status != "optimal":
+            prev_leg_forces = np.zeros((L, 3))
+            if st == "optimal":
+                prev_leg_forces[contact_legs] = f_k
+            elif k > 0:
+                prev_leg_forces = np.nan_to_num(forces[k - 1])
+        if stop_on_failure and st != "optimal":
             break
-    n = len(sols)
+    if fast_items is not None:
+        share = [k for k in range(n) if not isinstance(items[k], Solution)]
+        if share:
+            wall_time[share] = fast_wall
+            solve_time[share] = fast_wall
     extras = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
+    if use_fast:
+        extras["fallback"] = fallback
+    elif backend == "auto":
+        extras["fast_path_skipped"] = why_not
     if n < Tn:
         extras["stopped_at"] = n - 1
     return CycleSolution(
-        forces=forces[:n], status=np.array([s.status for s in sols]), solutions=tuple(sols),
-        times=times[:n], legs=legs, support=support[:n], method=spec.name,
+        forces=forces[:n], status=status[:n].astype(str), times=times[:n], legs=legs,
+        support=support[:n], method=spec.name,
         continuity="+".join([x for x, on in (("delta", use_delta), ("previous", use_prev)) if on]) or "none",
-        extras=extras,
+        objective=objective[:n], solve_time=solve_time[:n], wall_time=wall_time[:n],
+        backend="fast" if use_fast else "cvxpy", extras=extras, _items=tuple(items),
     )

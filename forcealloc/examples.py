@@ -22,7 +22,7 @@ from .gaits import GaitCycle, crawl, wave
 from .robots import chen_quadruped, jung_baek_hexapod
 from .stance import Wrench
 
-__all__ = ["chen_crawl", "jung_baek_wave", "urdf_crawl", "urdf_trot", "CHEN_LOADS"]
+__all__ = ["chen_crawl", "jung_baek_wave", "urdf_crawl", "urdf_trot", "random_sequence", "CHEN_LOADS"]
 
 CHEN_LOADS = {
     "I": Wrench(force=(0.0, 0.0, -250.0)),
@@ -76,3 +76,42 @@ def urdf_trot(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: 
     robot = load(name)
     return trot(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), stride=stride,
                 duty_factor=duty_factor, period=period, samples=samples, name=f"{name}_trot")
+
+
+def random_sequence(samples: int = 1000, *, feet: int = 4, seed: int = 0, level: bool = False,
+                    torque: bool = True, mu: tuple[float, float] = (0.5, 1.0)) -> list:
+    """A reproducible sequence of random stances of one structure (benchmarks, tests).
+
+    ``feet`` contacts around the CoM (radius 0.25–0.45 m, 0.25 m below it, jittered), each
+    with an optional tilted normal (≤ 20°), μ drawn from ``mu``, fz ∈ [0, 600] N and — with
+    ``torque`` — a random 3 × 3 torque map with limits 60–120 N·m; the body weighs
+    150–300 N with small horizontal pushes and moments.  Every stance has the same
+    structure, as the samples of one robot's gait do (so a fast path batches them together).
+    """
+    import math
+
+    import numpy as np
+
+    from .stance import Contact, Stance
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(samples):
+        angles = np.linspace(0, 2 * math.pi, feet, endpoint=False) + rng.uniform(-0.3, 0.3, feet)
+        radius = rng.uniform(0.25, 0.45, feet)
+        contacts = []
+        for i in range(feet):
+            kw = {}
+            if not level:
+                th, ph = math.radians(20.0) * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+                kw["normal"] = (math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th))
+            if torque:
+                kw["torque_map"] = rng.normal(size=(3, 3)) * 0.25
+                kw["tau_max"] = rng.uniform(60.0, 120.0, 3)
+            contacts.append(Contact((radius[i] * math.cos(angles[i]), radius[i] * math.sin(angles[i]),
+                                     -0.25 + rng.uniform(-0.03, 0.03)), mu=float(rng.uniform(*mu)),
+                                    fz_min=0.0, fz_max=600.0, name=f"c{i}", **kw))
+        load = Wrench(force=(rng.uniform(-20, 20), rng.uniform(-20, 20), -rng.uniform(150, 300)),
+                      moment=rng.uniform(-5, 5, 3))
+        out.append(Stance(contacts=contacts, load=load, time=float(k)))
+    return out

@@ -95,8 +95,8 @@ def cycle_metrics(cs: CycleSolution, *, periodic: bool = True) -> dict[str, Any]
             switch = max(switch, float(np.max(np.linalg.norm(F[k, down], axis=1))))
         if up.any():
             switch = max(switch, float(np.max(np.linalg.norm(F[j, up], axis=1))))
-    st = np.array([s.solve_time for s in cs.solutions], dtype=float)
-    wt = np.array([s.wall_time for s in cs.solutions], dtype=float)
+    st = np.asarray(cs.solve_time, dtype=float)
+    wt = np.asarray(cs.wall_time, dtype=float)
     eff = effort_per_sample(cs)
 
     def q(a, p):

@@ -65,6 +65,11 @@ class MethodSpec:
         Raises :class:`~forcealloc.NotApplicable` on tilted normals.
     min_contacts:
         Fewest free contacts the method can treat.
+    batch:
+        Optional fast path: ``batch(stance_batch, options) -> BatchResult`` solving a
+        :class:`~forcealloc.batch.StanceBatch` at once (see :mod:`forcealloc.batch`);
+        ``batch_solver`` names what it runs, ``batch_options`` the options it honours (any
+        other option given sends ``solve_cycle`` to the declarative path).
     enforces:
         Constraint families the method guarantees besides equilibrium (``"friction"``,
         ``"normal_min"``, ``"normal_max"``, ``"torque"``); an ``optimal`` claim is verified
@@ -86,6 +91,14 @@ class MethodSpec:
     min_contacts: int = 1
     summary: str = ""
     enforces: tuple[str, ...] = ("friction", "normal_min", "normal_max", "torque")
+    batch: Callable[..., Any] | None = None
+    batch_solver: str = ""
+    batch_options: tuple[str, ...] = ()
+
+    @property
+    def has_fast_path(self) -> bool:
+        """True when the method solves whole batches of stances (``solve_cycle``'s fast path)."""
+        return self.batch is not None
 
     def check_options(self, options: Mapping[str, Any]) -> None:
         unknown = sorted(set(options) - set(self.options))
@@ -160,7 +173,7 @@ def methods():
     """All registered methods as a pandas DataFrame.
 
     Columns: ``name, kind, backend, default_solver, solvers, friction, level_ground_only,
-    reference, summary``.
+    fast_path, reference, summary`` (``fast_path``: what ``solve_cycle``'s fast path runs).
     """
     import pandas as pd
 
@@ -174,6 +187,7 @@ def methods():
             "solvers": ", ".join(s.solvers),
             "friction": s.friction,
             "level_ground_only": s.level_ground_only,
+            "fast_path": s.batch_solver if s.batch is not None else "",
             "reference": s.reference,
             "summary": s.summary,
         }

@@ -416,6 +416,30 @@ class Stance:
     def _grasp(self) -> np.ndarray:
         return _readonly(grasp_matrix(self.positions))
 
+    @cached_property
+    def _batch_data(self) -> tuple:
+        """(structure key, packed arrays) of this stance for :mod:`forcealloc.batch` (cached:
+        stances are immutable, so a cycle solved many times packs each stance once)."""
+        free = self.free
+        cs = [self.contacts[i] for i in free]
+        lo = np.array([c.fz_min for c in cs])
+        hi = np.array([c.fz_max for c in cs])
+        rows, Ts, ts = [], [], []
+        for j, c in enumerate(cs):
+            if c.torque_map is not None and c.tau_max is not None:
+                keep = np.isfinite(c.tau_max)
+                rows += [j] * int(keep.sum())
+                Ts.append(c.torque_map[keep])
+                ts.append(c.tau_max[keep])
+        key = (self.n, tuple(free), tuple(np.isfinite(lo)), tuple(np.isfinite(hi)), tuple(rows),
+               self.is_level, self.tangential is not None)
+        data = (self.positions[free], self.frames[free], self.mu[free], lo, hi,
+                np.vstack(Ts) if Ts else np.zeros((0, 3)),
+                np.concatenate(ts) if ts else np.zeros(0),
+                self.reduced_load(), self.scale(), self.fixed_forces(),
+                None if self.tangential is None else self.tangential[free])
+        return key, data
+
     def fixed_forces(self) -> np.ndarray:
         """(n, 3) array with the fixed forces in their rows and zeros elsewhere."""
         out = np.zeros((self.n, 3))

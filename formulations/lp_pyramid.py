@@ -31,6 +31,7 @@ from __future__ import annotations
 from forcealloc.registry import MethodSpec, register
 
 from . import _cvxpy as C
+from . import _fast
 
 NAME = "lp_pyramid"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
@@ -44,10 +45,16 @@ def solve(stance, solver, options):
     return C.raw(status, forces, obj, name, extras)
 
 
+def batch(stance_batch, options):
+    """Fast path: the same problem for a whole batch (:mod:`._fast`)."""
+    return _fast.solve_batch(stance_batch, "pyramid", "margin", options)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="LP", backend="cvxpy",
     reference="Klein & Kittivatcharapong 1990",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,
     options={"solver_options": "dict of solver options"},
+    batch=batch, batch_solver=_fast.SOLVER, batch_options=(),
     summary="maximise the smallest friction margin s >= 0 inside the inscribed pyramid",
 ))

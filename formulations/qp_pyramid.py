@@ -27,6 +27,7 @@ from __future__ import annotations
 from forcealloc.registry import MethodSpec, register
 
 from . import _cvxpy as C
+from . import _fast
 
 NAME = "qp_pyramid"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
@@ -36,6 +37,11 @@ def solve(stance, solver, options):
     return C.solve_quadratic(stance, solver, options, friction="pyramid", solvers=SOLVERS)
 
 
+def batch(stance_batch, options):
+    """Fast path: the same problem for a whole batch (:mod:`._fast`)."""
+    return _fast.solve_batch(stance_batch, "pyramid", "quad", options)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="QP", backend="cvxpy",
     reference="Nahon & Angeles 1992; Chen et al. 2000 eqs. (5), (16)-(19)",
@@ -43,5 +49,6 @@ SPEC = register(MethodSpec(
     options={"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
              "w_c": "continuity weight against Stance.previous (default 0)",
              "solver_options": "dict of solver options"},
+    batch=batch, batch_solver=_fast.SOLVER, batch_options=("Q", "p"),
     summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the inscribed friction pyramid",
 ))

@@ -31,6 +31,7 @@ from __future__ import annotations
 from forcealloc.registry import MethodSpec, register
 
 from . import _cvxpy as C
+from . import _fast
 
 NAME = "socp_cone"
 SOLVERS = ("CLARABEL", "SCS")
@@ -40,6 +41,11 @@ def solve(stance, solver, options):
     return C.solve_quadratic(stance, solver, options, friction="cone", solvers=SOLVERS)
 
 
+def batch(stance_batch, options):
+    """Fast path: the same problem for a whole batch (:mod:`._fast`)."""
+    return _fast.solve_batch(stance_batch, "cone", "quad", options)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="SOCP", backend="cvxpy",
     reference="Lobo et al. 1998; Boyd & Wegbreit 2007; objective Chen et al. 2000 eq. (16)",
@@ -47,5 +53,6 @@ SPEC = register(MethodSpec(
     options={"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
              "w_c": "continuity weight against Stance.previous (default 0)",
              "solver_options": "dict of solver options"},
+    batch=batch, batch_solver=_fast.SOLVER, batch_options=("Q", "p"),
     summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the exact friction cone",
 ))

@@ -1,0 +1,203 @@
+"""Batches of same-structure stances as arrays: the data model of ``solve_cycle``'s fast path.
+
+A :class:`StanceBatch` holds B stances that share their *structure* — number of contacts,
+which are fixed, which normal bounds and torque limits are finite, level or not, prescribed
+tangential forces or not — as stacked numpy arrays, so a formulation's ``batch`` function
+(``MethodSpec.batch``) can build and solve all B problems with vectorised code.  The same
+numbers the per-stance formulations read (free contacts, W̃ = W + A_fixed G_fixed, σ =
+:meth:`Stance.scale`) are packed, once per stance (cached on the immutable stance).
+
+:func:`verify` is the vectorised twin of the truthfulness check of :func:`forcealloc.solve`
+(equilibrium and the method's enforced families to 1e-6 of σ): a fast-path answer is only
+reported ``optimal`` when it passes exactly the check the declarative path applies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .solution import FEASIBILITY_RTOL
+from .stance import Stance
+
+__all__ = ["StanceBatch", "BatchResult", "group", "verify", "FALLBACK"]
+
+#: Status a fast path gives a sample it could not certify: ``solve_cycle`` then solves that
+#: sample on the declarative path instead (never reported to users).
+FALLBACK = "fallback"
+
+
+@dataclass(frozen=True, eq=False)
+class StanceBatch:
+    """B stances of one structure (module docstring); arrays over the *free* contacts.
+
+    Attributes
+    ----------
+    index:
+        (B,) positions of these stances in the caller's sequence.
+    stances:
+        The stances themselves.
+    n, free:
+        Contacts per stance, indices of the free ones (m = len(free)).
+    positions, frames, mu, fz_min, fz_max:
+        (B, m, 3), (B, m, 3, 3), (B, m), (B, m), (B, m).
+    lo, hi:
+        (m,) bool: finite fz_min / fz_max (same for every stance of the batch).
+    torque_map, tau_max, torque_row:
+        (B, K, 3), (B, K) finite torque-limit rows and (K,) the free contact of each row.
+    load:
+        (B, 6) W̃ — the load of the free contacts.
+    sigma:
+        (B,) force scale σ.
+    fixed_forces:
+        (B, n, 3) imposed forces (zeros on free contacts).
+    tangential:
+        (B, m, 2) prescribed tangential forces, or None.
+    level:
+        Every normal is +z.
+    """
+
+    index: np.ndarray
+    stances: tuple[Stance, ...]
+    n: int
+    free: tuple[int, ...]
+    positions: np.ndarray
+    frames: np.ndarray
+    mu: np.ndarray
+    fz_min: np.ndarray
+    fz_max: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    torque_map: np.ndarray
+    tau_max: np.ndarray
+    torque_row: np.ndarray
+    load: np.ndarray
+    sigma: np.ndarray
+    fixed_forces: np.ndarray
+    tangential: np.ndarray | None
+    level: bool
+
+    @property
+    def B(self) -> int:
+        return len(self.index)
+
+    @property
+    def m(self) -> int:
+        return len(self.free)
+
+    def grasp(self) -> np.ndarray:
+        """(B, 6, 3m) Chen's A of the free contacts."""
+        P = self.positions
+        B, m = P.shape[:2]
+        A = np.zeros((B, 6, m, 3))
+        ar = np.arange(3)
+        A[:, ar, :, ar] = 1.0
+        x, y, z = P[..., 0], P[..., 1], P[..., 2]
+        # rows 3..5: p × f = (y f_z − z f_y, z f_x − x f_z, x f_y − y f_x)
+        A[:, 3, :, 1], A[:, 3, :, 2] = -z, y
+        A[:, 4, :, 0], A[:, 4, :, 2] = z, -x
+        A[:, 5, :, 0], A[:, 5, :, 1] = -y, x
+        return A.reshape(B, 6, 3 * m)
+
+    def full_forces(self, free_forces: np.ndarray) -> np.ndarray:
+        """(B, n, 3) forces of every contact from (B, m, 3) free ones."""
+        F = self.fixed_forces.copy()
+        F[:, list(self.free)] = free_forces
+        return F
+
+    def subset(self, rows: np.ndarray) -> "StanceBatch":
+        """The batch restricted to some of its rows."""
+        rows = np.asarray(rows, dtype=int)
+        pick = lambda a: None if a is None else a[rows]  # noqa: E731
+        return StanceBatch(
+            index=self.index[rows], stances=tuple(self.stances[i] for i in rows), n=self.n,
+            free=self.free, positions=self.positions[rows], frames=self.frames[rows],
+            mu=self.mu[rows], fz_min=self.fz_min[rows], fz_max=self.fz_max[rows], lo=self.lo,
+            hi=self.hi, torque_map=self.torque_map[rows], tau_max=self.tau_max[rows],
+            torque_row=self.torque_row, load=self.load[rows], sigma=self.sigma[rows],
+            fixed_forces=self.fixed_forces[rows], tangential=pick(self.tangential), level=self.level)
+
+
+@dataclass
+class BatchResult:
+    """What a formulation's ``batch`` function returns for a :class:`StanceBatch`.
+
+    ``forces`` (B, n, 3) in newtons (NaN where unknown), ``status`` (B,) — ``"optimal"``,
+    ``"infeasible"``, ``"unbounded"`` or :data:`FALLBACK` —, ``objective`` (B,) in the
+    method's physical units, ``solver`` the name of what ran, ``messages`` {row: text} for
+    non-optimal rows, ``extras`` {name: (B, …) array} per-sample method data.
+    """
+
+    forces: np.ndarray
+    status: np.ndarray
+    objective: np.ndarray
+    solver: str
+    messages: dict[int, str] = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def group(stances: Sequence[Stance]) -> list[StanceBatch]:
+    """Split stances into batches of one structure each (in order of first appearance)."""
+    keys: dict[tuple, list[int]] = {}
+    packed = [s._batch_data for s in stances]
+    for i, (key, _) in enumerate(packed):
+        keys.setdefault(key, []).append(i)
+    out = []
+    for key, rows in keys.items():
+        n, free, lo, hi, trow, level, has_t = key
+        data = [packed[i][1] for i in rows]
+        cols = list(zip(*data))
+        out.append(StanceBatch(
+            index=np.array(rows), stances=tuple(stances[i] for i in rows), n=n, free=free,
+            positions=np.stack(cols[0]), frames=np.stack(cols[1]), mu=np.stack(cols[2]),
+            fz_min=np.stack(cols[3]), fz_max=np.stack(cols[4]), lo=np.array(lo, dtype=bool),
+            hi=np.array(hi, dtype=bool), torque_map=np.stack(cols[5]), tau_max=np.stack(cols[6]),
+            torque_row=np.array(trow, dtype=int), load=np.stack(cols[7]),
+            sigma=np.array(cols[8], dtype=float), fixed_forces=np.stack(cols[9]),
+            tangential=np.stack(cols[10]) if has_t else None, level=level))
+    return out
+
+
+def local_forces(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
+    """(B, m, 3) free-contact forces in the contact frames (f_t1, f_t2, f_n)."""
+    return np.einsum("bmji,bmj->bmi", batch.frames, F[:, list(batch.free)])
+
+
+def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
+    """(B,) ‖A G + W‖∞ of (B, n, 3) forces (all contacts)."""
+    Ff = F[:, list(batch.free)].reshape(batch.B, -1)
+    r = np.einsum("bij,bj->bi", batch.grasp(), Ff) + batch.load
+    return np.abs(r).max(axis=1)
+
+
+def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
+           enforces: Sequence[str]) -> np.ndarray:
+    """(B,) True where (B, n, 3) forces pass :func:`forcealloc.solve`'s check: finite, the
+    equilibrium residual and the violations of ``enforces`` (friction model ``friction`` on
+    the free contacts) within 1e-6 σ — the same formulas as :func:`forcealloc.solution.violations`."""
+    tol = FEASIBILITY_RTOL * batch.sigma
+    ok = np.all(np.isfinite(F), axis=(1, 2))
+    with np.errstate(invalid="ignore"):
+        ok &= residual(batch, F) <= tol
+        Lf = local_forces(batch, F)
+        ft1, ft2, fn = Lf[..., 0], Lf[..., 1], Lf[..., 2]
+        worst = np.full(batch.B, -np.inf)
+        if "friction" in enforces:
+            if friction == "pyramid":
+                v = np.maximum(np.abs(ft1), np.abs(ft2)) - batch.mu / math.sqrt(2.0) * fn
+            else:
+                v = np.hypot(ft1, ft2) - batch.mu * fn
+            worst = np.maximum(worst, v.max(axis=1))
+        if "normal_min" in enforces and batch.lo.any():
+            worst = np.maximum(worst, (batch.fz_min - fn)[:, batch.lo].max(axis=1))
+        if "normal_max" in enforces and batch.hi.any():
+            worst = np.maximum(worst, (fn - batch.fz_max)[:, batch.hi].max(axis=1))
+        if "torque" in enforces and batch.torque_row.size:
+            Ff = F[:, list(batch.free)]
+            tau = np.einsum("bkj,bkj->bk", batch.torque_map, Ff[:, batch.torque_row])
+            worst = np.maximum(worst, (np.abs(tau) - batch.tau_max).max(axis=1))
+        ok &= ~(worst > tol)
+    return ok

@@ -1,0 +1,184 @@
+r"""Fast path of ``lp_pyramid``, ``qp_pyramid`` and ``socp_cone``: a whole batch at once.
+
+The declarative CVXPY statement in :mod:`._cvxpy` stays the single source of truth; this
+module writes *the same problem* — same variables g = G/σ over the free contacts, same
+constraint families, same σ — for a :class:`~forcealloc.batch.StanceBatch` of B stances as
+stacked arrays, and solves them with the batched interior-point method of :mod:`._ipm`.
+
+Reduction (Cheng & Orin 1990; Chen et al. 2000 eqs. 20–24, with an orthonormal basis):
+the equalities A g = b (A: 6 × 3m grasp matrix of the free contacts, b = −W̃/σ) are
+eliminated with the SVD A = U S Vᵀ,
+
+    g = g₀ + Z u,    g₀ = V₁ S⁻¹ U ᵀ b,   Z = V₂ (the last 3m − 6 right singular vectors),
+
+so each problem keeps k = 3m − 6 variables (+1 for the LP margin) and only inequalities:
+
+* ``pyramid`` (per contact i, k = 1, 2):  ±t_kᵢ·gᵢ − (μᵢ/√2) nᵢ·gᵢ (+ s) ≤ 0
+* ``cone``:  (μᵢ nᵢ·gᵢ, t1ᵢ·gᵢ, t2ᵢ·gᵢ) ∈ Q³
+* bounds  −nᵢ·gᵢ ≤ −fz_minᵢ/σ,  nᵢ·gᵢ ≤ fz_maxᵢ/σ (finite ones);  torque  ±T_k gᵢ ≤ τ_k/σ;
+* objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
+  :func:`._cvxpy.quadratic_objective`); ``margin``: maximise s ≥ 0.
+
+Stances whose free contacts do not span the six equilibrium equations (rank A < 6:
+collinear feet, fewer than three contacts), and every sample the IPM neither solves to its
+tolerance nor proves infeasible, come back as ``fallback`` and are solved on the declarative
+path by ``solve_cycle`` — so the statuses are the declarative ones by construction where the
+fast path is unsure.  Continuity against ``Stance.previous`` (``w_c``) couples consecutive
+samples and is never batched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from forcealloc.batch import FALLBACK, BatchResult, StanceBatch
+
+from . import _ipm
+
+SOLVER = "forcealloc-ipm"
+POLISH = True
+SQRT2 = math.sqrt(2.0)
+
+
+def _objective(batch: StanceBatch, options):
+    """(Hf (3m, 3m), q (B, 3m) scaled, Q, p) of the quad objective, or raise ProblemError."""
+    from forcealloc.formulations._cvxpy import quadratic_objective
+
+    stance = batch.stances[0]
+    Q, p, _ = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p")})
+    free = list(batch.free)
+    cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
+    fixed = [i for i in range(batch.n) if i not in batch.free]
+    fcols = np.array([3 * i + k for i in fixed for k in range(3)], dtype=int)
+    Hf = Q[np.ix_(cols, cols)]
+    lam = np.linalg.eigvalsh(Hf)
+    if lam.min() < -1e-9 * max(1.0, abs(lam.max())):
+        from forcealloc.errors import ProblemError
+
+        raise ProblemError(f"Q must be positive semidefinite (smallest eigenvalue {lam.min():.3g})")
+    q = np.broadcast_to(p[cols], (batch.B, len(cols))).copy()
+    if fcols.size:
+        q += batch.fixed_forces.reshape(batch.B, -1)[:, fcols] @ Q[np.ix_(cols, fcols)].T
+    return Hf, q / batch.sigma[:, None], Q, p
+
+
+def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
+    """The reduced cone QPs of the batch (module docstring) and what maps u back to forces."""
+    B, m = batch.B, batch.m
+    n3 = 3 * m
+    sig = batch.sigma
+    A = batch.grasp()
+    b = -batch.load / sig[:, None]
+    U, S, Vt = np.linalg.svd(A)
+    rank_ok = S[:, -1] > 1e-9 * S[:, 0]
+    Sinv = np.where(rank_ok[:, None], 1.0 / np.where(S > 0, S, 1.0), 0.0)
+    g0 = np.einsum("bji,bj->bi", Vt[:, :6, :], Sinv * np.einsum("bji,bj->bi", U, b))
+    Z = np.swapaxes(Vt[:, 6:, :], 1, 2)                      # (B, 3m, k)
+    R = batch.frames
+    t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]            # (B, m, 3)
+    rows, rhs = [], []                                       # linear rows over g: (B, m, 3)
+
+    def per_contact(vec, h):                                 # one row per contact
+        M = np.zeros((B, m, m, 3))
+        M[:, np.arange(m), np.arange(m)] = vec
+        rows.append(M.reshape(B, m, n3))
+        rhs.append(h)
+
+    margin = objective == "margin"
+    kmu = (batch.mu / SQRT2)[..., None] * nrm
+    lin_friction_rows = 0
+    if friction == "pyramid":
+        for v in (t1 - kmu, -t1 - kmu, t2 - kmu, -t2 - kmu):
+            per_contact(v, np.zeros((B, m)))
+        lin_friction_rows = 4 * m
+    if batch.lo.any():
+        sel = batch.lo
+        r = np.zeros((B, m, m, 3))
+        r[:, np.arange(m), np.arange(m)] = -nrm
+        rows.append(r.reshape(B, m, n3)[:, sel])
+        rhs.append((-batch.fz_min / sig[:, None])[:, sel])
+    if batch.hi.any():
+        sel = batch.hi
+        r = np.zeros((B, m, m, 3))
+        r[:, np.arange(m), np.arange(m)] = nrm
+        rows.append(r.reshape(B, m, n3)[:, sel])
+        rhs.append((batch.fz_max / sig[:, None])[:, sel])
+    K = batch.torque_row.size
+    if K:
+        T = np.zeros((B, K, m, 3))
+        T[:, np.arange(K), batch.torque_row] = batch.torque_map
+        T = T.reshape(B, K, n3)
+        tm = batch.tau_max / sig[:, None]
+        rows += [T, -T]
+        rhs += [tm, tm]
+    Gl = np.concatenate(rows, axis=1) if rows else np.zeros((B, 0, n3))
+    hl = np.concatenate(rhs, axis=1) if rhs else np.zeros((B, 0))
+    q = 0
+    Gc = np.zeros((B, 0, n3))
+    if friction == "cone":
+        q = m
+        C = np.zeros((B, m, 3, m, 3))
+        ar = np.arange(m)
+        C[:, ar, 0, ar] = -batch.mu[..., None] * nrm          # s₀ = μ n·g
+        C[:, ar, 1, ar] = -t1                                 # s₁ = t1·g
+        C[:, ar, 2, ar] = -t2
+        Gc = C.reshape(B, 3 * m, n3)
+    # reduce: G u ≤ h − G g₀
+    Gx = np.concatenate([Gl, Gc], axis=1)
+    hx = np.concatenate([hl, np.zeros((B, 3 * q))], axis=1)
+    Gu = Gx @ Z
+    hu = hx - (Gx @ g0[..., None])[..., 0]
+    k = Z.shape[2]
+    if margin:
+        col = np.zeros((B, Gu.shape[1], 1))
+        col[:, :lin_friction_rows] = 1.0                      # pyramid rows: … + s ≤ 0
+        Gu = np.concatenate([Gu, col], axis=2)
+        srow = np.zeros((B, 1, k + 1))
+        srow[:, 0, k] = -1.0                                  # −s ≤ 0
+        Gu = np.concatenate([Gu[:, :Gl.shape[1]], srow, Gu[:, Gl.shape[1]:]], axis=1)
+        hu = np.concatenate([hu[:, :Gl.shape[1]], np.zeros((B, 1)), hu[:, Gl.shape[1]:]], axis=1)
+        P = np.zeros((B, k + 1, k + 1))
+        c = np.zeros((B, k + 1))
+        c[:, k] = -1.0
+        nl = Gl.shape[1] + 1
+        extra = {}
+    else:
+        Hf, qv, Q, p = _objective(batch, options)
+        P = np.swapaxes(Z, 1, 2) @ Hf @ Z
+        c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
+        nl = Gl.shape[1]
+        extra = {"Q": Q, "p": p}
+    return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
+            "rank_ok": rank_ok, "k": k, **extra}
+
+
+def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
+    """Solve the batch; rows the IPM cannot certify come back as ``fallback``."""
+    B = batch.B
+    status = np.full(B, FALLBACK, dtype=object)
+    forces = np.full((B, batch.n, 3), np.nan)
+    obj = np.full(B, np.nan)
+    if 3 * batch.m <= 6:                                     # no freedom left: the reference path
+        return BatchResult(forces, status, obj, SOLVER)
+    d = build(batch, friction, objective, options)
+    res = _ipm.solve_batch(d["prob"], polish=POLISH)
+    k = d["k"]
+    u = res.u[:, :k]
+    g = d["g0"] + np.einsum("bik,bk->bi", d["Z"], u)
+    free_forces = (g * batch.sigma[:, None]).reshape(B, batch.m, 3)
+    F = batch.full_forces(free_forces)
+    opt = (res.status == _ipm.OPTIMAL) & d["rank_ok"]
+    inf = (res.status == _ipm.INFEASIBLE) & d["rank_ok"]
+    status[opt] = "optimal"
+    status[inf] = "infeasible"
+    forces[opt] = F[opt]
+    if objective == "margin":
+        obj[opt] = res.u[opt, k] * batch.sigma[opt]
+    else:
+        G = F.reshape(B, -1)
+        Q, p = d["Q"], d["p"]
+        obj[opt] = (0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p)[opt]
+    extras = {"iterations": res.iterations, "polished": res.polished}
+    return BatchResult(forces, status, obj, SOLVER, extras=extras)

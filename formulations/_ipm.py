@@ -1,0 +1,448 @@
+r"""A batched primal-dual interior-point method for many small cone QPs at once (numpy).
+
+The fast path of :func:`forcealloc.solve_cycle` solves every sample of a gait cycle that has
+the same *structure* (number of free contacts, which bounds and torque limits are finite) as
+one batch: B independent problems
+
+    minimise    ½ uᵀP u + cᵀu
+    subject to  G u + s = h,     s ∈ K = ℝ₊^l × Q³ × … × Q³                        (P)
+
+with u ∈ ℝ^k, P ⪰ 0, Q³ = {(s₀, s₁, s₂): s₀ ≥ ‖(s₁, s₂)‖} the three-dimensional
+second-order cone (one per contact for the exact friction cone).  Equality constraints are
+eliminated before (x = x₀ + Z u, see :mod:`._fast`), so (P) has none, and every iteration
+only factors a k × k matrix per problem, k = 3m − 6 (+1 for the LP margin).  All B problems
+advance in lock-step with vectorised numpy: the Python overhead is paid once per iteration
+for the whole batch, not once per stance.  This is the structure-exploiting approach of
+S. Boyd, B. Wegbreit, "Fast computation of optimal contact forces", IEEE T-RO 23(6) (2007),
+applied across stances instead of inside one.
+
+Algorithm
+---------
+The Mehrotra predictor–corrector method with Nesterov–Todd scaling of CVXOPT's ``coneqp``
+(L. Vandenberghe, "The CVXOPT linear and quadratic cone program solvers", 2010, §§ 7–8),
+without iterative refinement:
+
+* scaling W (symmetric, a cone automorphism) with W z = W⁻¹ s = λ;
+  linear rows w = √(s/z); a Q³ block W = η [w̄₀, w̄₁ᵀ; w̄₁, I + w̄₁w̄₁ᵀ/(1 + w̄₀)] with
+  η = (J(s)/J(z))^¼,
+  w̄ = (s̄ + J z̄)/(2γ), s̄ = s/√J(s), z̄ = z/√J(z), γ = √((1 + s̄ᵀz̄)/2), J = diag(1, −1, −1);
+* Newton system, with the scaled directions Δs̃ = W⁻¹Δs, Δz̃ = WΔz and t = λ ⧵ r_s
+  (⧵ the inverse of the Jordan product ∘):
+
+      (P + G̃ᵀG̃) Δu = r_x − G̃ᵀ(t − W⁻¹ r_z),   G̃ = W⁻¹G,
+      Δz̃ = G̃ Δu + t − W⁻¹ r_z,   Δs̃ = t − Δz̃;
+
+* affine step (r_s = −λ∘λ), centring σ = (1 − α_aff)³, combined step with the second-order
+  correction r_s = −λ∘λ − Δs̃_aff∘Δz̃_aff + σ μ e, step 0.99 × the step to the boundary.
+
+Termination per problem (scaled units, see :mod:`._fast`):
+
+* **optimal** — ‖G u + s − h‖∞ ≤ tol (1 + ‖h‖∞), ‖P u + c + Gᵀz‖∞ ≤ tol (1 + ‖c‖∞) and
+  sᵀz ≤ tol;
+* **infeasible** — a Farkas certificate: z ∈ K (the dual cone is K itself), hᵀz < 0 and
+  ‖Gᵀz‖∞ ≤ tol_inf · (−hᵀz) — then no feasible u has ‖u‖ < 1/tol_inf, the certificate
+  Clarabel and ECOS use;
+* anything else after ``max_iter`` iterations (unboundedness, numerical trouble) is
+  **unknown**, and the caller solves that problem on the declarative path instead.
+
+A converged problem stops moving (its step is zeroed) while the others continue.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BatchConeQP", "IPMResult", "solve_batch", "OPTIMAL", "INFEASIBLE", "UNKNOWN"]
+
+OPTIMAL, INFEASIBLE, UNKNOWN = 0, 1, 2
+
+
+@dataclass
+class BatchConeQP:
+    """B problems (P) of one structure: ``P`` (B, k, k), ``c`` (B, k), ``G`` (B, l + 3q, k),
+    ``h`` (B, l + 3q); the first ``l`` rows are linear, then ``q`` Q³ blocks."""
+
+    P: np.ndarray
+    c: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    l: int
+    q: int
+
+    @property
+    def B(self) -> int:
+        return self.G.shape[0]
+
+
+@dataclass
+class IPMResult:
+    u: np.ndarray          # (B, k)
+    s: np.ndarray          # (B, l + 3q)
+    z: np.ndarray          # (B, l + 3q)  multipliers of G u ≤_K h
+    status: np.ndarray     # (B,) OPTIMAL / INFEASIBLE / UNKNOWN
+    iterations: np.ndarray  # (B,)
+    polished: np.ndarray   # (B,) the optimum was polished (see _polish)
+
+
+# --- cone algebra (vectors are (B, l + 3q): linear part, then the Q³ blocks) ----------------
+def _split(v, l, q):
+    return v[:, :l], v[:, l:].reshape(v.shape[0], q, 3)
+
+
+def _join(a, b):
+    return np.concatenate([a, b.reshape(b.shape[0], -1)], axis=1)
+
+
+def _jdet(x):
+    """J(x) = x₀² − ‖x₁‖² of (…, 3) blocks."""
+    return x[..., 0] ** 2 - x[..., 1] ** 2 - x[..., 2] ** 2
+
+
+def _jprod(x, y, l, q):
+    """Jordan product x ∘ y."""
+    xl, xc = _split(x, l, q)
+    yl, yc = _split(y, l, q)
+    out = np.empty_like(xc)
+    out[..., 0] = np.sum(xc * yc, axis=-1)
+    out[..., 1:] = xc[..., :1] * yc[..., 1:] + yc[..., :1] * xc[..., 1:]
+    return _join(xl * yl, out)
+
+
+def _jdiv(lam, v, l, q):
+    """u with lam ∘ u = v (lam in the interior of K)."""
+    ll, lc = _split(lam, l, q)
+    vl, vc = _split(v, l, q)
+    det = _jdet(lc)
+    out = np.empty_like(vc)
+    u0 = (lc[..., 0] * vc[..., 0] - np.sum(lc[..., 1:] * vc[..., 1:], axis=-1)) / det
+    out[..., 0] = u0
+    out[..., 1:] = (vc[..., 1:] - u0[..., None] * lc[..., 1:]) / lc[..., :1]
+    return _join(vl / ll, out)
+
+
+def _max_step(x, d, l, q):
+    """(B,) largest α ≥ 0 with x + α d ∈ K (inf when unbounded), x in the interior."""
+    xl, xc = _split(x, l, q)
+    dl, dc = _split(d, l, q)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lin = np.where(dl < 0, -xl / dl, np.inf)
+        a = _jdet(dc)
+        b = 2.0 * (xc[..., 0] * dc[..., 0] - np.sum(xc[..., 1:] * dc[..., 1:], axis=-1))
+        c = _jdet(xc)
+        disc = b * b - 4.0 * a * c
+        root = np.sqrt(np.maximum(disc, 0.0))
+        den = -b + root
+        hit = (disc >= 0) & (den > 0) & ((a < 0) | (b < 0))
+        cone = np.where(hit, 2.0 * c / np.where(den > 0, den, 1.0), np.inf)
+        cone = np.minimum(cone, np.where(dc[..., 0] < 0, -xc[..., 0] / dc[..., 0], np.inf))
+    out = np.full(x.shape[0], np.inf)
+    if l:
+        out = np.minimum(out, lin.min(axis=1))
+    if q:
+        out = np.minimum(out, cone.min(axis=1))
+    return out
+
+
+def _max_step2(x, d1, d2, l, q):
+    """(B,) largest α with x + α d1 and x + α d2 both in K (one vectorised pass)."""
+    n = x.shape[0]
+    a = _max_step(np.concatenate([x, x]), np.concatenate([d1, d2]), l, q)
+    return np.minimum(a[:n], a[n:])
+
+
+def _shift_into_cone(x, l, q):
+    """x + (1 + t) e when x is not safely inside K (t = −the smallest 'eigenvalue')."""
+    xl, xc = _split(x, l, q)
+    t = np.full(x.shape[0], -np.inf)
+    if l:
+        t = np.maximum(t, (-xl).max(axis=1))
+    if q:
+        t = np.maximum(t, (np.linalg.norm(xc[..., 1:], axis=-1) - xc[..., 0]).max(axis=1))
+    norm = np.maximum(np.abs(x).max(axis=1), 1.0)
+    shift = np.where(t >= -1e-8 * norm, 1.0 + t, 0.0)
+    xl = xl + shift[:, None]
+    xc = xc.copy()
+    xc[..., 0] += shift[:, None]
+    return _join(xl, xc)
+
+
+def _identity(B, l, q):
+    e = np.zeros((B, l + 3 * q))
+    e[:, :l] = 1.0
+    e[:, l::3] = 1.0
+    return e
+
+
+class _Scaling:
+    """Nesterov–Todd scaling at (s, z): apply W, W⁻¹ to vectors / matrices; λ = W z."""
+
+    def __init__(self, s, z, l, q):
+        self.l, self.q = l, q
+        sl, sc = _split(s, l, q)
+        zl, zc = _split(z, l, q)
+        self.w = np.sqrt(sl / zl)
+        lam_l = np.sqrt(sl * zl)
+        if q:
+            js, jz = _jdet(sc), _jdet(zc)
+            sb = sc / np.sqrt(js)[..., None]
+            zb = zc / np.sqrt(jz)[..., None]
+            gamma = np.sqrt(0.5 * (1.0 + np.sum(sb * zb, axis=-1)))
+            jzb = zb * np.array([1.0, -1.0, -1.0])
+            wb = (sb + jzb) / (2.0 * gamma[..., None])
+            eta = (js / jz) ** 0.25
+            w0, w1 = wb[..., 0], wb[..., 1:]
+            Wb = np.empty(wb.shape[:-1] + (3, 3))
+            Wb[..., 0, 0] = w0
+            Wb[..., 0, 1:] = w1
+            Wb[..., 1:, 0] = w1
+            Wb[..., 1:, 1:] = np.eye(2) + w1[..., :, None] * w1[..., None, :] / (1.0 + w0)[..., None, None]
+            self.W = eta[..., None, None] * Wb
+            Wb[..., 0, 1:] = -w1
+            Wb[..., 1:, 0] = -w1
+            self.Wi = Wb / eta[..., None, None]
+            lam_c = (self.W @ zc[..., None])[..., 0]
+        else:
+            lam_c = np.zeros((s.shape[0], 0, 3))
+        self.lam = _join(lam_l, lam_c)
+
+    def apply(self, v, inverse=False):
+        vl, vc = _split(v, self.l, self.q)
+        out_l = vl / self.w if inverse else vl * self.w
+        if self.q:
+            out_c = ((self.Wi if inverse else self.W) @ vc[..., None])[..., 0]
+        else:
+            out_c = vc
+        return _join(out_l, out_c)
+
+    def apply_inv_matrix(self, G):
+        """W⁻¹ G of (B, l + 3q, k)."""
+        B, _, k = G.shape
+        Gl = G[:, :self.l, :] / self.w[..., None]
+        if self.q:
+            Gc = self.Wi @ G[:, self.l:, :].reshape(B, self.q, 3, k)
+            return np.concatenate([Gl, Gc.reshape(B, 3 * self.q, k)], axis=1)
+        return Gl
+
+
+def _interior(x, l, q):
+    """(B,) x strictly inside K and finite."""
+    xl, xc = _split(x, l, q)
+    ok = np.all(np.isfinite(x), axis=1)
+    if l:
+        ok &= np.all(xl > 0, axis=1)
+    if q:
+        ok &= np.all((xc[..., 0] > 0) & (_jdet(xc) > 0), axis=1)
+    return ok
+
+
+def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
+                max_iter: int = 60, polish: bool = True, reg: float = 1e-13) -> IPMResult:
+    """Solve every problem of the batch (module docstring)."""
+    l, q = prob.l, prob.q
+    B, m, k = prob.G.shape
+    nu = l + q                                   # degree of K
+    # --- starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted
+    Gt_all = np.swapaxes(prob.G, 1, 2)
+    try:
+        u_all = np.linalg.solve(prob.P + Gt_all @ prob.G,
+                                ((Gt_all @ prob.h[..., None])[..., 0] - prob.c)[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        u_all = np.zeros((B, k))
+    s0 = prob.h - (prob.G @ u_all[..., None])[..., 0]
+    s_all = _shift_into_cone(s0, l, q)
+    z_all = _shift_into_cone(-s0, l, q)
+    status = np.full(B, UNKNOWN)
+    iters = np.zeros(B, dtype=int)
+    idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1))   # the problems still iterating
+    for it in range(max_iter):
+        if idx.size == 0:
+            break
+        if idx.size == B:                            # no fancy-index copies while all iterate
+            P, c, G, h, u, s, z = prob.P, prob.c, prob.G, prob.h, u_all, s_all, z_all
+        else:
+            P, c, G, h = prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx]
+            u, s, z = u_all[idx], s_all[idx], z_all[idx]
+        Gt = np.swapaxes(G, 1, 2)
+        Gtz = (Gt @ z[..., None])[..., 0]
+        rx = (P @ u[..., None])[..., 0] + c + Gtz
+        rz = (G @ u[..., None])[..., 0] + s - h
+        gap = np.sum(s * z, axis=1)
+        pres = np.abs(rz).max(axis=1) / (1.0 + np.abs(h).max(axis=1))
+        dres = np.abs(rx).max(axis=1) / (1.0 + np.abs(c).max(axis=1))
+        done = (pres <= tol) & (dres <= tol) & (gap <= tol)
+        hz = np.sum(h * z, axis=1)
+        cert = ~done & (hz < 0) & (np.abs(Gtz).max(axis=1) <= tol_inf * -hz)
+        status[idx[done]] = OPTIMAL
+        status[idx[cert]] = INFEASIBLE
+        go = ~(done | cert) & _interior(s, l, q) & _interior(z, l, q)
+        if not go.all():
+            idx, P, c, G, Gt, h = idx[go], P[go], c[go], G[go], Gt[go], h[go]
+            u, s, z, rx, rz, gap = u[go], s[go], z[go], rx[go], rz[go], gap[go]
+        if idx.size == 0:
+            break
+        iters[idx] = it + 1
+        mu = gap / nu
+        e = _identity(idx.size, l, q)
+        with np.errstate(all="ignore"):
+            W = _Scaling(s, z, l, q)
+            lam = W.lam
+            Gs = W.apply_inv_matrix(G)
+            Gst = np.swapaxes(Gs, 1, 2)
+            M = P + Gst @ Gs
+            Wi_bz = W.apply(-rz, inverse=True)       # W⁻¹ b_z with b_z = −r_z
+            ok = np.all(np.isfinite(M), axis=(1, 2))
+            M[~ok] = np.eye(k)
+            # static regularisation (as Clarabel's): M is nearly singular near a degenerate
+            # optimum (LPs with a face of optima); the refinement step corrects the direction
+            diag = np.einsum("bii->bi", M)
+            diag += (reg * np.maximum(1.0, diag.max(axis=1)))[:, None]
+            try:
+                Minv = np.linalg.inv(M)
+            except np.linalg.LinAlgError:           # an exactly singular M: drop those problems
+                ok &= np.array([np.linalg.matrix_rank(Mi) == k for Mi in M])
+                M[~ok] = np.eye(k)
+                Minv = np.linalg.inv(M)
+
+            def kkt(bx, wbz, t):
+                du = (Minv @ (bx - (Gst @ (t - wbz)[..., None])[..., 0])[..., None])[..., 0]
+                dz_ = (Gs @ du[..., None])[..., 0] + t - wbz
+                return du, t - dz_, dz_
+
+            def direction(t, refine=True):
+                """Newton direction for complementarity right-hand side λ∘t, with one step of
+                iterative refinement (M is ill-conditioned near the optimum)."""
+                du, ds_, dz_ = kkt(-rx, Wi_bz, t)
+                if not refine:
+                    return du, ds_, dz_
+                r1 = -rx - (P @ du[..., None])[..., 0] - (Gst @ dz_[..., None])[..., 0]
+                r2 = Wi_bz - (Gs @ du[..., None])[..., 0] - ds_
+                cu, cs, cz = kkt(r1, r2, np.zeros_like(t))
+                return du + cu, ds_ + cs, dz_ + cz
+
+            du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ
+            a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, l, q))
+            sigma = np.clip(1.0 - a_aff, 0.0, 1.0) ** 3
+            rs = -_jprod(lam, lam, l, q) - _jprod(ds_a, dz_a, l, q) + (sigma * mu)[:, None] * e
+            du, ds_t, dz_t = direction(_jdiv(lam, rs, l, q))
+            amax = _max_step2(lam, ds_t, dz_t, l, q)
+            alpha = np.where(np.isfinite(amax), np.minimum(1.0, 0.99 * amax), 1.0)
+            u_new = u + alpha[:, None] * du
+            s_new = s + alpha[:, None] * W.apply(ds_t)
+            z_new = z + alpha[:, None] * W.apply(dz_t, inverse=True)
+        ok &= np.all(np.isfinite(u_new), axis=1) & _interior(s_new, l, q) & _interior(z_new, l, q)
+        keep = idx[ok]
+        u_all[keep], s_all[keep], z_all[keep] = u_new[ok], s_new[ok], z_new[ok]
+        idx = keep                                   # numerical breakdown: stays UNKNOWN
+    res = IPMResult(u=u_all, s=s_all, z=z_all, status=status, iterations=iters,
+                    polished=np.zeros(B, dtype=bool))
+    if polish and np.any(status == OPTIMAL):
+        _polish(prob, res)
+    return res
+
+
+def _arrow(x, l, q):
+    """(B, l + 3q, l + 3q) arrow matrix Arw(x) (x ∘ y = Arw(x) y)."""
+    B = x.shape[0]
+    n = l + 3 * q
+    A = np.zeros((B, n, n))
+    ar = np.arange(l)
+    A[:, ar, ar] = x[:, :l]
+    for j in range(q):
+        o = l + 3 * j
+        x0, x1 = x[:, o], x[:, o + 1:o + 3]
+        A[:, o, o] = x0
+        A[:, o, o + 1:o + 3] = x1
+        A[:, o + 1:o + 3, o] = x1
+        A[:, o + 1, o + 1] = x0
+        A[:, o + 2, o + 2] = x0
+    return A
+
+
+def _cone_violation(x, l, q):
+    """(B,) how far x is outside K (0 inside)."""
+    xl, xc = _split(x, l, q)
+    v = np.zeros(x.shape[0])
+    if l:
+        v = np.maximum(v, (-xl).max(axis=1))
+    if q:
+        v = np.maximum(v, (np.linalg.norm(xc[..., 1:], axis=-1) - xc[..., 0]).max(axis=1))
+    return v
+
+
+def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1e-13) -> None:
+    """Newton's method on the complementarity system of (P) restricted to the active set
+    guessed at the IPM's optimum (linear rows with z > s, cones with z₀ > 10⁻⁴ s₀; the
+    other multipliers are set to 0):
+
+        P u + c + G_Aᵀ z_A = 0,     (h_A − G_A u) ∘ z_A = 0,
+
+    Jacobian [[P, G_Aᵀ], [−Arw(z_A) G_A, Arw(s_A)]] (Arw the arrow matrix of the Jordan
+    product), padded to the largest active set of the batch — quadratic convergence where
+    complementarity is strict.  A polished point replaces the IPM point only when it is
+    certified on the *whole* problem: s = h − Gu and z in K to ``tol``, stationarity to
+    ``tol`` and sᵀz ≤ ``tol`` — for a strongly convex objective the forces are then within
+    √(2 sᵀz / λ_min(P)) of *the* optimum.  (The IPM point itself stops at sᵀz ≈ 1e-10,
+    i.e. up to ~1e-5 of the largest force where a constraint is weakly active.)"""
+    l, q = prob.l, prob.q
+    idx = np.flatnonzero(res.status == OPTIMAL)
+    P, c, G, h = prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx]
+    u, z, s = res.u[idx].copy(), res.z[idx].copy(), res.s[idx]
+    Bn, n = G.shape[:2]
+    k = P.shape[1]
+    act = np.zeros((Bn, n), dtype=bool)
+    act[:, :l] = z[:, :l] > s[:, :l]
+    if q:
+        blk = z[:, l::3] > 1e-4 * s[:, l::3]
+        act[:, l:] = np.repeat(blk, 3, axis=1)
+    z = np.where(act, z, 0.0)
+    na = int(act.sum(axis=1).max()) if Bn else 0
+    order = np.argsort(~act, axis=1, kind="stable")[:, :na]           # active rows first
+    valid = np.take_along_axis(act, order, axis=1)
+    GA = np.take_along_axis(G, order[..., None], axis=1) * valid[..., None]
+    hA = np.take_along_axis(h, order, axis=1) * valid
+    GAt = np.swapaxes(GA, 1, 2)
+    bi = np.arange(Bn)[:, None, None]
+    eye = np.eye(na)
+
+    def arrow_sel(x):
+        A = _arrow(x, l, q)[bi, order[:, :, None], order[:, None, :]]
+        return np.where(valid[:, :, None] & valid[:, None, :], A, 0.0)
+
+    with np.errstate(all="ignore"):
+        zA = np.take_along_axis(z, order, axis=1) * valid
+        for _ in range(steps):
+            sfull = h - (G @ u[..., None])[..., 0]
+            zfull = np.zeros_like(sfull)
+            np.put_along_axis(zfull, order, zA, axis=1)
+            zfull = np.where(act, zfull, 0.0)
+            sA = hA - (GA @ u[..., None])[..., 0]
+            rx = (P @ u[..., None])[..., 0] + c + (GAt @ zA[..., None])[..., 0]
+            rc = np.take_along_axis(_jprod(sfull, zfull, l, q), order, axis=1) * valid
+            Kk = np.zeros((Bn, k + na, k + na))
+            Kk[:, :k, :k] = P
+            Kk[:, :k, k:] = GAt
+            Kk[:, k:, :k] = -arrow_sel(zfull) @ GA
+            Kk[:, k:, k:] = arrow_sel(sfull) + np.where(valid, 0.0, 1.0)[:, :, None] * eye
+            fine = np.all(np.isfinite(Kk), axis=(1, 2))
+            Kk[~fine] = np.eye(k + na)
+            try:
+                step = np.linalg.solve(Kk, -np.concatenate([rx, rc], axis=1)[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                return
+            step[~fine] = 0.0
+            u = u + step[:, :k]
+            zA = (zA + step[:, k:]) * valid
+            del sA
+        z = np.zeros_like(z)
+        np.put_along_axis(z, order, zA, axis=1)
+        z = np.where(act, z, 0.0)
+        s = h - (G @ u[..., None])[..., 0]
+        rx = (P @ u[..., None])[..., 0] + c + (np.swapaxes(G, 1, 2) @ z[..., None])[..., 0]
+        good = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
+                & (_cone_violation(s, l, q) <= tol) & (_cone_violation(z, l, q) <= tol)
+                & (np.abs(rx).max(axis=1) <= tol) & (np.abs(np.sum(s * z, axis=1)) <= tol))
+    sel = idx[good]
+    res.u[sel], res.z[sel], res.s[sel] = u[good], z[good], s[good]
+    res.polished[sel] = True
