@@ -98,7 +98,7 @@ class CycleSolution:
     wall_time: np.ndarray
     backend: str = "cvxpy"
     extras: dict[str, Any] = field(default_factory=dict)
-    _items: tuple = field(default=(), repr=False)
+    _items: Any = field(default=(), repr=False)   # Solutions, or a function building them
 
     def __len__(self) -> int:
         return len(self.status)
@@ -107,7 +107,7 @@ class CycleSolution:
     def solutions(self) -> tuple[Solution, ...]:
         cached = self.__dict__.get("_solutions")
         if cached is None:
-            cached = tuple(it if isinstance(it, Solution) else it() for it in self._items)
+            cached = self._items() if callable(self._items) else tuple(self._items)
             object.__setattr__(self, "_solutions", cached)
         return cached
 
@@ -238,43 +238,75 @@ def _batchable(spec, solver, options, use_prev) -> str:
     return ""
 
 
-def _fast(stances: list[Stance], spec, options, diagnose: bool):
-    """Run the method's batch function over the stances: per sample (status, forces,
-    objective, solver time, item) where item builds the Solution lazily; None for samples
-    handed back to the reference path."""
+def _groups(stances: list[Stance], gc: GaitCycle | None):
+    """:func:`forcealloc.batch.group` of the stances, cached on the GaitCycle (per the exact
+    stance objects, so blended stances are cached too)."""
+    from . import batch as B
+
+    if gc is None:
+        return B.group(stances)
+    cache = gc.__dict__.setdefault("_group_cache", {})
+    key = tuple(map(id, stances))
+    if key not in cache:
+        cache.clear()
+        cache[key] = (B.group(stances), stances)   # keep the stances alive with their ids
+    return cache[key][0]
+
+
+def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
+    """Run the method's batch function over the stances (module docstring).
+
+    Returns (forces (T, L, 3), status (T,) with FALLBACK where the reference path must
+    solve, objective (T,), per-sample data for the lazy Solutions, wall time per sample)."""
+    from . import batch as B
+
+    t0 = time.perf_counter()
+    Tn, L = support.shape
+    forces = np.full((Tn, L, 3), np.nan)
+    status = np.full(Tn, B.FALLBACK, dtype=object)
+    objective = np.full(Tn, np.nan)
+    parts = []
+    for grp in _groups(stances, gc):
+        res = spec.batch(grp, options)
+        st = np.asarray(res.status, dtype=object).copy()
+        opt = st == "optimal"
+        if opt.any():
+            st[opt & ~B.verify(grp, res.forces, spec.friction, spec.enforces)] = B.FALLBACK
+        idx = grp.index
+        done = st != B.FALLBACK
+        cols = np.nonzero(support[idx])[1].reshape(len(idx), -1)
+        if cols.shape[1] == grp.n:
+            forces[idx[done, None], cols[done]] = res.forces[done]
+        else:  # a plain list of stances: contacts are 'legs' c0..c{n-1}
+            forces[idx[done], :grp.n] = res.forces[done]
+        status[idx] = st
+        objective[idx[done]] = res.objective[done]
+        parts.append((grp, res, st))
+    n_fast = int(np.sum(status != B.FALLBACK))
+    wall = (time.perf_counter() - t0) / max(1, n_fast)
+    return forces, status, objective, parts, wall
+
+
+def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
+    """Fill ``items`` (Solutions of fallback samples already in place) with the fast samples'
+    Solutions, built through :func:`forcealloc.solve`'s own ``_finish``."""
     from . import batch as B
     from .registry import RawResult
     from .solve import _finish
 
-    t0 = time.perf_counter()
-    out: list[Any] = [None] * len(stances)
-    for grp in B.group(stances):
-        res = spec.batch(grp, options)
-        status = np.asarray(res.status, dtype=object).copy()
-        opt = status == "optimal"
-        if opt.any():
-            good = B.verify(grp, res.forces, spec.friction, spec.enforces)
-            status[opt & ~good] = B.FALLBACK
+    for grp, res, st in parts:
         for r, k in enumerate(grp.index):
-            st = status[r]
-            if st == B.FALLBACK:
+            if st[r] == B.FALLBACK or k >= len(items):
                 continue
-            out[k] = (st, res.forces[r], float(res.objective[r]), res.solver,
-                      res.messages.get(r, ""), {name: v[r] for name, v in res.extras.items()})
-    wall = (time.perf_counter() - t0) / max(1, sum(o is not None for o in out))
-
-    def lazy(stance, st, F, obj, solver, msg, ext):  # noqa: PLR0913
-        def build():
-            raw = RawResult(F if st == "optimal" else None, st, obj, solver, math.nan, msg,
-                            {**ext, "backend": "fast"})
-            sol = _finish(stance, spec, raw, time.perf_counter(), strict=False, diagnose=diagnose)
-            return replace(sol, wall_time=wall, solve_time=wall)
-        return build
-
-    items: list[Any] = []
-    for k, o in enumerate(out):
-        items.append(None if o is None else (o[0], o[1], o[2], lazy(stances[k], *o)))
-    return items, wall
+            ext = {name: v[r] for name, v in res.extras.items()}
+            ext["backend"] = "fast"
+            raw = RawResult(res.forces[r] if st[r] == "optimal" else None, st[r],
+                            float(res.objective[r]), res.solver, math.nan,
+                            res.messages.get(r, ""), ext)
+            sol = _finish(grp.stances[r], spec, raw, time.perf_counter(), strict=False,
+                          diagnose=diagnose)
+            items[k] = replace(sol, wall_time=wall, solve_time=wall)
+    return tuple(items)
 
 
 def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", solver: str | None = None,
@@ -324,25 +356,42 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     else:
         fixed = {}
     Tn, L = support.shape
-    forces = np.full((Tn, L, 3), np.nan)
-    status = np.empty(Tn, dtype=object)
-    objective = np.full(Tn, np.nan)
     solve_time = np.full(Tn, np.nan)
     wall_time = np.full(Tn, np.nan)
-    items: list[Any] = []
-    fast_items, fast_wall = _fast(stances, spec, options, diagnose) if use_fast else (None, math.nan)
     fallback: list[int] = []
-    prev_leg_forces = None
-    n = 0
-    for k, s in enumerate(stances):
-        contact_legs = list(np.flatnonzero(support[k]))
-        if fast_items is not None and fast_items[k] is not None:
-            st, F, obj, build = fast_items[k]
-            item: Any = build
-            f_k = F
-        else:
-            if fast_items is not None:
-                fallback.append(k)
+    if use_fast:
+        from .batch import FALLBACK
+
+        forces, status, objective, parts, fast_wall = _fast(stances, support, spec, options, gc)
+        todo = status == FALLBACK
+        solve_time[~todo] = fast_wall
+        wall_time[~todo] = fast_wall
+        items: list[Any] = [None] * Tn
+        n = Tn
+        if stop_on_failure:
+            bad = np.flatnonzero((status != "optimal") & ~todo)
+            # fallback samples before the first fast failure are solved in order (below)
+            n = int(bad[0]) + 1 if bad.size else Tn
+        for k in np.flatnonzero(todo[:n]):
+            fallback.append(int(k))
+            sol = solve(stances[k], method=method, solver=solver, diagnose=diagnose, **options)
+            items[k] = sol
+            status[k], objective[k] = sol.status, sol.objective
+            solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time
+            forces[k, np.flatnonzero(support[k])] = sol.forces
+            if stop_on_failure and sol.status != "optimal":
+                n = int(k) + 1
+                break
+        lazy_items: Any = (lambda: _lazy_solutions(parts, spec, diagnose, fast_wall, items[:n]))
+    else:
+        forces = np.full((Tn, L, 3), np.nan)
+        status = np.empty(Tn, dtype=object)
+        objective = np.full(Tn, np.nan)
+        items = []
+        prev_leg_forces = None
+        n = 0
+        for k, s in enumerate(stances):
+            contact_legs = list(np.flatnonzero(support[k]))
             if use_prev:
                 if prev_leg_forces is None:
                     warm = {key: v for key, v in options.items() if key not in _CONTINUITY_OPTIONS}
@@ -352,28 +401,20 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
                     prev = np.nan_to_num(prev_leg_forces[contact_legs])
                 s = s.replace(previous=prev)
             sol = solve(s, method=method, solver=solver, diagnose=diagnose, **options)
-            st, obj, item, f_k = sol.status, sol.objective, sol, sol.forces
+            items.append(sol)
+            status[k], objective[k] = sol.status, sol.objective
             solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time
-        status[k] = st
-        objective[k] = obj
-        forces[k, contact_legs] = f_k
-        if not isinstance(item, Solution):
-            wall_time[k] = np.nan  # filled below
-        items.append(item)
-        n = k + 1
-        if use_prev:
-            prev_leg_forces = np.zeros((L, 3))
-            if st == "optimal":
-                prev_leg_forces[contact_legs] = f_k
-            elif k > 0:
-                prev_leg_forces = np.nan_to_num(forces[k - 1])
-        if stop_on_failure and st != "optimal":
-            break
-    if fast_items is not None:
-        share = [k for k in range(n) if not isinstance(items[k], Solution)]
-        if share:
-            wall_time[share] = fast_wall
-            solve_time[share] = fast_wall
+            forces[k, contact_legs] = sol.forces
+            n = k + 1
+            if use_prev:
+                prev_leg_forces = np.zeros((L, 3))
+                if sol.status == "optimal":
+                    prev_leg_forces[contact_legs] = sol.forces
+                elif k > 0:
+                    prev_leg_forces = np.nan_to_num(forces[k - 1])
+            if stop_on_failure and sol.status != "optimal":
+                break
+        lazy_items = tuple(items)
     extras = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
     if use_fast:
         extras["fallback"] = fallback
@@ -386,5 +427,5 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
         support=support[:n], method=spec.name,
         continuity="+".join([x for x, on in (("delta", use_delta), ("previous", use_prev)) if on]) or "none",
         objective=objective[:n], solve_time=solve_time[:n], wall_time=wall_time[:n],
-        backend="fast" if use_fast else "cvxpy", extras=extras, _items=tuple(items),
+        backend="fast" if use_fast else "cvxpy", extras=extras, _items=lazy_items,
     )

@@ -20,8 +20,9 @@ so each problem keeps k = 3m − 6 variables (+1 for the LP margin) and only ine
   :func:`._cvxpy.quadratic_objective`); ``margin``: maximise s ≥ 0.
 
 Stances whose free contacts do not span the six equilibrium equations (rank A < 6:
-collinear feet, fewer than three contacts), and every sample the IPM neither solves to its
-tolerance nor proves infeasible, come back as ``fallback`` and are solved on the declarative
+collinear feet, fewer than three contacts), every sample the IPM neither solves to its
+tolerance nor proves infeasible, and (for the QP/SOCP) every optimum whose active-set polish
+is not certified, come back as ``fallback`` and are solved on the declarative
 path by ``solve_cycle`` — so the statuses are the declarative ones by construction where the
 fast path is unsure.  Continuity against ``Stance.previous`` (``w_c``) couples consecutive
 samples and is never batched.
@@ -38,7 +39,6 @@ from forcealloc.batch import FALLBACK, BatchResult, StanceBatch
 from . import _ipm
 
 SOLVER = "forcealloc-ipm"
-POLISH = True
 SQRT2 = math.sqrt(2.0)
 
 
@@ -163,13 +163,17 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     if 3 * batch.m <= 6:                                     # no freedom left: the reference path
         return BatchResult(forces, status, obj, SOLVER)
     d = build(batch, friction, objective, options)
-    res = _ipm.solve_batch(d["prob"], polish=POLISH)
+    res = _ipm.solve_batch(d["prob"])
     k = d["k"]
     u = res.u[:, :k]
     g = d["g0"] + np.einsum("bik,bk->bi", d["Z"], u)
     free_forces = (g * batch.sigma[:, None]).reshape(B, batch.m, 3)
     F = batch.full_forces(free_forces)
     opt = (res.status == _ipm.OPTIMAL) & d["rank_ok"]
+    if objective == "quad":
+        # an unpolished IPM point is only ~√gap accurate where a constraint is weakly active:
+        # hand it to the declarative path rather than report forces 1e-5 off the optimum
+        opt &= res.polished
     inf = (res.status == _ipm.INFEASIBLE) & d["rank_ok"]
     status[opt] = "optimal"
     status[inf] = "infeasible"

@@ -63,3 +63,65 @@ def assemble(stance: Stance, ft: np.ndarray, fz: np.ndarray) -> np.ndarray:
     forces[stance.free, :2] = ft
     forces[stance.free, 2] = fz
     return forces
+
+
+# --- the same decompositions over a StanceBatch (fast path) -------------------------------
+def batch_tangential(batch):
+    """((B, m, 2) tangential forces, source) of a level StanceBatch: prescribed, or the
+    minimum-norm split of (F̃_x, F̃_y, M̃_z) — H⁺ by ``numpy.linalg.pinv`` as per stance."""
+    if batch.tangential is not None:
+        return batch.tangential, "prescribed"
+    P = batch.positions
+    B, m = P.shape[:2]
+    H = np.zeros((B, 3, 2 * m))
+    H[:, 0, 0::2] = 1.0
+    H[:, 1, 1::2] = 1.0
+    H[:, 2, 0::2] = -P[..., 1]
+    H[:, 2, 1::2] = P[..., 0]
+    W = batch.load
+    rhs = -np.stack([W[:, 0], W[:, 1], W[:, 5]], axis=1)
+    ft = (batch_pinv(H) @ rhs[..., None])[..., 0]
+    return ft.reshape(B, m, 2), "min-norm"
+
+
+def batch_horizontal_residual(batch, ft):
+    """(B,) ‖H f_t + (F̃_x, F̃_y, M̃_z)‖∞."""
+    P, W = batch.positions, batch.load
+    r = np.stack([ft[..., 0].sum(1) + W[:, 0], ft[..., 1].sum(1) + W[:, 1],
+                  np.sum(P[..., 0] * ft[..., 1] - P[..., 1] * ft[..., 0], axis=1) + W[:, 5]], axis=1)
+    return np.abs(r).max(axis=1)
+
+
+def batch_vertical_system(batch, ft):
+    """Jung–Baek eq. (3) over the batch: A (B, 3, m), w (B, 3)."""
+    P, W = batch.positions, batch.load
+    B, m = P.shape[:2]
+    A = np.stack([np.ones((B, m)), P[..., 0], P[..., 1]], axis=1)
+    w = np.stack([-W[:, 2], W[:, 4] + np.sum(P[..., 2] * ft[..., 0], axis=1),
+                  -W[:, 3] + np.sum(P[..., 2] * ft[..., 1], axis=1)], axis=1)
+    return A, w
+
+
+def batch_assemble(batch, ft, fz):
+    """(B, n, 3) forces from (B, m, 2) tangential and (B, m) normal forces."""
+    return batch.full_forces(np.concatenate([ft, fz[..., None]], axis=2))
+
+
+def batch_pinv(A):
+    """Batched Moore–Penrose inverse of (B, r, c): Aᵀ(AAᵀ)⁻¹ (r ≤ c) or (AᵀA)⁻¹Aᵀ (r > c)
+    where A has full rank — a small LU instead of numpy's per-matrix SVD — and
+    ``numpy.linalg.pinv`` for the rank-deficient rest (collinear feet), so the result is
+    ``pinv(A)`` either way."""
+    A = np.asarray(A, dtype=float)
+    wide = A.shape[1] <= A.shape[2]
+    At = np.swapaxes(A, 1, 2)
+    G = A @ At if wide else At @ A
+    r = G.shape[1]
+    scale = np.abs(G).max(axis=(1, 2))
+    ok = np.linalg.det(G / np.maximum(scale, 1e-300)[:, None, None]) > 1e-10
+    G = np.where(ok[:, None, None], G, np.eye(r))
+    Gi = np.linalg.inv(G)
+    X = At @ Gi if wide else Gi @ At
+    if not ok.all():
+        X[~ok] = np.linalg.pinv(A[~ok])
+    return X

@@ -82,9 +82,46 @@ def solve(stance, solver, options):
     return RawResult(forces, "optimal", math.hypot(kx, ky), "closed-form", dt, extras=extras)
 
 
+def batch(stance_batch, options):
+    """Fast path: the equal-ratio least squares for a whole batch of level stances."""
+    from forcealloc.batch import FALLBACK, BatchResult
+
+    b = stance_batch
+    status = np.full(b.B, FALLBACK, dtype=object)
+    forces = np.full((b.B, b.n, 3), np.nan)
+    obj = np.full(b.B, np.nan)
+    if not b.level or b.m < SPEC.min_contacts:
+        return BatchResult(forces, status, obj, "closed-form")
+    W, P = b.load, b.positions
+    Fz = W[:, 2]
+    live = np.abs(Fz) > 1e-12 * b.sigma
+    Fs = np.where(live, Fz, 1.0)
+    kx, ky = W[:, 0] / Fs, W[:, 1] / Fs
+    x, y, z = P[..., 0], P[..., 1], P[..., 2]
+    M = np.stack([np.ones_like(x), y - z * ky[:, None], z * kx[:, None] - x,
+                  x * ky[:, None] - y * kx[:, None]], axis=1)
+    rhs = -np.stack([Fz, W[:, 3], W[:, 4], W[:, 5]], axis=1)
+    fz = (_level.batch_pinv(M) @ rhs[..., None])[..., 0]
+    res = np.abs((M @ fz[..., None])[..., 0] - rhs).max(axis=1)
+    ok = live & (res <= 1e-9 * b.sigma)
+    status[:] = "infeasible"
+    status[ok] = "optimal"
+    ft = np.stack([kx[:, None] * fz, ky[:, None] * fz], axis=2)
+    forces[ok] = _level.batch_assemble(b, ft, fz)[ok]
+    obj[ok] = np.hypot(kx, ky)[ok]
+    msgs = {}
+    for r in np.flatnonzero(~ok):
+        msgs[int(r)] = ("the load has no vertical component: the global ratio F_t/F_z is undefined"
+                        if not live[r] else
+                        f"no distribution with every foot at the global ratio balances the load "
+                        f"(least-squares residual {res[r]:.3g}); use a method that lets the ratios differ")
+    return BatchResult(forces, status, obj, "closed-form", msgs, {"k_x": kx, "k_y": ky})
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Liu & Wen 1997 (Chen et al. 2000, 'Analytical Method', Fig. 5)",
     friction="none", solve=solve, options={}, level_ground_only=True, min_contacts=3, enforces=(),
+    batch=batch, batch_solver="closed-form",
     summary="every foot at the global ratio F_t/F_z, normal forces by least squares",
 ))

@@ -255,6 +255,125 @@ def solve(stance, solver, options):
     return RawResult(forces, "optimal", obj, name, solve_time, extras=extras)
 
 
+def batch(stance_batch, options):
+    """Fast path: the closed form of eq. (28) for a whole batch of level stances with three
+    free feet (dim x = 1).  The null-space direction N is the last right singular vector of
+    the equalities instead of the row-reduction column (same line of solutions, so the same
+    forces); ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
+    Everything else — four free feet, degenerate contacts, a linear reduced objective — is
+    handed to the declarative path."""
+    from forcealloc.batch import FALLBACK, BatchResult
+
+    b = stance_batch
+    B, m = b.B, b.m
+    status = np.full(B, FALLBACK, dtype=object)
+    forces = np.full((B, b.n, 3), np.nan)
+    obj = np.full(B, np.nan)
+    if not b.level or m != 3 or options.get("closed_form", None) is False:
+        return BatchResult(forces, status, obj, "closed-form")
+    from ._fast import _objective
+
+    Hf, qv, Q, p = _objective(b, options)
+    sig = b.sigma
+    Wt = b.load / sig[:, None]
+    down = Wt[:, 2] < -1e-12
+    Wz = np.where(down, Wt[:, 2], -1.0)
+    kx, ky = Wt[:, 0] / Wz, Wt[:, 1] / Wz
+    axis = options.get("axis")
+    if axis not in (None, "x", "y"):
+        raise ProblemError(f"axis must be 'x', 'y' or None, got {axis!r}")
+    use_y = (np.abs(ky) >= np.abs(kx)) if axis is None else np.full(B, axis == "y")
+    k = np.where(use_y, ky, kx)
+    mu = b.mu
+    slip = np.any(mu <= np.abs(k)[:, None], axis=1)
+    mus = np.sqrt(np.maximum(mu ** 2 - k[:, None] ** 2, 0.0))
+    n3 = 3 * m
+    a_idx = np.where(use_y, 1, 0)
+    b_idx = 1 - a_idx
+    ratio = np.zeros((B, m, m, 3))
+    ar = np.arange(m)
+    ratio[np.arange(B)[:, None], ar, ar, a_idx[:, None]] = 1.0
+    ratio[:, ar, ar, 2] = -k[:, None]
+    E = np.concatenate([b.grasp(), ratio.reshape(B, m, n3)], axis=1)          # (B, 9, 9)
+    e = np.concatenate([-Wt, np.zeros((B, m))], axis=1)
+    U, S, Vt = np.linalg.svd(E)
+    tol = 1e-10 * np.maximum(np.abs(E).max(axis=(1, 2)), 1.0) * n3
+    rank8 = (S[:, n3 - 2] > tol) & (S[:, n3 - 1] <= tol)
+    Sinv = np.where(S[:, :n3 - 1] > tol[:, None], 1.0 / np.where(S[:, :n3 - 1] > 0, S[:, :n3 - 1], 1.0), 0.0)
+    G0 = np.einsum("bji,bj->bi", Vt[:, :n3 - 1], Sinv * np.einsum("bji,bj->bi", U[:, :, :n3 - 1], e))
+    consistent = np.abs((E @ G0[..., None])[..., 0] - e).max(axis=1) <= 1e3 * tol * np.maximum(1.0, np.abs(e).max(axis=1))
+    N = Vt[:, n3 - 1]                                                        # (B, 9)
+    # inequalities (26) over G: rows (B, R, 9), rhs (B, R)
+    rows, rhs = [], []
+
+    def per_contact(vec, h):
+        M = np.zeros((B, m, m, 3))
+        M[:, ar, ar] = vec
+        rows.append(M.reshape(B, m, n3))
+        rhs.append(h)
+
+    eb = np.zeros((B, m, 3))
+    eb[np.arange(B), :, b_idx] = 1.0
+    ez = np.zeros((B, m, 3))
+    ez[..., 2] = 1.0
+    per_contact(eb - mus[..., None] * ez, np.zeros((B, m)))
+    per_contact(-eb - mus[..., None] * ez, np.zeros((B, m)))
+    if b.lo.any():
+        per_contact(-ez, -b.fz_min / sig[:, None])
+        rows[-1], rhs[-1] = rows[-1][:, b.lo], rhs[-1][:, b.lo]
+    if b.hi.any():
+        per_contact(ez, b.fz_max / sig[:, None])
+        rows[-1], rhs[-1] = rows[-1][:, b.hi], rhs[-1][:, b.hi]
+    K = b.torque_row.size
+    if K:
+        T = np.zeros((B, K, m, 3))
+        T[:, np.arange(K), b.torque_row] = b.torque_map
+        T = T.reshape(B, K, n3)
+        tm = b.tau_max / sig[:, None]
+        rows += [T, -T]
+        rhs += [tm, tm]
+    Bm = np.concatenate(rows, axis=1)
+    Cv = np.concatenate(rhs, axis=1)
+    BN = (Bm @ N[..., None])[..., 0]
+    r = Cv - (Bm @ G0[..., None])[..., 0]
+    ctol = 1e-13 * np.maximum(1.0, np.abs(BN).max(axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hi = np.where(BN > ctol[:, None], r / BN, np.inf).min(axis=1)
+        lo = np.where(BN < -ctol[:, None], r / BN, -np.inf).max(axis=1)
+    empty0 = np.any((np.abs(BN) <= ctol[:, None]) & (r < -1e-12), axis=1)
+    Hr = np.einsum("bi,ij,bj->b", N, Hf, N)
+    gr = np.einsum("bi,bi->b", N, G0 @ Hf.T + qv)
+    strict = Hr > 2e-14
+    xv = -gr / np.where(strict, Hr, 1.0)
+    xs = np.minimum(np.maximum(xv, lo), hi)
+    G = G0 + xs[:, None] * N
+    free_forces = (G * sig[:, None]).reshape(B, m, 3)
+    F = b.full_forces(free_forces)
+    Gall = F.reshape(B, -1)
+    phys = 0.5 * np.einsum("bi,ij,bj->b", Gall, Q, Gall) + Gall @ p
+    msgs = {}
+    infeasible = ~down | slip
+    for rr in np.flatnonzero(~down):
+        msgs[int(rr)] = ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
+                         "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
+    for rr in np.flatnonzero(down & slip):
+        msgs[int(rr)] = (f"mu <= |k| = {abs(k[rr]):.4g} at some feet: the global ratio alone "
+                         "exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
+    sure = down & ~slip & rank8 & consistent & strict
+    empty = sure & ((lo > hi) | empty0)
+    for rr in np.flatnonzero(empty):
+        msgs[int(rr)] = ("the constraints (26) leave an empty interval [b1, b2] for the design "
+                         "variable (eq. 28)")
+    good = sure & ~empty & np.isfinite(xs)
+    status[infeasible | empty] = "infeasible"
+    status[good] = "optimal"
+    forces[good] = F[good]
+    obj[good] = phys[good]
+    extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
+              "dim": np.full(B, 1)}
+    return BatchResult(forces, status, obj, "closed-form", msgs, extras)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="reduced QP", backend="numpy+cvxpy",
     reference="Chen et al. 2000 eqs. (6)-(28)", friction="cone", solve=solve,
@@ -265,6 +384,7 @@ SPEC = register(MethodSpec(
              "closed_form": "None: closed form when dim x = 1; False: always the generic QP",
              "solver_options": "dict of solver options (generic QP)"},
     level_ground_only=True, min_contacts=3,
+    batch=batch, batch_solver="closed-form", batch_options=("axis", "Q", "p", "closed_form"),
     summary="f_a = k f_z on the larger-ratio axis, |f_b| <= mu* f_z; equalities eliminated, "
             "closed form when dim x = 1",
 ))

@@ -35,7 +35,7 @@ from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _level
-from .pseudo_inverse import horizontal_check, pseudo_inverse_normals
+from .pseudo_inverse import horizontal_check, pinv_batch, pseudo_inverse_normals
 
 NAME = "jung_baek_target"
 
@@ -76,11 +76,43 @@ def solve(stance, solver, options):
                      extras={"tangential": source, "target": p, "F_act": F_act})
 
 
+def batch(stance_batch, options):
+    """Fast path: eqs. (5)–(6) for a whole batch of level stances."""
+    from forcealloc.batch import FALLBACK, BatchResult
+
+    b = stance_batch
+    alpha = parse_alpha(options)
+    status = np.full(b.B, FALLBACK, dtype=object)
+    forces = np.full((b.B, b.n, 3), np.nan)
+    obj = np.full(b.B, np.nan)
+    if not b.level or b.m < SPEC.min_contacts:
+        return BatchResult(forces, status, obj, "closed-form")
+    ft, source, A, w, Ap, fz_pi, hres = pinv_batch(b)
+    F_act = np.hypot(ft[..., 0], ft[..., 1])
+    if options.get("normalize", True):
+        na = np.linalg.norm(F_act, axis=1)
+        scale = np.where(na > 0, np.linalg.norm(fz_pi, axis=1) / np.where(na > 0, na, 1.0), 1.0)
+        F_act = F_act * scale[:, None]
+    p = alpha * F_act + (1.0 - alpha) * fz_pi
+    proj = np.eye(b.m) - Ap @ A
+    fz = fz_pi + (proj @ p[..., None])[..., 0]
+    bad = hres > 1e-9 * b.sigma
+    status[:] = np.where(bad, "infeasible", "optimal")
+    forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
+    obj[~bad] = 0.5 * np.sum((fz - p) ** 2, axis=1)[~bad]
+    msgs = {int(r): (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) "
+                     f"unbalanced by {hres[r]:.3g}; normal forces cannot fix that — prescribe "
+                     "balanced tangential forces or omit Stance.tangential") for r in np.flatnonzero(bad)}
+    return BatchResult(forces, status, obj, "closed-form", msgs,
+                       {"tangential": np.full(b.B, source, dtype=object), "target": p, "F_act": F_act})
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (5)-(6)", friction="none", solve=solve,
     options={"alpha": "weight of the actuator forces in the target (default 0.5)",
              "normalize": "scale F_act to the norm of A⁺w before mixing (default True)"},
     level_ground_only=True, min_contacts=3, enforces=(),
+    batch=batch, batch_solver="closed-form", batch_options=("alpha", "normalize"),
     summary="f_z = A⁺w + (I − A⁺A)p with target p = αF_act + (1−α)A⁺w",
 ))

@@ -69,9 +69,41 @@ def solve(stance, solver, options):
                      time.perf_counter() - t0, extras={"tangential": source})
 
 
+def pinv_batch(batch):
+    """(ft, source, A, w, A⁺, f_z = A⁺w, horizontal residual) over a level StanceBatch."""
+    ft, source = _level.batch_tangential(batch)
+    A, w = _level.batch_vertical_system(batch, ft)
+    Ap = _level.batch_pinv(A)
+    fz = (Ap @ w[..., None])[..., 0]
+    return ft, source, A, w, Ap, fz, _level.batch_horizontal_residual(batch, ft)
+
+
+def batch(stance_batch, options):
+    """Fast path: eqs. (3)–(4) for a whole batch of level stances."""
+    from forcealloc.batch import FALLBACK, BatchResult
+
+    b = stance_batch
+    status = np.full(b.B, FALLBACK, dtype=object)
+    forces = np.full((b.B, b.n, 3), np.nan)
+    obj = np.full(b.B, np.nan)
+    if not b.level or b.m < SPEC.min_contacts:
+        return BatchResult(forces, status, obj, "closed-form")   # the reference path raises
+    ft, source, A, w, Ap, fz, hres = pinv_batch(b)
+    bad = hres > 1e-9 * b.sigma
+    status[:] = np.where(bad, "infeasible", "optimal")
+    forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
+    obj[~bad] = 0.5 * np.sum(fz ** 2, axis=1)[~bad]
+    msgs = {int(r): (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) "
+                     f"unbalanced by {hres[r]:.3g}; normal forces cannot fix that — prescribe "
+                     "balanced tangential forces or omit Stance.tangential") for r in np.flatnonzero(bad)}
+    return BatchResult(forces, status, obj, "closed-form", msgs,
+                       {"tangential": np.full(b.B, source, dtype=object)})
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (3)-(4)", friction="none", solve=solve,
     options={}, level_ground_only=True, min_contacts=3, enforces=(),
+    batch=batch, batch_solver="closed-form",
     summary="tangential forces prescribed (or min-norm), normal forces f_z = A⁺w",
 ))
