@@ -208,7 +208,9 @@ def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options):
     cache = gc.__dict__.setdefault("_blend_cache", {})
     if key is not None and key in cache:
         return cache[key]
-    fixed = _delta_fixed(gc, spec.name, solver, options)
+    # the blend targets are single stances with no previous sample: no continuity terms
+    fixed = _delta_fixed(gc, spec.name, solver,
+                         {k: v for k, v in options.items() if k not in _CONTINUITY_OPTIONS})
     out = []
     for k, s in enumerate(stances):
         if k in fixed:
@@ -375,6 +377,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
         for k in np.flatnonzero(todo[:n]):
             fallback.append(int(k))
             sol = solve(stances[k], method=method, solver=solver, diagnose=diagnose, **options)
+            sol.extras["backend"] = "cvxpy"          # handed back by the fast path
             items[k] = sol
             status[k], objective[k] = sol.status, sol.objective
             solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time

@@ -1,0 +1,239 @@
+"""solve_cycle's fast path against the declarative path (issue: fast path).
+
+Independent truth: the per-stance CVXPY / numpy formulation (``backend="cvxpy"``), and for
+the batched IPM a second solver (Clarabel through CVXPY) on hand-made cone QPs.  Nothing
+here measures time (benchmarks/solve_time.py does).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import forcealloc as fa
+from forcealloc import batch as B
+from forcealloc.formulations import _ipm
+
+from conftest import random_stance
+
+FAST = ["pseudo_inverse", "jung_baek_target", "analytical_equal_ratio", "chen_reduced_qp",
+        "lp_pyramid", "qp_pyramid", "socp_cone"]
+CONVEX = ["lp_pyramid", "qp_pyramid", "socp_cone"]
+
+
+def _agree(ref: fa.CycleSolution, fast: fa.CycleSolution, method: str):
+    assert list(fast.status) == list(ref.status)
+    ok = ref.status == "optimal"
+    if not ok.any():
+        return
+    scale = np.nanmax(np.abs(ref.forces[ok]))
+    if method == "lp_pyramid":        # LP optima need not be unique: equal optimum, feasible forces
+        np.testing.assert_allclose(fast.objective[ok], ref.objective[ok], rtol=1e-6, atol=1e-6 * scale)
+    else:
+        np.testing.assert_allclose(fast.forces[ok], ref.forces[ok], rtol=0, atol=1e-6 * scale)
+        np.testing.assert_allclose(fast.objective[ok], ref.objective[ok], rtol=1e-6,
+                                   atol=1e-9 * scale ** 2)
+
+
+@pytest.mark.parametrize("method", FAST)
+def test_methods_registry_says_what_has_a_fast_path(method):
+    spec = fa.registry.get_method(method)
+    assert spec.has_fast_path
+    assert fa.methods().set_index("name").loc[method, "fast_path"] == spec.batch_solver
+
+
+@pytest.mark.parametrize("method", CONVEX)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_convex_random_sequence_agrees(method, seed):
+    st_ = fa.examples.random_sequence(60, seed=seed, mu=(0.15, 0.6))   # low μ: some infeasible
+    ref = fa.solve_cycle(st_, method, continuity="none", backend="cvxpy")
+    fast = fa.solve_cycle(st_, method, continuity="none", backend="fast")
+    assert fast.backend == "fast" and ref.backend == "cvxpy"
+    _agree(ref, fast, method)
+    assert len(fast.extras["fallback"]) < len(st_)
+
+
+@pytest.mark.parametrize("method", CONVEX)
+def test_convex_mixed_structures_agree(method):
+    """Random stances of every structure (3–6 feet, bounds, torque maps, fixed contacts,
+    tilted or level): each structure becomes its own batch."""
+    st_ = [random_stance(k, fixed=bool(k % 3 == 0)) for k in range(40)]
+    _agree(fa.solve_cycle(st_, method, continuity="none", backend="cvxpy"),
+           fa.solve_cycle(st_, method, continuity="none", backend="fast"), method)
+
+
+@pytest.mark.parametrize("method", ["pseudo_inverse", "jung_baek_target", "analytical_equal_ratio",
+                                    "chen_reduced_qp", "qp_pyramid", "socp_cone"])
+@pytest.mark.parametrize("case", ["I", "II", "fig5"])
+def test_chen_crawl_agrees(method, case):
+    c = fa.examples.chen_crawl(case, samples=60)
+    _agree(fa.solve_cycle(c, method, backend="cvxpy"), fa.solve_cycle(c, method), method)
+
+
+@pytest.mark.parametrize("method", FAST)
+def test_jung_baek_wave_agrees(method):
+    c = fa.examples.jung_baek_wave(samples=48)
+    ref = fa.solve_cycle(c, method, backend="cvxpy")
+    fast = fa.solve_cycle(c, method)
+    _agree(ref, fast, method)
+
+
+def test_infeasible_samples_stay_infeasible_and_are_explained():
+    c = fa.examples.chen_crawl("II", samples=40)        # the inscribed pyramid cannot hold μ = 0.05
+    fast = fa.solve_cycle(c, "lp_pyramid", backend="fast")
+    assert set(fast.status) == {"infeasible"}
+    assert all(s.status == "infeasible" and s.message for s in fast.solutions)
+    fig5 = fa.solve_cycle(fa.examples.chen_crawl("fig5", samples=40), "chen_reduced_qp", backend="fast")
+    bad = [s for s in fig5.solutions if s.status == "infeasible"]
+    assert bad and all("interval" in s.message or "mu" in s.message for s in bad)
+
+
+@pytest.mark.parametrize("method", ["qp_pyramid", "socp_cone", "pseudo_inverse"])
+def test_lazy_solutions_match_the_arrays(method):
+    c = fa.examples.jung_baek_wave(samples=24)
+    cs = fa.solve_cycle(c, method)
+    assert cs.backend == "fast"
+    sols = cs.solutions
+    assert len(sols) == len(cs)
+    for k, s in enumerate(sols):
+        assert s.status == cs.status[k]
+        np.testing.assert_array_equal(s.forces, cs.forces[k, np.flatnonzero(cs.support[k])])
+        assert s.extras["backend"] == ("cvxpy" if k in cs.extras["fallback"] else "fast")
+        assert s.wall_time == pytest.approx(cs.wall_time[k])
+    assert cs.solutions is sols       # built once
+    assert len(cs.to_frame()) == int(cs.support.sum())
+    m = fa.cycle_metrics(cs)
+    assert m["solved"] == len(cs) and np.isfinite(m["wall_median"])
+
+
+def test_stop_on_failure_on_the_fast_path():
+    c = fa.examples.chen_crawl("fig5", samples=60)
+    ref = fa.solve_cycle(c, "qp_pyramid", backend="cvxpy", stop_on_failure=True)
+    fast = fa.solve_cycle(c, "qp_pyramid", backend="fast", stop_on_failure=True)
+    assert fast.extras["stopped_at"] == ref.extras["stopped_at"]
+    assert list(fast.status) == list(ref.status)
+
+
+def test_auto_falls_back_to_cvxpy_and_says_why():
+    c = fa.examples.chen_crawl("II", samples=20)
+    cs = fa.solve_cycle(c, "jung_baek_opt")
+    assert cs.backend == "cvxpy" and "no fast path" in cs.extras["fast_path_skipped"]
+    cs = fa.solve_cycle(c, "socp_cone", w_c=0.5)
+    assert cs.backend == "cvxpy" and "previous" in cs.extras["fast_path_skipped"]
+    cs = fa.solve_cycle(c, "socp_cone", solver="SCS")
+    assert cs.backend == "cvxpy" and "solver" in cs.extras["fast_path_skipped"]
+    with pytest.raises(fa.NotApplicable, match="no fast path"):
+        fa.solve_cycle(c, "compact_dual_lp", backend="fast")
+    with pytest.raises(fa.NotApplicable, match="option"):
+        fa.solve_cycle(c, "lp_pyramid", backend="fast", solver_options={"time_limit": 1.0})
+    with pytest.raises(fa.ProblemError, match="backend"):
+        fa.solve_cycle(c, "socp_cone", backend="gpu")
+
+
+def test_tilted_ground_methods_still_raise_not_applicable():
+    st_ = fa.examples.random_sequence(5, level=False)
+    with pytest.raises(fa.NotApplicable):
+        fa.solve_cycle(st_, "pseudo_inverse", backend="fast")
+
+
+def test_objective_options_on_the_fast_path():
+    st_ = fa.examples.random_sequence(20, seed=3)
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(12, 12))
+    opts = {"Q": A @ A.T + np.eye(12), "p": rng.normal(size=12)}
+    for m in ("qp_pyramid", "socp_cone"):
+        _agree(fa.solve_cycle(st_, m, continuity="none", backend="cvxpy", **opts),
+               fa.solve_cycle(st_, m, continuity="none", backend="fast", **opts), m)
+
+
+def test_groups_keep_order_and_structure():
+    st_ = [random_stance(k) for k in range(30)]
+    groups = B.group(st_)
+    idx = np.sort(np.concatenate([g.index for g in groups]))
+    np.testing.assert_array_equal(idx, np.arange(30))
+    for g in groups:
+        for r, k in enumerate(g.index):
+            s = st_[k]
+            np.testing.assert_array_equal(g.positions[r], s.positions[s.free])
+            np.testing.assert_allclose(g.load[r], s.reduced_load())
+            np.testing.assert_allclose(g.grasp()[r], s.grasp_matrix()[:, [3 * i + j for i in s.free for j in range(3)]])
+
+
+# --- the batched IPM itself, against Clarabel ----------------------------------------------
+def _random_cone_qps(seed, B_=40, k=5, l=6, q=3, infeasible=10):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(B_, k, k))
+    P = A @ np.swapaxes(A, 1, 2) * 0.1
+    c = rng.normal(size=(B_, k))
+    G = rng.normal(size=(B_, l + 3 * q, k))
+    u0 = rng.normal(size=(B_, k)) * 0.3
+    sl = rng.uniform(0.1, 1, (B_, l))
+    sc = rng.normal(size=(B_, q, 3))
+    sc[..., 0] = np.linalg.norm(sc[..., 1:], axis=-1) + rng.uniform(0.1, 1, (B_, q))
+    h = (G @ u0[..., None])[..., 0] + np.concatenate([sl, sc.reshape(B_, -1)], 1)
+    h[:infeasible, :l] -= 30.0
+    return _ipm.BatchConeQP(P, c, G, h, l, q)
+
+
+def _clarabel(prob, b):
+    import cvxpy as cp
+
+    u = cp.Variable(prob.P.shape[1])
+    l = prob.l
+    cons = [prob.G[b, :l] @ u <= prob.h[b, :l]]
+    for j in range(prob.q):
+        sv = prob.h[b, l + 3 * j:l + 3 * j + 3] - prob.G[b, l + 3 * j:l + 3 * j + 3] @ u
+        cons.append(cp.SOC(sv[0], sv[1:]))
+    pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(u, cp.psd_wrap(prob.P[b])) + prob.c[b] @ u), cons)
+    pr.solve(solver="CLARABEL")
+    return pr.status, u.value, pr.value
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_batched_ipm_against_clarabel(seed):
+    prob = _random_cone_qps(seed)
+    res = _ipm.solve_batch(prob)
+    names = {_ipm.OPTIMAL: "optimal", _ipm.INFEASIBLE: "infeasible"}
+    for b in range(prob.B):
+        status, u, val = _clarabel(prob, b)
+        if res.status[b] == _ipm.UNKNOWN:
+            continue                       # handed to the declarative path in real use
+        assert names[res.status[b]] == status
+        if status == "optimal":
+            mine = 0.5 * res.u[b] @ prob.P[b] @ res.u[b] + prob.c[b] @ res.u[b]
+            assert mine == pytest.approx(val, rel=1e-6, abs=1e-7)
+            np.testing.assert_allclose(res.u[b], u, atol=1e-4 * max(1.0, np.abs(u).max()))
+    assert np.mean(res.status != _ipm.UNKNOWN) >= 0.8   # the rest: declarative path
+
+
+def test_ipm_optimum_is_a_kkt_point():
+    prob = _random_cone_qps(5, infeasible=0)
+    res = _ipm.solve_batch(prob)
+    for b in np.flatnonzero(res.polished):
+        u, z = res.u[b], res.z[b]
+        s = prob.h[b] - prob.G[b] @ u
+        assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
+        assert _ipm._cone_violation(s[None], prob.l, prob.q)[0] < 1e-10
+        assert _ipm._cone_violation(z[None], prob.l, prob.q)[0] < 1e-10
+        assert abs(s @ z) < 1e-10
+    assert res.polished.sum() >= 0.9 * prob.B
+
+
+def test_ipm_infeasibility_certificate_is_a_farkas_certificate():
+    prob = _random_cone_qps(7, infeasible=20)
+    res = _ipm.solve_batch(prob)
+    for b in np.flatnonzero(res.status == _ipm.INFEASIBLE):
+        z = res.z[b]
+        assert _ipm._cone_violation(z[None], prob.l, prob.q)[0] <= 0
+        assert prob.h[b] @ z < 0
+        assert np.abs(prob.G[b].T @ z).max() <= 1e-9 * -(prob.h[b] @ z)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), method=st.sampled_from(CONVEX))
+def test_fast_equals_declarative_property(seed, method):
+    st_ = fa.examples.random_sequence(6, seed=seed, mu=(0.2, 1.0), torque=bool(seed % 2))
+    _agree(fa.solve_cycle(st_, method, continuity="none", backend="cvxpy"),
+           fa.solve_cycle(st_, method, continuity="none", backend="fast"), method)
