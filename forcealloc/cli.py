@@ -77,6 +77,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from forcealloc.benchmarks import solve_time
+
+    print("time per stance, fast path vs CVXPY (median over stances / repeats):")
+    df = solve_time.run(args.samples, args.repeats, args.methods, progress=True)
+    for f in solve_time.write(df, args.out):
+        print("wrote", f)
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -156,6 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resume", action="store_true", help="keep points already written, compute the rest")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd_sweep)
+    p = sub.add_parser("bench", help="time per stance of every fast path against the CVXPY path")
+    p.add_argument("--samples", type=int, default=1000, help="stances in the random sequence (1000)")
+    p.add_argument("--repeats", type=int, default=7, help="timed calls of the fast path (7)")
+    p.add_argument("--methods", nargs="*", help="methods to time (default: all with a fast path)")
+    p.add_argument("--out", default="benchmarks/results", help="where to write the tables")
+    p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("methods", help="list the registered force-distribution methods")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.set_defaults(func=_cmd_methods)

@@ -237,3 +237,17 @@ def test_fast_equals_declarative_property(seed, method):
     st_ = fa.examples.random_sequence(6, seed=seed, mu=(0.2, 1.0), torque=bool(seed % 2))
     _agree(fa.solve_cycle(st_, method, continuity="none", backend="cvxpy"),
            fa.solve_cycle(st_, method, continuity="none", backend="fast"), method)
+
+
+def test_bench_writes_its_tables(tmp_path, monkeypatch):
+    from forcealloc.benchmarks import solve_time
+
+    monkeypatch.setattr(solve_time, "sequences", lambda samples: iter(
+        [("random4", fa.examples.random_sequence(samples, level=True))]))
+    df = solve_time.run(samples=8, repeats=2, methods=["pseudo_inverse", "qp_pyramid"], progress=False)
+    assert set(df.backend) == {"cvxpy", "fast"}
+    assert df.statuses_agree.all() and (df.max_rel_error <= 1e-6).all()
+    assert (df.median_us > 0).all() and (df.ratio > 0).all()     # measured, never asserted on
+    files = solve_time.write(df, tmp_path)
+    assert {f.name for f in files} == {"solve_time.csv", "solve_time.md", "SOLVE_TIME.md"}
+    assert "cpu" in (tmp_path / "SOLVE_TIME.md").read_text()
