@@ -64,6 +64,15 @@ def _objective(batch: StanceBatch, options):
     return Hf, q / batch.sigma[:, None], Q, p
 
 
+def torque_rows(batch: StanceBatch):
+    """((B, K, 3m) rows T_k over the free-contact forces, (B, K) limits τ_k/σ) of the finite
+    torque limits (each row acts on its own contact's force)."""
+    B, m, K = batch.B, batch.m, batch.torque_row.size
+    T = np.zeros((B, K, m, 3))
+    T[:, np.arange(K), batch.torque_row] = batch.torque_map
+    return T.reshape(B, K, 3 * m), batch.tau_max / batch.sigma[:, None]
+
+
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
     """The reduced cone QPs of the batch (module docstring) and what maps u back to forces."""
     B, m = batch.B, batch.m
@@ -105,12 +114,8 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         r[:, np.arange(m), np.arange(m)] = nrm
         rows.append(r.reshape(B, m, n3)[:, sel])
         rhs.append((batch.fz_max / sig[:, None])[:, sel])
-    K = batch.torque_row.size
-    if K:
-        T = np.zeros((B, K, m, 3))
-        T[:, np.arange(K), batch.torque_row] = batch.torque_map
-        T = T.reshape(B, K, n3)
-        tm = batch.tau_max / sig[:, None]
+    if batch.torque_row.size:
+        T, tm = torque_rows(batch)
         rows += [T, -T]
         rhs += [tm, tm]
     Gl = np.concatenate(rows, axis=1) if rows else np.zeros((B, 0, n3))

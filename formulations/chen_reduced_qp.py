@@ -271,7 +271,7 @@ def batch(stance_batch, options):
     obj = np.full(B, np.nan)
     if not b.level or m != 3 or options.get("closed_form", None) is False:
         return BatchResult(forces, status, obj, "closed-form")
-    from ._fast import _objective
+    from ._fast import _objective, torque_rows
 
     Hf, qv, Q, p = _objective(b, options)
     sig = b.sigma
@@ -324,12 +324,8 @@ def batch(stance_batch, options):
     if b.hi.any():
         per_contact(ez, b.fz_max / sig[:, None])
         rows[-1], rhs[-1] = rows[-1][:, b.hi], rhs[-1][:, b.hi]
-    K = b.torque_row.size
-    if K:
-        T = np.zeros((B, K, m, 3))
-        T[:, np.arange(K), b.torque_row] = b.torque_map
-        T = T.reshape(B, K, n3)
-        tm = b.tau_max / sig[:, None]
+    if b.torque_row.size:
+        T, tm = torque_rows(b)
         rows += [T, -T]
         rhs += [tm, tm]
     Bm = np.concatenate(rows, axis=1)
