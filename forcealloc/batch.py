@@ -138,6 +138,13 @@ class BatchResult:
     messages: dict[int, str] = field(default_factory=dict)
     extras: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def empty(cls, batch: "StanceBatch", solver: str) -> "BatchResult":
+        """Every row :data:`FALLBACK` (NaN forces and objective): the starting point of a
+        batch function, and its answer when it cannot treat the batch at all."""
+        return cls(np.full((batch.B, batch.n, 3), np.nan), np.full(batch.B, FALLBACK, dtype=object),
+                   np.full(batch.B, np.nan), solver)
+
 
 def group(stances: Sequence[Stance]) -> list[StanceBatch]:
     """Split stances into batches of one structure each (in order of first appearance)."""

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from forcealloc.batch import FALLBACK, BatchResult, StanceBatch
+from forcealloc.batch import BatchResult, StanceBatch
 
 from . import _ipm
 
@@ -162,11 +162,10 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
 def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
     """Solve the batch; rows the IPM cannot certify come back as ``fallback``."""
     B = batch.B
-    status = np.full(B, FALLBACK, dtype=object)
-    forces = np.full((B, batch.n, 3), np.nan)
-    obj = np.full(B, np.nan)
+    out = BatchResult.empty(batch, SOLVER)
     if 3 * batch.m <= 6:                                     # no freedom left: the reference path
-        return BatchResult(forces, status, obj, SOLVER)
+        return out
+    status, forces, obj = out.status, out.forces, out.objective
     d = build(batch, friction, objective, options)
     res = _ipm.solve_batch(d["prob"])
     k = d["k"]
@@ -189,5 +188,5 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
         G = F.reshape(B, -1)
         Q, p = d["Q"], d["p"]
         obj[opt] = (0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p)[opt]
-    extras = {"iterations": res.iterations, "polished": res.polished}
-    return BatchResult(forces, status, obj, SOLVER, extras=extras)
+    out.extras = {"iterations": res.iterations, "polished": res.polished}
+    return out

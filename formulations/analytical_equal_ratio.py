@@ -84,14 +84,13 @@ def solve(stance, solver, options):
 
 def batch(stance_batch, options):
     """Fast path: the equal-ratio least squares for a whole batch of level stances."""
-    from forcealloc.batch import FALLBACK, BatchResult
+    from forcealloc.batch import BatchResult
 
     b = stance_batch
-    status = np.full(b.B, FALLBACK, dtype=object)
-    forces = np.full((b.B, b.n, 3), np.nan)
-    obj = np.full(b.B, np.nan)
+    out = BatchResult.empty(b, "closed-form")
     if not b.level or b.m < SPEC.min_contacts:
-        return BatchResult(forces, status, obj, "closed-form")
+        return out                                     # the reference path raises / decides
+    status, forces, obj = out.status, out.forces, out.objective
     W, P = b.load, b.positions
     Fz = W[:, 2]
     live = np.abs(Fz) > 1e-12 * b.sigma
@@ -109,13 +108,13 @@ def batch(stance_batch, options):
     ft = np.stack([kx[:, None] * fz, ky[:, None] * fz], axis=2)
     forces[ok] = _level.batch_assemble(b, ft, fz)[ok]
     obj[ok] = np.hypot(kx, ky)[ok]
-    msgs = {}
     for r in np.flatnonzero(~ok):
-        msgs[int(r)] = ("the load has no vertical component: the global ratio F_t/F_z is undefined"
+        out.messages[int(r)] = ("the load has no vertical component: the global ratio F_t/F_z is undefined"
                         if not live[r] else
                         f"no distribution with every foot at the global ratio balances the load "
                         f"(least-squares residual {res[r]:.3g}); use a method that lets the ratios differ")
-    return BatchResult(forces, status, obj, "closed-form", msgs, {"k_x": kx, "k_y": ky})
+    out.extras = {"k_x": kx, "k_y": ky}
+    return out
 
 
 SPEC = register(MethodSpec(

@@ -262,15 +262,14 @@ def batch(stance_batch, options):
     forces); ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
     Everything else — four free feet, degenerate contacts, a linear reduced objective — is
     handed to the declarative path."""
-    from forcealloc.batch import FALLBACK, BatchResult
+    from forcealloc.batch import BatchResult
 
     b = stance_batch
     B, m = b.B, b.m
-    status = np.full(B, FALLBACK, dtype=object)
-    forces = np.full((B, b.n, 3), np.nan)
-    obj = np.full(B, np.nan)
+    out = BatchResult.empty(b, "closed-form")
     if not b.level or m != 3 or options.get("closed_form", None) is False:
-        return BatchResult(forces, status, obj, "closed-form")
+        return out
+    status, forces, obj = out.status, out.forces, out.objective
     from ._fast import _objective, torque_rows
 
     Hf, qv, Q, p = _objective(b, options)
@@ -367,7 +366,8 @@ def batch(stance_batch, options):
     obj[good] = phys[good]
     extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
               "dim": np.full(B, 1)}
-    return BatchResult(forces, status, obj, "closed-form", msgs, extras)
+    out.messages, out.extras = msgs, extras
+    return out
 
 
 SPEC = register(MethodSpec(

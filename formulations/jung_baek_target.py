@@ -35,7 +35,7 @@ from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _level
-from .pseudo_inverse import horizontal_check, pinv_batch, pseudo_inverse_normals
+from .pseudo_inverse import horizontal_check, pinv_batch, pseudo_inverse_normals, unbalanced_message
 
 NAME = "jung_baek_target"
 
@@ -78,15 +78,14 @@ def solve(stance, solver, options):
 
 def batch(stance_batch, options):
     """Fast path: eqs. (5)–(6) for a whole batch of level stances."""
-    from forcealloc.batch import FALLBACK, BatchResult
+    from forcealloc.batch import BatchResult
 
     b = stance_batch
     alpha = parse_alpha(options)
-    status = np.full(b.B, FALLBACK, dtype=object)
-    forces = np.full((b.B, b.n, 3), np.nan)
-    obj = np.full(b.B, np.nan)
+    res = BatchResult.empty(b, "closed-form")
     if not b.level or b.m < SPEC.min_contacts:
-        return BatchResult(forces, status, obj, "closed-form")
+        return res                                     # the reference path raises / decides
+    status, forces, obj = res.status, res.forces, res.objective
     ft, source, A, w, Ap, fz_pi, hres = pinv_batch(b)
     F_act = np.hypot(ft[..., 0], ft[..., 1])
     if options.get("normalize", True):
@@ -100,11 +99,9 @@ def batch(stance_batch, options):
     status[:] = np.where(bad, "infeasible", "optimal")
     forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
     obj[~bad] = 0.5 * np.sum((fz - p) ** 2, axis=1)[~bad]
-    msgs = {int(r): (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) "
-                     f"unbalanced by {hres[r]:.3g}; normal forces cannot fix that — prescribe "
-                     "balanced tangential forces or omit Stance.tangential") for r in np.flatnonzero(bad)}
-    return BatchResult(forces, status, obj, "closed-form", msgs,
-                       {"tangential": np.full(b.B, source, dtype=object), "target": p, "F_act": F_act})
+    res.messages = {int(r): unbalanced_message(source, hres[r]) for r in np.flatnonzero(bad)}
+    res.extras = {"tangential": np.full(b.B, source, dtype=object), "target": p, "F_act": F_act}
+    return res
 
 
 SPEC = register(MethodSpec(

@@ -38,15 +38,20 @@ from . import _level
 NAME = "pseudo_inverse"
 
 
+def unbalanced_message(source, residual):
+    """Why prescribed tangential forces that leave (F_x, F_y, M_z) unbalanced are infeasible."""
+    return (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) unbalanced "
+            f"by {residual:.3g}; normal forces cannot fix that — prescribe balanced tangential "
+            "forces or omit Stance.tangential")
+
+
 def horizontal_check(stance, ft, source):
     """None, or the infeasible RawResult when prescribed tangential forces are unbalanced."""
     res = _level.horizontal_residual(stance, ft)
     tol = 1e-9 * stance.scale()
     if res > tol:
-        return RawResult(None, "infeasible", math.nan, "closed-form", message=(
-            f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) unbalanced "
-            f"by {res:.3g}; normal forces cannot fix that — prescribe balanced tangential forces "
-            "or omit Stance.tangential"))
+        return RawResult(None, "infeasible", math.nan, "closed-form",
+                         message=unbalanced_message(source, res))
     return None
 
 
@@ -80,24 +85,21 @@ def pinv_batch(batch):
 
 def batch(stance_batch, options):
     """Fast path: eqs. (3)–(4) for a whole batch of level stances."""
-    from forcealloc.batch import FALLBACK, BatchResult
+    from forcealloc.batch import BatchResult
 
     b = stance_batch
-    status = np.full(b.B, FALLBACK, dtype=object)
-    forces = np.full((b.B, b.n, 3), np.nan)
-    obj = np.full(b.B, np.nan)
+    res = BatchResult.empty(b, "closed-form")
     if not b.level or b.m < SPEC.min_contacts:
-        return BatchResult(forces, status, obj, "closed-form")   # the reference path raises
+        return res                                     # the reference path raises / decides
+    status, forces, obj = res.status, res.forces, res.objective
     ft, source, A, w, Ap, fz, hres = pinv_batch(b)
     bad = hres > 1e-9 * b.sigma
     status[:] = np.where(bad, "infeasible", "optimal")
     forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
     obj[~bad] = 0.5 * np.sum(fz ** 2, axis=1)[~bad]
-    msgs = {int(r): (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) "
-                     f"unbalanced by {hres[r]:.3g}; normal forces cannot fix that — prescribe "
-                     "balanced tangential forces or omit Stance.tangential") for r in np.flatnonzero(bad)}
-    return BatchResult(forces, status, obj, "closed-form", msgs,
-                       {"tangential": np.full(b.B, source, dtype=object)})
+    res.messages = {int(r): unbalanced_message(source, hres[r]) for r in np.flatnonzero(bad)}
+    res.extras = {"tangential": np.full(b.B, source, dtype=object)}
+    return res
 
 
 SPEC = register(MethodSpec(
