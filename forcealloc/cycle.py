@@ -276,11 +276,8 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
             st[opt & ~B.verify(grp, res.forces, spec.friction, spec.enforces)] = B.FALLBACK
         idx = grp.index
         done = st != B.FALLBACK
-        cols = np.nonzero(support[idx])[1].reshape(len(idx), -1)
-        if cols.shape[1] == grp.n:
-            forces[idx[done, None], cols[done]] = res.forces[done]
-        else:  # a plain list of stances: contacts are 'legs' c0..c{n-1}
-            forces[idx[done], :grp.n] = res.forces[done]
+        cols = np.nonzero(support[idx])[1].reshape(len(idx), grp.n)   # legs of the contacts
+        forces[idx[done, None], cols[done]] = res.forces[done]
         status[idx] = st
         objective[idx[done]] = res.objective[done]
         parts.append((grp, res, st))
@@ -353,6 +350,8 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     if backend == "fast" and why_not:
         raise NotApplicable(f"backend='fast' cannot run: {why_not}; use backend='auto' or 'cvxpy'")
     use_fast = not why_not
+    if use_fast and solver is not None:
+        solver = None            # named the fast path's own solver; fallbacks use the default
     if use_delta:
         fixed, stances = _blended(gc, stances, spec, solver, options)
     else:

@@ -401,7 +401,6 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
     order = np.argsort(~act, axis=1, kind="stable")[:, :na]           # active rows first
     valid = np.take_along_axis(act, order, axis=1)
     GA = np.take_along_axis(G, order[..., None], axis=1) * valid[..., None]
-    hA = np.take_along_axis(h, order, axis=1) * valid
     GAt = np.swapaxes(GA, 1, 2)
     bi = np.arange(Bn)[:, None, None]
     eye = np.eye(na)
@@ -415,9 +414,7 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
         for _ in range(steps):
             sfull = h - (G @ u[..., None])[..., 0]
             zfull = np.zeros_like(sfull)
-            np.put_along_axis(zfull, order, zA, axis=1)
-            zfull = np.where(act, zfull, 0.0)
-            sA = hA - (GA @ u[..., None])[..., 0]
+            np.put_along_axis(zfull, order, zA, axis=1)     # zA is 0 on the padding rows
             rx = (P @ u[..., None])[..., 0] + c + (GAt @ zA[..., None])[..., 0]
             rc = np.take_along_axis(_jprod(sfull, zfull, l, q), order, axis=1) * valid
             Kk = np.zeros((Bn, k + na, k + na))
@@ -434,10 +431,8 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
             step[~fine] = 0.0
             u = u + step[:, :k]
             zA = (zA + step[:, k:]) * valid
-            del sA
         z = np.zeros_like(z)
         np.put_along_axis(z, order, zA, axis=1)
-        z = np.where(act, z, 0.0)
         s = h - (G @ u[..., None])[..., 0]
         rx = (P @ u[..., None])[..., 0] + c + (np.swapaxes(G, 1, 2) @ z[..., None])[..., 0]
         good = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)

@@ -251,3 +251,11 @@ def test_bench_writes_its_tables(tmp_path, monkeypatch):
     files = solve_time.write(df, tmp_path)
     assert {f.name for f in files} == {"solve_time.csv", "solve_time.md", "SOLVE_TIME.md"}
     assert "cpu" in (tmp_path / "SOLVE_TIME.md").read_text()
+
+
+def test_naming_the_fast_solver_runs_the_fast_path():
+    st_ = fa.examples.random_sequence(10, seed=4)
+    cs = fa.solve_cycle(st_, "socp_cone", solver="forcealloc-ipm", continuity="none")
+    assert cs.backend == "fast"
+    ref = fa.solve_cycle(st_, "socp_cone", continuity="none", backend="cvxpy")
+    _agree(ref, cs, "socp_cone")
