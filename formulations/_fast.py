@@ -167,7 +167,7 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
         return out
     status, forces, obj = out.status, out.forces, out.objective
     d = build(batch, friction, objective, options)
-    res = _ipm.solve_batch(d["prob"])
+    res = _ipm.solve_batch(d["prob"], polish=objective == "quad")   # LP optima need not be unique
     k = d["k"]
     u = res.u[:, :k]
     g = d["g0"] + np.einsum("bik,bk->bi", d["Z"], u)

@@ -255,7 +255,8 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     z_all = _shift_into_cone(-s0, l, q)
     status = np.full(B, UNKNOWN)
     iters = np.zeros(B, dtype=int)
-    idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1))   # the problems still iterating
+    idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1) & _interior(s_all, l, q)
+                         & _interior(z_all, l, q))                 # the problems still iterating
     for it in range(max_iter):
         if idx.size == 0:
             break
@@ -276,7 +277,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         cert = ~done & (hz < 0) & (np.abs(Gtz).max(axis=1) <= tol_inf * -hz)
         status[idx[done]] = OPTIMAL
         status[idx[cert]] = INFEASIBLE
-        go = ~(done | cert) & _interior(s, l, q) & _interior(z, l, q)
+        go = ~(done | cert)                          # s, z are interior (checked after each step)
         if not go.all():
             idx, P, c, G, Gt, h = idx[go], P[go], c[go], G[go], Gt[go], h[go]
             u, s, z, rx, rz, gap = u[go], s[go], z[go], rx[go], rz[go], gap[go]
@@ -316,10 +317,11 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
                 du, ds_, dz_ = kkt(-rx, Wi_bz, t)
                 if not refine:
                     return du, ds_, dz_
+                # only the first block has a residual: the other two hold by construction
                 r1 = -rx - (P @ du[..., None])[..., 0] - (Gst @ dz_[..., None])[..., 0]
-                r2 = Wi_bz - (Gs @ du[..., None])[..., 0] - ds_
-                cu, cs, cz = kkt(r1, r2, np.zeros_like(t))
-                return du + cu, ds_ + cs, dz_ + cz
+                cu = (Minv @ r1[..., None])[..., 0]
+                cz = (Gs @ cu[..., None])[..., 0]
+                return du + cu, ds_ - cz, dz_ + cz
 
             du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ
             a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, l, q))
