@@ -344,24 +344,6 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     return res
 
 
-def _arrow(x, l, q):
-    """(B, l + 3q, l + 3q) arrow matrix Arw(x) (x ∘ y = Arw(x) y)."""
-    B = x.shape[0]
-    n = l + 3 * q
-    A = np.zeros((B, n, n))
-    ar = np.arange(l)
-    A[:, ar, ar] = x[:, :l]
-    for j in range(q):
-        o = l + 3 * j
-        x0, x1 = x[:, o], x[:, o + 1:o + 3]
-        A[:, o, o] = x0
-        A[:, o, o + 1:o + 3] = x1
-        A[:, o + 1:o + 3, o] = x1
-        A[:, o + 1, o + 1] = x0
-        A[:, o + 2, o + 2] = x0
-    return A
-
-
 def _cone_violation(x, l, q):
     """(B,) how far x is outside K (0 inside)."""
     xl, xc = _split(x, l, q)
@@ -381,7 +363,7 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
         P u + c + G_Aᵀ z_A = 0,     (h_A − G_A u) ∘ z_A = 0,
 
     Jacobian [[P, G_Aᵀ], [−Arw(z_A) G_A, Arw(s_A)]] (Arw the arrow matrix of the Jordan
-    product), padded to the largest active set of the batch — quadratic convergence where
+    product, built for the selected rows only), padded to the largest active set of the batch — quadratic convergence where
     complementarity is strict.  A polished point replaces the IPM point only when it is
     certified on the *whole* problem: s = h − Gu and z in K to ``tol``, stationarity to
     ``tol`` and sᵀz ≤ ``tol`` — for a strongly convex objective the forces are then within
@@ -404,12 +386,25 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
     valid = np.take_along_axis(act, order, axis=1)
     GA = np.take_along_axis(G, order[..., None], axis=1) * valid[..., None]
     GAt = np.swapaxes(GA, 1, 2)
-    bi = np.arange(Bn)[:, None, None]
     eye = np.eye(na)
+    # Arw(x) restricted to the selected rows, without forming the full (n, n) matrix: a linear
+    # row has x_i on the diagonal; a cone row has its block's x₀ on the diagonal and couples
+    # to the other rows of its block through the head row (Arw = [[x₀, x₁ᵀ], [x₁, x₀ I]])
+    cone = order >= l
+    blk = np.where(cone, (order - l) // 3, -1)
+    head = np.where(cone, l + 3 * np.maximum(blk, 0), order)
+    is_head = cone & ((order - l) % 3 == 0)
+    same = (cone[:, :, None] & cone[:, None, :] & (blk[:, :, None] == blk[:, None, :])
+            & ~np.eye(na, dtype=bool) & valid[:, :, None] & valid[:, None, :])
+    from_j = same & is_head[:, :, None]          # row i is the head: entry x_j
+    from_i = same & is_head[:, None, :]          # column j is the head: entry x_i
+    diag_mask = valid[:, :, None] & np.eye(na, dtype=bool)
 
     def arrow_sel(x):
-        A = _arrow(x, l, q)[bi, order[:, :, None], order[:, None, :]]
-        return np.where(valid[:, :, None] & valid[:, None, :], A, 0.0)
+        xs = np.take_along_axis(x, order, axis=1)
+        xd = np.take_along_axis(x, head, axis=1)
+        A = np.where(from_j, xs[:, None, :], 0.0) + np.where(from_i, xs[:, :, None], 0.0)
+        return A + np.where(diag_mask, xd[:, :, None], 0.0)
 
     with np.errstate(all="ignore"):
         zA = np.take_along_axis(z, order, axis=1) * valid
