@@ -32,7 +32,10 @@ FALLBACK = "fallback"
 
 @dataclass(frozen=True, eq=False)
 class StanceBatch:
-    """B stances of one structure (module docstring); arrays over the *free* contacts.
+    """B stances whose *free* contacts share one structure (module docstring); arrays over
+    the free contacts.  Stances with different numbers of contacts or different fixed
+    contacts share a batch when their free contacts look alike (Chen's δ-blended four-leg
+    stances and his three-leg stances all have three free feet).
 
     Attributes
     ----------
@@ -40,8 +43,8 @@ class StanceBatch:
         (B,) positions of these stances in the caller's sequence.
     stances:
         The stances themselves.
-    n, free:
-        Contacts per stance, indices of the free ones (m = len(free)).
+    free_index:
+        (B, m) indices of the free contacts within each stance.
     positions, frames, mu, fz_min, fz_max:
         (B, m, 3), (B, m, 3, 3), (B, m), (B, m), (B, m).
     lo, hi:
@@ -49,21 +52,25 @@ class StanceBatch:
     torque_map, tau_max, torque_row:
         (B, K, 3), (B, K) finite torque-limit rows and (K,) the free contact of each row.
     load:
-        (B, 6) W̃ — the load of the free contacts.
+        (B, 6) W̃ = W + A_fixed G_fixed — the load of the free contacts.
     sigma:
         (B,) force scale σ.
-    fixed_forces:
-        (B, n, 3) imposed forces (zeros on free contacts).
+    fixed_sq:
+        (B,) ‖G_fixed‖² (the fixed contacts' share of ½‖G‖²).
+    fixed_rows, fixed_contacts, fixed_values:
+        Every fixed force of the batch: batch row, contact index in its stance, (3,) force.
     tangential:
         (B, m, 2) prescribed tangential forces, or None.
     level:
         Every normal is +z.
+    uniform:
+        Every stance has the same contacts and the same fixed ones (then ``n``, ``free``
+        and ``fixed_forces`` are defined) — batches built with ``by_contacts=True`` are.
     """
 
     index: np.ndarray
     stances: tuple[Stance, ...]
-    n: int
-    free: tuple[int, ...]
+    free_index: np.ndarray
     positions: np.ndarray
     frames: np.ndarray
     mu: np.ndarray
@@ -76,9 +83,13 @@ class StanceBatch:
     torque_row: np.ndarray
     load: np.ndarray
     sigma: np.ndarray
-    fixed_forces: np.ndarray
+    fixed_sq: np.ndarray
+    fixed_rows: np.ndarray
+    fixed_contacts: np.ndarray
+    fixed_values: np.ndarray
     tangential: np.ndarray | None
     level: bool
+    uniform: bool
 
     @property
     def B(self) -> int:
@@ -86,7 +97,32 @@ class StanceBatch:
 
     @property
     def m(self) -> int:
-        return len(self.free)
+        return self.positions.shape[1]
+
+    @property
+    def n(self) -> int:
+        """Contacts per stance (``uniform`` batches only)."""
+        self._need_uniform("n")
+        return self.stances[0].n
+
+    @property
+    def free(self) -> tuple[int, ...]:
+        """Indices of the free contacts (``uniform`` batches only)."""
+        self._need_uniform("free")
+        return tuple(int(i) for i in self.free_index[0])
+
+    @property
+    def fixed_forces(self) -> np.ndarray:
+        """(B, n, 3) imposed forces, zeros on free contacts (``uniform`` batches only)."""
+        self._need_uniform("fixed_forces")
+        F = np.zeros((self.B, self.n, 3))
+        F[self.fixed_rows, self.fixed_contacts] = self.fixed_values
+        return F
+
+    def _need_uniform(self, what: str) -> None:
+        if not self.uniform:
+            raise ValueError(f"StanceBatch.{what} needs a batch of identical contact sets "
+                             "(group(..., by_contacts=True))")
 
     def grasp(self) -> np.ndarray:
         """(B, 6, 3m) Chen's A of the free contacts."""
@@ -103,29 +139,17 @@ class StanceBatch:
         return A.reshape(B, 6, 3 * m)
 
     def full_forces(self, free_forces: np.ndarray) -> np.ndarray:
-        """(B, n, 3) forces of every contact from (B, m, 3) free ones."""
-        F = self.fixed_forces.copy()
+        """(B, n, 3) forces of every contact from (B, m, 3) free ones (``uniform`` only)."""
+        F = self.fixed_forces
         F[:, list(self.free)] = free_forces
         return F
-
-    def subset(self, rows: np.ndarray) -> "StanceBatch":
-        """The batch restricted to some of its rows."""
-        rows = np.asarray(rows, dtype=int)
-        pick = lambda a: None if a is None else a[rows]  # noqa: E731
-        return StanceBatch(
-            index=self.index[rows], stances=tuple(self.stances[i] for i in rows), n=self.n,
-            free=self.free, positions=self.positions[rows], frames=self.frames[rows],
-            mu=self.mu[rows], fz_min=self.fz_min[rows], fz_max=self.fz_max[rows], lo=self.lo,
-            hi=self.hi, torque_map=self.torque_map[rows], tau_max=self.tau_max[rows],
-            torque_row=self.torque_row, load=self.load[rows], sigma=self.sigma[rows],
-            fixed_forces=self.fixed_forces[rows], tangential=pick(self.tangential), level=self.level)
 
 
 @dataclass
 class BatchResult:
     """What a formulation's ``batch`` function returns for a :class:`StanceBatch`.
 
-    ``forces`` (B, n, 3) in newtons (NaN where unknown), ``status`` (B,) — ``"optimal"``,
+    ``forces`` (B, m, 3) of the *free* contacts in newtons (NaN where unknown), ``status`` (B,) — ``"optimal"``,
     ``"infeasible"``, ``"unbounded"`` or :data:`FALLBACK` —, ``objective`` (B,) in the
     method's physical units, ``solver`` the name of what ran, ``messages`` {row: text} for
     non-optimal rows, ``extras`` {name: (B, …) array} per-sample method data.
@@ -142,47 +166,55 @@ class BatchResult:
     def empty(cls, batch: "StanceBatch", solver: str) -> "BatchResult":
         """Every row :data:`FALLBACK` (NaN forces and objective): the starting point of a
         batch function, and its answer when it cannot treat the batch at all."""
-        return cls(np.full((batch.B, batch.n, 3), np.nan), np.full(batch.B, FALLBACK, dtype=object),
+        return cls(np.full((batch.B, batch.m, 3), np.nan), np.full(batch.B, FALLBACK, dtype=object),
                    np.full(batch.B, np.nan), solver)
 
 
-def group(stances: Sequence[Stance]) -> list[StanceBatch]:
-    """Split stances into batches of one structure each (in order of first appearance)."""
+def group(stances: Sequence[Stance], *, by_contacts: bool = False) -> list[StanceBatch]:
+    """Split stances into batches whose free contacts share one structure (in order of first
+    appearance).  ``by_contacts=True`` also separates stances with different contact counts
+    or fixed contacts (needed when an objective couples free and fixed forces, e.g. a full
+    ``Q``)."""
     keys: dict[tuple, list[int]] = {}
     packed = [s._batch_data for s in stances]
-    for i, (key, _) in enumerate(packed):
-        keys.setdefault(key, []).append(i)
+    for i, (key, contacts, _) in enumerate(packed):
+        keys.setdefault((key, contacts) if by_contacts else key, []).append(i)
     out = []
-    for key, rows in keys.items():
-        n, free, lo, hi, trow, level, has_t = key
-        data = [packed[i][1] for i in rows]
-        cols = list(zip(*data))
+    for rows in keys.values():
+        _m, lo, hi, trow, level, has_t = packed[rows[0]][0]
+        cols = list(zip(*(packed[i][2] for i in rows)))
+        fixed = [(r, c, v) for r, fx in enumerate(cols[11]) for c, v in fx]
         out.append(StanceBatch(
-            index=np.array(rows), stances=tuple(stances[i] for i in rows), n=n, free=free,
-            positions=np.stack(cols[0]), frames=np.stack(cols[1]), mu=np.stack(cols[2]),
-            fz_min=np.stack(cols[3]), fz_max=np.stack(cols[4]), lo=np.array(lo, dtype=bool),
-            hi=np.array(hi, dtype=bool), torque_map=np.stack(cols[5]), tau_max=np.stack(cols[6]),
+            index=np.array(rows), stances=tuple(stances[i] for i in rows),
+            free_index=np.stack(cols[9]), positions=np.stack(cols[0]), frames=np.stack(cols[1]),
+            mu=np.stack(cols[2]), fz_min=np.stack(cols[3]), fz_max=np.stack(cols[4]),
+            lo=np.array(lo, dtype=bool), hi=np.array(hi, dtype=bool),
+            torque_map=np.stack(cols[5]), tau_max=np.stack(cols[6]),
             torque_row=np.array(trow, dtype=int), load=np.stack(cols[7]),
-            sigma=np.array(cols[8], dtype=float), fixed_forces=np.stack(cols[9]),
-            tangential=np.stack(cols[10]) if has_t else None, level=level))
+            sigma=np.array(cols[8], dtype=float), fixed_sq=np.array(cols[12], dtype=float),
+            fixed_rows=np.array([f[0] for f in fixed], dtype=int),
+            fixed_contacts=np.array([f[1] for f in fixed], dtype=int),
+            fixed_values=np.array([f[2] for f in fixed], dtype=float).reshape(-1, 3),
+            tangential=np.stack(cols[10]) if has_t else None, level=level,
+            uniform=len({packed[i][1] for i in rows}) == 1))
     return out
 
 
 def local_forces(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
     """(B, m, 3) free-contact forces in the contact frames (f_t1, f_t2, f_n)."""
-    return np.einsum("bmji,bmj->bmi", batch.frames, F[:, list(batch.free)])
+    return np.einsum("bmji,bmj->bmi", batch.frames, F)
 
 
 def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
-    """(B,) ‖A G + W‖∞ of (B, n, 3) forces (all contacts)."""
-    Ff = F[:, list(batch.free)].reshape(batch.B, -1)
-    r = np.einsum("bij,bj->bi", batch.grasp(), Ff) + batch.load
+    """(B,) ‖A G + W‖∞ of the whole stance, from (B, m, 3) free-contact forces: A_free G_free
+    + W̃ with W̃ = W + A_fixed G_fixed."""
+    r = np.einsum("bij,bj->bi", batch.grasp(), F.reshape(batch.B, -1)) + batch.load
     return np.abs(r).max(axis=1)
 
 
 def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
            enforces: Sequence[str]) -> np.ndarray:
-    """(B,) True where (B, n, 3) forces pass :func:`forcealloc.solve`'s check: finite, the
+    """(B,) True where (B, m, 3) free-contact forces pass :func:`forcealloc.solve`'s check: finite, the
     equilibrium residual and the violations of ``enforces`` (friction model ``friction`` on
     the free contacts) within 1e-6 σ — the same formulas as :func:`forcealloc.solution.violations`."""
     tol = FEASIBILITY_RTOL * batch.sigma
@@ -203,8 +235,7 @@ def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
         if "normal_max" in enforces and batch.hi.any():
             worst = np.maximum(worst, (fn - batch.fz_max)[:, batch.hi].max(axis=1))
         if "torque" in enforces and batch.torque_row.size:
-            Ff = F[:, list(batch.free)]
-            tau = np.einsum("bkj,bkj->bk", batch.torque_map, Ff[:, batch.torque_row])
+            tau = np.einsum("bkj,bkj->bk", batch.torque_map, F[:, batch.torque_row])
             worst = np.maximum(worst, (np.abs(tau) - batch.tau_max).max(axis=1))
         ok &= ~(worst > tol)
     return ok

@@ -240,18 +240,19 @@ def _batchable(spec, solver, options, use_prev) -> str:
     return ""
 
 
-def _groups(stances: list[Stance], gc: GaitCycle | None):
+def _groups(stances: list[Stance], gc: GaitCycle | None, by_contacts: bool):
     """:func:`forcealloc.batch.group` of the stances, cached on the GaitCycle (per the exact
     stance objects, so blended stances are cached too)."""
     from . import batch as B
 
     if gc is None:
-        return B.group(stances)
+        return B.group(stances, by_contacts=by_contacts)
     cache = gc.__dict__.setdefault("_group_cache", {})
-    key = tuple(map(id, stances))
+    key = (by_contacts, tuple(map(id, stances)))
     if key not in cache:
-        cache.clear()
-        cache[key] = (B.group(stances), stances)   # keep the stances alive with their ids
+        if len(cache) > 4:
+            cache.clear()
+        cache[key] = (B.group(stances, by_contacts=by_contacts), stances)  # ids stay valid
     return cache[key][0]
 
 
@@ -268,7 +269,12 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
     status = np.full(Tn, B.FALLBACK, dtype=object)
     objective = np.full(Tn, np.nan)
     parts = []
-    for grp in _groups(stances, gc):
+    # contact_leg[k, c]: the leg of contact c of sample k (contacts are the supporting legs
+    # in leg order)
+    contact_leg = np.argsort(~support, axis=1, kind="stable")
+    # a Q or p option couples free and fixed forces: batch only identical contact sets then
+    by_contacts = "Q" in options or "p" in options
+    for grp in _groups(stances, gc, by_contacts):
         res = spec.batch(grp, options)
         st = np.asarray(res.status, dtype=object).copy()
         opt = st == "optimal"
@@ -276,10 +282,14 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
             st[opt & ~B.verify(grp, res.forces, spec.friction, spec.enforces)] = B.FALLBACK
         idx = grp.index
         done = st != B.FALLBACK
-        cols = np.nonzero(support[idx])[1].reshape(len(idx), grp.n)   # legs of the contacts
-        forces[idx[done, None], cols[done]] = res.forces[done]
+        rows = idx[done]
+        forces[rows[:, None], contact_leg[rows[:, None], grp.free_index[done]]] = res.forces[done]
+        fr = done[grp.fixed_rows]
+        if fr.any():
+            k_fixed = idx[grp.fixed_rows[fr]]
+            forces[k_fixed, contact_leg[k_fixed, grp.fixed_contacts[fr]]] = grp.fixed_values[fr]
         status[idx] = st
-        objective[idx[done]] = res.objective[done]
+        objective[rows] = res.objective[done]
         parts.append((grp, res, st))
     n_fast = int(np.sum(status != B.FALLBACK))
     wall = (time.perf_counter() - t0) / max(1, n_fast)
@@ -299,10 +309,15 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
                 continue
             ext = {name: v[r] for name, v in res.extras.items()}
             ext["backend"] = "fast"
-            raw = RawResult(res.forces[r] if st[r] == "optimal" else None, st[r],
+            stance = grp.stances[r]
+            F = None
+            if st[r] == "optimal":
+                F = stance.fixed_forces()
+                F[grp.free_index[r]] = res.forces[r]
+            raw = RawResult(F, st[r],
                             float(res.objective[r]), res.solver, math.nan,
                             res.messages.get(r, ""), ext)
-            sol = _finish(grp.stances[r], spec, raw, time.perf_counter(), strict=False,
+            sol = _finish(stance, spec, raw, time.perf_counter(), strict=False,
                           diagnose=diagnose)
             items[k] = replace(sol, wall_time=wall, solve_time=wall)
     return tuple(items)

@@ -418,8 +418,9 @@ class Stance:
 
     @cached_property
     def _batch_data(self) -> tuple:
-        """(structure key, packed arrays) of this stance for :mod:`forcealloc.batch` (cached:
-        stances are immutable, so a cycle solved many times packs each stance once)."""
+        """(structure key of the free contacts, (n, free), packed arrays) of this stance for
+        :mod:`forcealloc.batch` (cached: stances are immutable, so a cycle solved many times
+        packs each stance once)."""
         free = self.free
         cs = [self.contacts[i] for i in free]
         lo = np.array([c.fz_min for c in cs])
@@ -431,14 +432,16 @@ class Stance:
                 rows += [j] * int(keep.sum())
                 Ts.append(c.torque_map[keep])
                 ts.append(c.tau_max[keep])
-        key = (self.n, tuple(free), tuple(np.isfinite(lo)), tuple(np.isfinite(hi)), tuple(rows),
+        key = (len(free), tuple(np.isfinite(lo)), tuple(np.isfinite(hi)), tuple(rows),
                self.is_level, self.tangential is not None)
+        fixed = sorted((self.fixed or {}).items())
         data = (self.positions[free], self.frames[free], self.mu[free], lo, hi,
                 np.vstack(Ts) if Ts else np.zeros((0, 3)),
                 np.concatenate(ts) if ts else np.zeros(0),
-                self.reduced_load(), self.scale(), self.fixed_forces(),
-                None if self.tangential is None else self.tangential[free])
-        return key, data
+                self.reduced_load(), self.scale(), np.array(free),
+                None if self.tangential is None else self.tangential[free], fixed,
+                float(sum(float(v @ v) for _, v in fixed)))
+        return key, (self.n, tuple(free)), data
 
     def fixed_forces(self) -> np.ndarray:
         """(n, 3) array with the fixed forces in their rows and zeros elsewhere."""

@@ -42,12 +42,19 @@ SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
 
 
+OBJECTIVE_OPTIONS = ("Q", "p")
+
+
 def _objective(batch: StanceBatch, options):
-    """(Hf (3m, 3m), q (B, 3m) scaled, Q, p) of the quad objective, or raise ProblemError."""
+    """(Hf (3m, 3m), q (B, 3m) scaled) of the quad objective over the free contacts, or raise
+    ProblemError.  The default Q = I, p = 0 couples nothing, so any batch will do; a given
+    ``Q``/``p`` needs a ``uniform`` batch (``solve_cycle`` groups by contacts then)."""
+    if not any(k in options for k in OBJECTIVE_OPTIONS):
+        return np.eye(3 * batch.m), np.zeros((batch.B, 3 * batch.m))
     from forcealloc.formulations._cvxpy import quadratic_objective
 
-    stance = batch.stances[0]
-    Q, p, _ = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p")})
+    Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in OBJECTIVE_OPTIONS
+                                                     if k in options})
     free = list(batch.free)
     cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
     fixed = [i for i in range(batch.n) if i not in batch.free]
@@ -61,7 +68,21 @@ def _objective(batch: StanceBatch, options):
     q = np.broadcast_to(p[cols], (batch.B, len(cols))).copy()
     if fcols.size:
         q += batch.fixed_forces.reshape(batch.B, -1)[:, fcols] @ Q[np.ix_(cols, fcols)].T
-    return Hf, q / batch.sigma[:, None], Q, p
+    return Hf, q / batch.sigma[:, None]
+
+
+def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> np.ndarray:
+    """(B,) ½GᵀQG + pᵀG over *all* contacts (fixed ones included), as the declarative path
+    reports it; ½‖G‖² = ½(‖G_free‖² + ‖G_fixed‖²) for the default Q = I, p = 0."""
+    B = batch.B
+    if not any(k in options for k in OBJECTIVE_OPTIONS):
+        return 0.5 * (np.sum(free_forces.reshape(B, -1) ** 2, axis=1) + batch.fixed_sq)
+    from forcealloc.formulations._cvxpy import quadratic_objective
+
+    Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in OBJECTIVE_OPTIONS
+                                                     if k in options})
+    G = batch.full_forces(free_forces).reshape(B, -1)
+    return 0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p
 
 
 def torque_rows(batch: StanceBatch):
@@ -150,11 +171,11 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         nl = Gl.shape[1] + 1
         extra = {}
     else:
-        Hf, qv, Q, p = _objective(batch, options)
+        Hf, qv = _objective(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
         c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
         nl = Gl.shape[1]
-        extra = {"Q": Q, "p": p}
+        extra = {}
     return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
             "rank_ok": rank_ok, "k": k, **extra}
 
@@ -172,7 +193,6 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     u = res.u[:, :k]
     g = d["g0"] + np.einsum("bik,bk->bi", d["Z"], u)
     free_forces = (g * batch.sigma[:, None]).reshape(B, batch.m, 3)
-    F = batch.full_forces(free_forces)
     opt = (res.status == _ipm.OPTIMAL) & d["rank_ok"]
     if objective == "quad":
         # an unpolished IPM point is only ~√gap accurate where a constraint is weakly active:
@@ -181,12 +201,10 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     inf = (res.status == _ipm.INFEASIBLE) & d["rank_ok"]
     status[opt] = "optimal"
     status[inf] = "infeasible"
-    forces[opt] = F[opt]
+    forces[opt] = free_forces[opt]
     if objective == "margin":
         obj[opt] = res.u[opt, k] * batch.sigma[opt]
     else:
-        G = F.reshape(B, -1)
-        Q, p = d["Q"], d["p"]
-        obj[opt] = (0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p)[opt]
+        obj[opt] = physical_objective(batch, free_forces, options)[opt]
     out.extras = {"iterations": res.iterations, "polished": res.polished}
     return out

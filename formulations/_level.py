@@ -103,8 +103,8 @@ def batch_vertical_system(batch, ft):
 
 
 def batch_assemble(batch, ft, fz):
-    """(B, n, 3) forces from (B, m, 2) tangential and (B, m) normal forces."""
-    return batch.full_forces(np.concatenate([ft, fz[..., None]], axis=2))
+    """(B, m, 3) free-contact forces from (B, m, 2) tangential and (B, m) normal forces."""
+    return np.concatenate([ft, fz[..., None]], axis=2)
 
 
 def batch_pinv(A):

@@ -270,9 +270,9 @@ def batch(stance_batch, options):
     if not b.level or m != 3 or options.get("closed_form", None) is False:
         return out
     status, forces, obj = out.status, out.forces, out.objective
-    from ._fast import _objective, torque_rows
+    from ._fast import _objective, physical_objective, torque_rows
 
-    Hf, qv, Q, p = _objective(b, options)
+    Hf, qv = _objective(b, options)
     sig = b.sigma
     Wt = b.load / sig[:, None]
     down = Wt[:, 2] < -1e-12
@@ -343,9 +343,7 @@ def batch(stance_batch, options):
     xs = np.minimum(np.maximum(xv, lo), hi)
     G = G0 + xs[:, None] * N
     free_forces = (G * sig[:, None]).reshape(B, m, 3)
-    F = b.full_forces(free_forces)
-    Gall = F.reshape(B, -1)
-    phys = 0.5 * np.einsum("bi,ij,bj->b", Gall, Q, Gall) + Gall @ p
+    phys = physical_objective(b, free_forces, options)
     msgs = {}
     infeasible = ~down | slip
     for rr in np.flatnonzero(~down):
@@ -362,7 +360,7 @@ def batch(stance_batch, options):
     good = sure & ~empty & np.isfinite(xs)
     status[infeasible | empty] = "infeasible"
     status[good] = "optimal"
-    forces[good] = F[good]
+    forces[good] = free_forces[good]
     obj[good] = phys[good]
     extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
               "dim": np.full(B, 1)}

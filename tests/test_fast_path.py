@@ -156,9 +156,26 @@ def test_groups_keep_order_and_structure():
     for g in groups:
         for r, k in enumerate(g.index):
             s = st_[k]
+            assert list(g.free_index[r]) == s.free
             np.testing.assert_array_equal(g.positions[r], s.positions[s.free])
             np.testing.assert_allclose(g.load[r], s.reduced_load())
             np.testing.assert_allclose(g.grasp()[r], s.grasp_matrix()[:, [3 * i + j for i in s.free for j in range(3)]])
+            assert g.fixed_sq[r] == pytest.approx(float(np.sum(s.fixed_forces() ** 2)))
+    assert len(groups) <= len(B.group(st_, by_contacts=True))    # free-contact structure merges
+
+
+def test_chen_crawl_batches_across_fixed_legs():
+    """δ-blended four-leg stances (one leg fixed) and three-leg stances all have three free
+    feet: one batch for the closed forms instead of one per fixed leg."""
+    c = fa.examples.chen_crawl("II", samples=40)
+    from forcealloc.cycle import _blended
+
+    spec = fa.registry.get_method("chen_reduced_qp")
+    _, blended = _blended(c, list(c.stances), spec, None, {})
+    groups = B.group(blended)
+    assert len(groups) == 1 and not groups[0].uniform
+    with pytest.raises(ValueError, match="identical contact sets"):
+        groups[0].fixed_forces
 
 
 # --- the batched IPM itself, against Clarabel ----------------------------------------------
