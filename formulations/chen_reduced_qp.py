@@ -295,13 +295,26 @@ def batch(stance_batch, options):
     ratio[:, ar, ar, 2] = -k[:, None]
     E = np.concatenate([b.grasp(), ratio.reshape(B, m, n3)], axis=1)          # (B, 9, 9)
     e = np.concatenate([-Wt, np.zeros((B, m))], axis=1)
-    U, S, Vt = np.linalg.svd(E)
+    # Chen's eq. (11): the force row along a is implied by the ratio rows and Σ f_z; the other
+    # eight rows E₈ have full rank for non-degenerate feet.  G0 = E₈ᵀ(E₈E₈ᵀ)⁻¹e₈ (minimum
+    # norm), and the null space is the range of the rank-1 projector I − E₈ᵀ(E₈E₈ᵀ)⁻¹E₈.
+    keep = np.array([[r for r in range(n3) if r != a] for a in range(2)])[a_idx]     # (B, 8)
+    E8 = np.take_along_axis(E, keep[..., None], axis=1)
+    e8 = np.take_along_axis(e, keep, axis=1)
+    E8t = np.swapaxes(E8, 1, 2)
+    GG = E8 @ E8t
+    scale = np.abs(GG).max(axis=(1, 2))
+    full = np.linalg.det(GG / np.maximum(scale, 1e-300)[:, None, None]) > 1e-12
+    GG[~full] = np.eye(n3 - 1)
+    X = np.linalg.solve(GG, np.concatenate([e8[..., None], E8], axis=2))       # (B, 8, 1 + 9)
+    G0 = (E8t @ X[:, :, :1])[..., 0]
+    Proj = np.eye(n3) - E8t @ X[:, :, 1:]
+    jbest = np.argmax(np.einsum("bii->bi", Proj), axis=1)
+    N = np.take_along_axis(Proj, jbest[:, None, None], axis=2)[..., 0]
+    N = N / np.linalg.norm(N, axis=1, keepdims=True)
     tol = 1e-10 * np.maximum(np.abs(E).max(axis=(1, 2)), 1.0) * n3
-    rank8 = (S[:, n3 - 2] > tol) & (S[:, n3 - 1] <= tol)
-    Sinv = np.where(S[:, :n3 - 1] > tol[:, None], 1.0 / np.where(S[:, :n3 - 1] > 0, S[:, :n3 - 1], 1.0), 0.0)
-    G0 = np.einsum("bji,bj->bi", Vt[:, :n3 - 1], Sinv * np.einsum("bji,bj->bi", U[:, :, :n3 - 1], e))
+    rank8 = full & (np.abs(np.einsum("bii->b", Proj) - 1.0) < 1e-8)
     consistent = np.abs((E @ G0[..., None])[..., 0] - e).max(axis=1) <= 1e3 * tol * np.maximum(1.0, np.abs(e).max(axis=1))
-    N = Vt[:, n3 - 1]                                                        # (B, 9)
     # inequalities (26) over G: rows (B, R, 9), rhs (B, R)
     rows, rhs = [], []
 
