@@ -270,7 +270,7 @@ def batch(stance_batch, options):
     if not b.level or m != 3 or options.get("closed_form", None) is False:
         return out
     status, forces, obj = out.status, out.forces, out.objective
-    from ._fast import _objective, physical_objective, torque_rows
+    from ._fast import _objective, physical_objective
 
     Hf, qv = _objective(b, options)
     sig = b.sigma
@@ -315,35 +315,32 @@ def batch(stance_batch, options):
     tol = 1e-10 * np.maximum(np.abs(E).max(axis=(1, 2)), 1.0) * n3
     rank8 = full & (np.abs(np.einsum("bii->b", Proj) - 1.0) < 1e-8)
     consistent = np.abs((E @ G0[..., None])[..., 0] - e).max(axis=1) <= 1e3 * tol * np.maximum(1.0, np.abs(e).max(axis=1))
-    # inequalities (26) over G: rows (B, R, 9), rhs (B, R)
-    rows, rhs = [], []
+    # inequalities (26), B G ≤ C, evaluated along the line G = G0 + x N without forming B:
+    # every row acts on one foot's force, so (BN, C − B G0) come from per-foot components
+    Nf, G0f = N.reshape(B, m, 3), G0.reshape(B, m, 3)
+    bsel = np.broadcast_to(b_idx[:, None, None], (B, m, 1))
 
-    def per_contact(vec, h):
-        M = np.zeros((B, m, m, 3))
-        M[:, ar, ar] = vec
-        rows.append(M.reshape(B, m, n3))
-        rhs.append(h)
+    def comps(V):                                   # (f_b, f_z) per foot of a (B, m, 3) array
+        return np.take_along_axis(V, bsel, axis=2)[..., 0], V[..., 2]
 
-    eb = np.zeros((B, m, 3))
-    eb[np.arange(B), :, b_idx] = 1.0
-    ez = np.zeros((B, m, 3))
-    ez[..., 2] = 1.0
-    per_contact(eb - mus[..., None] * ez, np.zeros((B, m)))
-    per_contact(-eb - mus[..., None] * ez, np.zeros((B, m)))
-    if b.lo.any():
-        per_contact(-ez, -b.fz_min / sig[:, None])
-        rows[-1], rhs[-1] = rows[-1][:, b.lo], rhs[-1][:, b.lo]
-    if b.hi.any():
-        per_contact(ez, b.fz_max / sig[:, None])
-        rows[-1], rhs[-1] = rows[-1][:, b.hi], rhs[-1][:, b.hi]
-    if b.torque_row.size:
-        T, tm = torque_rows(b)
-        rows += [T, -T]
-        rhs += [tm, tm]
-    Bm = np.concatenate(rows, axis=1)
-    Cv = np.concatenate(rhs, axis=1)
-    BN = (Bm @ N[..., None])[..., 0]
-    r = Cv - (Bm @ G0[..., None])[..., 0]
+    nb, nz = comps(Nf)
+    gb, gz = comps(G0f)
+    BN_parts = [nb - mus * nz, -nb - mus * nz]          # ±f_b − μ* f_z ≤ 0
+    r_parts = [-(gb - mus * gz), -(-gb - mus * gz)]
+    if b.lo.any():                                       # −f_z ≤ −fz_min/σ
+        BN_parts.append(-nz[:, b.lo])
+        r_parts.append((-b.fz_min / sig[:, None] + gz)[:, b.lo])
+    if b.hi.any():                                       # f_z ≤ fz_max/σ
+        BN_parts.append(nz[:, b.hi])
+        r_parts.append((b.fz_max / sig[:, None] - gz)[:, b.hi])
+    if b.torque_row.size:                                # ±T_k f_i ≤ τ_k/σ
+        tN = np.einsum("bkj,bkj->bk", b.torque_map, Nf[:, b.torque_row])
+        tG = np.einsum("bkj,bkj->bk", b.torque_map, G0f[:, b.torque_row])
+        tm = b.tau_max / sig[:, None]
+        BN_parts += [tN, -tN]
+        r_parts += [tm - tG, tm + tG]
+    BN = np.concatenate(BN_parts, axis=1)
+    r = np.concatenate(r_parts, axis=1)
     ctol = 1e-13 * np.maximum(1.0, np.abs(BN).max(axis=1))
     with np.errstate(divide="ignore", invalid="ignore"):
         hi = np.where(BN > ctol[:, None], r / BN, np.inf).min(axis=1)
