@@ -176,7 +176,11 @@ def _identity(B, l, q):
 
 
 class _Scaling:
-    """Nesterov–Todd scaling at (s, z): apply W, W⁻¹ to vectors / matrices; λ = W z."""
+    """Nesterov–Todd scaling at (s, z): apply W, W⁻¹ to vectors / matrices; λ = W z.
+
+    A Q³ block is applied from (η, w̄) without forming its 3 × 3 matrix:
+    W v = η (w̄₀v₀ + w̄₁·v₁,  v₁ + v₀w̄₁ + w̄₁(w̄₁·v₁)/(1 + w̄₀)), and W⁻¹ the same with
+    −w̄₁ and 1/η."""
 
     def __init__(self, s, z, l, q):
         self.l, self.q = l, q
@@ -189,40 +193,46 @@ class _Scaling:
             sb = sc / np.sqrt(js)[..., None]
             zb = zc / np.sqrt(jz)[..., None]
             gamma = np.sqrt(0.5 * (1.0 + np.sum(sb * zb, axis=-1)))
-            jzb = zb * np.array([1.0, -1.0, -1.0])
-            wb = (sb + jzb) / (2.0 * gamma[..., None])
-            eta = (js / jz) ** 0.25
-            w0, w1 = wb[..., 0], wb[..., 1:]
-            Wb = np.empty(wb.shape[:-1] + (3, 3))
-            Wb[..., 0, 0] = w0
-            Wb[..., 0, 1:] = w1
-            Wb[..., 1:, 0] = w1
-            Wb[..., 1:, 1:] = np.eye(2) + w1[..., :, None] * w1[..., None, :] / (1.0 + w0)[..., None, None]
-            self.W = eta[..., None, None] * Wb
-            Wb[..., 0, 1:] = -w1
-            Wb[..., 1:, 0] = -w1
-            self.Wi = Wb / eta[..., None, None]
-            lam_c = (self.W @ zc[..., None])[..., 0]
+            wb = (sb + zb * np.array([1.0, -1.0, -1.0])) / (2.0 * gamma[..., None])
+            self.eta = (js / jz) ** 0.25
+            self.w0, self.w1 = wb[..., 0], wb[..., 1:]
+            self.w1_1w0 = self.w1 / (1.0 + self.w0)[..., None]
+            lam_c = self._cone(zc[..., 0], zc[..., 1:], False, ())
         else:
             lam_c = np.zeros((s.shape[0], 0, 3))
         self.lam = _join(lam_l, lam_c)
 
+    def _cone(self, v0, v1, inverse, tail):
+        """W or W⁻¹ of Q³ blocks with components v0 (B, q, *tail), v1 (B, q, 2, *tail)."""
+        ex = (slice(None), slice(None)) + (None,) * len(tail)
+        w0, eta = self.w0[ex], self.eta[ex]
+        w1 = self.w1[(slice(None), slice(None), slice(None)) + (None,) * len(tail)]
+        w1b = self.w1_1w0[(slice(None), slice(None), slice(None)) + (None,) * len(tail)]
+        sign = -1.0 if inverse else 1.0
+        dot = np.sum(w1 * v1, axis=2)
+        out0 = w0 * v0 + sign * dot
+        out1 = v1 + sign * v0[:, :, None] * w1 + w1b * dot[:, :, None]
+        f = 1.0 / eta if inverse else eta
+        out = np.empty(v0.shape[:2] + (3,) + tuple(tail))
+        out[:, :, 0] = f * out0
+        out[:, :, 1:] = f[:, :, None] * out1
+        return out
+
     def apply(self, v, inverse=False):
         vl, vc = _split(v, self.l, self.q)
         out_l = vl / self.w if inverse else vl * self.w
-        if self.q:
-            out_c = ((self.Wi if inverse else self.W) @ vc[..., None])[..., 0]
-        else:
-            out_c = vc
-        return _join(out_l, out_c)
+        if not self.q:
+            return out_l
+        return _join(out_l, self._cone(vc[..., 0], vc[..., 1:], inverse, ()))
 
     def apply_inv_matrix(self, G):
         """W⁻¹ G of (B, l + 3q, k)."""
         B, _, k = G.shape
         Gl = G[:, :self.l, :] / self.w[..., None]
         if self.q:
-            Gc = self.Wi @ G[:, self.l:, :].reshape(B, self.q, 3, k)
-            return np.concatenate([Gl, Gc.reshape(B, 3 * self.q, k)], axis=1)
+            Gc = G[:, self.l:, :].reshape(B, self.q, 3, k)
+            out = self._cone(Gc[:, :, 0], Gc[:, :, 1:], True, (k,))
+            return np.concatenate([Gl, out.reshape(B, 3 * self.q, k)], axis=1)
         return Gl
 
 

@@ -276,3 +276,28 @@ def test_naming_the_fast_solver_runs_the_fast_path():
     assert cs.backend == "fast"
     ref = fa.solve_cycle(st_, "socp_cone", continuity="none", backend="cvxpy")
     _agree(ref, cs, "socp_cone")
+
+
+def test_nesterov_todd_scaling_identities():
+    """W z = W⁻¹ s = λ, W W⁻¹ = I, W symmetric, and the matrix form agrees with the vector one."""
+    rng = np.random.default_rng(1)
+    B_, l, q = 5, 2, 3
+
+    def interior():
+        x = rng.normal(size=(B_, l + 3 * q))
+        x[:, :l] = np.abs(x[:, :l]) + 0.1
+        c = x[:, l:].reshape(B_, q, 3)
+        c[..., 0] = np.linalg.norm(c[..., 1:], axis=-1) + 0.3
+        return x
+
+    s, z = interior(), interior()
+    W = _ipm._Scaling(s, z, l, q)
+    np.testing.assert_allclose(W.apply(z), W.lam, atol=1e-14)
+    np.testing.assert_allclose(W.apply(s, inverse=True), W.lam, atol=1e-14)
+    v, u = rng.normal(size=(2, B_, l + 3 * q))
+    np.testing.assert_allclose(W.apply(W.apply(v, inverse=True)), v, atol=1e-14)
+    np.testing.assert_allclose(np.sum(v * W.apply(u), 1), np.sum(W.apply(v) * u, 1), atol=1e-13)
+    G = rng.normal(size=(B_, l + 3 * q, 4))
+    M = W.apply_inv_matrix(G)
+    for j in range(4):
+        np.testing.assert_allclose(M[:, :, j], W.apply(G[:, :, j], inverse=True), atol=1e-14)
