@@ -105,7 +105,7 @@ def _jprod(x, y, l, q):
     xl, xc = _split(x, l, q)
     yl, yc = _split(y, l, q)
     out = np.empty_like(xc)
-    out[..., 0] = np.sum(xc * yc, axis=-1)
+    out[..., 0] = xc[..., 0] * yc[..., 0] + xc[..., 1] * yc[..., 1] + xc[..., 2] * yc[..., 2]
     out[..., 1:] = xc[..., :1] * yc[..., 1:] + yc[..., :1] * xc[..., 1:]
     return _join(xl * yl, out)
 
@@ -116,7 +116,7 @@ def _jdiv(lam, v, l, q):
     vl, vc = _split(v, l, q)
     det = _jdet(lc)
     out = np.empty_like(vc)
-    u0 = (lc[..., 0] * vc[..., 0] - np.sum(lc[..., 1:] * vc[..., 1:], axis=-1)) / det
+    u0 = (lc[..., 0] * vc[..., 0] - lc[..., 1] * vc[..., 1] - lc[..., 2] * vc[..., 2]) / det
     out[..., 0] = u0
     out[..., 1:] = (vc[..., 1:] - u0[..., None] * lc[..., 1:]) / lc[..., :1]
     return _join(vl / ll, out)
@@ -127,9 +127,9 @@ def _max_step(x, d, l, q):
     xl, xc = _split(x, l, q)
     dl, dc = _split(d, l, q)
     with np.errstate(divide="ignore", invalid="ignore"):
-        lin = np.where(dl < 0, -xl / dl, np.inf)
+        lin = -xl / np.where(dl < 0, dl, -0.0)        # +inf where d ≥ 0
         a = _jdet(dc)
-        b = 2.0 * (xc[..., 0] * dc[..., 0] - np.sum(xc[..., 1:] * dc[..., 1:], axis=-1))
+        b = 2.0 * (xc[..., 0] * dc[..., 0] - xc[..., 1] * dc[..., 1] - xc[..., 2] * dc[..., 2])
         c = _jdet(xc)
         disc = b * b - 4.0 * a * c
         root = np.sqrt(np.maximum(disc, 0.0))
@@ -192,7 +192,8 @@ class _Scaling:
             js, jz = _jdet(sc), _jdet(zc)
             sb = sc / np.sqrt(js)[..., None]
             zb = zc / np.sqrt(jz)[..., None]
-            gamma = np.sqrt(0.5 * (1.0 + np.sum(sb * zb, axis=-1)))
+            gamma = np.sqrt(0.5 * (1.0 + sb[..., 0] * zb[..., 0] + sb[..., 1] * zb[..., 1]
+                                   + sb[..., 2] * zb[..., 2]))
             wb = (sb + zb * np.array([1.0, -1.0, -1.0])) / (2.0 * gamma[..., None])
             self.eta = (js / jz) ** 0.25
             self.w0, self.w1 = wb[..., 0], wb[..., 1:]
@@ -209,7 +210,7 @@ class _Scaling:
         w1 = self.w1[(slice(None), slice(None), slice(None)) + (None,) * len(tail)]
         w1b = self.w1_1w0[(slice(None), slice(None), slice(None)) + (None,) * len(tail)]
         sign = -1.0 if inverse else 1.0
-        dot = np.sum(w1 * v1, axis=2)
+        dot = w1[:, :, 0] * v1[:, :, 0] + w1[:, :, 1] * v1[:, :, 1]   # (no slow size-2 reduction)
         out0 = w0 * v0 + sign * dot
         out1 = v1 + sign * v0[:, :, None] * w1 + w1b * dot[:, :, None]
         f = 1.0 / eta if inverse else eta
@@ -225,15 +226,20 @@ class _Scaling:
             return out_l
         return _join(out_l, self._cone(vc[..., 0], vc[..., 1:], inverse, ()))
 
-    def apply_inv_matrix(self, G):
-        """W⁻¹ G of (B, l + 3q, k)."""
-        B, _, k = G.shape
-        Gl = G[:, :self.l, :] / self.w[..., None]
+    def gram(self, G, JG):
+        """Gᵀ W⁻² G of (B, l + 3q, k): Σ g gᵀ/w² over the linear rows, and per Q³ block
+        (1/η²)(2 aaᵀ − Gᵀ J G) with a = Gᵀ J w̄ (W̄⁻² = 2(Jw̄)(Jw̄)ᵀ − J for J(w̄) = 1)."""
+        l = self.l
+        Gl = G[:, :l, :]
+        out = np.swapaxes(Gl, 1, 2) @ (Gl / (self.w ** 2)[..., None])
         if self.q:
-            Gc = G[:, self.l:, :].reshape(B, self.q, 3, k)
-            out = self._cone(Gc[:, :, 0], Gc[:, :, 1:], True, (k,))
-            return np.concatenate([Gl, out.reshape(B, 3 * self.q, k)], axis=1)
-        return Gl
+            B, _, k = G.shape
+            Gc = G[:, l:, :].reshape(B, self.q, 3, k)
+            w1 = self.w1[..., None]
+            a = Gc[:, :, 0] * self.w0[..., None] - Gc[:, :, 1] * w1[:, :, 0] - Gc[:, :, 2] * w1[:, :, 1]
+            ie2 = 1.0 / self.eta ** 2
+            out = out + 2.0 * np.einsum("bq,bqi,bqj->bij", ie2, a, a) - np.einsum("bq,bqij->bij", ie2, JG)
+        return out
 
 
 def _interior(x, l, q):
@@ -263,6 +269,11 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     s0 = prob.h - (prob.G @ u_all[..., None])[..., 0]
     s_all = _shift_into_cone(s0, l, q)
     z_all = _shift_into_cone(-s0, l, q)
+    # per Q³ block: g₀g₀ᵀ − g₁g₁ᵀ − g₂g₂ᵀ = Gᵀ J G of its three rows (constant), and the
+    # linear rows, for M = P + Gᵀ W⁻² G without forming W⁻¹G (module docstring)
+    Gc_all = prob.G[:, l:, :].reshape(B, q, 3, k)
+    JG_all = (np.einsum("bqi,bqj->bqij", Gc_all[:, :, 0], Gc_all[:, :, 0])
+              - np.einsum("bqri,bqrj->bqij", Gc_all[:, :, 1:], Gc_all[:, :, 1:])) if q else None
     status = np.full(B, UNKNOWN)
     iters = np.zeros(B, dtype=int)
     idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1) & _interior(s_all, l, q)
@@ -272,9 +283,11 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
             break
         if idx.size == B:                            # no fancy-index copies while all iterate
             P, c, G, h, u, s, z = prob.P, prob.c, prob.G, prob.h, u_all, s_all, z_all
+            JG = JG_all
         else:
             P, c, G, h = prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx]
             u, s, z = u_all[idx], s_all[idx], z_all[idx]
+            JG = JG_all[idx] if q else None
         Gt = np.swapaxes(G, 1, 2)
         Gtz = (Gt @ z[..., None])[..., 0]
         rx = (P @ u[..., None])[..., 0] + c + Gtz
@@ -290,6 +303,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         go = ~(done | cert)                          # s, z are interior (checked after each step)
         if not go.all():
             idx, P, c, G, Gt, h = idx[go], P[go], c[go], G[go], Gt[go], h[go]
+            JG = JG[go] if q else None
             u, s, z, rx, rz, gap = u[go], s[go], z[go], rx[go], rz[go], gap[go]
         if idx.size == 0:
             break
@@ -299,9 +313,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         with np.errstate(all="ignore"):
             W = _Scaling(s, z, l, q)
             lam = W.lam
-            Gs = W.apply_inv_matrix(G)
-            Gst = np.swapaxes(Gs, 1, 2)
-            M = P + Gst @ Gs
+            M = P + W.gram(G, JG)                      # P + Gᵀ W⁻² G
             Wi_bz = W.apply(-rz, inverse=True)       # W⁻¹ b_z with b_z = −r_z
             ok = np.all(np.isfinite(M), axis=(1, 2))
             M[~ok] = np.eye(k)
@@ -316,9 +328,15 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
                 M[~ok] = np.eye(k)
                 Minv = np.linalg.inv(M)
 
+            def GsT(v):                                # (W⁻¹G)ᵀ v = Gᵀ (W⁻¹ v)
+                return (Gt @ W.apply(v, inverse=True)[..., None])[..., 0]
+
+            def Gs_(v):                                # (W⁻¹G) v = W⁻¹ (G v)
+                return W.apply((G @ v[..., None])[..., 0], inverse=True)
+
             def kkt(bx, wbz, t):
-                du = (Minv @ (bx - (Gst @ (t - wbz)[..., None])[..., 0])[..., None])[..., 0]
-                dz_ = (Gs @ du[..., None])[..., 0] + t - wbz
+                du = (Minv @ (bx - GsT(t - wbz))[..., None])[..., 0]
+                dz_ = Gs_(du) + t - wbz
                 return du, t - dz_, dz_
 
             def direction(t, refine=True):
@@ -328,9 +346,9 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
                 if not refine:
                     return du, ds_, dz_
                 # only the first block has a residual: the other two hold by construction
-                r1 = -rx - (P @ du[..., None])[..., 0] - (Gst @ dz_[..., None])[..., 0]
+                r1 = -rx - (P @ du[..., None])[..., 0] - GsT(dz_)
                 cu = (Minv @ r1[..., None])[..., 0]
-                cz = (Gs @ cu[..., None])[..., 0]
+                cz = Gs_(cu)
                 return du + cu, ds_ - cz, dz_ + cz
 
             du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ

@@ -279,7 +279,7 @@ def test_naming_the_fast_solver_runs_the_fast_path():
 
 
 def test_nesterov_todd_scaling_identities():
-    """W z = W⁻¹ s = λ, W W⁻¹ = I, W symmetric, and the matrix form agrees with the vector one."""
+    """W z = W⁻¹ s = λ, W W⁻¹ = I, W symmetric, and Gᵀ W⁻² G from (η, w̄) equals (W⁻¹G)ᵀ(W⁻¹G)."""
     rng = np.random.default_rng(1)
     B_, l, q = 5, 2, 3
 
@@ -298,6 +298,8 @@ def test_nesterov_todd_scaling_identities():
     np.testing.assert_allclose(W.apply(W.apply(v, inverse=True)), v, atol=1e-14)
     np.testing.assert_allclose(np.sum(v * W.apply(u), 1), np.sum(W.apply(v) * u, 1), atol=1e-13)
     G = rng.normal(size=(B_, l + 3 * q, 4))
-    M = W.apply_inv_matrix(G)
-    for j in range(4):
-        np.testing.assert_allclose(M[:, :, j], W.apply(G[:, :, j], inverse=True), atol=1e-14)
+    WiG = np.stack([W.apply(G[:, :, j], inverse=True) for j in range(4)], axis=2)
+    Gc = G[:, l:].reshape(B_, q, 3, 4)
+    JG = (np.einsum("bqi,bqj->bqij", Gc[:, :, 0], Gc[:, :, 0])
+          - np.einsum("bqri,bqrj->bqij", Gc[:, :, 1:], Gc[:, :, 1:]))
+    np.testing.assert_allclose(W.gram(G, JG), np.swapaxes(WiG, 1, 2) @ WiG, atol=1e-12)
