@@ -7,9 +7,9 @@ stacked arrays, and solves them with the batched interior-point method of :mod:`
 
 Reduction (Cheng & Orin 1990; Chen et al. 2000 eqs. 20–24, with an orthonormal basis):
 the equalities A g = b (A: 6 × 3m grasp matrix of the free contacts, b = −W̃/σ) are
-eliminated with the SVD A = U S Vᵀ,
+eliminated with the complete QR factorisation Aᵀ = [Q₁ Q₂] [R; 0],
 
-    g = g₀ + Z u,    g₀ = V₁ S⁻¹ U ᵀ b,   Z = V₂ (the last 3m − 6 right singular vectors),
+    g = g₀ + Z u,    g₀ = Q₁ R⁻ᵀ b (minimum norm),   Z = Q₂ (orthonormal null-space basis),
 
 so each problem keeps k = 3m − 6 variables (+1 for the LP margin) and only inequalities:
 
@@ -101,11 +101,15 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
     sig = batch.sigma
     A = batch.grasp()
     b = -batch.load / sig[:, None]
-    U, S, Vt = np.linalg.svd(A)
-    rank_ok = S[:, -1] > 1e-9 * S[:, 0]
-    Sinv = np.where(rank_ok[:, None], 1.0 / np.where(S > 0, S, 1.0), 0.0)
-    g0 = np.einsum("bji,bj->bi", Vt[:, :6, :], Sinv * np.einsum("bji,bj->bi", U, b))
-    Z = np.swapaxes(Vt[:, 6:, :], 1, 2)                      # (B, 3m, k)
+    # Aᵀ = Q R (complete QR): Q₁ spans the row space, Q₂ the null space; A g = b with
+    # g = Q₁ y needs Rᵀ y = b (minimum-norm g₀)
+    Qf, Rf = np.linalg.qr(np.swapaxes(A, 1, 2), mode="complete")
+    d = np.abs(np.einsum("bii->bi", Rf[:, :6, :]))
+    rank_ok = d.min(axis=1) > 1e-9 * d.max(axis=1)
+    R1 = np.where(rank_ok[:, None, None], Rf[:, :6, :], np.eye(6))
+    y = np.linalg.solve(np.swapaxes(R1, 1, 2), b[..., None])
+    g0 = (Qf[:, :, :6] @ y)[..., 0]
+    Z = Qf[:, :, 6:]                                         # (B, 3m, k) orthonormal
     R = batch.frames
     t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]            # (B, m, 3)
     rows, rhs = [], []                                       # linear rows over g: (B, m, 3)

@@ -127,7 +127,9 @@ def _max_step(x, d, l, q):
     xl, xc = _split(x, l, q)
     dl, dc = _split(d, l, q)
     with np.errstate(divide="ignore", invalid="ignore"):
-        lin = -xl / np.where(dl < 0, dl, -0.0)        # +inf where d ≥ 0
+        # linear rows: x + αd ≥ 0 ⇔ α ≤ 1 / max(−d/x) (x > 0); no infinities in the big array
+        rmax = np.max(-dl / xl, axis=1, initial=0.0)
+        lin = np.where(rmax > 0, 1.0 / np.where(rmax > 0, rmax, 1.0), np.inf)
         a = _jdet(dc)
         b = 2.0 * (xc[..., 0] * dc[..., 0] - xc[..., 1] * dc[..., 1] - xc[..., 2] * dc[..., 2])
         c = _jdet(xc)
@@ -139,7 +141,7 @@ def _max_step(x, d, l, q):
         cone = np.minimum(cone, np.where(dc[..., 0] < 0, -xc[..., 0] / dc[..., 0], np.inf))
     out = np.full(x.shape[0], np.inf)
     if l:
-        out = np.minimum(out, lin.min(axis=1))
+        out = np.minimum(out, lin)
     if q:
         out = np.minimum(out, cone.min(axis=1))
     return out
