@@ -181,21 +181,25 @@ def group(stances: Sequence[Stance], *, by_contacts: bool = False) -> list[Stanc
         keys.setdefault((key, contacts) if by_contacts else key, []).append(i)
     out = []
     for rows in keys.values():
-        _m, lo, hi, trow, level, has_t = packed[rows[0]][0]
-        cols = list(zip(*(packed[i][2] for i in rows)))
-        fixed = [(r, c, v) for r, fx in enumerate(cols[11]) for c, v in fx]
+        m, lo, hi, trow, level, has_t = packed[rows[0]][0]
+        K = len(trow)
+        X = np.stack([packed[i][2][0] for i in rows])         # (B, flat) — see Stance._batch_data
+        B = len(rows)
+        sizes = [3 * m, 9 * m, m, m, m, 3 * K, K, 6, 1, m, 1, 2 * m if has_t else 0]
+        parts = np.split(X, np.cumsum(sizes)[:-1], axis=1)
+        fixed = [(r, c, v) for r, i in enumerate(rows) for c, v in packed[i][2][1]]
         out.append(StanceBatch(
             index=np.array(rows), stances=tuple(stances[i] for i in rows),
-            free_index=np.stack(cols[9]), positions=np.stack(cols[0]), frames=np.stack(cols[1]),
-            mu=np.stack(cols[2]), fz_min=np.stack(cols[3]), fz_max=np.stack(cols[4]),
+            free_index=parts[9].astype(int), positions=parts[0].reshape(B, m, 3),
+            frames=parts[1].reshape(B, m, 3, 3), mu=parts[2], fz_min=parts[3], fz_max=parts[4],
             lo=np.array(lo, dtype=bool), hi=np.array(hi, dtype=bool),
-            torque_map=np.stack(cols[5]), tau_max=np.stack(cols[6]),
-            torque_row=np.array(trow, dtype=int), load=np.stack(cols[7]),
-            sigma=np.array(cols[8], dtype=float), fixed_sq=np.array(cols[12], dtype=float),
+            torque_map=parts[5].reshape(B, K, 3), tau_max=parts[6],
+            torque_row=np.array(trow, dtype=int), load=parts[7], sigma=parts[8][:, 0],
+            fixed_sq=parts[10][:, 0],
             fixed_rows=np.array([f[0] for f in fixed], dtype=int),
             fixed_contacts=np.array([f[1] for f in fixed], dtype=int),
             fixed_values=np.array([f[2] for f in fixed], dtype=float).reshape(-1, 3),
-            tangential=np.stack(cols[10]) if has_t else None, level=level,
+            tangential=parts[11].reshape(B, m, 2) if has_t else None, level=level,
             uniform=len({packed[i][1] for i in rows}) == 1))
     return out
 

@@ -435,12 +435,16 @@ class Stance:
         key = (len(free), tuple(np.isfinite(lo)), tuple(np.isfinite(hi)), tuple(rows),
                self.is_level, self.tangential is not None)
         fixed = sorted((self.fixed or {}).items())
-        data = (self.positions[free], self.frames[free], self.mu[free], lo, hi,
-                np.vstack(Ts) if Ts else np.zeros((0, 3)),
-                np.concatenate(ts) if ts else np.zeros(0),
-                self.reduced_load(), self.scale(), np.array(free),
-                None if self.tangential is None else self.tangential[free], fixed,
-                float(sum(float(v @ v) for _, v in fixed)))
+        K = len(rows)
+        # one flat vector (stacked once per batch, then sliced): positions, frames, mu,
+        # fz_min, fz_max, torque rows, limits, W̃, σ, free indices, ‖G_fixed‖², tangential
+        flat = np.concatenate([
+            self.positions[free].ravel(), self.frames[free].ravel(), self.mu[free], lo, hi,
+            np.vstack(Ts).ravel() if Ts else np.zeros(0), np.concatenate(ts) if ts else np.zeros(0),
+            self.reduced_load(), [self.scale()], np.array(free, dtype=float),
+            [sum(float(v @ v) for _, v in fixed)],
+            np.zeros(0) if self.tangential is None else self.tangential[free].ravel()])
+        data = (flat, fixed, K)
         return key, (self.n, tuple(free)), data
 
     def fixed_forces(self) -> np.ndarray:
