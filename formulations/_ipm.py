@@ -46,6 +46,12 @@ Termination per problem (scaled units, see :mod:`._fast`):
   **unknown**, and the caller solves that problem on the declarative path instead.
 
 A converged problem stops moving (its step is zeroed) while the others continue.
+
+Two implementations of exactly this algorithm: the lock-step numpy loop here (the
+reference; every operation vectorised over the batch) and the numba kernel of
+:mod:`._ipm_kernel` (one problem at a time, in cache), which :func:`solve_batch` uses when
+numba is importable.  The tests run both on the same problems: same statuses, same
+iteration counts, same iterates to round-off.  The polish is shared.
 """
 
 from __future__ import annotations
@@ -255,11 +261,38 @@ def _interior(x, l, q):
     return ok
 
 
+def _kernel():
+    """The compiled kernel (:mod:`._ipm_kernel`), or None without numba."""
+    try:
+        from . import _ipm_kernel
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return None
+    return _ipm_kernel
+
+
 def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
-                max_iter: int = 60, polish: bool = True, reg: float = 1e-13) -> IPMResult:
-    """Solve every problem of the batch (module docstring)."""
+                max_iter: int = 60, polish: bool = True, reg: float = 1e-13,
+                compiled: bool | None = None) -> IPMResult:
+    """Solve every problem of the batch (module docstring).
+
+    ``compiled``: run the numba kernel of :mod:`._ipm_kernel` (same algorithm, one problem at
+    a time) instead of the lock-step numpy loop; default: when numba is importable."""
     l, q = prob.l, prob.q
     B, m, k = prob.G.shape
+    kern = _kernel() if compiled in (None, True) else None
+    if compiled and kern is None:  # pragma: no cover
+        raise ImportError("compiled=True needs numba")
+    if kern is not None:
+        U, S, Z = np.zeros((B, k)), np.zeros((B, m)), np.zeros((B, m))
+        status, iters = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
+        c64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        kern.solve_all(c64(prob.P), c64(prob.c), c64(prob.G), c64(prob.h), l, q, tol, tol_inf,
+                       max_iter, reg, U, S, Z, status, iters)
+        res = IPMResult(u=U, s=S, z=Z, status=status, iterations=iters,
+                        polished=np.zeros(B, dtype=bool))
+        if polish and np.any(status == OPTIMAL):
+            _polish(prob, res)
+        return res
     nu = l + q                                   # degree of K
     # --- starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted
     Gt_all = np.swapaxes(prob.G, 1, 2)

@@ -303,3 +303,33 @@ def test_nesterov_todd_scaling_identities():
     JG = (np.einsum("bqi,bqj->bqij", Gc[:, :, 0], Gc[:, :, 0])
           - np.einsum("bqri,bqrj->bqij", Gc[:, :, 1:], Gc[:, :, 1:]))
     np.testing.assert_allclose(W.gram(G, JG), np.swapaxes(WiG, 1, 2) @ WiG, atol=1e-12)
+
+
+@pytest.mark.parametrize("friction,objective", [("pyramid", "margin"), ("pyramid", "quad"), ("cone", "quad")])
+@pytest.mark.parametrize("level", [True, False])
+def test_compiled_kernel_equals_numpy_loop(friction, objective, level):
+    """The numba kernel and the lock-step numpy loop are two implementations of one
+    algorithm: same statuses, same iteration counts, same iterates to round-off."""
+    from forcealloc.formulations import _fast
+
+    st_ = fa.examples.random_sequence(80, level=level, seed=11, mu=(0.2, 0.9))
+    grp = B.group(st_)[0]
+    prob = _fast.build(grp, friction, objective, {})["prob"]
+    a = _ipm.solve_batch(prob, compiled=False, polish=False)
+    b = _ipm.solve_batch(prob, compiled=True, polish=False)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+    ok = a.status == _ipm.OPTIMAL
+    np.testing.assert_allclose(a.u[ok], b.u[ok], atol=1e-8 * max(1.0, np.abs(a.u[ok]).max()))
+
+
+def test_compiled_kernel_against_clarabel():
+    prob = _random_cone_qps(3)
+    res = _ipm.solve_batch(prob, compiled=True)
+    names = {_ipm.OPTIMAL: "optimal", _ipm.INFEASIBLE: "infeasible"}
+    for b in np.flatnonzero(res.status != _ipm.UNKNOWN):
+        status, u, val = _clarabel(prob, b)
+        assert names[res.status[b]] == status
+        if status == "optimal":
+            mine = 0.5 * res.u[b] @ prob.P[b] @ res.u[b] + prob.c[b] @ res.u[b]
+            assert mine == pytest.approx(val, rel=1e-6, abs=1e-7)
