@@ -165,8 +165,14 @@ def reduced_problem(stance, options):
     return out
 
 
+#: Bounds of eq. (28) that cross by less than this (relative, scaled units) are one point
+#: met by two constraints at once (e.g. Chen's case I at x = 0), not an empty interval.
+INTERVAL_RTOL = 1e-12
+
+
 def interval(BN: np.ndarray, r: np.ndarray) -> tuple[float, float]:
-    """[b1, b2] of eq. (28): the x with BN x ≤ r for a single variable x (empty if b1 > b2)."""
+    """[b1, b2] of eq. (28): the x with BN x ≤ r for a single variable x (empty if b1 > b2).
+    Bounds crossing by round-off only (``INTERVAL_RTOL``) collapse to their midpoint."""
     col = BN[:, 0]
     tol = 1e-13 * max(1.0, float(np.max(np.abs(col)))) if col.size else 0.0
     lo, hi = -math.inf, math.inf
@@ -177,6 +183,8 @@ def interval(BN: np.ndarray, r: np.ndarray) -> tuple[float, float]:
             lo = max(lo, v / c)
         elif v < -1e-12:
             return math.inf, -math.inf  # 0·x ≤ v < 0: no x at all
+    if lo > hi and lo - hi <= INTERVAL_RTOL * max(1.0, abs(lo), abs(hi)):
+        lo = hi = 0.5 * (lo + hi)
     return lo, hi
 
 
@@ -257,11 +265,12 @@ def solve(stance, solver, options):
 
 def batch(stance_batch, options):
     """Fast path: the closed form of eq. (28) for a whole batch of level stances with three
-    free feet (dim x = 1).  The null-space direction N is the last right singular vector of
-    the equalities instead of the row-reduction column (same line of solutions, so the same
-    forces); ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
-    Everything else — four free feet, degenerate contacts, a linear reduced objective — is
-    handed to the declarative path."""
+    free feet (dim x = 1), compiled one stance at a time (:mod:`._chen_kernel`).  The
+    null-space direction N comes from the projector onto the null space of the equalities
+    instead of the row-reduction column (same line of solutions, so the same forces);
+    ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
+    Everything else — four free feet, degenerate contacts, a reduced objective that is not
+    strictly convex — is handed to the declarative path."""
     from forcealloc.batch import BatchResult
 
     b = stance_batch
@@ -269,112 +278,42 @@ def batch(stance_batch, options):
     out = BatchResult.empty(b, "closed-form")
     if not b.level or m != 3 or options.get("closed_form", None) is False:
         return out
-    status, forces, obj = out.status, out.forces, out.objective
-    from ._fast import _objective, physical_objective
-
-    Hf, qv = _objective(b, options)
-    sig = b.sigma
-    Wt = b.load / sig[:, None]
-    down = Wt[:, 2] < -1e-12
-    Wz = np.where(down, Wt[:, 2], -1.0)
-    kx, ky = Wt[:, 0] / Wz, Wt[:, 1] / Wz
     axis = options.get("axis")
     if axis not in (None, "x", "y"):
         raise ProblemError(f"axis must be 'x', 'y' or None, got {axis!r}")
-    use_y = (np.abs(ky) >= np.abs(kx)) if axis is None else np.full(B, axis == "y")
-    k = np.where(use_y, ky, kx)
-    mu = b.mu
-    slip = np.any(mu <= np.abs(k)[:, None], axis=1)
-    mus = np.sqrt(np.maximum(mu ** 2 - k[:, None] ** 2, 0.0))
-    n3 = 3 * m
-    a_idx = np.where(use_y, 1, 0)
-    b_idx = 1 - a_idx
-    ratio = np.zeros((B, m, m, 3))
-    ar = np.arange(m)
-    ratio[np.arange(B)[:, None], ar, ar, a_idx[:, None]] = 1.0
-    ratio[:, ar, ar, 2] = -k[:, None]
-    E = np.concatenate([b.grasp(), ratio.reshape(B, m, n3)], axis=1)          # (B, 9, 9)
-    e = np.concatenate([-Wt, np.zeros((B, m))], axis=1)
-    # Chen's eq. (11): the force row along a is implied by the ratio rows and Σ f_z; the other
-    # eight rows E₈ have full rank for non-degenerate feet.  G0 = E₈ᵀ(E₈E₈ᵀ)⁻¹e₈ (minimum
-    # norm), and the null space is the range of the rank-1 projector I − E₈ᵀ(E₈E₈ᵀ)⁻¹E₈.
-    keep = np.array([[r for r in range(n3) if r != a] for a in range(2)])[a_idx]     # (B, 8)
-    E8 = np.take_along_axis(E, keep[..., None], axis=1)
-    e8 = np.take_along_axis(e, keep, axis=1)
-    E8t = np.swapaxes(E8, 1, 2)
-    GG = E8 @ E8t
-    scale = np.abs(GG).max(axis=(1, 2))
-    full = np.linalg.det(GG / np.maximum(scale, 1e-300)[:, None, None]) > 1e-12
-    GG[~full] = np.eye(n3 - 1)
-    X = np.linalg.solve(GG, np.concatenate([e8[..., None], E8], axis=2))       # (B, 8, 1 + 9)
-    G0 = (E8t @ X[:, :, :1])[..., 0]
-    Proj = np.eye(n3) - E8t @ X[:, :, 1:]
-    jbest = np.argmax(np.einsum("bii->bi", Proj), axis=1)
-    N = np.take_along_axis(Proj, jbest[:, None, None], axis=2)[..., 0]
-    N = N / np.linalg.norm(N, axis=1, keepdims=True)
-    tol = 1e-10 * np.maximum(np.abs(E).max(axis=(1, 2)), 1.0) * n3
-    rank8 = full & (np.abs(np.einsum("bii->b", Proj) - 1.0) < 1e-8)
-    consistent = np.abs((E @ G0[..., None])[..., 0] - e).max(axis=1) <= 1e3 * tol * np.maximum(1.0, np.abs(e).max(axis=1))
-    # inequalities (26), B G ≤ C, evaluated along the line G = G0 + x N without forming B:
-    # every row acts on one foot's force, so (BN, C − B G0) come from per-foot components
-    Nf, G0f = N.reshape(B, m, 3), G0.reshape(B, m, 3)
-    bsel = np.broadcast_to(b_idx[:, None, None], (B, m, 1))
+    from . import _chen_kernel as K
+    from ._fast import _objective, physical_objective
 
-    def comps(V):                                   # (f_b, f_z) per foot of a (B, m, 3) array
-        return np.take_along_axis(V, bsel, axis=2)[..., 0], V[..., 2]
-
-    nb, nz = comps(Nf)
-    gb, gz = comps(G0f)
-    BN_parts = [nb - mus * nz, -nb - mus * nz]          # ±f_b − μ* f_z ≤ 0
-    r_parts = [-(gb - mus * gz), -(-gb - mus * gz)]
-    if b.lo.any():                                       # −f_z ≤ −fz_min/σ
-        BN_parts.append(-nz[:, b.lo])
-        r_parts.append((-b.fz_min / sig[:, None] + gz)[:, b.lo])
-    if b.hi.any():                                       # f_z ≤ fz_max/σ
-        BN_parts.append(nz[:, b.hi])
-        r_parts.append((b.fz_max / sig[:, None] - gz)[:, b.hi])
-    if b.torque_row.size:                                # ±T_k f_i ≤ τ_k/σ
-        tN = np.einsum("bkj,bkj->bk", b.torque_map, Nf[:, b.torque_row])
-        tG = np.einsum("bkj,bkj->bk", b.torque_map, G0f[:, b.torque_row])
-        tm = b.tau_max / sig[:, None]
-        BN_parts += [tN, -tN]
-        r_parts += [tm - tG, tm + tG]
-    BN = np.concatenate(BN_parts, axis=1)
-    r = np.concatenate(r_parts, axis=1)
-    ctol = 1e-13 * np.maximum(1.0, np.abs(BN).max(axis=1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        hi = np.where(BN > ctol[:, None], r / BN, np.inf).min(axis=1)
-        lo = np.where(BN < -ctol[:, None], r / BN, -np.inf).max(axis=1)
-    empty0 = np.any((np.abs(BN) <= ctol[:, None]) & (r < -1e-12), axis=1)
-    Hr = np.einsum("bi,ij,bj->b", N, Hf, N)
-    gr = np.einsum("bi,bi->b", N, G0 @ Hf.T + qv)
-    strict = Hr > 2e-14
-    xv = -gr / np.where(strict, Hr, 1.0)
-    xs = np.minimum(np.maximum(xv, lo), hi)
-    G = G0 + xs[:, None] * N
-    free_forces = (G * sig[:, None]).reshape(B, m, 3)
-    phys = physical_objective(b, free_forces, options)
-    msgs = {}
-    infeasible = ~down | slip
-    for rr in np.flatnonzero(~down):
-        msgs[int(rr)] = ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
-                         "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
-    for rr in np.flatnonzero(down & slip):
-        msgs[int(rr)] = (f"mu <= |k| = {abs(k[rr]):.4g} at some feet: the global ratio alone "
-                         "exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
-    sure = down & ~slip & rank8 & consistent & strict
-    empty = sure & ((lo > hi) | empty0)
-    for rr in np.flatnonzero(empty):
-        msgs[int(rr)] = ("the constraints (26) leave an empty interval [b1, b2] for the design "
-                         "variable (eq. 28)")
-    good = sure & ~empty & np.isfinite(xs)
-    status[infeasible | empty] = "infeasible"
-    status[good] = "optimal"
-    forces[good] = free_forces[good]
-    obj[good] = phys[good]
-    extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
-              "dim": np.full(B, 1)}
-    out.messages, out.extras = msgs, extras
+    Hf, qv = _objective(b, options)
+    sig = b.sigma[:, None]
+    G = np.zeros((B, 9))
+    k = np.zeros(B)
+    use_y = np.zeros(B, dtype=np.bool_)
+    mus = np.zeros((B, m))
+    code = np.full(B, K.FALLBACK, dtype=np.int64)
+    f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    K.closed_form_all(f64(b.positions), f64(b.load / sig), f64(b.mu), b.lo.copy(),
+                      f64(b.fz_min / sig), b.hi.copy(), f64(b.fz_max / sig), f64(b.torque_map),
+                      b.torque_row.astype(np.int64), f64(b.tau_max / sig),
+                      -1 if axis is None else int(axis == "y"), f64(Hf), f64(qv),
+                      G, k, use_y, mus, code)
+    free_forces = (G * sig).reshape(B, m, 3)
+    good = code == K.OPTIMAL
+    out.status[good] = "optimal"
+    out.status[(code == K.NO_LOAD) | (code == K.SLIP) | (code == K.EMPTY)] = "infeasible"
+    out.forces[good] = free_forces[good]
+    out.objective[good] = physical_objective(b, free_forces, options)[good]
+    for r in np.flatnonzero(code == K.NO_LOAD):
+        out.messages[int(r)] = ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
+                                "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
+    for r in np.flatnonzero(code == K.SLIP):
+        out.messages[int(r)] = (f"mu <= |k| = {abs(k[r]):.4g} at some feet: the global ratio alone "
+                                "exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
+    for r in np.flatnonzero(code == K.EMPTY):
+        out.messages[int(r)] = ("the constraints (26) leave an empty interval [b1, b2] for the "
+                                "design variable (eq. 28)")
+    out.extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
+                  "dim": np.full(B, 1)}
     return out
 
 
