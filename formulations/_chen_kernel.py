@@ -63,8 +63,15 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
             E8[rr] = E[r]
             e8[rr] = e[r]
             rr += 1
-    # Cholesky of E₈E₈ᵀ
-    L = E8 @ E8.T
+    # Cholesky of E₈E₈ᵀ (explicit loops: numba's @ goes through BLAS, ~1 µs per call here)
+    L = np.empty((8, 8))
+    for i in range(8):
+        for j in range(i + 1):
+            acc = 0.0
+            for p in range(9):
+                acc += E8[i, p] * E8[j, p]
+            L[i, j] = acc
+            L[j, i] = acc
     for j in range(8):
         s = L[j, j]
         for p in range(j):
@@ -92,8 +99,18 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
             for p in range(i + 1, 8):
                 s -= L[p, i] * R[p, col]
             R[i, col] = s / L[i, i]
-    G0 = E8.T @ R[:, 0]
-    Proj = np.eye(9) - E8.T @ R[:, 1:]
+    G0 = np.zeros(9)
+    Proj = np.zeros((9, 9))
+    for i in range(9):
+        acc = 0.0
+        for p in range(8):
+            acc += E8[p, i] * R[p, 0]
+        G0[i] = acc
+        for j in range(9):
+            acc = 0.0
+            for p in range(8):
+                acc += E8[p, i] * R[p, 1 + j]
+            Proj[i, j] = (1.0 if i == j else 0.0) - acc
     tr = 0.0
     jbest = 0
     for i in range(9):
@@ -106,7 +123,12 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
     N /= math.sqrt(np.sum(N * N))
     emax = max(np.max(np.abs(E)), 1.0)
     tol = 1e-10 * emax * 9
-    res = np.max(np.abs(E @ G0 - e))
+    res = 0.0
+    for r in range(9):
+        acc = -e[r]
+        for p in range(9):
+            acc += E[r, p] * G0[p]
+        res = max(res, abs(acc))
     if not res <= 1e3 * tol * max(1.0, np.max(np.abs(e))):
         return FALLBACK, k, use_y
     # inequalities (26) along G0 + x N: pairs (BN, r) with BN x ≤ r
@@ -145,10 +167,18 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
             lo = max(lo, rv[j] / BN[j])
         elif rv[j] < -1e-12:
             empty0 = True
-    Hr = N @ (Hf @ N)
+    Hr = 0.0
+    gr = 0.0
+    for i in range(9):
+        hn = 0.0
+        hg = qv[i]
+        for p in range(9):
+            hn += Hf[i, p] * N[p]
+            hg += Hf[i, p] * G0[p]
+        Hr += N[i] * hn
+        gr += N[i] * hg
     if not Hr > 2e-14:
         return FALLBACK, k, use_y
-    gr = N @ (Hf @ G0 + qv)
     if lo > hi and lo - hi <= 1e-12 * max(1.0, abs(lo), abs(hi)):   # INTERVAL_RTOL: one point
         lo = hi = 0.5 * (lo + hi)
     if lo > hi or empty0:
