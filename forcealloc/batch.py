@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -151,15 +151,16 @@ class BatchResult:
 
     ``forces`` (B, m, 3) of the *free* contacts in newtons (NaN where unknown), ``status`` (B,) — ``"optimal"``,
     ``"infeasible"``, ``"unbounded"`` or :data:`FALLBACK` —, ``objective`` (B,) in the
-    method's physical units, ``solver`` the name of what ran, ``messages`` {row: text} for
-    non-optimal rows, ``extras`` {name: (B, …) array} per-sample method data.
+    method's physical units, ``solver`` the name of what ran, ``message(row)`` why a row is
+    not optimal (called only when its Solution is built, so a cycle of infeasible samples
+    formats no text it does not show), ``extras`` {name: (B, …) array} per-sample method data.
     """
 
     forces: np.ndarray
     status: np.ndarray
     objective: np.ndarray
     solver: str
-    messages: dict[int, str] = field(default_factory=dict)
+    message: Callable[[int], str] = field(default=lambda row: "")
     extras: dict[str, Any] = field(default_factory=dict)
 
     @classmethod

@@ -316,7 +316,7 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
                 F[grp.free_index[r]] = res.forces[r]
             raw = RawResult(F, st[r],
                             float(res.objective[r]), res.solver, math.nan,
-                            res.messages.get(r, ""), ext)
+                            res.message(r) if st[r] != "optimal" else "", ext)
             sol = _finish(stance, spec, raw, time.perf_counter(), strict=False,
                           diagnose=diagnose)
             items[k] = replace(sol, wall_time=wall, solve_time=wall)

@@ -418,7 +418,8 @@ def _cone_violation(x, l, q):
     return v
 
 
-def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1e-13) -> None:
+def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1e-13,
+            passes: int = 3) -> None:
     """Newton's method on the complementarity system of (P) restricted to the active set
     guessed at the IPM's optimum (linear rows with z > s, cones with z₀ > 10⁻⁴ s₀; the
     other multipliers are set to 0):
@@ -426,23 +427,53 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
         P u + c + G_Aᵀ z_A = 0,     (h_A − G_A u) ∘ z_A = 0,
 
     Jacobian [[P, G_Aᵀ], [−Arw(z_A) G_A, Arw(s_A)]] (Arw the arrow matrix of the Jordan
-    product, built for the selected rows only), padded to the largest active set of the batch — quadratic convergence where
-    complementarity is strict.  A polished point replaces the IPM point only when it is
-    certified on the *whole* problem: s = h − Gu and z in K to ``tol``, stationarity to
-    ``tol`` and sᵀz ≤ ``tol`` — for a strongly convex objective the forces are then within
-    √(2 sᵀz / λ_min(P)) of *the* optimum.  (The IPM point itself stops at sᵀz ≈ 1e-10,
-    i.e. up to ~1e-5 of the largest force where a constraint is weakly active.)"""
+    product, built for the selected rows only), padded to the largest active set of the
+    batch — quadratic convergence where complementarity is strict.  A polished point
+    replaces the IPM point only when it is certified on the *whole* problem: s = h − Gu and
+    z in K to ``tol``, stationarity to ``tol`` and sᵀz ≤ ``tol`` — for a strongly convex
+    objective the forces are then within √(2 sᵀz / λ_min(P)) of *the* optimum.  (The IPM
+    point itself stops at sᵀz ≈ 1e-10, i.e. up to ~1e-5 of the largest force where a
+    constraint is weakly active.)  Where a weakly active constraint makes the first guess
+    wrong, up to ``passes`` guesses are tried, each dropping the rows (blocks) whose
+    multiplier left the dual cone and adding those the polished point violates — as the
+    per-stance :func:`._polish.polish` does."""
     l, q = prob.l, prob.q
     idx = np.flatnonzero(res.status == OPTIMAL)
-    P, c, G, h = prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx]
-    u, z, s = res.u[idx].copy(), res.z[idx].copy(), res.s[idx]
+    z0, s0 = res.z[idx], res.s[idx]
+    act = np.zeros(z0.shape, dtype=bool)
+    act[:, :l] = z0[:, :l] > s0[:, :l]
+    if q:
+        act[:, l:] = np.repeat(z0[:, l::3] > 1e-4 * s0[:, l::3], 3, axis=1)
+    for _ in range(passes):
+        if idx.size == 0:
+            return
+        u, z, s, good = _newton_polish(prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx],
+                                       act, res.u[idx].copy(), res.z[idx].copy(), l, q, steps, tol)
+        sel = idx[good]
+        res.u[sel], res.z[sel], res.s[sel] = u[good], z[good], s[good]
+        res.polished[sel] = True
+        bad = ~good & np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
+        if not bad.any():
+            return
+        # next guess: drop what went out of the dual cone, add what the point violates
+        a, zz, ss = act[bad], z[bad], s[bad]
+        a[:, :l] = (a[:, :l] & (zz[:, :l] >= -tol)) | (ss[:, :l] < -tol)
+        if q:
+            zc, sc = zz[:, l:].reshape(len(zz), q, 3), ss[:, l:].reshape(len(ss), q, 3)
+            z_out = np.linalg.norm(zc[..., 1:], axis=-1) - zc[..., 0] > tol
+            s_out = np.linalg.norm(sc[..., 1:], axis=-1) - sc[..., 0] > tol
+            blk = (a[:, l::3] & ~z_out) | s_out
+            a[:, l:] = np.repeat(blk, 3, axis=1)
+        if np.array_equal(a, act[bad]):
+            return
+        idx, act = idx[bad], a
+
+
+def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
+    """The Newton iterations and the certificate of :func:`_polish` for one active-set guess;
+    returns (u, z, s, certified)."""
     Bn, n = G.shape[:2]
     k = P.shape[1]
-    act = np.zeros((Bn, n), dtype=bool)
-    act[:, :l] = z[:, :l] > s[:, :l]
-    if q:
-        blk = z[:, l::3] > 1e-4 * s[:, l::3]
-        act[:, l:] = np.repeat(blk, 3, axis=1)
     z = np.where(act, z, 0.0)
     na = int(act.sum(axis=1).max()) if Bn else 0
     order = np.argsort(~act, axis=1, kind="stable")[:, :na]           # active rows first
@@ -486,8 +517,9 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
             Kk[~fine] = np.eye(k + na)
             try:
                 step = np.linalg.solve(Kk, -np.concatenate([rx, rc], axis=1)[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                return
+            except np.linalg.LinAlgError:          # an exactly singular system somewhere
+                nan = np.full(Bn, False)
+                return u, z, h - (G @ u[..., None])[..., 0], nan
             step[~fine] = 0.0
             u = u + step[:, :k]
             zA = (zA + step[:, k:]) * valid
@@ -498,6 +530,4 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
         good = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
                 & (_cone_violation(s, l, q) <= tol) & (_cone_violation(z, l, q) <= tol)
                 & (np.abs(rx).max(axis=1) <= tol) & (np.abs(np.sum(s * z, axis=1)) <= tol))
-    sel = idx[good]
-    res.u[sel], res.z[sel], res.s[sel] = u[good], z[good], s[good]
-    res.polished[sel] = True
+    return u, z, s, good

@@ -108,11 +108,10 @@ def batch(stance_batch, options):
     ft = np.stack([kx[:, None] * fz, ky[:, None] * fz], axis=2)
     forces[ok] = _level.batch_assemble(b, ft, fz)[ok]
     obj[ok] = np.hypot(kx, ky)[ok]
-    for r in np.flatnonzero(~ok):
-        out.messages[int(r)] = ("the load has no vertical component: the global ratio F_t/F_z is undefined"
-                        if not live[r] else
-                        f"no distribution with every foot at the global ratio balances the load "
-                        f"(least-squares residual {res[r]:.3g}); use a method that lets the ratios differ")
+    out.message = lambda r: (
+        "the load has no vertical component: the global ratio F_t/F_z is undefined" if not live[r]
+        else f"no distribution with every foot at the global ratio balances the load "
+             f"(least-squares residual {res[r]:.3g}); use a method that lets the ratios differ")
     out.extras = {"k_x": kx, "k_y": ky}
     return out
 

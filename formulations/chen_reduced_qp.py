@@ -303,15 +303,16 @@ def batch(stance_batch, options):
     out.status[(code == K.NO_LOAD) | (code == K.SLIP) | (code == K.EMPTY)] = "infeasible"
     out.forces[good] = free_forces[good]
     out.objective[good] = physical_objective(b, free_forces, options)[good]
-    for r in np.flatnonzero(code == K.NO_LOAD):
-        out.messages[int(r)] = ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
-                                "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
-    for r in np.flatnonzero(code == K.SLIP):
-        out.messages[int(r)] = (f"mu <= |k| = {abs(k[r]):.4g} at some feet: the global ratio alone "
-                                "exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
-    for r in np.flatnonzero(code == K.EMPTY):
-        out.messages[int(r)] = ("the constraints (26) leave an empty interval [b1, b2] for the "
-                                "design variable (eq. 28)")
+    def message(r):
+        if code[r] == K.NO_LOAD:
+            return ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
+                    "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
+        if code[r] == K.SLIP:
+            return (f"mu <= |k| = {abs(k[r]):.4g} at some feet: the global ratio alone "
+                    "exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
+        return "the constraints (26) leave an empty interval [b1, b2] for the design variable (eq. 28)"
+
+    out.message = message
     out.extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
                   "dim": np.full(B, 1)}
     return out

@@ -97,7 +97,7 @@ def batch(stance_batch, options):
     status[:] = np.where(bad, "infeasible", "optimal")
     forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
     obj[~bad] = 0.5 * np.sum(fz ** 2, axis=1)[~bad]
-    res.messages = {int(r): unbalanced_message(source, hres[r]) for r in np.flatnonzero(bad)}
+    res.message = lambda r: unbalanced_message(source, hres[r])
     res.extras = {"tangential": np.full(b.B, source, dtype=object)}
     return res
 
