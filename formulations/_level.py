@@ -125,3 +125,36 @@ def batch_pinv(A):
     if not ok.all():
         X[~ok] = np.linalg.pinv(A[~ok])
     return X
+
+
+def batch_lstsq(A, b, clearly_inconsistent):
+    """(x, residual ‖A x − b‖∞) per row with x = pinv(A) b, as ``numpy.linalg.lstsq`` gives.
+
+    Full-rank rows use :func:`batch_pinv`'s LU.  Rank-deficient rows (the equal-ratio
+    system of a level body with F_y = 0 has two proportional rows) first get the ridge
+    solution (AᵀA + εI) x = Aᵀb, ε = 10⁻¹³‖AᵀA‖: its residual exceeds the least-squares one
+    by O(ε) only, so a row whose ridge residual exceeds ``clearly_inconsistent`` (B,) has no
+    exact solution whatever its least-squares x, and keeps the ridge answer; the others get
+    numpy's exact pinv."""
+    A = np.asarray(A, dtype=float)
+    Bn, r, c = A.shape
+    At = np.swapaxes(A, 1, 2)
+    wide = r <= c
+    G = A @ At if wide else At @ A
+    scale = np.abs(G).max(axis=(1, 2))
+    ok = np.linalg.det(G / np.maximum(scale, 1e-300)[:, None, None]) > 1e-10
+    Gi = np.linalg.inv(np.where(ok[:, None, None], G, np.eye(G.shape[1])))
+    X = At @ Gi if wide else Gi @ At
+    x = (X @ b[..., None])[..., 0]
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        AtA = At[bad] @ A[bad]
+        eps = 1e-13 * np.maximum(np.abs(AtA).max(axis=(1, 2)), 1e-300)
+        ridge = np.linalg.solve(AtA + eps[:, None, None] * np.eye(c),
+                                (At[bad] @ b[bad][..., None]))[..., 0]
+        x[bad] = ridge
+        res = np.abs((A[bad] @ ridge[..., None])[..., 0] - b[bad]).max(axis=1)
+        exact = bad[~(res > clearly_inconsistent[bad])]
+        if exact.size:
+            x[exact] = (np.linalg.pinv(A[exact]) @ b[exact][..., None])[..., 0]
+    return x, np.abs((A @ x[..., None])[..., 0] - b).max(axis=1)

@@ -100,9 +100,9 @@ def batch(stance_batch, options):
     M = np.stack([np.ones_like(x), y - z * ky[:, None], z * kx[:, None] - x,
                   x * ky[:, None] - y * kx[:, None]], axis=1)
     rhs = -np.stack([Fz, W[:, 3], W[:, 4], W[:, 5]], axis=1)
-    fz = (_level.batch_pinv(M) @ rhs[..., None])[..., 0]
-    res = np.abs((M @ fz[..., None])[..., 0] - rhs).max(axis=1)
-    ok = live & (res <= 1e-9 * b.sigma)
+    tol = 1e-9 * b.sigma
+    fz, res = _level.batch_lstsq(M, rhs, clearly_inconsistent=2.0 * tol)
+    ok = live & (res <= tol)
     status[:] = "infeasible"
     status[ok] = "optimal"
     ft = np.stack([kx[:, None] * fz, ky[:, None] * fz], axis=2)

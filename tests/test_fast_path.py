@@ -333,3 +333,20 @@ def test_compiled_kernel_against_clarabel():
         if status == "optimal":
             mine = 0.5 * res.u[b] @ prob.P[b] @ res.u[b] + prob.c[b] @ res.u[b]
             assert mine == pytest.approx(val, rel=1e-6, abs=1e-7)
+
+
+def test_batch_lstsq_equals_numpy_lstsq_also_when_rank_deficient():
+    from forcealloc.formulations import _level
+
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(60, 4, 4))
+    A[20:40, 3] = 2.0 * A[20:40, 1]                 # rank 3: proportional rows (F_y = 0 case)
+    b = rng.normal(size=(60, 4))
+    b[30:40] = (A[30:40] @ rng.normal(size=(10, 4, 1)))[..., 0]   # ... some of them consistent
+    x, res = _level.batch_lstsq(A, b, clearly_inconsistent=np.full(60, 1e-8))
+    for i in range(60):
+        ref = np.linalg.lstsq(A[i], b[i], rcond=None)[0]
+        r_ref = np.abs(A[i] @ ref - b[i]).max()
+        assert res[i] == pytest.approx(r_ref, abs=1e-10)
+        if r_ref <= 1e-8:                          # exact solutions: the same (min-norm) x
+            np.testing.assert_allclose(x[i], ref, atol=1e-10)
