@@ -85,19 +85,9 @@ def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> 
     return 0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p
 
 
-def torque_rows(batch: StanceBatch):
-    """((B, K, 3m) rows T_k over the free-contact forces, (B, K) limits τ_k/σ) of the finite
-    torque limits (each row acts on its own contact's force)."""
-    B, m, K = batch.B, batch.m, batch.torque_row.size
-    T = np.zeros((B, K, m, 3))
-    T[:, np.arange(K), batch.torque_row] = batch.torque_map
-    return T.reshape(B, K, 3 * m), batch.tau_max / batch.sigma[:, None]
-
-
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
     """The reduced cone QPs of the batch (module docstring) and what maps u back to forces."""
     B, m = batch.B, batch.m
-    n3 = 3 * m
     sig = batch.sigma
     A = batch.grasp()
     b = -batch.load / sig[:, None]
@@ -112,74 +102,73 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
     Z = Qf[:, :, 6:]                                         # (B, 3m, k) orthonormal
     R = batch.frames
     t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]            # (B, m, 3)
-    rows, rhs = [], []                                       # linear rows over g: (B, m, 3)
-
-    def per_contact(vec, h):                                 # one row per contact
-        M = np.zeros((B, m, m, 3))
-        M[:, np.arange(m), np.arange(m)] = vec
-        rows.append(M.reshape(B, m, n3))
-        rhs.append(h)
-
+    # every row acts on one contact's force: rows are (B, r, 3) vectors with their contact
+    # (r,) and right-hand side (B, r); G u = vec · Z[contact] without (B, rows, 3m) zeros
+    vecs, who, rhs = [], [], []
+    ar = np.arange(m)
     margin = objective == "margin"
-    kmu = (batch.mu / SQRT2)[..., None] * nrm
     lin_friction_rows = 0
     if friction == "pyramid":
+        kmu = (batch.mu / SQRT2)[..., None] * nrm
         for v in (t1 - kmu, -t1 - kmu, t2 - kmu, -t2 - kmu):
-            per_contact(v, np.zeros((B, m)))
+            vecs.append(v)
+            who.append(ar)
+            rhs.append(np.zeros((B, m)))
         lin_friction_rows = 4 * m
     if batch.lo.any():
-        sel = batch.lo
-        r = np.zeros((B, m, m, 3))
-        r[:, np.arange(m), np.arange(m)] = -nrm
-        rows.append(r.reshape(B, m, n3)[:, sel])
-        rhs.append((-batch.fz_min / sig[:, None])[:, sel])
+        vecs.append(-nrm[:, batch.lo])
+        who.append(ar[batch.lo])
+        rhs.append((-batch.fz_min / sig[:, None])[:, batch.lo])
     if batch.hi.any():
-        sel = batch.hi
-        r = np.zeros((B, m, m, 3))
-        r[:, np.arange(m), np.arange(m)] = nrm
-        rows.append(r.reshape(B, m, n3)[:, sel])
-        rhs.append((batch.fz_max / sig[:, None])[:, sel])
+        vecs.append(nrm[:, batch.hi])
+        who.append(ar[batch.hi])
+        rhs.append((batch.fz_max / sig[:, None])[:, batch.hi])
     if batch.torque_row.size:
-        T, tm = torque_rows(batch)
-        rows += [T, -T]
+        tm = batch.tau_max / sig[:, None]
+        vecs += [batch.torque_map, -batch.torque_map]
+        who += [batch.torque_row, batch.torque_row]
         rhs += [tm, tm]
-    Gl = np.concatenate(rows, axis=1) if rows else np.zeros((B, 0, n3))
-    hl = np.concatenate(rhs, axis=1) if rhs else np.zeros((B, 0))
-    q = 0
-    Gc = np.zeros((B, 0, n3))
-    if friction == "cone":
-        q = m
-        C = np.zeros((B, m, 3, m, 3))
-        ar = np.arange(m)
-        C[:, ar, 0, ar] = -batch.mu[..., None] * nrm          # s₀ = μ n·g
-        C[:, ar, 1, ar] = -t1                                 # s₁ = t1·g
-        C[:, ar, 2, ar] = -t2
-        Gc = C.reshape(B, 3 * m, n3)
-    # reduce: G u ≤ h − G g₀
-    Gx = np.concatenate([Gl, Gc], axis=1)
-    hx = np.concatenate([hl, np.zeros((B, 3 * q))], axis=1)
-    Gu = Gx @ Z
-    hu = hx - (Gx @ g0[..., None])[..., 0]
+    nl = sum(len(w) for w in who)
+    q = m if friction == "cone" else 0
+    if q:
+        C = np.empty((B, m, 3, 3))
+        C[:, :, 0] = -batch.mu[..., None] * nrm               # s₀ = μ n·g
+        C[:, :, 1] = -t1                                      # s₁ = t1·g
+        C[:, :, 2] = -t2
+        vecs.append(C.reshape(B, 3 * m, 3))
+        who.append(np.repeat(ar, 3))
+        rhs.append(np.zeros((B, 3 * m)))
+    V = np.concatenate(vecs, axis=1)                          # (B, rows, 3)
+    rowc = np.concatenate(who)
     k = Z.shape[2]
+    Zm = Z.reshape(B, m, 3, k)
+    g0m = g0.reshape(B, m, 3)
+    Gred = np.empty((B, len(rowc), k))
+    hred = np.concatenate(rhs, axis=1)
+    for ci in range(m):                                       # one small matmul per contact
+        sel = np.flatnonzero(rowc == ci)
+        Gred[:, sel] = V[:, sel] @ Zm[:, ci]
+        hred[:, sel] -= (V[:, sel] @ g0m[:, ci, :, None])[..., 0]
     if margin:
-        col = np.zeros((B, Gu.shape[1], 1))
-        col[:, :lin_friction_rows] = 1.0                      # pyramid rows: … + s ≤ 0
-        Gu = np.concatenate([Gu, col], axis=2)
-        srow = np.zeros((B, 1, k + 1))
-        srow[:, 0, k] = -1.0                                  # −s ≤ 0
-        Gu = np.concatenate([Gu[:, :Gl.shape[1]], srow, Gu[:, Gl.shape[1]:]], axis=1)
-        hu = np.concatenate([hu[:, :Gl.shape[1]], np.zeros((B, 1)), hu[:, Gl.shape[1]:]], axis=1)
+        n_rows = Gred.shape[1] + 1
+        Gu = np.zeros((B, n_rows, k + 1))
+        Gu[:, :nl, :k] = Gred[:, :nl]
+        Gu[:, :lin_friction_rows, k] = 1.0                    # pyramid rows: … + s ≤ 0
+        Gu[:, nl, k] = -1.0                                   # −s ≤ 0
+        Gu[:, nl + 1:, :k] = Gred[:, nl:]
+        hu = np.zeros((B, n_rows))
+        hu[:, :nl] = hred[:, :nl]
+        hu[:, nl + 1:] = hred[:, nl:]
         P = np.zeros((B, k + 1, k + 1))
         c = np.zeros((B, k + 1))
         c[:, k] = -1.0
-        nl = Gl.shape[1] + 1
-        extra = {}
+        nl += 1
     else:
+        Gu, hu = Gred, hred
         Hf, qv = _objective(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
         c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
-        nl = Gl.shape[1]
-        extra = {}
+    extra: dict = {}
     return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
             "rank_ok": rank_ok, "k": k, **extra}
 
