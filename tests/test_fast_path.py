@@ -350,3 +350,36 @@ def test_batch_lstsq_equals_numpy_lstsq_also_when_rank_deficient():
         assert res[i] == pytest.approx(r_ref, abs=1e-10)
         if r_ref <= 1e-8:                          # exact solutions: the same (min-norm) x
             np.testing.assert_allclose(x[i], ref, atol=1e-10)
+
+
+def _random_crawl(seed: int) -> fa.GaitCycle:
+    """A random crawl of Chen's quadruped: random body load, μ, leg order, stride and samples."""
+    rng = np.random.default_rng(seed)
+    load = fa.Wrench(force=(rng.uniform(-15, 15), rng.uniform(-15, 15), -rng.uniform(180, 320)),
+                     moment=rng.uniform(-3, 3, 3))
+    return fa.gaits.crawl(fa.robots.chen_quadruped(), mu=float(rng.uniform(0.03, 0.4)), load=load,
+                          sequence=[int(i) for i in rng.permutation(4)],
+                          stride=float(rng.uniform(0.1, 0.25)), samples=int(rng.integers(20, 41)),
+                          blend="delta" if seed % 2 else None)
+
+
+@pytest.mark.parametrize("method", FAST)
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_gait_cycles_agree(method, seed):
+    """Random crawls (with and without Chen's δ blend, low μ so that some samples are
+    infeasible): every method with a fast path agrees with its declarative path."""
+    c = _random_crawl(seed)
+    ref = fa.solve_cycle(c, method, backend="cvxpy")
+    fast = fa.solve_cycle(c, method, backend="fast")
+    _agree(ref, fast, method)
+    if fa.registry.get_method(method).friction != "none":   # the case the test is about
+        assert (ref.status == "infeasible").any() and (ref.status == "optimal").any()
+
+
+@pytest.mark.parametrize("method", ["pseudo_inverse", "jung_baek_target", "analytical_equal_ratio",
+                                    "chen_reduced_qp"])
+def test_closed_forms_on_random_level_sequences_agree(method):
+    st_ = fa.examples.random_sequence(50, level=True, seed=5) + fa.examples.random_sequence(
+        30, feet=3, level=True, seed=6)
+    _agree(fa.solve_cycle(st_, method, continuity="none", backend="cvxpy"),
+           fa.solve_cycle(st_, method, continuity="none", backend="fast"), method)
