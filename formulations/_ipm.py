@@ -500,6 +500,7 @@ def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
         A = np.where(from_j, xs[:, None, :], 0.0) + np.where(from_i, xs[:, :, None], 0.0)
         return A + np.where(diag_mask, xd[:, :, None], 0.0)
 
+    alive = np.ones(Bn, dtype=bool)
     with np.errstate(all="ignore"):
         zA = np.take_along_axis(z, order, axis=1) * valid
         for _ in range(steps):
@@ -515,19 +516,25 @@ def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
             Kk[:, k:, k:] = arrow_sel(sfull) + np.where(valid, 0.0, 1.0)[:, :, None] * eye
             fine = np.all(np.isfinite(Kk), axis=(1, 2))
             Kk[~fine] = np.eye(k + na)
+            rhs = -np.concatenate([rx, rc], axis=1)[..., None]
             try:
-                step = np.linalg.solve(Kk, -np.concatenate([rx, rc], axis=1)[..., None])[..., 0]
-            except np.linalg.LinAlgError:          # an exactly singular system somewhere
-                nan = np.full(Bn, False)
-                return u, z, h - (G @ u[..., None])[..., 0], nan
+                step = np.linalg.solve(Kk, rhs)[..., 0]
+            except np.linalg.LinAlgError:          # exactly singular somewhere: those stop
+                step = np.zeros((Bn, k + na))
+                for i in range(Bn):
+                    try:
+                        step[i] = np.linalg.solve(Kk[i], rhs[i])[:, 0]
+                    except np.linalg.LinAlgError:
+                        fine[i] = False
             step[~fine] = 0.0
+            alive &= fine
             u = u + step[:, :k]
             zA = (zA + step[:, k:]) * valid
         z = np.zeros_like(z)
         np.put_along_axis(z, order, zA, axis=1)
         s = h - (G @ u[..., None])[..., 0]
         rx = (P @ u[..., None])[..., 0] + c + (np.swapaxes(G, 1, 2) @ z[..., None])[..., 0]
-        good = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
+        good = (alive & np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
                 & (_cone_violation(s, l, q) <= tol) & (_cone_violation(z, l, q) <= tol)
                 & (np.abs(rx).max(axis=1) <= tol) & (np.abs(np.sum(s * z, axis=1)) <= tol))
     return u, z, s, good

@@ -383,3 +383,16 @@ def test_closed_forms_on_random_level_sequences_agree(method):
         30, feet=3, level=True, seed=6)
     _agree(fa.solve_cycle(st_, method, continuity="none", backend="cvxpy"),
            fa.solve_cycle(st_, method, continuity="none", backend="fast"), method)
+
+
+@pytest.mark.parametrize("method", FAST)
+def test_the_fast_path_does_the_work_on_the_papers_cycles(method):
+    """Falling back is always correct, so agreement alone cannot show the fast path works:
+    on the papers' cycles it must certify (almost) every sample itself."""
+    cycles = [fa.examples.chen_crawl("II", samples=60), fa.examples.chen_crawl("fig5", samples=60),
+              fa.examples.jung_baek_wave(samples=60), fa.examples.random_sequence(60, level=True)]
+    for c in cycles:
+        cs = fa.solve_cycle(c, method, backend="fast")
+        applicable = method != "chen_reduced_qp" or len(cs.legs) == 4 and isinstance(c, fa.GaitCycle)
+        if applicable:
+            assert len(cs.extras["fallback"]) <= 0.05 * len(cs), (method, getattr(c, "name", "list"))
