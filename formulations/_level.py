@@ -107,6 +107,21 @@ def batch_assemble(batch, ft, fz):
     return np.concatenate([ft, fz[..., None]], axis=2)
 
 
+def _inv3(G):
+    """(inverse, determinant) of a batch of 3 × 3 matrices by the adjugate (LAPACK's per-matrix
+    call dominates at this size)."""
+    a, b, c = G[:, 0, 0], G[:, 0, 1], G[:, 0, 2]
+    d, e, f = G[:, 1, 0], G[:, 1, 1], G[:, 1, 2]
+    g, h, i = G[:, 2, 0], G[:, 2, 1], G[:, 2, 2]
+    A_, B_, C_ = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A_ + b * B_ + c * C_
+    adj = np.stack([np.stack([A_, c * h - b * i, b * f - c * e], axis=1),
+                    np.stack([B_, a * i - c * g, c * d - a * f], axis=1),
+                    np.stack([C_, b * g - a * h, a * e - b * d], axis=1)], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return adj / det[:, None, None], det
+
+
 def batch_pinv(A):
     """Batched Moore–Penrose inverse of (B, r, c): Aᵀ(AAᵀ)⁻¹ (r ≤ c) or (AᵀA)⁻¹Aᵀ (r > c)
     where A has full rank — a small LU instead of numpy's per-matrix SVD — and
@@ -117,10 +132,13 @@ def batch_pinv(A):
     At = np.swapaxes(A, 1, 2)
     G = A @ At if wide else At @ A
     r = G.shape[1]
-    scale = np.abs(G).max(axis=(1, 2))
-    ok = np.linalg.det(G / np.maximum(scale, 1e-300)[:, None, None]) > 1e-10
-    G = np.where(ok[:, None, None], G, np.eye(r))
-    Gi = np.linalg.inv(G)
+    scale = np.maximum(np.abs(G).max(axis=(1, 2)), 1e-300)
+    if r == 3:
+        Gi, det = _inv3(G)
+        ok = det / scale ** 3 > 1e-10
+    else:
+        ok = np.linalg.det(G / scale[:, None, None]) > 1e-10
+        Gi = np.linalg.inv(np.where(ok[:, None, None], G, np.eye(r)))
     X = At @ Gi if wide else Gi @ At
     if not ok.all():
         X[~ok] = np.linalg.pinv(A[~ok])

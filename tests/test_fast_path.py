@@ -396,3 +396,13 @@ def test_the_fast_path_does_the_work_on_the_papers_cycles(method):
         applicable = method != "chen_reduced_qp" or len(cs.legs) == 4 and isinstance(c, fa.GaitCycle)
         if applicable:
             assert len(cs.extras["fallback"]) <= 0.05 * len(cs), (method, getattr(c, "name", "list"))
+
+
+@pytest.mark.parametrize("shape", [(3, 4), (3, 8), (4, 3), (4, 6)])
+def test_batch_pinv_equals_numpy_pinv(shape):
+    from forcealloc.formulations import _level
+
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(30,) + shape)
+    A[:5, 1] = A[:5, 0] * 3.0                       # rank-deficient rows (collinear feet)
+    np.testing.assert_allclose(_level.batch_pinv(A), np.linalg.pinv(A), atol=1e-10)
