@@ -13,6 +13,7 @@
 wall time of each ``solve``); the fast path solves a whole sequence at once, so its per-stance
 time is the call's wall time / samples, and median/p95 are over ``repeats`` calls (the first
 call packs the stances and, for a GaitCycle, caches the grouping; later calls reuse it).
+Both paths are timed with the garbage collector off, as :mod:`timeit` does.
 ``ratio`` = CVXPY median / fast median, both measured here, now.  Each row also records
 whether the two paths agree (statuses; forces to 1e-6 of the largest force, or the LP's
 optimum), how many samples the fast path handed to the reference path, and the machine.
@@ -25,6 +26,8 @@ socp_cone on the 1000-stance sequence; closed forms ≤ 5 µs per stance on a Ga
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import time
 from pathlib import Path
 
@@ -43,6 +46,21 @@ def sequences(samples: int = 1000):
     yield "chen_crawl", fa.examples.chen_crawl("II", samples=200)
     yield "jung_baek_wave", fa.examples.jung_baek_wave(samples=240)
     yield "random4", fa.examples.random_sequence(samples, level=True, seed=0)
+
+
+@contextlib.contextmanager
+def _no_gc():
+    """Time with the cyclic garbage collector off, as :mod:`timeit` does: a collection
+    triggered by whatever else the process holds (the reference run's Solutions) is not the
+    cost of the path being timed."""
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _agreement(ref, fast, method):
@@ -68,13 +86,15 @@ def run(samples: int = 1000, repeats: int = 7, methods=None, progress: bool = Tr
         for m in methods or METHODS:
             if progress:
                 print(f"  {seq:15s} {m:24s}", end="", flush=True)
-            ref = fa.solve_cycle(cyc, m, backend="cvxpy")
+            with _no_gc():
+                ref = fa.solve_cycle(cyc, m, backend="cvxpy")
             cv = np.asarray(ref.wall_time, dtype=float)
             times = []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                fast = fa.solve_cycle(cyc, m, backend="auto")
-                times.append((time.perf_counter() - t0) / N)
+            with _no_gc():
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    fast = fa.solve_cycle(cyc, m, backend="auto")
+                    times.append((time.perf_counter() - t0) / N)
             times = np.array(times)
             same, err = _agreement(ref, fast, m)
             base = {"sequence": seq, "kind": "GaitCycle" if isinstance(cyc, fa.GaitCycle) else "list",

@@ -122,6 +122,18 @@ def _inv3(G):
         return adj / det[:, None, None], det
 
 
+def _gram_inverse(G):
+    """(inverse, invertible) of a batch of Gram matrices AAᵀ / AᵀA: invertible when the
+    determinant of G / max|G| exceeds 1e-10 (the inverse is garbage elsewhere)."""
+    r = G.shape[1]
+    scale = np.maximum(np.abs(G).max(axis=(1, 2)), 1e-300)
+    if r == 3:
+        Gi, det = _inv3(G)
+        return Gi, det / scale ** 3 > 1e-10
+    ok = np.linalg.det(G / scale[:, None, None]) > 1e-10
+    return np.linalg.inv(np.where(ok[:, None, None], G, np.eye(r))), ok
+
+
 def batch_pinv(A):
     """Batched Moore–Penrose inverse of (B, r, c): Aᵀ(AAᵀ)⁻¹ (r ≤ c) or (AᵀA)⁻¹Aᵀ (r > c)
     where A has full rank — a small LU instead of numpy's per-matrix SVD — and
@@ -131,14 +143,7 @@ def batch_pinv(A):
     wide = A.shape[1] <= A.shape[2]
     At = np.swapaxes(A, 1, 2)
     G = A @ At if wide else At @ A
-    r = G.shape[1]
-    scale = np.maximum(np.abs(G).max(axis=(1, 2)), 1e-300)
-    if r == 3:
-        Gi, det = _inv3(G)
-        ok = det / scale ** 3 > 1e-10
-    else:
-        ok = np.linalg.det(G / scale[:, None, None]) > 1e-10
-        Gi = np.linalg.inv(np.where(ok[:, None, None], G, np.eye(r)))
+    Gi, ok = _gram_inverse(G)
     X = At @ Gi if wide else Gi @ At
     if not ok.all():
         X[~ok] = np.linalg.pinv(A[~ok])
@@ -159,9 +164,7 @@ def batch_lstsq(A, b, clearly_inconsistent):
     At = np.swapaxes(A, 1, 2)
     wide = r <= c
     G = A @ At if wide else At @ A
-    scale = np.abs(G).max(axis=(1, 2))
-    ok = np.linalg.det(G / np.maximum(scale, 1e-300)[:, None, None]) > 1e-10
-    Gi = np.linalg.inv(np.where(ok[:, None, None], G, np.eye(G.shape[1])))
+    Gi, ok = _gram_inverse(G)
     X = At @ Gi if wide else Gi @ At
     x = (X @ b[..., None])[..., 0]
     if not ok.all():
