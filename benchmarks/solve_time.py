@@ -11,8 +11,9 @@
 — with ``backend="cvxpy"`` (the declarative reference, one ``solve`` per stance) and
 ``backend="fast"``.  Per stance: the CVXPY path's median and p95 are over its stances (the
 wall time of each ``solve``); the fast path solves a whole sequence at once, so its per-stance
-time is the call's wall time / samples, and median/p95 are over ``repeats`` calls (the first
-call packs the stances and, for a GaitCycle, caches the grouping; later calls reuse it).
+time is the call's wall time / samples, and median/p95 are over ``repeats`` calls after one
+untimed warm-up call (which packs the stances and, for a GaitCycle, caches the grouping;
+a plain list is packed again by every call).
 Both paths are timed with the garbage collector off, as :mod:`timeit` does.
 ``ratio`` = CVXPY median / fast median, both measured here, now.  Each row also records
 whether the two paths agree (statuses; forces to 1e-6 of the largest force, or the LP's
@@ -76,7 +77,7 @@ def _agreement(ref, fast, method):
     return same, err
 
 
-def run(samples: int = 1000, repeats: int = 7, methods=None, progress: bool = True):
+def run(samples: int = 1000, repeats: int = 15, methods=None, progress: bool = True):
     """The long-form result table (one row per sequence, method and backend)."""
     import pandas as pd
 
@@ -90,6 +91,7 @@ def run(samples: int = 1000, repeats: int = 7, methods=None, progress: bool = Tr
                 ref = fa.solve_cycle(cyc, m, backend="cvxpy")
             cv = np.asarray(ref.wall_time, dtype=float)
             times = []
+            fa.solve_cycle(cyc, m, backend="auto")            # warm-up (packing, caches), untimed
             with _no_gc():
                 for _ in range(repeats):
                     t0 = time.perf_counter()
@@ -149,7 +151,7 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--out", default="benchmarks/results")
     ap.add_argument("--methods", nargs="*")
     args = ap.parse_args(argv)

@@ -205,16 +205,19 @@ def group(stances: Sequence[Stance], *, by_contacts: bool = False) -> list[Stanc
     return out
 
 
-def local_forces(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
-    """(B, m, 3) free-contact forces in the contact frames (f_t1, f_t2, f_n)."""
-    return np.einsum("bmji,bmj->bmi", batch.frames, F)
+def local_forces(batch: StanceBatch, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(f_t1, f_t2, f_n), each (B, m): free-contact forces in the contact frames Rᵀf
+    (written out: small-axis einsum/matmul calls cost more than the arithmetic here)."""
+    R = batch.frames
+    f0, f1, f2 = F[..., 0], F[..., 1], F[..., 2]
+    return tuple(f0 * R[..., 0, i] + f1 * R[..., 1, i] + f2 * R[..., 2, i] for i in range(3))
 
 
 def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
-    """(B,) ‖A G + W‖∞ of the whole stance, from (B, m, 3) free-contact forces: A_free G_free
-    + W̃ with W̃ = W + A_fixed G_fixed."""
-    r = np.einsum("bij,bj->bi", batch.grasp(), F.reshape(batch.B, -1)) + batch.load
-    return np.abs(r).max(axis=1)
+    """(B,) ‖A G + W‖∞ of the whole stance, from (B, m, 3) free-contact forces:
+    A_free G_free + W̃ = [Σ fᵢ; Σ pᵢ × fᵢ] + W̃ with W̃ = W + A_fixed G_fixed."""
+    r = np.concatenate([F.sum(axis=1), np.cross(batch.positions, F).sum(axis=1)], axis=1)
+    return np.abs(r + batch.load).max(axis=1)
 
 
 def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
@@ -226,8 +229,7 @@ def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
     ok = np.all(np.isfinite(F), axis=(1, 2))
     with np.errstate(invalid="ignore"):
         ok &= residual(batch, F) <= tol
-        Lf = local_forces(batch, F)
-        ft1, ft2, fn = Lf[..., 0], Lf[..., 1], Lf[..., 2]
+        ft1, ft2, fn = local_forces(batch, F)
         worst = np.full(batch.B, -np.inf)
         if "friction" in enforces:
             if friction == "pyramid":
@@ -240,7 +242,8 @@ def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
         if "normal_max" in enforces and batch.hi.any():
             worst = np.maximum(worst, (fn - batch.fz_max)[:, batch.hi].max(axis=1))
         if "torque" in enforces and batch.torque_row.size:
-            tau = np.einsum("bkj,bkj->bk", batch.torque_map, F[:, batch.torque_row])
+            Ft, T = F[:, batch.torque_row], batch.torque_map
+            tau = T[..., 0] * Ft[..., 0] + T[..., 1] * Ft[..., 1] + T[..., 2] * Ft[..., 2]
             worst = np.maximum(worst, (np.abs(tau) - batch.tau_max).max(axis=1))
         ok &= ~(worst > tol)
     return ok

@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("bench", help="time per stance of every fast path against the CVXPY path")
     p.add_argument("--samples", type=int, default=1000, help="stances in the random sequence (1000)")
-    p.add_argument("--repeats", type=int, default=7, help="timed calls of the fast path (7)")
+    p.add_argument("--repeats", type=int, default=15, help="timed calls of the fast path (15)")
     p.add_argument("--methods", nargs="*", help="methods to time (default: all with a fast path)")
     p.add_argument("--out", default="benchmarks/results", help="where to write the tables")
     p.set_defaults(func=_cmd_bench)

@@ -406,3 +406,29 @@ def test_batch_pinv_equals_numpy_pinv(shape):
     A = rng.normal(size=(30,) + shape)
     A[:5, 1] = A[:5, 0] * 3.0                       # rank-deficient rows (collinear feet)
     np.testing.assert_allclose(_level.batch_pinv(A), np.linalg.pinv(A), atol=1e-10)
+
+
+@pytest.mark.parametrize("friction", ["cone", "pyramid"])
+def test_verify_is_the_check_of_solve(friction):
+    """batch.verify (vectorised) against forcealloc.solution.violations (per stance) on
+    optimal forces nudged across the tolerance in random directions."""
+    from forcealloc.solution import FEASIBILITY_RTOL, violations
+
+    st_ = [random_stance(k, n=4, level=False, torque=True, bounds=True) for k in range(40)]
+    method = "socp_cone" if friction == "cone" else "qp_pyramid"
+    cs = fa.solve_cycle(st_, method, continuity="none", backend="cvxpy")
+    rng = np.random.default_rng(0)
+    enforces = ("friction", "normal_min", "normal_max", "torque")
+    for grp in B.group(st_):
+        F = np.stack([cs.solutions[k].forces[list(grp.free_index[r])] for r, k in enumerate(grp.index)])
+        for scale in (0.0, 1e-7, 1e-5):
+            Fp = F + scale * grp.sigma[:, None, None] * rng.normal(size=F.shape)
+            got = B.verify(grp, Fp, friction, enforces)
+            for r, k in enumerate(grp.index):
+                s = st_[k]
+                full = s.fixed_forces()
+                full[list(grp.free_index[r])] = Fp[r]
+                v = violations(s, full, friction=friction, contacts=s.free)
+                tol = FEASIBILITY_RTOL * s.scale()
+                want = np.all(np.isfinite(Fp[r])) and all(v[key] <= tol for key in ("equilibrium",) + enforces)
+                assert got[r] == want
