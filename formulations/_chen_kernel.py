@@ -4,10 +4,10 @@ The mathematics is that of :mod:`.chen_reduced_qp` (eqs. 6–28), in σ-scaled u
 
 * k = F̃_a/F̃_z on the axis a of larger |k| (or the one asked for), μ*ᵢ = √(μᵢ² − k²);
 * equalities E G = e: the six equilibrium rows and f_aᵢ = k f_zᵢ.  Chen's eq. (11): the
-  force row along a is implied, so the other eight rows E₈ have full rank and the line of
-  solutions is G = G₀ + x N with G₀ = E₈ᵀ(E₈E₈ᵀ)⁻¹e₈ and N spanning the null space (the
-  largest column of the rank-1 projector I − E₈ᵀ(E₈E₈ᵀ)⁻¹E₈, normalised) — the same line
-  as the row reduction's, so the same forces;
+  force row along a is implied, so the other eight rows E₈ have full rank; Gauss–Jordan
+  elimination with complete pivoting (eqs. 20–24, as :func:`forcealloc.linalg.row_reduce`)
+  gives the line of solutions G = G₀ + x N (N normalised) — the same line as the
+  declarative path's, so the same forces;
 * inequalities (26) along the line give the interval [b1, b2] of eq. (28); the minimiser of
   ½GᵀH G + qᵀG on the line, −(Nᵀ(HG₀ + q))/(NᵀHN), clipped to it.
 
@@ -27,8 +27,10 @@ OPTIMAL, NO_LOAD, SLIP, EMPTY, FALLBACK = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
-def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mus):
-    """One stance; fills G (9,) and mus (3,); returns (status, k, use_y)."""
+def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mus,
+         E, e, E8, e8, R, G0, BN, rv):
+    """One stance; fills G (9,) and mus (3,); returns (status, k, use_y).  The remaining
+    arguments are work arrays (allocated once per batch)."""
     if not Wt[2] < -1e-12:
         return NO_LOAD, 0.0, False
     kx, ky = Wt[0] / Wt[2], Wt[1] / Wt[2]
@@ -43,8 +45,8 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
         mus[i] = math.sqrt(max(mu[i] * mu[i] - k * k, 0.0))
     if slip:
         return SLIP, k, use_y
-    E = np.zeros((9, 9))
-    e = np.zeros(9)
+    E[:] = 0.0
+    e[:] = 0.0
     for i in range(3):
         x, y, z = P[i, 0], P[i, 1], P[i, 2]
         c = 3 * i
@@ -55,73 +57,68 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
         E[6 + i, c + a], E[6 + i, c + 2] = 1.0, -k
     for r in range(6):
         e[r] = -Wt[r]
-    E8 = np.empty((8, 9))
-    e8 = np.empty(8)
     rr = 0
     for r in range(9):
         if r != a:
             E8[rr] = E[r]
             e8[rr] = e[r]
             rr += 1
-    # Cholesky of E₈E₈ᵀ (explicit loops: numba's @ goes through BLAS, ~1 µs per call here)
-    L = np.empty((8, 8))
+    # Gauss–Jordan elimination of [E₈ | e₈] with complete pivoting (Chen eqs. 20–24, as
+    # forcealloc.linalg.row_reduce): eight pivots, one free variable f; then
+    # G0 = basic values with x_f = 0 and N = (−Â column of f; 1 at f), normalised
+    scale = 0.0
     for i in range(8):
-        for j in range(i + 1):
-            acc = 0.0
-            for p in range(9):
-                acc += E8[i, p] * E8[j, p]
-            L[i, j] = acc
-            L[j, i] = acc
-    for j in range(8):
-        s = L[j, j]
-        for p in range(j):
-            s -= L[j, p] * L[j, p]
-        if not s > 0.0:
-            return FALLBACK, k, use_y
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, 8):
-            s = L[i, j]
-            for p in range(j):
-                s -= L[i, p] * L[j, p]
-            L[i, j] = s / d
-    R = np.empty((8, 10))
-    R[:, 0] = e8
-    R[:, 1:] = E8
-    for col in range(10):                   # solve L Lᵀ X = R in place
-        for i in range(8):
-            s = R[i, col]
-            for p in range(i):
-                s -= L[i, p] * R[p, col]
-            R[i, col] = s / L[i, i]
-        for i in range(7, -1, -1):
-            s = R[i, col]
-            for p in range(i + 1, 8):
-                s -= L[p, i] * R[p, col]
-            R[i, col] = s / L[i, i]
-    G0 = np.zeros(9)
-    Proj = np.zeros((9, 9))
-    for i in range(9):
-        acc = 0.0
-        for p in range(8):
-            acc += E8[p, i] * R[p, 0]
-        G0[i] = acc
+        R[i, :9] = E8[i]
+        R[i, 9] = e8[i]
         for j in range(9):
-            acc = 0.0
-            for p in range(8):
-                acc += E8[p, i] * R[p, 1 + j]
-            Proj[i, j] = (1.0 if i == j else 0.0) - acc
-    tr = 0.0
-    jbest = 0
+            scale = max(scale, abs(E8[i, j]))
+    ptol = 1e-10 * max(scale, 1.0) * 9
+    used = np.zeros(9, dtype=np.bool_)
+    piv = np.empty(8, dtype=np.int64)
+    for r in range(8):
+        best, bi, bj = -1.0, -1, -1
+        for i in range(r, 8):
+            for j in range(9):
+                if not used[j] and abs(R[i, j]) > best:
+                    best, bi, bj = abs(R[i, j]), i, j
+        if not best > ptol:
+            return FALLBACK, k, use_y
+        if bi != r:
+            for j in range(10):
+                R[r, j], R[bi, j] = R[bi, j], R[r, j]
+        pv = R[r, bj]
+        for j in range(10):
+            R[r, j] /= pv
+        for i in range(8):
+            if i != r:
+                f = R[i, bj]
+                if f != 0.0:
+                    for j in range(10):
+                        R[i, j] -= f * R[r, j]
+        used[bj] = True
+        piv[r] = bj
+    free = 0
+    for j in range(9):
+        if not used[j]:
+            free = j
+    N = G                                   # the output buffer holds N until G is written
     for i in range(9):
-        tr += Proj[i, i]
-        if Proj[i, i] > Proj[jbest, jbest]:
-            jbest = i
-    if not abs(tr - 1.0) < 1e-8:
-        return FALLBACK, k, use_y
-    N = Proj[:, jbest].copy()
-    N /= math.sqrt(np.sum(N * N))
-    emax = max(np.max(np.abs(E)), 1.0)
+        G0[i] = 0.0
+        N[i] = 0.0
+    N[free] = 1.0
+    for r in range(8):
+        G0[piv[r]] = R[r, 9]
+        N[piv[r]] = -R[r, free]
+    nn = 0.0
+    for i in range(9):
+        nn += N[i] * N[i]
+    nn = math.sqrt(nn)
+    for i in range(9):
+        N[i] /= nn
+    emax = 1.0
+    for i in range(9):
+        for j in range(9):
+            emax = max(emax, abs(E[i, j]))
     tol = 1e-10 * emax * 9
     res = 0.0
     for r in range(9):
@@ -129,12 +126,12 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
         for p in range(9):
             acc += E[r, p] * G0[p]
         res = max(res, abs(acc))
-    if not res <= 1e3 * tol * max(1.0, np.max(np.abs(e))):
+    emx = 1.0
+    for i in range(9):
+        emx = max(emx, abs(e[i]))
+    if not res <= 1e3 * tol * emx:
         return FALLBACK, k, use_y
     # inequalities (26) along G0 + x N: pairs (BN, r) with BN x ≤ r
-    nrow = 6 + 2 * len(trow) + 6
-    BN = np.empty(nrow)
-    rv = np.empty(nrow)
     n = 0
     for i in range(3):
         nb, nz = N[3 * i + b], N[3 * i + 2]
@@ -157,7 +154,10 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
         BN[n], rv[n] = tN, tmax[t] - tG
         BN[n + 1], rv[n + 1] = -tN, tmax[t] + tG
         n += 2
-    ctol = 1e-13 * max(1.0, np.max(np.abs(BN[:n])))
+    bmx = 1.0
+    for j in range(n):
+        bmx = max(bmx, abs(BN[j]))
+    ctol = 1e-13 * bmx
     lo, hi = -math.inf, math.inf
     empty0 = False
     for j in range(n):
@@ -187,14 +187,18 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
     if not math.isfinite(xs):
         return FALLBACK, k, use_y
     for i in range(9):
-        G[i] = G0[i] + xs * N[i]
+        G[i] = G0[i] + xs * N[i]            # N aliases G: element i is read before it is written
     return OPTIMAL, k, use_y
 
 
 @njit(cache=True)
 def closed_form_all(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv,
                     G, k, use_y, mus, status):
+    E, e = np.empty((9, 9)), np.empty(9)
+    E8, e8 = np.empty((8, 9)), np.empty(8)
+    R, G0 = np.empty((8, 10)), np.empty(9)
+    BN, rv = np.empty(12 + 2 * len(trow)), np.empty(12 + 2 * len(trow))
     for s in range(P.shape[0]):
         st, kk, uy = _one(P[s], Wt[s], mu[s], lo_on, lo_v[s], hi_on, hi_v[s], T[s], trow,
-                          tmax[s], axis, Hf, qv[s], G[s], mus[s])
+                          tmax[s], axis, Hf, qv[s], G[s], mus[s], E, e, E8, e8, R, G0, BN, rv)
         status[s], k[s], use_y[s] = st, kk, uy
