@@ -91,7 +91,8 @@ def run(samples: int = 1000, repeats: int = 15, methods=None, progress: bool = T
                 ref = fa.solve_cycle(cyc, m, backend="cvxpy")
             cv = np.asarray(ref.wall_time, dtype=float)
             times = []
-            fa.solve_cycle(cyc, m, backend="auto")            # warm-up (packing, caches), untimed
+            for _ in range(3):                                  # warm-up (packing, caches), untimed
+                fa.solve_cycle(cyc, m, backend="auto")
             with _no_gc():
                 for _ in range(repeats):
                     t0 = time.perf_counter()

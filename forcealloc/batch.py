@@ -216,7 +216,14 @@ def local_forces(batch: StanceBatch, F: np.ndarray) -> tuple[np.ndarray, np.ndar
 def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
     """(B,) ‖A G + W‖∞ of the whole stance, from (B, m, 3) free-contact forces:
     A_free G_free + W̃ = [Σ fᵢ; Σ pᵢ × fᵢ] + W̃ with W̃ = W + A_fixed G_fixed."""
-    r = np.concatenate([F.sum(axis=1), np.cross(batch.positions, F).sum(axis=1)], axis=1)
+    P = batch.positions
+    x, y, z = P[..., 0], P[..., 1], P[..., 2]
+    fx, fy, fz = F[..., 0], F[..., 1], F[..., 2]
+    r = np.empty((batch.B, 6))
+    r[:, :3] = F.sum(axis=1)
+    r[:, 3] = (y * fz - z * fy).sum(axis=1)         # Σ p × f, written out (np.cross is slow
+    r[:, 4] = (z * fx - x * fz).sum(axis=1)         # on small arrays)
+    r[:, 5] = (x * fy - y * fx).sum(axis=1)
     return np.abs(r + batch.load).max(axis=1)
 
 
@@ -229,8 +236,10 @@ def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
     ok = np.all(np.isfinite(F), axis=(1, 2))
     with np.errstate(invalid="ignore"):
         ok &= residual(batch, F) <= tol
-        ft1, ft2, fn = local_forces(batch, F)
         worst = np.full(batch.B, -np.inf)
+        if not {"friction", "normal_min", "normal_max", "torque"} & set(enforces):
+            return ok
+        ft1, ft2, fn = local_forces(batch, F)
         if "friction" in enforces:
             if friction == "pyramid":
                 v = np.maximum(np.abs(ft1), np.abs(ft2)) - batch.mu / math.sqrt(2.0) * fn

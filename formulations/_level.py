@@ -115,11 +115,13 @@ def _inv3(G):
     g, h, i = G[:, 2, 0], G[:, 2, 1], G[:, 2, 2]
     A_, B_, C_ = e * i - f * h, f * g - d * i, d * h - e * g
     det = a * A_ + b * B_ + c * C_
-    adj = np.stack([np.stack([A_, c * h - b * i, b * f - c * e], axis=1),
-                    np.stack([B_, a * i - c * g, c * d - a * f], axis=1),
-                    np.stack([C_, b * g - a * h, a * e - b * d], axis=1)], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return adj / det[:, None, None], det
+        r = 1.0 / det
+    inv = np.empty_like(G)
+    inv[:, 0, 0], inv[:, 0, 1], inv[:, 0, 2] = A_ * r, (c * h - b * i) * r, (b * f - c * e) * r
+    inv[:, 1, 0], inv[:, 1, 1], inv[:, 1, 2] = B_ * r, (a * i - c * g) * r, (c * d - a * f) * r
+    inv[:, 2, 0], inv[:, 2, 1], inv[:, 2, 2] = C_ * r, (b * g - a * h) * r, (a * e - b * d) * r
+    return inv, det
 
 
 def _gram_inverse(G):
