@@ -49,6 +49,18 @@ def _apply(v, out, l, q, w, w0, w1, eta, inverse):
 
 
 @njit(cache=True, fastmath=_FM)
+def _wi_g(G, x, tmp, out, l, q, w, w0, w1, eta):
+    """out = W⁻¹ (G x) (tmp: work vector of the rows)."""
+    n, k = G.shape
+    for r in range(n):
+        acc = 0.0
+        for i in range(k):
+            acc += G[r, i] * x[i]
+        tmp[r] = acc
+    _apply(tmp, out, l, q, w, w0, w1, eta, True)
+
+
+@njit(cache=True, fastmath=_FM)
 def _max_step(x, d, l, q):
     """Largest α ≥ 0 with x + α d ∈ K (inf when unbounded), x interior."""
     best = math.inf
@@ -342,12 +354,7 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
                     acc -= Gt[i, r] * tmp2[r]
                 rhs[i] = acc
             _chol_solve(M, rhs, dux, k)
-            for r in range(n):
-                acc = 0.0
-                for i in range(k):
-                    acc += G[r, i] * dux[i]
-                tmp[r] = acc
-            _apply(tmp, tmp2, l, q, w, w0, w1, eta, True)
+            _wi_g(G, dux, tmp, tmp2, l, q, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
             for r in range(n):
                 dz_x[r] = tmp2[r] + t[r] - wbz[r]
                 ds_x[r] = t[r] - dz_x[r]
@@ -363,12 +370,7 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
                         acc -= Gt[i, r] * tmp2[r]
                     rhs[i] = acc
                 _chol_solve(M, rhs, cu, k)
-                for r in range(n):
-                    acc = 0.0
-                    for i in range(k):
-                        acc += G[r, i] * cu[i]
-                    tmp[r] = acc
-                _apply(tmp, tmp2, l, q, w, w0, w1, eta, True)
+                _wi_g(G, cu, tmp, tmp2, l, q, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
                 for i in range(k):
                     dux[i] += cu[i]
                 for r in range(n):
