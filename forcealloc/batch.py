@@ -14,6 +14,7 @@ reported ``optimal`` when it passes exactly the check the declarative path appli
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -138,6 +139,24 @@ class StanceBatch:
         A[:, 5, :, 0], A[:, 5, :, 1] = -y, x
         return A.reshape(B, 6, 3 * m)
 
+    def take(self, rows) -> "StanceBatch":
+        """The batch of stances ``rows`` (indices into this batch, repeats allowed): e.g.
+        ``batch.take(np.zeros(K, int))`` is K copies of the first stance."""
+        rows = np.asarray(rows, dtype=int)
+        # every copy carries its stance's fixed forces (batch row i of the result ← rows[i])
+        sel = [(i, j) for i, r in enumerate(rows) for j in np.flatnonzero(self.fixed_rows == r)]
+        fr = np.array([i for i, _ in sel], dtype=int)
+        pick = np.array([j for _, j in sel], dtype=int)
+        fc, fv = self.fixed_contacts[pick], self.fixed_values[pick]
+        return dataclasses.replace(
+            self, index=self.index[rows], stances=tuple(self.stances[r] for r in rows),
+            free_index=self.free_index[rows], positions=self.positions[rows],
+            frames=self.frames[rows], mu=self.mu[rows], fz_min=self.fz_min[rows],
+            fz_max=self.fz_max[rows], torque_map=self.torque_map[rows], tau_max=self.tau_max[rows],
+            load=self.load[rows], sigma=self.sigma[rows], fixed_sq=self.fixed_sq[rows],
+            fixed_rows=fr, fixed_contacts=fc, fixed_values=fv.reshape(-1, 3),
+            tangential=None if self.tangential is None else self.tangential[rows])
+
     def full_forces(self, free_forces: np.ndarray) -> np.ndarray:
         """(B, n, 3) forces of every contact from (B, m, 3) free ones (``uniform`` only)."""
         F = self.fixed_forces
@@ -153,7 +172,9 @@ class BatchResult:
     ``"infeasible"``, ``"unbounded"`` or :data:`FALLBACK` —, ``objective`` (B,) in the
     method's physical units, ``solver`` the name of what ran, ``message(row)`` why a row is
     not optimal (called only when its Solution is built, so a cycle of infeasible samples
-    formats no text it does not show), ``extras`` {name: (B, …) array} per-sample method data.
+    formats no text it does not show), ``extras`` {name: (B, …) array} per-sample method data,
+    ``certified`` how its ``infeasible`` rows are proved (they are reported as such, without
+    the confirmation :func:`forcealloc.solve` gives a solver's unproved verdict).
     """
 
     forces: np.ndarray
@@ -162,6 +183,7 @@ class BatchResult:
     solver: str
     message: Callable[[int], str] = field(default=lambda row: "")
     extras: dict[str, Any] = field(default_factory=dict)
+    certified: str = "exact (closed form)"
 
     @classmethod
     def empty(cls, batch: "StanceBatch", solver: str) -> "BatchResult":

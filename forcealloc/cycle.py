@@ -309,6 +309,8 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
                 continue
             ext = {name: v[r] for name, v in res.extras.items()}
             ext["backend"] = "fast"
+            if st[r] == "infeasible":
+                ext["certified"] = f"infeasible: {res.certified}"
             stance = grp.stances[r]
             F = None
             if st[r] == "optimal":

@@ -1,35 +1,62 @@
-"""``required_friction``: the least friction with which a stance can be held at all.
+r"""``required_friction``: the least friction with which a stance can be held at all.
 
 For a stance with friction coefficients μᵢ, find the smallest common scale λ ≥ 0 such that
-some distribution G satisfies equilibrium, the normal bounds, the torque limits and
+some distribution G of the free contacts satisfies equilibrium, the normal bounds, the
+torque limits and
 
     cone      ‖(t1ᵢ·fᵢ, t2ᵢ·fᵢ)‖ ≤ λ μᵢ nᵢ·fᵢ        or
     pyramid   |t_kᵢ·fᵢ| ≤ λ (μᵢ/√2) nᵢ·fᵢ,
 
-and that distribution (the minimum-norm one at λ).  The returned λ is always certified: it is
-the friction the returned distribution itself needs (max over contacts of its tangential
-need over μᵢ nᵢ·fᵢ), and that distribution is checked against every other constraint; a
-solver failure during the bisection counts as "not feasible", so λ can only err upwards, by
-at most the final bracket width.  The feasible set grows monotonically
-with λ, so λ is found by bisection on a parametrised feasibility problem (each step a re-solve
-of one compiled CVXPY problem).  The bracket comes from a frictionless solve: its forces'
-own friction ratios bound λ from above; λ = 0 is tested first.  When even unlimited friction
-cannot hold the stance the result is ``infeasible`` and says which family is to blame
-(torque limits, or the geometry / normal bounds).
+and such a distribution.  The feasible set grows with λ, so λ is bracketed, and the bracket
+is **certified at both ends**:
+
+* the upper end is the friction a distribution *itself* needs — max over loaded contacts of
+  its tangential need over μᵢ nᵢ·fᵢ, computed from the forces — for a distribution whose
+  equilibrium residual, bound and torque violations were checked to the truthfulness
+  tolerance of :func:`forcealloc.solve` (1e-6 of the stance's force scale; a contact
+  carrying less than that is unloaded and needs no friction);
+* the lower end is a λ at which a Farkas certificate of infeasibility was verified in the
+  full variables (:mod:`forcealloc.conic.certify`).
+
+Each λ is tested on the problem in the well-scaled form  (1 + λ)⁻¹ ‖f_t‖ ≤ λ(1 + λ)⁻¹ μ f_n
+(O(1) coefficients from λ = 0 to λ = ∞, where only f_n ≥ 0 remains), min ½‖G/σ‖², by the
+batched interior-point method — sixteen values of λ per call: a first geometric grid from
+10⁻⁴ to 10⁴ together with λ = 0 and λ = ∞, then sixteen-section of the bracket.  A λ that the
+IPM neither solves to a verified point nor certifies infeasible goes to Clarabel (called
+directly, three settings); a solver failure is **never** counted as infeasible: it leaves
+the bracket as it is.  When the bracket does not close to ``rtol`` within ``max_iter``
+tested values of λ, the status is ``inaccurate`` and the message gives the certified
+bracket.
+
+Statuses and values: ``optimal`` — ``mu`` is certified to ``rtol`` (requirements below
+10⁻¹² are reported as 0); ``inaccurate`` — ``mu`` is the certified upper end (inf if none
+was found) and ``bracket`` the certified interval; ``infeasible`` — no finite friction holds
+the stance (``mu`` = inf), with the reason: torque limits, geometry / normal bounds, or
+contacts that could only be held in the limit of infinite friction.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ProblemError, SolverError
-from .solution import FEASIBILITY_RTOL, violations
-from .stance import Stance, grasp_matrix
+from .errors import ProblemError
+from .solution import FEASIBILITY_RTOL
+from .stance import Stance
 
-__all__ = ["required_friction", "FrictionRequirement"]
+__all__ = ["required_friction", "FrictionRequirement", "feasibility", "Feasibility"]
+
+#: λ values of the first round (besides 0 and ∞): geometric from 1e-4 to 1e4.
+FIRST_GRID = tuple(float(x) for x in np.logspace(-4, 4, 14))
+#: λ values tried when only λ = ∞ is feasible.
+LARGE_GRID = tuple(float(x) for x in np.logspace(4.5, 12, 16))
+#: λ values tested per round of the bisection.
+PER_ROUND = 16
+#: Requirements below this are reported as exactly 0.
+ZERO = 1e-12
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,19 +67,27 @@ class FrictionRequirement:
     ----------
     mu:
         λ · max μᵢ — the smallest ground friction coefficient that holds the stance when all
-        contacts share one μ (NaN when infeasible for any friction).
+        contacts share one μ.  ``inf`` when no finite friction does (status
+        ``infeasible``); the certified upper end of the bracket when ``inaccurate``.
     scale:
-        λ, the factor on every contact's μ.
+        λ, the factor on every contact's μ (inf when infeasible).
     mu_per_contact:
         (n,) λ μᵢ.
     forces:
-        (n, 3) a distribution feasible at λ (the minimum-norm one), NaN when infeasible.
+        (n, 3) a distribution that holds the stance with friction ``mu`` (near the
+        minimum-norm one at that friction), NaN when none was found.
     status:
-        ``"optimal"`` or ``"infeasible"``.
+        ``"optimal"``, ``"inaccurate"`` (bracket not closed; ``bracket`` says where it is)
+        or ``"infeasible"``.
     cone:
         ``"exact"`` or ``"pyramid"``.
     message:
-        Why, when infeasible.
+        Why, when not optimal.
+    iterations:
+        Values of λ tested.
+    bracket:
+        (lo, hi) certified bounds on ``mu``: infeasible below lo (a verified certificate, or
+        lo = 0), a verified distribution at hi.
     """
 
     mu: float
@@ -63,61 +98,274 @@ class FrictionRequirement:
     cone: str
     message: str = ""
     iterations: int = 0
+    bracket: tuple[float, float] = (math.nan, math.nan)
     stance: Stance | None = field(default=None, repr=False)
 
     def __float__(self) -> float:
         return float(self.mu)
 
     def explain(self) -> str:
-        if self.status != "optimal":
+        """One sentence for messages: what friction the stance needs."""
+        if self.status == "infeasible":
             return self.message
+        if self.status == "inaccurate":
+            return (f"it needs friction mu in [{self.bracket[0]:.6g}, {self.bracket[1]:.6g}] "
+                    f"({self.cone} cone; the bisection did not close: {self.message})")
         return (f"it needs friction mu >= {self.mu:.6g} ({self.cone} cone; "
                 f"{self.scale:.4g} x the given mu)")
 
 
-def _achieved_scale(stance: Stance, forces: np.ndarray, friction: str) -> float:
-    """max over free contacts of (friction need)/(μᵢ): the λ this distribution really needs."""
-    loc = stance.local_forces(forces)[stance.free]
-    mus = stance.mu[stance.free]
-    if friction == "cone":
-        ft, coef = np.hypot(loc[:, 0], loc[:, 1]), mus
+@dataclass(frozen=True, eq=False)
+class Feasibility:
+    """Result of :func:`feasibility`: ``status`` ``"feasible"`` / ``"infeasible"`` /
+    ``"unknown"``; ``forces`` (n, 3) a verified distribution when feasible; ``need`` the
+    friction scale that distribution needs; ``how`` what settled it."""
+
+    status: str
+    forces: np.ndarray | None
+    need: float
+    how: str
+
+
+def feasible_radius(batch, lam: float, friction: str) -> float:
+    """A proven bound on ‖g‖₁ (σ-scaled forces of the free contacts) over every distribution
+    feasible with friction scale ``lam`` — inf when none is known (then certificates use the
+    10⁹ convention of :mod:`forcealloc.conic.certify`).  Per contact, a force inside its cone
+    of half-angle α = atan(λμ) has ‖f‖ ≤ f_n / cos α, so a finite fz_max bounds it, and a torque
+    map of rank 3 bounds it by ‖τ_max‖ / σ_min(T); for all contacts together, when every cone
+    lies within 90° of a direction e (e = +z, or against the load), e·fᵢ ≥ cos(βᵢ + αᵢ)‖fᵢ‖
+    and Σ e·fᵢ = −e·F̃ (equilibrium).  The pyramid lies inside the cone of the same μ."""
+    b = batch
+    sig = float(b.sigma[0])
+    m = b.m
+    nrm = b.frames[0, :, :, 2]
+    mu = b.mu[0]
+    alpha = np.arctan(lam * mu) if math.isfinite(lam) else np.full(m, math.pi / 2)
+    per = np.full(m, np.inf)
+    cos_a = np.cos(alpha)
+    cap = b.hi & (alpha < math.pi / 2 - 1e-9)
+    per[cap] = np.maximum(b.fz_max[0, cap], 0.0) / cos_a[cap]
+    for ci in np.unique(b.torque_row):
+        T = b.torque_map[0, b.torque_row == ci]
+        s = np.linalg.svd(T, compute_uv=False)
+        if s.size >= 3 and s[2] > 1e-12 * max(s[0], 1e-300):
+            per[ci] = min(per[ci], float(np.linalg.norm(b.tau_max[0, b.torque_row == ci])) / s[2])
+    total = float(per.sum())
+    F = b.load[0, :3]
+    dirs = [np.array([0.0, 0.0, 1.0])]
+    if np.linalg.norm(F) > 0:
+        dirs.append(-F / np.linalg.norm(F))
+    for e in dirs:
+        ang = np.arccos(np.clip(nrm @ e, -1.0, 1.0)) + alpha
+        if np.all(ang < math.pi / 2 - 1e-9):
+            total = min(total, max(float(-e @ F), 0.0) / float(np.min(np.cos(ang))))
+    return math.sqrt(3.0) * total / sig if math.isfinite(total) else math.inf
+
+
+class _Family:
+    """One stance's friction family: the margin problem at any λ, many λ at a time.
+
+    At friction scale λ (a = λ/(1+λ), c = 1/(1+λ)) the margin problem maximises t ≤ 1 with
+    every friction row tightened by t (:func:`forcealloc.conic.certify.margin_ipm_problem`):
+    its optimal point is a distribution, whose own need is an upper bound on λ* whenever its
+    other constraints hold; when t* < 0 its dual is a Farkas certificate that λ < λ*."""
+
+    def __init__(self, stance: Stance, friction: str):
+        from .batch import group
+        from .conic.build import equilibrium, nullspace_svd
+
+        self.stance = stance
+        self.friction = friction
+        self.batch = group([stance])[0]
+        A, b = equilibrium(self.batch)
+        self.A, self.b = A, b
+        self.g0, self.Z, self.rank, self.inconsistency = nullspace_svd(A[0], b[0])
+        self.sigma = float(self.batch.sigma[0])
+        self._mask = None
+
+    def need(self, free_forces: np.ndarray) -> np.ndarray:
+        """(K,) the friction scale λ each (K, m, 3) distribution needs (unloaded contacts 0)."""
+        from .batch import local_forces
+
+        b = self.batch
+        ft1, ft2, fn = local_forces(b.take(np.zeros(len(free_forces), int)), free_forces)
+        if self.friction == "cone":
+            ft, coef = np.hypot(ft1, ft2), b.mu
+        else:
+            ft, coef = np.maximum(np.abs(ft1), np.abs(ft2)), b.mu / math.sqrt(2.0)
+        loaded = np.sqrt(ft1 ** 2 + ft2 ** 2 + fn ** 2) > FEASIBILITY_RTOL * self.sigma
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(fn > 0, ft / (coef * np.where(fn > 0, fn, 1.0)), np.inf)
+        r = np.where(loaded, r, 0.0)
+        return r.max(axis=1) if r.shape[1] else np.zeros(len(free_forces))
+
+    def weights(self, free_forces: np.ndarray) -> np.ndarray:
+        """(m,) Crouzeix–Ferland–Schaible weights of a distribution: each contact's share of
+        the margin ∝ its denominator μᵢ f_n,i (floored at 1e-3 of the largest), which makes
+        the Dinkelbach iteration λ ← need(argmax margin at λ) converge superlinearly."""
+        from .batch import local_forces
+
+        fn = local_forces(self.batch, free_forces[None])[2][0]
+        d = np.maximum(self.batch.mu[0] * fn, 0.0)
+        top = float(d.max()) if d.size else 0.0
+        return np.maximum(d / top, 1e-3) if top > 0 else np.ones_like(d)
+
+    def _others_ok(self, free_forces: np.ndarray) -> np.ndarray:
+        from .batch import verify
+
+        b = self.batch.take(np.zeros(len(free_forces), int))
+        return verify(b, free_forces, None, ("normal_min", "normal_max", "torque"))
+
+    def evaluate(self, lams, weights=None) -> "_Evaluation":
+        """The margin problems at every λ of ``lams`` (batched IPM calls); ``weights`` (K, m)
+        > 0 scale each contact's share of the margin on its friction rows (default 1).  At
+        λ = ∞ the friction model is only nᵢ·fᵢ ≥ 0, stated as linear rows (a cone whose
+        tangential rows vanish is degenerate for the IPM)."""
+        lams = np.asarray(lams, dtype=float)
+        K = len(lams)
+        W = np.ones((K, self.batch.m)) if weights is None else np.asarray(weights, dtype=float)
+        ev = _Evaluation(self, lams)
+        inf = np.isinf(lams)
+        for sel, friction in ((np.flatnonzero(~inf), self.friction), (np.flatnonzero(inf), "pyramid")):
+            if sel.size:
+                ev.fill(sel, *self._solve(lams[sel], W[sel], friction))
+        return ev
+
+    def _solve(self, lams, W, friction):
+        from .conic import ipm
+        from .conic.build import inequality_rows, reduce, to_conic
+        from .conic.certify import _margin_mask, canonical, margin_ipm_problem
+
+        K = len(lams)
+        inf = np.isinf(lams)
+        with np.errstate(invalid="ignore"):
+            a = np.where(inf, 1.0, lams / (1.0 + lams))
+            c = np.where(inf, 0.0, 1.0 / (1.0 + lams))
+        tb = self.batch.take(np.zeros(K, int))
+        rows = inequality_rows(tb, friction, normal_coef=a[:, None], tangent_coef=c[:, None])
+        m, k = tb.m, self.Z.shape[1]
+        d0 = to_conic(rows, self.A, self.b, 0)
+        mask = _margin_mask(d0, canonical(d0))
+        fr = np.array([kd == "friction" for kd in rows.kinds], dtype=bool)
+        mask = np.where(fr, mask * W[:, rows.contact], mask)      # weights on friction rows
+        G, h = reduce(rows, self.g0[None], self.Z[None])
+        res = ipm.solve_batch(margin_ipm_problem(G, h, mask, rows.n_lin, rows.n_soc))
+        g = self.g0[None] + res.u[:, :k] @ self.Z.T
+        F = g.reshape(K, m, 3) * self.sigma
+        conv = res.status == ipm.OPTIMAL
+        good = conv & np.all(np.isfinite(F), axis=(1, 2))
+        good &= self._others_ok(F)
+        need = np.where(good, self.need(F), np.inf)
+        F[~good] = np.nan
+        return rows, F, need, np.where(conv, res.u[:, k], np.nan), conv, res.z
+
+    def radius(self, lam: float) -> float:
+        from .conic.certify import FARKAS_RADIUS
+
+        r = feasible_radius(self.batch, float(lam), self.friction)
+        return r if math.isfinite(r) else FARKAS_RADIUS
+
+    def full(self, free_forces: np.ndarray | None) -> np.ndarray:
+        """(n, 3) forces of every contact (fixed ones as imposed)."""
+        if free_forces is None:
+            return np.full((self.stance.n, 3), np.nan)
+        F = self.stance.fixed_forces()
+        F[self.stance.free] = free_forces
+        return F
+
+
+class _Evaluation:
+    """The margin problems of a set of λ (``_Family.evaluate``): verified distributions
+    ``forces`` (K, m, 3) (NaN where none) and their ``need`` (inf where none), the margins
+    ``t`` (NaN where the IPM did not converge); certificates are checked on demand
+    (:meth:`certified`), the direct path (:meth:`settle`) run only where it is needed."""
+
+    def __init__(self, fam, lams):
+        K, m = len(lams), fam.batch.m
+        self.fam, self.lams = fam, lams
+        self.forces = np.full((K, m, 3), np.nan)
+        self.need = np.full(K, np.inf)
+        self.t = np.full(K, np.nan)
+        self.conv = np.zeros(K, dtype=bool)
+        self.where: list = [None] * K          # (rows, row of the batch, z) per λ
+
+    def fill(self, sel, rows, F, need, t, conv, z):
+        self.forces[sel], self.need[sel], self.t[sel], self.conv[sel] = F, need, t, conv
+        for j, i in enumerate(sel):
+            self.where[i] = (rows, j, z[j])
+
+    def certified(self, i: int) -> bool:
+        """λᵢ < λ*, proved: the dual of the margin problem is a verified certificate."""
+        from .conic.build import to_conic
+        from .conic.certify import canonical, farkas, full_certificate
+
+        if self.conv[i] and not self.t[i] < 0:
+            return False            # a converged margin ≥ 0: feasible, nothing to certify
+        rows, j, zi = self.where[i]     # (an unconverged last iterate may still be one)
+        can = canonical(to_conic(rows, self.fam.A, self.fam.b, j))
+        z = full_certificate(can, np.delete(zi, rows.n_lin))
+        return farkas(can, z, self.fam.radius(self.lams[i]))
+
+    def settle(self, i: int) -> bool:
+        """The direct path (SVD-reduced IPM, then Clarabel) for λᵢ; fills forces/need/t;
+        returns whether λᵢ < λ* was certified."""
+        from .conic.build import to_conic
+        from .conic.certify import margin_solve
+
+        fam, m = self.fam, self.fam.batch.m
+
+        def usable(x, certified):
+            return certified or (x is not None and bool(np.all(np.isfinite(x))) and
+                                 bool(fam._others_ok((x.reshape(m, 3) * fam.sigma)[None])[0]))
+
+        rows, j, _ = self.where[i]
+        r = margin_solve(to_conic(rows, fam.A, fam.b, j), radius=fam.radius(self.lams[i]),
+                         accept=usable)
+        if r.x is not None and usable(r.x, False):
+            F = (r.x.reshape(m, 3) * fam.sigma)[None]
+            self.forces[i], self.need[i] = F[0], float(fam.need(F)[0])
+        self.t[i] = r.t
+        return r.certified
+
+
+def _check_args(stance, cone, rtol, max_iter):
+    if not isinstance(stance, Stance):
+        raise ProblemError(f"required_friction() takes an fa.Stance, got {type(stance).__name__}")
+    if not isinstance(cone, str) or cone not in ("exact", "pyramid"):
+        raise ProblemError(f"cone must be 'exact' or 'pyramid', got {cone!r}")
+    if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
+        raise ProblemError(f"rtol must be a number in [1e-12, 0.5], got {rtol!r}")
+    if not (1e-12 <= float(rtol) <= 0.5):
+        raise ProblemError(f"rtol (relative width of the final bracket) must be in [1e-12, 0.5], "
+                           f"got {rtol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, numbers.Integral) or max_iter < 1:
+        raise ProblemError(f"max_iter (values of the friction scale to test) must be an integer "
+                           f">= 1, got {max_iter!r}")
+
+
+def feasibility(stance: Stance, cone: str = "exact", scale: float = 1.0) -> Feasibility:
+    """Is the stance feasible with friction ``scale`` × each contact's μ (``cone``: exact or
+    pyramid), within the normal bounds and torque limits?  Certified either way (module
+    docstring); ``"unknown"`` when neither a verified distribution nor a verified
+    certificate was found."""
+    _check_args(stance, cone, 1e-7, 1)
+    fam = _Family(stance, "cone" if cone == "exact" else "pyramid")
+    if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
+        return Feasibility("infeasible", None, math.nan, "equilibrium has no solution")
+    ev = fam.evaluate([float(scale)])
+    if not np.isfinite(ev.need[0]):
+        certified = ev.certified(0) or ev.settle(0)
     else:
-        ft, coef = np.max(np.abs(loc[:, :2]), axis=1), mus / math.sqrt(2.0)
-    # a foot carrying less than the feasibility tolerance is unloaded (at the cone's apex):
-    # the ratio of two numerical zeros is noise, not a friction need
-    unloaded = np.linalg.norm(loc, axis=1) <= FEASIBILITY_RTOL * stance.scale()
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(unloaded, 0.0, np.where(loc[:, 2] > 0, ft / (coef * loc[:, 2]), np.inf))
-    return float(np.max(r)) if r.size else 0.0
-
-
-def _feasible(stance: Stance, shape, sigma, lam, L, q, friction):
-    """(forces, λ they need) of a verified distribution feasible at scale λ, or None."""
-    from forcealloc.formulations import _cvxpy as C
-
-    try:
-        status, forces, _ = C.solve_parametric(stance, shape, "CLARABEL", None, mu_scale=lam,
-                                               L=L, q=q, sigma=sigma, polish_result=False)
-    except SolverError:
-        # a numerical failure right at the feasibility boundary: not a *verified* feasible
-        # point, so the bisection treats it as infeasible (its upper end stays certified)
-        return None
-    if status != "optimal" or forces is None:
-        return None
-    viol = violations(stance, forces, friction="none", contacts=stance.free)
-    tol = 10 * FEASIBILITY_RTOL * sigma
-    if any(v > tol for k, v in viol.items() if k != "count"):
-        return None
-    if friction == "none":
-        return forces, math.inf
-    need = _achieved_scale(stance, forces, friction)
-    if need > lam * (1 + 1e-5) + 1e-9:
-        return None
-    return forces, need
+        certified = False
+    if np.isfinite(ev.need[0]) and ev.need[0] <= float(scale) * (1 + 1e-9):
+        return Feasibility("feasible", fam.full(ev.forces[0]), float(ev.need[0]), "margin problem")
+    if certified or ev.certified(0):
+        return Feasibility("infeasible", None, math.nan, "Farkas certificate")
+    return Feasibility("unknown", None, math.nan, "no solver settled it")
 
 
 def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7,
-                      max_iter: int = 200) -> FrictionRequirement:
+                      max_iter: int = 400) -> FrictionRequirement:
     """The smallest friction (common scale λ on every μᵢ) with a feasible distribution.
 
     Parameters
@@ -127,80 +375,158 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     cone:
         ``"exact"`` (Coulomb cone) or ``"pyramid"`` (inscribed pyramid, μ/√2 per axis).
     rtol:
-        Relative width of the final bisection bracket.
+        Relative width of the final certified bracket, in [1e-12, 0.5].
+    max_iter:
+        Most values of λ to test (16 per round) before giving up with ``inaccurate``.
 
     Returns
     -------
     FrictionRequirement
-        ``.mu`` (float(result) too), ``.forces``, ``.status``.
+        ``.mu`` (``float(result)`` too), ``.forces``, ``.status``, ``.bracket``
+        (module docstring).
     """
-    if not isinstance(stance, Stance):
-        raise ProblemError(f"required_friction() takes an fa.Stance, got {type(stance).__name__}")
-    if cone not in ("exact", "pyramid"):
-        raise ProblemError(f"cone must be 'exact' or 'pyramid', got {cone!r}")
-    from forcealloc.formulations import _cvxpy as C
-
+    _check_args(stance, cone, rtol, max_iter)
+    rtol = float(rtol)
     friction = "cone" if cone == "exact" else "pyramid"
-    sigma = stance.scale()
-    m3 = 3 * len(stance.free)
-    L, q = np.eye(m3), np.zeros(m3)
-    nan = np.full((stance.n, 3), np.nan)
+    fam = _Family(stance, friction)
     mus = stance.mu
+    mmax = float(np.max(mus))
+    nan = np.full((stance.n, 3), np.nan)
 
-    def result(lam, forces, status="optimal", message="", it=0):
-        return FrictionRequirement(mu=lam * float(np.max(mus)) if math.isfinite(lam) else math.nan,
-                                   scale=lam, mu_per_contact=lam * mus,
-                                   forces=forces, status=status, cone=cone, message=message,
-                                   iterations=it, stance=stance)
+    def result(lam, forces, status="optimal", message="", it=0, bracket=(0.0, math.inf)):
+        return FrictionRequirement(mu=lam * mmax, scale=lam, mu_per_contact=lam * mus, forces=forces,
+                                   status=status, cone=cone, message=message, iterations=it,
+                                   bracket=(bracket[0] * mmax, bracket[1] * mmax), stance=stance)
 
-    free_shape = C.Shape.of(stance, None, "quad")
-    f0 = _feasible(stance, free_shape, sigma, 1.0, L, q, "none")
-    if f0 is None:
-        Af = grasp_matrix(stance.positions[stance.free])
-        rank = int(np.linalg.matrix_rank(Af, tol=1e-9 * max(1.0, float(np.max(np.abs(Af))))))
-        Wt = stance.reduced_load()
-        g = np.linalg.lstsq(Af, -Wt, rcond=None)[0]
-        if rank < 6 and np.max(np.abs(Af @ g + Wt)) > 1e-9 * sigma:
-            return result(math.nan, nan, "infeasible", (
-                f"infeasible for any friction: the contacts are collinear or too few (grasp matrix "
-                f"rank {rank} < 6) and the load has a component they cannot balance (e.g. a moment "
-                "about the line through the feet); add a contact off that line"))
+    if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
+        return result(math.inf, nan, "infeasible", (
+            f"infeasible for any friction: the contacts are collinear or too few (grasp matrix "
+            f"rank {fam.rank} < 6) and the load has a component they cannot balance (e.g. a moment "
+            "about the line through the feet); add a contact off that line"), 0, (math.inf, math.inf))
+    lo, hi = 0.0, math.inf
+    best = None
+    it = 0
+    undecided = 0
+    tested: dict[float, float] = {}        # λ → margin t*(λ) (converged ones)
+
+    def run(points) -> bool:
+        """Test the λ of ``points`` (and Dinkelbach's step from the best distribution so far);
+        move the certified bracket; True when it moved."""
+        nonlocal lo, hi, best, it, undecided
+        points = sorted({float(p) for p in points if p not in tested and lo <= p})
+        W = np.ones((len(points), fam.batch.m))
+        if best is not None and 0.0 < hi < math.inf:
+            points.append(hi)                       # λ ← need(argmax weighted margin at λ)
+            W = np.vstack([W, fam.weights(best)])
+        if not points:
+            return False
+        ev = fam.evaluate(points, W)
+        it += len(points)
+        moved = False
+
+        def upper():
+            nonlocal hi, best, moved
+            j = int(np.argmin(ev.need))
+            if ev.need[j] < hi:
+                hi, best, moved = max(float(ev.need[j]), 0.0), ev.forces[j].copy(), True
+                if hi <= ZERO:
+                    hi = 0.0
+
+        def lower(candidates):
+            nonlocal lo, moved
+            for i in sorted(candidates, key=lambda i: -points[i]):
+                if points[i] <= lo:
+                    return
+                if ev.certified(i):
+                    lo, moved = points[i], True
+                    return
+
+        upper()
+        lower([i for i in range(len(points)) if not ev.t[i] >= 0])
+        # where the IPM did not converge and the answer matters (inside the new bracket, or
+        # λ = ∞ while nothing finite is known): the direct path
+        late = [i for i in range(len(points)) if not ev.conv[i] and lo < points[i]
+                and (points[i] < hi or math.isinf(hi))]
+        for i in late:
+            if ev.settle(i) and points[i] > lo:
+                lo, moved = points[i], True
+            if not np.isfinite(ev.t[i]):
+                undecided += 1
+        if late:
+            upper()
+        for lam, tv, w in zip(points, ev.t, W):
+            if np.isfinite(tv) and np.all(w == 1.0):
+                tested[lam] = float(tv)
+        lo = min(lo, hi)
+        return moved
+
+    run([0.0, math.inf, *FIRST_GRID])
+    if math.isinf(lo):                                  # λ = ∞ certified infeasible
         untorqued = stance.replace(contacts=tuple(c.replace(tau_max=None) for c in stance.contacts))
+        loose = _Family(untorqued, friction).evaluate([math.inf])
         why = ("the torque limits cannot deliver the load (it is feasible without them)"
-               if _feasible(untorqued, C.Shape.of(untorqued, None, "quad"), sigma, 1.0, L, q, "none")
-               is not None else
+               if np.isfinite(loose.need[0]) or loose.t[0] >= 0 else
                "the contact geometry and normal bounds cannot carry the load (e.g. the load "
                "line falls outside the support polygon, or the contacts are too few or collinear)")
-        return result(math.nan, nan, "infeasible", "infeasible for any friction: " + why)
-    shape = C.Shape.of(stance, friction, "quad")
-    it = 1
-    zero = _feasible(stance, shape, sigma, 0.0, L, q, friction)
-    it += 1
-    if zero is not None and zero[1] <= 0.0:
-        return result(0.0, zero[0], it=it)
-    # upper bracket: what the frictionless distribution itself needs
-    hi = _achieved_scale(stance, f0[0], friction)
-    hi = hi * (1 + 1e-6) + 1e-12 if math.isfinite(hi) else 1.0
-    best = _feasible(stance, shape, sigma, hi, L, q, friction)
-    it += 1
-    while best is None:
-        hi *= 2.0
-        if hi > 1e9 or it > max_iter:
-            return result(math.nan, nan, "infeasible",
-                          "no finite friction found to hold the stance (the friction cones "
-                          "only admit it in the limit)", it)
-        best = _feasible(stance, shape, sigma, hi, L, q, friction)
-        it += 1
-    g_best, need_best = best
-    lo, hi = 0.0, min(hi, need_best)
-    while hi - lo > rtol * hi and hi > 1e-10 and it < max_iter:
-        mid = 0.5 * (lo + hi)
-        got = _feasible(stance, shape, sigma, mid, L, q, friction)
-        it += 1
-        if got is None:
-            lo = mid
+        return result(math.inf, nan, "infeasible", "infeasible for any friction: " + why, it + 1,
+                      (math.inf, math.inf))
+    if math.isinf(hi):
+        # no distribution with a finite need yet (λ = ∞ not certified infeasible either):
+        # larger finite scales
+        run(list(LARGE_GRID))
+        if math.isinf(hi) and lo >= LARGE_GRID[-1]:
+            return result(math.inf, nan, "infeasible", (
+                "no finite friction holds the stance: the friction cones admit it only in the limit "
+                f"(certified infeasible at {LARGE_GRID[-1] * mmax:.3g}): some foot must carry "
+                "tangential force without normal force"), it, (lo, math.inf))
+    stalls = 0
+    while math.isfinite(hi) and hi > 0.0 and hi - lo > rtol * hi and it < max_iter:
+        pts = _next_points(lo, hi, tested, stalls, rtol)
+        if run(pts[:max(1, max_iter - it)]):
+            stalls = 0
         else:
-            hi = mid
-            if got[1] < need_best:  # the distribution's *own* need: a certified value
-                g_best, need_best = got
-    return result(need_best if need_best > 1e-10 else 0.0, g_best, it=it)
+            stalls += 1
+            if stalls >= 3:
+                break
+    if best is None or math.isinf(hi):
+        return result(math.inf, nan if best is None else fam.full(best), "inaccurate", (
+            f"no verified distribution was found ({undecided} values of the friction scale were "
+            f"undecided by every solver); certified infeasible below {lo * mmax:.6g}"), it,
+            (lo, math.inf))
+    F = fam.full(best)
+    if hi <= 0.0 or hi - lo <= rtol * hi:
+        return result(hi, F, it=it, bracket=(lo, hi))
+    why = ("max_iter reached" if it >= max_iter else
+           "values of the friction scale near the threshold were not certified by any solver")
+    return result(hi, F, "inaccurate", f"bracket [{lo * mmax:.6g}, {hi * mmax:.6g}] not closed to "
+                  f"rtol={rtol:g}: {why}", it, (lo, hi))
+
+
+def _next_points(lo: float, hi: float, tested: dict[float, float], stalls: int,
+                 rtol: float) -> list[float]:
+    """The λ to test next inside (lo, hi): half of them spread over the bracket (geometric
+    when it spans decades), half around the root of the secant through the two tested λ
+    nearest the sign change of the margin t*(λ) (it crosses 0 exactly at λ*)."""
+    w = hi - lo
+    n_spread = PER_ROUND // 2 if stalls == 0 else PER_ROUND
+    if lo <= 0.0:
+        spread = np.geomspace(hi * 1e-9, hi, n_spread + 1, endpoint=False)[1:]
+    elif hi / lo > 4.0:
+        spread = np.geomspace(lo, hi, n_spread + 2)[1:-1]
+    else:
+        shift = 0.37 * stalls
+        spread = lo + w * ((np.arange(n_spread) + 0.5 + shift) % n_spread + 0.5) / (n_spread + 1)
+    pts = list(spread)
+    # just below the upper end: where the certificate of a converged bracket must come from
+    pts += [hi * (1.0 - f * rtol) for f in (0.25, 0.5, 0.9)]
+    neg = [(lam, t) for lam, t in tested.items() if t < 0 and lam < hi]
+    pos = [(lam, t) for lam, t in tested.items() if t >= 0 and lam > lo and math.isfinite(lam)]
+    if stalls == 0 and neg and pos:
+        la, ta = max(neg)
+        lb, tb = min(pos)
+        if tb > ta:
+            root = la + (lb - la) * (-ta) / (tb - ta)
+            d = lb - la
+            for f in (1e-6, 1e-4, 1e-2, 1e-1):
+                pts += [root - f * d, root + f * d]
+    return [float(p) for p in pts if lo < p < hi]

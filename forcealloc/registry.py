@@ -76,6 +76,17 @@ class MethodSpec:
         against exactly these, and violations of the others are reported, not hidden.
     summary:
         What it solves, in one line.
+    confirm_infeasible:
+        How :func:`forcealloc.solve` confirms an ``infeasible`` answer before reporting it
+        (a solver's word is not a proof): ``"families"`` — certify infeasibility of the
+        constraint families the method enforces, with its friction model, at the stance's μ
+        (:func:`forcealloc.friction.feasibility`: a verified Farkas certificate, or a
+        verified distribution that shows the solver wrong); a callable
+        ``confirm(stance, options) -> "infeasible" | "feasible" | "unknown"`` for a method
+        whose feasible set is its own; ``None`` when the method's infeasible verdicts are
+        exact by construction (closed forms).  A result whose ``extras["certified"]`` is set
+        (e.g. by a Farkas certificate of the fast path) is not confirmed again.  What is not
+        confirmed is reported ``inaccurate``, with the reason.
     """
 
     name: str
@@ -94,6 +105,7 @@ class MethodSpec:
     batch: Callable[..., Any] | None = None
     batch_solver: str = ""
     batch_options: tuple[str, ...] = ()
+    confirm_infeasible: str | Callable[..., str] | None = "families"
 
     @property
     def has_fast_path(self) -> bool:

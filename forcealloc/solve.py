@@ -92,7 +92,7 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
             raise SolverError(f"{spec.name} failed: {type(exc).__name__}: {exc}") from exc
         raw = RawResult(None, "error", math.nan, str(solver_name),
                         message=f"{type(exc).__name__}: {exc}")
-    return _finish(stance, spec, raw, t0, strict=strict, diagnose=diagnose)
+    return _finish(stance, spec, raw, t0, strict=strict, diagnose=diagnose, options=options)
 
 
 def _physical_notes(stance: Stance, forces: np.ndarray, families: set[str]) -> str:
@@ -126,11 +126,45 @@ def _physical_notes(stance: Stance, forces: np.ndarray, families: set[str]) -> s
     return "; ".join(notes)
 
 
+def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str]:
+    """(status, note) for an ``infeasible`` answer of ``spec``'s solver (MethodSpec docs)."""
+    how = spec.confirm_infeasible
+    if how is None:
+        return "infeasible", ""
+    try:
+        if callable(how):
+            verdict, by = how(stance, options), "the method's own feasibility check"
+        elif how == "families" and spec.friction in ("cone", "pyramid"):
+            from .friction import feasibility
+
+            f = feasibility(stance, cone="exact" if spec.friction == "cone" else "pyramid")
+            verdict, by = f.status, f.how
+            if f.status == "feasible":
+                extras["feasible_forces"] = f.forces
+        else:
+            return "infeasible", ""
+    except ForceAllocError as exc:        # the confirmation itself could not run
+        verdict, by = "unknown", f"{type(exc).__name__}: {exc}"
+    if verdict == "infeasible":
+        extras["certified"] = f"infeasible: {by}"
+        return "infeasible", ""
+    if verdict == "feasible":
+        return "inaccurate", ("the solver reported infeasible, but a distribution satisfying every "
+                              f"constraint of the method exists (found by {by}, in "
+                              "extras['feasible_forces'] where available); try another solver")
+    return "inaccurate", ("the solver reported infeasible and neither a certificate nor a second "
+                          f"solver confirms it ({by}); the stance is at the edge of feasibility")
+
+
 def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
-            diagnose: bool) -> Solution:
+            diagnose: bool, options=None) -> Solution:
     status = raw.status if raw.status in STATUSES else "error"
     message = raw.message
     extras = dict(raw.extras)
+    if status == "infeasible" and not extras.get("certified"):
+        status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
+        if note:
+            message = (message + "; " if message else "") + note
     if raw.forces is None:
         forces = np.full((stance.n, 3), np.nan)
     else:
@@ -159,7 +193,7 @@ def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
                 message = (message + "; " if message else "") + "this method does not enforce " + notes
     if status == "infeasible" and not message:
         message = f"no force distribution satisfies the {spec.name} constraints"
-        if diagnose and spec.friction in ("cone", "pyramid"):
+        if diagnose and spec.friction in ("cone", "pyramid") and spec.confirm_infeasible == "families":
             from .friction import required_friction
 
             try:

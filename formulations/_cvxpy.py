@@ -42,7 +42,7 @@ from forcealloc.errors import ProblemError, SolverError
 from forcealloc.registry import RawResult
 from forcealloc.stance import Stance, grasp_matrix
 
-from ._polish import ConicData, polish
+from forcealloc.conic.polish import ConicData, polish
 
 __all__ = ["Shape", "ParametricProblem", "get_problem", "cache_info", "clear_cache",
            "solve_parametric", "quadratic_objective", "CVXPY_STATUS"]
@@ -176,10 +176,9 @@ class ParametricProblem:
         if not self.problem.is_dcp(dpp=True):  # pragma: no cover - a programming error
             raise AssertionError("forcealloc problem is not DPP")
         self.solves = 0
-        self._last_opts = None
 
     # ----------------------------------------------------------------------------------
-    def update(self, stance: Stance, *, mu_scale: float = 1.0, sigma: float,
+    def update(self, stance: Stance, *, sigma: float,
                L: np.ndarray | None = None, q: np.ndarray | None = None) -> None:
         """Write the stance's numbers (scaled by 1/σ) into the parameters."""
         shape = self.shape
@@ -192,7 +191,7 @@ class ParametricProblem:
         if shape.friction is not None:
             self.T1.value = R[:, :, 0]
             self.T2.value = R[:, :, 1]
-            c = np.array([ct.mu for ct in contacts]) * mu_scale
+            c = np.array([ct.mu for ct in contacts])
             if shape.friction == "pyramid":
                 c = c / SQRT2
             self.MuN.value = c[:, None] * R[:, :, 2]
@@ -215,20 +214,18 @@ class ParametricProblem:
             self.q.value = q
 
     def solve(self, solver: str, solver_options: Mapping[str, Any] | None = None):
-        """Solve with the current parameter values.
+        """Solve with the current parameter values, from scratch (``warm_start=False``).
 
-        CVXPY re-uses a cached solver object between calls (``warm_start``) and merges new
-        options into the *old* settings, so options would leak from one call to the next;
-        the cached solver is only re-used while the options are unchanged.
-        """
+        The compiled problem (CVXPY's DPP canonicalisation) is re-used, but never a solver's
+        state from an earlier call: a warm-started simplex or first-order method would
+        return a different optimal vertex (the LP's optimum need not be unique) or stop at
+        a different point depending on what was solved before, and CVXPY merges new options
+        into a cached solver's old settings.  Identical calls give identical answers."""
         opts = dict(DEFAULT_SOLVER_OPTIONS.get(solver, {}))
         opts.update(solver_options or {})
-        key = (solver, repr(sorted(opts.items())))
-        warm = key == self._last_opts
-        self._last_opts = key
         self.solves += 1
         with quiet():
-            return self.problem.solve(solver=solver, warm_start=warm, **opts)
+            return self.problem.solve(solver=solver, warm_start=False, **opts)
 
 
 @contextlib.contextmanager
@@ -350,73 +347,35 @@ def scaled_quadratic(stance: Stance, sigma: float, Q, p, w_c):
     return L, q / sigma
 
 
-# --- the same problem as plain arrays (for polishing and fast paths) --------------------
-def conic_data(stance: Stance, shape: Shape, sigma: float, *, mu_scale: float = 1.0,
-               L: np.ndarray | None = None, q: np.ndarray | None = None) -> ConicData:
-    """The parametric problem of ``shape`` at this stance as numpy arrays (scaled units).
+# --- the same problem as plain arrays (for polishing) -------------------------------------
+def conic_data(stance: Stance, shape: Shape, *, L: np.ndarray | None = None,
+               q: np.ndarray | None = None) -> ConicData:
+    """The parametric problem of ``shape`` at this stance as numpy arrays (σ-scaled units),
+    from the one constraint builder (:mod:`forcealloc.conic.build`): same families, same
+    free contacts, same σ as :class:`ParametricProblem` (``ConicData.kinds`` names the family
+    of each inequality row).  ``L``/``q`` default to a zero objective."""
+    from forcealloc.batch import group
+    from forcealloc.conic.build import equilibrium, inequality_rows, to_conic
 
-    Same constraint families, same order of contacts, same σ as :class:`ParametricProblem`
-    (``ConicData.kinds`` names the family of each inequality row).  ``L``/``q`` default to
-    a zero objective.
-    """
-    free = stance.free
-    contacts = [stance.contacts[i] for i in free]
-    m = len(free)
-    N = 3 * m
-    E = grasp_matrix(stance.positions[free])
-    e = -stance.reduced_load() / sigma
-    rows, rhs, cones, blocks, kinds = [], [], [], [], []
-
-    def add(i, v, b, kind):
-        r = np.zeros(N)
-        r[3 * i:3 * i + 3] = v
-        rows.append(r)
-        rhs.append(b)
-        kinds.append(kind)
-
-    for i, ct in enumerate(contacts):
-        R = ct.frame
-        t1, t2, n = R[:, 0], R[:, 1], R[:, 2]
-        if shape.friction == "pyramid":
-            k = ct.mu * mu_scale / SQRT2
-            for t in (t1, -t1, t2, -t2):
-                add(i, t - k * n, 0.0, "friction")
-        elif shape.friction == "cone":
-            T = np.zeros((2, N))
-            T[0, 3 * i:3 * i + 3], T[1, 3 * i:3 * i + 3] = t1, t2
-            c = np.zeros(N)
-            c[3 * i:3 * i + 3] = ct.mu * mu_scale * n
-            cones.append((T, c))
-            blocks.append(np.arange(3 * i, 3 * i + 3))
-        if math.isfinite(ct.fz_min):
-            add(i, -n, -ct.fz_min / sigma, "normal_min")
-        if math.isfinite(ct.fz_max):
-            add(i, n, ct.fz_max / sigma, "normal_max")
-        if ct.torque_map is not None and ct.tau_max is not None:
-            for Tk, tk in zip(ct.torque_map, ct.tau_max):
-                if math.isfinite(tk):
-                    add(i, Tk, tk / sigma, "torque")
-                    add(i, -Tk, tk / sigma, "torque")
-    H = L.T @ L if L is not None else np.zeros((N, N))
-    return ConicData(H=H, q=np.zeros(N) if q is None else np.asarray(q, float), E=E, e=e,
-                     C=np.array(rows).reshape(-1, N), d=np.array(rhs), cones=cones,
-                     cone_blocks=blocks, kinds=kinds)
+    b = group([stance])[0]
+    A, rhs = equilibrium(b)
+    rows = inequality_rows(b, shape.friction)
+    return to_conic(rows, A, rhs, 0, H=None if L is None else L.T @ L, q=q)
 
 
 # --- one solve ------------------------------------------------------------------------
 def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=None, *,
-                     mu_scale: float = 1.0, L=None, q=None, sigma: float | None = None,
-                     polish_result: bool = True):
+                     L=None, q=None, sigma: float | None = None, polish_result: bool = True):
     """Update and solve the cached problem of ``shape``.
 
     Returns ``(status, forces (n, 3) or None, extras)`` with forces in newtons (fixed
     contacts included) and extras holding ``s`` (margin, N), the solver's own time, the
-    CVXPY status and whether the optimum was polished (:mod:`._polish`, ``quad`` only).
+    CVXPY status and whether the optimum was polished (:mod:`forcealloc.conic.polish`, ``quad`` only).
     """
     sigma = stance.scale() if sigma is None else sigma
     prob = get_problem(shape)
     with prob.lock:
-        prob.update(stance, mu_scale=mu_scale, sigma=sigma, L=L, q=q)
+        prob.update(stance, sigma=sigma, L=L, q=q)
         attempts = [solver_options]
         if solver in RETRY_OPTIONS and not solver_options:
             attempts += RETRY_OPTIONS[solver]
@@ -445,7 +404,7 @@ def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=N
         if status in ("optimal", "inaccurate") and prob.G.value is not None:
             g = np.array(prob.G.value, dtype=float)
             if status == "optimal" and polish_result and shape.objective == "quad":
-                data = conic_data(stance, shape, sigma, mu_scale=mu_scale, L=L, q=q)
+                data = conic_data(stance, shape, L=L, q=q)
                 g, extras["polished"] = polish(data, g)
             forces = stance.fixed_forces()
             forces[stance.free] = g.reshape(-1, 3) * sigma
@@ -511,7 +470,7 @@ def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -
     opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
     try:
         with quiet():
-            problem.solve(solver=solver, **opts)
+            problem.solve(solver=solver, warm_start=False, **opts)   # see ParametricProblem.solve
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed{' on ' + what if what else ''}: {exc}") from exc
     except Exception as exc:

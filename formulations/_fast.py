@@ -36,7 +36,7 @@ import numpy as np
 
 from forcealloc.batch import BatchResult, StanceBatch
 
-from . import _ipm
+from forcealloc.conic import ipm as _ipm
 
 SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
@@ -200,4 +200,5 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     else:
         obj[opt] = physical_objective(batch, free_forces, options)[opt]
     out.extras = {"iterations": res.iterations, "polished": res.polished}
+    out.certified = f"Farkas certificate ({SOLVER}, reduced problem)"
     return out

@@ -120,6 +120,6 @@ SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Liu & Wen 1997 (Chen et al. 2000, 'Analytical Method', Fig. 5)",
     friction="none", solve=solve, options={}, level_ground_only=True, min_contacts=3, enforces=(),
-    batch=batch, batch_solver="closed-form",
+    batch=batch, batch_solver="closed-form", confirm_infeasible=None,
     summary="every foot at the global ratio F_t/F_z, normal forces by least squares",
 ))

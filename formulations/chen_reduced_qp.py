@@ -62,7 +62,7 @@ from forcealloc.registry import MethodSpec, RawResult, register
 from forcealloc.stance import grasp_matrix
 
 from . import _cvxpy as C
-from ._polish import ConicData, polish
+from forcealloc.conic.polish import ConicData, polish
 
 NAME = "chen_reduced_qp"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
@@ -196,6 +196,7 @@ def solve(stance, solver, options):
     extras = {k: red[k] for k in ("axis", "k", "mu_star", "sizes") if k in red}
     name = "closed-form"
     if "infeasible" in red:
+        extras["certified"] = "exact (global ratio / equalities)"
         return RawResult(None, "infeasible", math.nan, name, message=red["infeasible"], extras=extras)
     rr, sigma = red["rr"], red["sigma"]
     dim = rr.dim
@@ -208,12 +209,14 @@ def solve(stance, solver, options):
     if dim == 0:
         x = np.zeros(0)
         if np.any(red["r"] < -1e-9):
+            extras["certified"] = "exact (no freedom left)"
             return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
                 "the equalities fix the forces completely and they violate the inequalities (26)"))
     elif use_closed:
         b1, b2 = interval(red["BN"], red["r"])
         extras["interval"] = (b1 * sigma, b2 * sigma)
         if b1 > b2:
+            extras["certified"] = "exact (empty interval, eq. 28)"
             return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
                 f"the constraints (26) leave an empty interval [b1, b2] = [{b1 * sigma:.4g}, "
                 f"{b2 * sigma:.4g}] N for the design variable (eq. 28)"))
@@ -261,6 +264,22 @@ def solve(stance, solver, options):
     extras["x"] = x * sigma
     obj = C.physical_quadratic(stance, forces, red["Q"], red["p"], red["w_c"])
     return RawResult(forces, "optimal", obj, name, solve_time, extras=extras)
+
+
+def confirm_infeasible(stance, options):
+    """Is the reduced problem (26) infeasible?  The equalities and the global ratio are exact
+    linear algebra (:func:`reduced_problem`); the inequalities BN x ≤ C − BĜ0 are decided by
+    :func:`forcealloc.conic.certify.decide` (a verified point or a verified certificate)."""
+    from forcealloc.conic.certify import decide
+    from forcealloc.solution import FEASIBILITY_RTOL
+
+    red = reduced_problem(stance, options)
+    if "infeasible" in red:
+        return "infeasible"
+    dim = red["rr"].dim
+    data = ConicData(H=np.zeros((dim, dim)), q=np.zeros(dim), E=np.zeros((0, dim)), e=np.zeros(0),
+                     C=red["BN"], d=red["r"], kinds=["friction"] * len(red["r"]))
+    return decide(data, tol=FEASIBILITY_RTOL).status
 
 
 def batch(stance_batch, options):
@@ -327,7 +346,7 @@ SPEC = register(MethodSpec(
              "w_c": "continuity weight against Stance.previous (default 0)",
              "closed_form": "None: closed form when dim x = 1; False: always the generic QP",
              "solver_options": "dict of solver options (generic QP)"},
-    level_ground_only=True, min_contacts=3,
+    level_ground_only=True, min_contacts=3, confirm_infeasible=confirm_infeasible,
     batch=batch, batch_solver="closed-form", batch_options=("axis", "Q", "p", "closed_form"),
     summary="f_a = k f_z on the larger-ratio axis, |f_b| <= mu* f_z; equalities eliminated, "
             "closed form when dim x = 1",

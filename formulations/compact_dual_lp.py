@@ -84,7 +84,7 @@ def _dual_problem(K: int, ny: int):
 def reduced_primal(stance, sigma):
     """(B, c, G0, N, rank, inconsistency, sizes) of the reduced primal (P), scaled by σ."""
     shape = C.Shape.of(stance, "pyramid", "quad")
-    data = C.conic_data(stance, shape, sigma)
+    data = C.conic_data(stance, shape)
     rr = row_reduce(data.E, data.e)
     m3 = data.E.shape[1]
     e_f = np.array([k == "friction" for k in data.kinds], dtype=float)
@@ -113,6 +113,7 @@ def solve(stance, solver, options):
     B, c, rr, sizes = reduced_primal(stance, sigma)
     extras = {"sizes": sizes, "rank": rr.rank}
     if rr.inconsistency > 0:
+        extras["certified"] = "exact (inconsistent equilibrium equations)"
         return RawResult(None, "infeasible", math.nan, name, message=(
             "the equilibrium equations have no solution (rank-deficient contact geometry, "
             f"inconsistency {rr.inconsistency * sigma:.3g}): add or spread the contacts"), extras=extras)

@@ -61,16 +61,22 @@ _LOCK = threading.Lock()
 
 
 class _Problem:
-    """DPP statement of (8)–(12) in Δf/σ for one shape (m, finite bounds, has ε)."""
+    """DPP statement of (8)–(12) in Δf/σ for one shape (m, finite bounds, has ε).
+
+    Scaled so that no coefficient grows with μ (μ = 10⁶ is a valid input): (8) is divided by
+    1 + max μᵢ², which leaves its minimiser unchanged, and (10) by μᵢ:
+    Δfᵢ ≥ ‖f_t,i‖/μᵢ − f⁺ᵢ."""
 
     def __init__(self, m, lo, hi, has_eps):
         self.lock = threading.Lock()
         self.df = df = cp.Variable(m, name="delta_f")
         self.A = cp.Parameter((3, m), name="A")
         self.c1 = cp.Parameter(m, name="fplus_minus_fprev")
-        self.mu = cp.Parameter(m, nonneg=True, name="mu")
-        self.c2 = cp.Parameter(m, name="mu_fplus_minus_ft")
-        cons = [self.A @ df == 0, cp.multiply(self.mu, df) + self.c2 >= 0]
+        self.w1 = cp.Parameter(nonneg=True, name="smoothing_weight")
+        self.w2 = cp.Parameter(m, nonneg=True, name="mu_weight")
+        self.c2 = cp.Parameter(m, name="mu_fplus_minus_ft_weighted")
+        self.slip = cp.Parameter(m, name="no_slip_margin")
+        cons = [self.A @ df == 0, df + self.slip >= 0]
         lo_idx = [i for i, v in enumerate(lo) if v]
         hi_idx = [i for i, v in enumerate(hi) if v]
         self.lo = cp.Parameter(len(lo_idx), name="lo") if lo_idx else None
@@ -82,7 +88,8 @@ class _Problem:
         self.eps = cp.Parameter(nonneg=True, name="epsilon") if has_eps else None
         if has_eps:
             cons += [df + self.c1 <= self.eps, df + self.c1 >= -self.eps]
-        obj = cp.sum_squares(df + self.c1) + cp.sum_squares(cp.multiply(self.mu, df) + self.c2)
+        obj = (cp.sum_squares(self.w1 * (df + self.c1))
+               + cp.sum_squares(cp.multiply(self.w2, df) + self.c2))
         self.problem = cp.Problem(cp.Minimize(obj), cons)
 
 
@@ -97,6 +104,8 @@ def parse_epsilon(options):
     eps = options.get("epsilon", None)
     if eps is None:
         return None
+    if isinstance(eps, bool):
+        raise ProblemError(f"epsilon must be a number of newtons >= 0 or None, got {eps!r}")
     try:
         eps = float(eps)
     except (TypeError, ValueError) as exc:
@@ -106,8 +115,9 @@ def parse_epsilon(options):
     return None if math.isinf(eps) else eps
 
 
-def solve(stance, solver, options):
-    name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
+def _data(stance, options):
+    """Everything (8)–(12) needs for this stance, in σ-scaled units (a dict), or the
+    infeasible RawResult of unbalanced prescribed tangential forces."""
     eps = parse_epsilon(options)
     ft, source, A, w, fplus, p, F_act = target_normals(stance, options)
     bad = horizontal_check(stance, ft, source)
@@ -121,19 +131,36 @@ def solve(stance, solver, options):
     sigma = stance.scale()
     lo = tuple(math.isfinite(c.fz_min) for c in contacts)
     hi = tuple(math.isfinite(c.fz_max) for c in contacts)
-    prob = _get((len(free), lo, hi, eps is not None))
-    extras = {"tangential": source, "target_solution": fplus, "target": p, "F_act": F_act}
+    lo_v = (np.array([c.fz_min for c in contacts if math.isfinite(c.fz_min)])
+            - fplus[list(np.flatnonzero(lo))]) / sigma
+    hi_v = (np.array([c.fz_max for c in contacts if math.isfinite(c.fz_max)])
+            - fplus[list(np.flatnonzero(hi))]) / sigma
+    return dict(eps=eps, ft=ft, source=source, A=A, fplus=fplus, p=p, F_act=F_act, fprev=fprev,
+                mu=mu, ftn=ftn, sigma=sigma, lo=lo, hi=hi, lo_v=lo_v, hi_v=hi_v,
+                c1=(fplus - fprev) / sigma, slip=(fplus - ftn / mu) / sigma)
+
+
+def solve(stance, solver, options):
+    name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
+    d = _data(stance, options)
+    if isinstance(d, RawResult):
+        return d
+    eps, sigma, mu, fplus, fprev, ftn = d["eps"], d["sigma"], d["mu"], d["fplus"], d["fprev"], d["ftn"]
+    prob = _get((len(mu), d["lo"], d["hi"], eps is not None))
+    extras = {"tangential": d["source"], "target_solution": fplus, "target": d["p"],
+              "F_act": d["F_act"]}
+    k = 1.0 / math.sqrt(1.0 + float(np.max(mu)) ** 2)     # (8) / (1 + max μ²)
     with prob.lock:
-        prob.A.value = A
-        prob.c1.value = (fplus - fprev) / sigma
-        prob.mu.value = mu
-        prob.c2.value = (mu * fplus - ftn) / sigma
+        prob.A.value = d["A"]
+        prob.c1.value = d["c1"]
+        prob.w1.value = k
+        prob.w2.value = k * mu
+        prob.c2.value = k * (mu * fplus - ftn) / sigma
+        prob.slip.value = d["slip"]
         if prob.lo is not None:
-            prob.lo.value = (np.array([c.fz_min for c in contacts if math.isfinite(c.fz_min)])
-                             - fplus[list(np.flatnonzero(lo))]) / sigma
+            prob.lo.value = d["lo_v"]
         if prob.hi is not None:
-            prob.hi.value = (np.array([c.fz_max for c in contacts if math.isfinite(c.fz_max)])
-                             - fplus[list(np.flatnonzero(hi))]) / sigma
+            prob.hi.value = d["hi_v"]
         if prob.eps is not None:
             prob.eps.value = eps / sigma
         status, t_solver = C.run(prob.problem, name, options.get("solver_options"), "the Jung–Baek QP")
@@ -147,7 +174,36 @@ def solve(stance, solver, options):
     fz = fplus + df
     phi = float(np.sum((fz - fprev) ** 2) + np.sum((mu * fz - ftn) ** 2))
     extras["delta_f"] = df
-    return RawResult(_level.assemble(stance, ft, fz), status, phi, name, t_solver, extras=extras)
+    return RawResult(_level.assemble(stance, d["ft"], fz), status, phi, name, t_solver, extras=extras)
+
+
+def confirm_infeasible(stance, options):
+    """Are (9)–(12) infeasible?  Decided on their own feasible set (in Δf/σ, the rows of
+    :class:`_Problem`) by :func:`forcealloc.conic.certify.decide`: a verified point or a
+    verified Farkas certificate — never the QP solver's word alone."""
+    from forcealloc.conic.certify import decide
+    from forcealloc.conic.polish import ConicData
+    from forcealloc.solution import FEASIBILITY_RTOL
+
+    d = _data(stance, options)
+    if isinstance(d, RawResult):
+        return "infeasible"
+    m = len(d["mu"])
+    eye = np.eye(m)
+    rows, rhs, kinds = [-eye], [d["slip"]], ["friction"] * m
+    lo_i, hi_i = np.flatnonzero(d["lo"]), np.flatnonzero(d["hi"])
+    if lo_i.size:
+        rows.append(-eye[lo_i]), rhs.append(-d["lo_v"]), kinds.extend(["normal_min"] * lo_i.size)
+    if hi_i.size:
+        rows.append(eye[hi_i]), rhs.append(d["hi_v"]), kinds.extend(["normal_max"] * hi_i.size)
+    if d["eps"] is not None:
+        e = d["eps"] / d["sigma"]
+        rows += [eye, -eye]
+        rhs += [e - d["c1"], e + d["c1"]]
+        kinds += ["continuity"] * (2 * m)
+    data = ConicData(H=np.zeros((m, m)), q=np.zeros(m), E=d["A"], e=np.zeros(3),
+                     C=np.vstack(rows), d=np.concatenate(rhs), kinds=kinds)
+    return decide(data, tol=FEASIBILITY_RTOL).status
 
 
 SPEC = register(MethodSpec(
@@ -159,5 +215,6 @@ SPEC = register(MethodSpec(
              "epsilon": "continuity bound (12) in N per sample (default None: none)",
              "solver_options": "dict of solver options"},
     level_ground_only=True, min_contacts=3, enforces=("friction", "normal_min", "normal_max"),
+    confirm_infeasible=confirm_infeasible,
     summary="Δf in null(A) minimising (8) with no-slip (10), bounds (11), continuity (12)",
 ))

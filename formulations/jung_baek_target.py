@@ -110,6 +110,6 @@ SPEC = register(MethodSpec(
     options={"alpha": "weight of the actuator forces in the target (default 0.5)",
              "normalize": "scale F_act to the norm of A⁺w before mixing (default True)"},
     level_ground_only=True, min_contacts=3, enforces=(),
-    batch=batch, batch_solver="closed-form", batch_options=("alpha", "normalize"),
+    batch=batch, batch_solver="closed-form", confirm_infeasible=None, batch_options=("alpha", "normalize"),
     summary="f_z = A⁺w + (I − A⁺A)p with target p = αF_act + (1−α)A⁺w",
 ))

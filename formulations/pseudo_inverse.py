@@ -51,7 +51,8 @@ def horizontal_check(stance, ft, source):
     tol = 1e-9 * stance.scale()
     if res > tol:
         return RawResult(None, "infeasible", math.nan, "closed-form",
-                         message=unbalanced_message(source, res))
+                         message=unbalanced_message(source, res),
+                         extras={"certified": "exact (unbalanced tangential forces)"})
     return None
 
 
@@ -106,6 +107,6 @@ SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (3)-(4)", friction="none", solve=solve,
     options={}, level_ground_only=True, min_contacts=3, enforces=(),
-    batch=batch, batch_solver="closed-form",
+    batch=batch, batch_solver="closed-form", confirm_infeasible=None,
     summary="tangential forces prescribed (or min-norm), normal forces f_z = A⁺w",
 ))

@@ -194,3 +194,105 @@ def kkt_residual(stance, forces, friction, Q=None, p=None, tol=1e-7):
     ub = np.full(M.shape[1], np.inf)
     res = lsq_linear(M, -g, bounds=(lb, ub), lsmr_tol="auto", tol=1e-14, max_iter=10_000)
     return float(np.linalg.norm(M @ res.x + g) / max(1.0, np.linalg.norm(g)))
+
+
+# --- required friction, independently: polygonal cones, HiGHS simplex, plain bisection -----
+def _highs_lp(A_eq, b_eq, A_ub, b_ub):
+    """Feasibility of {x : A_eq x = b_eq, A_ub x ≤ b_ub} by HiGHS: True/False/None.  Tried
+    with the dual simplex, then with presolve off, then with HiGHS's interior point (IPX)."""
+    n = A_eq.shape[1]
+    A = np.vstack([A_eq, A_ub]) if len(A_ub) else A_eq
+    lower = np.concatenate([b_eq, np.full(len(A_ub), -highspy.kHighsInf)])
+    upper = np.concatenate([b_eq, b_ub]) if len(A_ub) else b_eq
+    Ac = sp.csc_matrix(A)
+    for options in ({"solver": "simplex"}, {"solver": "simplex", "presolve": "off"},
+                    {"solver": "ipm"}):
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        for k, v in options.items():
+            h.setOptionValue(k, v)
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = n, A.shape[0]
+        lp.col_cost_ = np.zeros(n)
+        lp.col_lower_ = np.full(n, -highspy.kHighsInf)
+        lp.col_upper_ = np.full(n, highspy.kHighsInf)
+        lp.row_lower_, lp.row_upper_ = lower, upper
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = Ac.indptr, Ac.indices, Ac.data
+        h.passModel(lp)
+        h.run()
+        ms = h.getModelStatus()
+        if ms == highspy.HighsModelStatus.kOptimal:
+            return True
+        if ms in (highspy.HighsModelStatus.kInfeasible, highspy.HighsModelStatus.kUnboundedOrInfeasible):
+            return False            # a zero objective cannot be unbounded
+    return None
+
+
+def polygon_feasible(stance, lam, *, cone="exact", sides=256, inner=False, slack=0.0):
+    """Is the stance feasible with friction λ·μᵢ when every cone is replaced by a polygon?
+
+    ``cone="exact"``: a regular polygon of ``sides`` facets, tangent to the circle (outer,
+    contains the cone) or, with ``inner=True``, with its vertices on it (inside the cone);
+    ``cone="pyramid"``: the inscribed pyramid itself (|t_k·f| ≤ λ μ/√2 n·f).  ``slack``
+    [N] relaxes every inequality (friction, bounds, torque) by that much.  Built from the
+    stance's plain numbers with this module's own frames and grasp matrix."""
+    E, e, C, d = linear_constraints(stance, "none")
+    rows, rhs = [], []
+    for i, (c, (t1, t2, nn)) in enumerate(zip(stance.contacts, _frames(stance))):
+        if stance.fixed and i in stance.fixed:
+            continue
+        if math.isinf(lam):             # unlimited friction: only n·f ≥ 0
+            r = np.zeros(3 * stance.n)
+            r[3 * i:3 * i + 3] = -nn
+            rows.append(r)
+            rhs.append(slack)
+            continue
+        if cone == "pyramid":
+            dirs, k = [t1, -t1, t2, -t2], lam * c.mu / math.sqrt(2)
+        else:
+            ang = 2 * math.pi * (np.arange(sides) + 0.5) / sides
+            dirs = [math.cos(a) * t1 + math.sin(a) * t2 for a in ang]
+            k = lam * c.mu * (math.cos(math.pi / sides) if inner else 1.0)
+        for v in dirs:
+            r = np.zeros(3 * stance.n)
+            r[3 * i:3 * i + 3] = (v - k * nn) / (1.0 + k)      # row scaled to O(1) for any λ
+            rows.append(r)
+            rhs.append(slack)          # (generous: the unscaled row relaxed by ≥ slack)
+    A_ub = np.vstack([C, np.array(rows)]) if len(C) else np.array(rows)
+    b_ub = np.concatenate([d + slack, np.array(rhs)])
+    return _highs_lp(E, e, A_ub, b_ub)
+
+
+def polygon_required_friction(stance, *, cone="exact", slack=0.0, inner=False, iters=60,
+                              cap=1e7):
+    """λ* of :func:`polygon_feasible` by bisection (in log λ once bracketed); inf when
+    infeasible at ``cap``; None when HiGHS does not decide somewhere."""
+    feas = lambda lam: polygon_feasible(stance, lam, cone=cone, slack=slack, inner=inner)  # noqa: E731
+    if feas(math.inf) is False:
+        return math.inf
+    f0 = feas(0.0)
+    if f0 is None:
+        return None
+    if f0:
+        return 0.0
+    hi = 1.0
+    while True:
+        f = feas(hi)
+        if f is None:
+            return None
+        if f:
+            break
+        hi *= 10.0
+        if hi > cap:
+            return math.inf
+    lo = 0.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi) if lo == 0.0 or hi / lo > 2 else math.sqrt(lo * hi)
+        if lo > 0 and hi / lo < 1 + 1e-10:
+            break
+        f = feas(mid)
+        if f is None:
+            return None
+        lo, hi = (lo, mid) if f else (mid, hi)
+    return hi

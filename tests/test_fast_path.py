@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import forcealloc as fa
 from forcealloc import batch as B
-from forcealloc.formulations import _ipm
+from forcealloc.conic import ipm as _ipm
 
 from conftest import random_stance
 

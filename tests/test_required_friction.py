@@ -68,7 +68,7 @@ def test_threshold_separates_feasible_from_infeasible(seed, cone, method):
 def test_infeasible_for_any_friction():
     s = fa.Stance(contacts=four_feet(), load=fa.Wrench(force=(0, 0, -200), moment=(0, 200, 0)))
     r = fa.required_friction(s)
-    assert r.status == "infeasible" and math.isnan(r.mu)
+    assert r.status == "infeasible" and r.mu == math.inf     # inf: no friction coefficient works
     assert "any friction" in r.message
     assert np.all(np.isnan(r.forces))
 

@@ -1,7 +1,7 @@
-r"""The batched interior-point method of :mod:`._ipm`, compiled (numba) one problem at a time.
+r"""The batched interior-point method of :mod:`.ipm`, compiled (numba) one problem at a time.
 
 Same algorithm, same formulas, same termination and certificates as the numpy loop of
-:func:`._ipm.solve_batch` (read its docstring for the mathematics): Mehrotra
+:func:`.ipm.solve_batch` (read its docstring for the mathematics): Mehrotra
 predictor–corrector, Nesterov–Todd scaling of the linear rows and Q³ blocks, the Newton
 system reduced to M = P + Gᵀ W⁻² G (k × k, Cholesky with Clarabel-style static
 regularisation), one refinement step on the combined direction, step 0.99 × the step to the

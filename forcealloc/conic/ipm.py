@@ -1,6 +1,6 @@
 r"""A batched primal-dual interior-point method for many small cone QPs at once (numpy).
 
-The fast path of :func:`forcealloc.solve_cycle` solves every sample of a gait cycle that has
+The fast path of :func:`forcealloc.solve_cycle` (and :func:`forcealloc.required_friction`) solves every sample of a gait cycle that has
 the same *structure* (number of free contacts, which bounds and torque limits are finite) as
 one batch: B independent problems
 
@@ -20,7 +20,7 @@ Algorithm
 ---------
 The Mehrotra predictor–corrector method with Nesterov–Todd scaling of CVXOPT's ``coneqp``
 (L. Vandenberghe, "The CVXOPT linear and quadratic cone program solvers", 2010, §§ 7–8),
-without iterative refinement:
+with one step of iterative refinement of the combined direction:
 
 * scaling W (symmetric, a cone automorphism) with W z = W⁻¹ s = λ;
   linear rows w = √(s/z); a Q³ block W = η [w̄₀, w̄₁ᵀ; w̄₁, I + w̄₁w̄₁ᵀ/(1 + w̄₀)] with
@@ -49,7 +49,7 @@ A converged problem stops moving (its step is zeroed) while the others continue.
 
 Two implementations of exactly this algorithm: the lock-step numpy loop here (the
 reference; every operation vectorised over the batch) and the numba kernel of
-:mod:`._ipm_kernel` (one problem at a time, in cache), which :func:`solve_batch` uses when
+:mod:`.ipm_kernel` (one problem at a time, in cache), which :func:`solve_batch` uses when
 numba is importable.  The tests run both on the same problems: same statuses, same
 iteration counts, same iterates to round-off.  The polish is shared.
 """
@@ -89,7 +89,7 @@ class IPMResult:
     z: np.ndarray          # (B, l + 3q)  multipliers of G u ≤_K h
     status: np.ndarray     # (B,) OPTIMAL / INFEASIBLE / UNKNOWN
     iterations: np.ndarray  # (B,)
-    polished: np.ndarray   # (B,) the optimum was polished (see _polish)
+    polished: np.ndarray   # (B,) the optimum was polished (see :func:`_polish`)
 
 
 # --- cone algebra (vectors are (B, l + 3q): linear part, then the Q³ blocks) ----------------
@@ -262,12 +262,12 @@ def _interior(x, l, q):
 
 
 def _kernel():
-    """The compiled kernel (:mod:`._ipm_kernel`), or None without numba."""
+    """The compiled kernel (:mod:`.ipm_kernel`), or None without numba."""
     try:
-        from . import _ipm_kernel
+        from . import ipm_kernel
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
-    return _ipm_kernel
+    return ipm_kernel
 
 
 def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
@@ -275,7 +275,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
                 compiled: bool | None = None) -> IPMResult:
     """Solve every problem of the batch (module docstring).
 
-    ``compiled``: run the numba kernel of :mod:`._ipm_kernel` (same algorithm, one problem at
+    ``compiled``: run the numba kernel of :mod:`.ipm_kernel` (same algorithm, one problem at
     a time) instead of the lock-step numpy loop; default: when numba is importable."""
     l, q = prob.l, prob.q
     B, m, k = prob.G.shape
@@ -436,7 +436,7 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
     constraint is weakly active.)  Where a weakly active constraint makes the first guess
     wrong, up to ``passes`` guesses are tried, each dropping the rows (blocks) whose
     multiplier left the dual cone and adding those the polished point violates — as the
-    per-stance :func:`._polish.polish` does."""
+    per-stance :func:`.polish.polish` does."""
     l, q = prob.l, prob.q
     idx = np.flatnonzero(res.status == OPTIMAL)
     z0, s0 = res.z[idx], res.s[idx]
