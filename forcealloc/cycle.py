@@ -49,6 +49,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from . import _args
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .solution import Solution
@@ -284,7 +285,9 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
         done = st != B.FALLBACK
         rows = idx[done]
         forces[rows[:, None], contact_leg[rows[:, None], grp.free_index[done]]] = res.forces[done]
-        fr = done[grp.fixed_rows]
+        # fixed forces only where the sample is solved: an infeasible sample has no
+        # distribution at all (NaN everywhere, as its Solution and the reference path say)
+        fr = (st == "optimal")[grp.fixed_rows]
         if fr.any():
             k_fixed = idx[grp.fixed_rows[fr]]
             forces[k_fixed, contact_leg[k_fixed, grp.fixed_contacts[fr]]] = grp.fixed_values[fr]
@@ -352,12 +355,15 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
 
     stances, times, legs, support, gc = _as_cycle(cycle)
     spec = get_method(method)
+    solver = _args.solver_name(solver, "solve_cycle")
+    diagnose = _args.boolean(diagnose, "diagnose", "solve_cycle")
+    stop_on_failure = _args.boolean(stop_on_failure, "stop_on_failure", "solve_cycle")
     spec.check_options(options)
-    if continuity not in ("auto", "delta", "previous", "delta+previous", "none"):
-        raise ProblemError(f"continuity must be 'auto', 'delta', 'previous', 'delta+previous' or 'none', "
-                           f"got {continuity!r}")
-    if backend not in ("auto", "fast", "cvxpy"):
-        raise ProblemError(f"backend must be 'auto', 'fast' or 'cvxpy', got {backend!r}")
+    if "solver_options" in options:
+        options["solver_options"] = _args.solver_options(options["solver_options"], "solve_cycle")
+    _args.choice(continuity, "continuity", ("auto", "delta", "previous", "delta+previous", "none"),
+                 "solve_cycle")
+    _args.choice(backend, "backend", ("auto", "fast", "cvxpy"), "solve_cycle")
     use_prev = "previous" in continuity or (
         continuity == "auto" and (spec.name == "jung_baek_opt" or options.get("w_c", 0)))
     use_delta = "delta" in continuity or (continuity == "auto" and gc is not None and gc.blend == "delta")

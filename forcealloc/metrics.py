@@ -45,6 +45,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .cycle import CycleSolution, solve_cycle
+from . import _args
 from .errors import ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
@@ -137,6 +138,12 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
                 solution: CycleSolution | None = None, **options) -> float:
     """Smallest ground μ at which ``method`` solves every sample of ``cycle`` (module doc)."""
     spec = get_method(method)
+    solver = _args.solver_name(solver, "walkable_mu")
+    rtol = _args.number(rtol, "rtol", "walkable_mu", lo=0.0, hi=0.5, lo_open=True)
+    if solution is not None and not (isinstance(solution, CycleSolution) and solution.method == spec.name):
+        raise ProblemError(f"walkable_mu: solution must be the CycleSolution of {spec.name!r} on this "
+                           f"cycle (from fa.solve_cycle), or None; got {type(solution).__name__}")
+    spec.check_options(options)
     if "friction" not in spec.enforces or spec.friction == "none":
         cs = solution if solution is not None else solve_cycle(cycle, method, solver, **options)
         return cycle_metrics(cs)["required_mu"] if cs.ok else math.nan
@@ -180,9 +187,22 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     level = all(s.is_level for s in stances)
     if methods is None:
         methods = [m for m in method_names() if level or not get_method(m).level_ground_only]
+    if isinstance(methods, str) or not isinstance(methods, Iterable):
+        raise ProblemError(f"compare: methods must be a list of registry names or None, got {methods!r:.60}")
     methods = list(methods)
+    if not methods:
+        raise ProblemError("compare: methods is empty; name at least one method, or pass None for "
+                           "every method that applies")
     for m in methods:
         get_method(m)
+    solver = _args.solver_name(solver, "compare")
+    walkable = _args.boolean(walkable, "walkable", "compare")
+    return_solutions = _args.boolean(return_solutions, "return_solutions", "compare")
+    rtol = _args.number(rtol, "rtol", "compare", lo=0.0, hi=0.5, lo_open=True)
+    if method_options is not None and (not isinstance(method_options, Mapping) or not all(
+            isinstance(v, Mapping) for v in method_options.values())):
+        raise ProblemError("compare: method_options must be a dict {method: {option: value}}, "
+                           f"got {method_options!r:.60}")
     method_options = dict(method_options or {})
     unknown = set(method_options) - set(methods)
     if unknown:

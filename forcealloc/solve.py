@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _args
 from .errors import ForceAllocError, NoSolutionFound, NotApplicable, ProblemError, SolverError
 from .registry import RawResult, get_method
 from .solution import FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
@@ -64,7 +65,12 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
     t0 = time.perf_counter()
     _check_stance(stance)
     spec = get_method(method)
+    solver = _args.solver_name(solver, "solve")
+    strict = _args.boolean(strict, "strict", "solve")
+    diagnose = _args.boolean(diagnose, "diagnose", "solve")
     spec.check_options(options)
+    if "solver_options" in options:
+        options["solver_options"] = _args.solver_options(options["solver_options"], "solve")
     if spec.level_ground_only and not stance.is_level:
         tilted = [stance.names[i] for i, c in enumerate(stance.contacts) if not c.is_level]
         raise NotApplicable(
@@ -205,6 +211,10 @@ def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
                 message += "; " + req.explain()
     elif status == "unbounded" and not message:
         message = "the objective is unbounded (internal forces can grow without limit; bound fz_max)"
+    elif status in ("inaccurate", "error") and not message:
+        why = extras.get("cvxpy_status", status)
+        message = (f"{raw.solver} stopped without reaching its tolerances (status {why!r}); the "
+                   "forces, where given, are its last iterate, not a certified optimum")
     sol = Solution(
         forces=forces,
         status=status,  # type: ignore[arg-type]

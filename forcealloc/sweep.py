@@ -125,6 +125,22 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     """
     import pandas as pd
 
+    from . import _args
+
+    if not callable(fn):
+        raise ProblemError(f"sweep: fn must be a function fn(**point) -> dict, got {fn!r:.60}")
+    if client is not None and not callable(getattr(client, "submit", None)):
+        raise ProblemError(f"sweep: client must be a dask.distributed.Client or None, got {client!r:.60}")
+    progress = _args.boolean(progress, "progress", "sweep")
+    resume = _args.boolean(resume, "resume", "sweep")
+    if chunk is not None:
+        chunk = _args.integer(chunk, "chunk", "sweep", lo=1)
+    retries = _args.integer(retries, "retries", "sweep", lo=0)
+    if out is not None and (not isinstance(out, (str, Path)) or not str(out).strip()
+                            or not Path(out).name):
+        raise ProblemError(f"sweep: out must be a file path (str or Path) or None, got {out!r:.60}")
+    if resume and out is None:
+        raise ProblemError("sweep: resume=True needs out=... (the file whose parts are resumed)")
     points = grid_points(grid)
     names = list(grid)
     out_path = Path(out) if out is not None else None

@@ -39,6 +39,7 @@ import numpy as np
 import cvxpy as cp
 
 from forcealloc.errors import ProblemError, SolverError
+from forcealloc.objective import physical_quadratic, quadratic_objective, scaled_quadratic
 from forcealloc.registry import RawResult
 from forcealloc.stance import Stance, grasp_matrix
 
@@ -275,78 +276,6 @@ def clear_cache() -> None:
         _STATS.update(builds=0, hits=0)
 
 
-# --- objective ------------------------------------------------------------------------
-def _square(value: Any, n3: int, name: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0:
-        a = float(a) * np.eye(n3)
-    elif a.shape == (n3,):
-        a = np.diag(a)
-    if a.shape != (n3, n3):
-        raise ProblemError(f"{name} must be a scalar, ({n3},) diagonal or ({n3}, {n3}) matrix, "
-                           f"got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ProblemError(f"{name} must be finite")
-    return a
-
-
-def quadratic_objective(stance: Stance, options: Mapping[str, Any]):
-    """Parse ``Q``, ``p``, ``w_c`` options into (Q, p, w_c) over all 3n force components.
-
-    ``Q``: scalar, (3n,) diagonal or (3n, 3n) symmetric PSD (default I); ``p``: (3n,)
-    (default 0); ``w_c`` ≥ 0 continuity weight against ``stance.previous`` (default 0).
-    """
-    n3 = 3 * stance.n
-    Q = _square(options.get("Q", 1.0), n3, "Q")
-    if not np.allclose(Q, Q.T, rtol=1e-10, atol=1e-12 * max(1.0, np.max(np.abs(Q)))):
-        raise ProblemError("Q must be symmetric; pass (Q + Q.T) / 2")
-    Q = 0.5 * (Q + Q.T)
-    p = np.asarray(options.get("p", np.zeros(n3)), dtype=float)
-    if p.ndim == 0:
-        p = np.full(n3, float(p))
-    if p.shape != (n3,) or not np.all(np.isfinite(p)):
-        raise ProblemError(f"p must be a finite ({n3},) vector (3 components per contact)")
-    w_c = options.get("w_c", 0.0)
-    try:
-        w_c = float(w_c)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"w_c must be a number >= 0, got {w_c!r}") from exc
-    if not math.isfinite(w_c) or w_c < 0:
-        raise ProblemError(f"w_c (continuity weight) must be finite and >= 0, got {w_c}")
-    if w_c > 0 and stance.previous is None:
-        raise ProblemError("w_c > 0 needs Stance.previous (the previous sample's (n, 3) forces); "
-                           "pass previous=... or set w_c=0")
-    return Q, p, w_c
-
-
-def physical_quadratic(stance: Stance, forces: np.ndarray, Q, p, w_c) -> float:
-    """½GᵀQG + pᵀG + ½w_c‖G − G_prev‖² of (n, 3) forces."""
-    G = np.asarray(forces, dtype=float).reshape(-1)
-    val = 0.5 * G @ Q @ G + p @ G
-    if w_c:
-        d = G - stance.previous.reshape(-1)
-        val += 0.5 * w_c * d @ d
-    return float(val)
-
-
-def scaled_quadratic(stance: Stance, sigma: float, Q, p, w_c):
-    """(L, q) of the scaled objective over the free contacts (see module docstring)."""
-    free = stance.free
-    cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
-    fixed_idx = np.array([3 * i + k for i in (stance.fixed or {}) for k in range(3)], dtype=int)
-    Qf = Q[np.ix_(cols, cols)] + w_c * np.eye(len(cols))
-    q = p[cols].copy()
-    if fixed_idx.size:
-        q += Q[np.ix_(cols, fixed_idx)] @ stance.fixed_forces().reshape(-1)[fixed_idx]
-    if w_c:
-        q -= w_c * stance.previous.reshape(-1)[cols]
-    lam, V = np.linalg.eigh(Qf)
-    if lam.min() < -1e-9 * max(1.0, abs(lam.max())):
-        raise ProblemError(f"Q must be positive semidefinite (smallest eigenvalue {lam.min():.3g})")
-    L = np.sqrt(np.clip(lam, 0.0, None))[:, None] * V.T
-    return L, q / sigma
-
-
 # --- the same problem as plain arrays (for polishing) -------------------------------------
 def conic_data(stance: Stance, shape: Shape, *, L: np.ndarray | None = None,
                q: np.ndarray | None = None) -> ConicData:
@@ -386,7 +315,12 @@ def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=N
                 cvx_status = prob.problem.status
             except cp.error.SolverError as exc:
                 cvx_status, failure = cp.SOLVER_ERROR, exc
-            except Exception as exc:  # backend bug or bad option: wrap, never leak
+            except (TypeError, ValueError, KeyError) as exc:
+                if opts:                      # the user's settings, rejected by the solver
+                    raise ProblemError(f"solver_options {opts!r} were rejected by {solver}: "
+                                       f"{type(exc).__name__}: {exc}") from exc
+                raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
+            except Exception as exc:  # backend bug: wrap, never leak
                 raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
             status = CVXPY_STATUS.get(cvx_status, "error")
             if status in ("optimal", "infeasible", "unbounded"):
@@ -414,16 +348,25 @@ def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=N
 
 
 _HIGHS_BANNER_SHOWN = False
+_HIGHS_BANNER_LOCK = threading.Lock()
 
 
 def _swallow_highs_banner() -> None:
     """HiGHS prints a copyright banner to the C-level stdout the first time a ``Highs`` object
     is made in a process; make that first one here with stdout pointed at /dev/null so it does
-    not land in the middle of tables and progress bars."""
+    not land in the middle of tables and progress bars (once, under a lock: the file
+    descriptor is process-wide)."""
     global _HIGHS_BANNER_SHOWN
     if _HIGHS_BANNER_SHOWN:
         return
-    _HIGHS_BANNER_SHOWN = True
+    with _HIGHS_BANNER_LOCK:
+        if _HIGHS_BANNER_SHOWN:
+            return
+        _swallow()
+        _HIGHS_BANNER_SHOWN = True
+
+
+def _swallow() -> None:
     try:
         import os
         import sys
@@ -473,6 +416,11 @@ def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -
             problem.solve(solver=solver, warm_start=False, **opts)   # see ParametricProblem.solve
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed{' on ' + what if what else ''}: {exc}") from exc
+    except (TypeError, ValueError, KeyError) as exc:
+        if solver_options:                    # the user's settings, rejected by the solver
+            raise ProblemError(f"solver_options {dict(solver_options)!r} were rejected by {solver}: "
+                               f"{type(exc).__name__}: {exc}") from exc
+        raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
     except Exception as exc:
         raise SolverError(f"{solver} raised {type(exc).__name__}: {exc}") from exc
     stats = problem.solver_stats

@@ -17,7 +17,7 @@ so each problem keeps k = 3m − 6 variables (+1 for the LP margin) and only ine
 * ``cone``:  (μᵢ nᵢ·gᵢ, t1ᵢ·gᵢ, t2ᵢ·gᵢ) ∈ Q³
 * bounds  −nᵢ·gᵢ ≤ −fz_minᵢ/σ,  nᵢ·gᵢ ≤ fz_maxᵢ/σ (finite ones);  torque  ±T_k gᵢ ≤ τ_k/σ;
 * objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
-  :func:`._cvxpy.quadratic_objective`); ``margin``: maximise s ≥ 0.
+  :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise s ≥ 0.
 
 Stances whose free contacts do not span the six equilibrium equations (rank A < 6:
 collinear feet, fewer than three contacts), every sample the IPM neither solves to its
@@ -46,29 +46,11 @@ OBJECTIVE_OPTIONS = ("Q", "p")
 
 
 def _objective(batch: StanceBatch, options):
-    """(Hf (3m, 3m), q (B, 3m) scaled) of the quad objective over the free contacts, or raise
-    ProblemError.  The default Q = I, p = 0 couples nothing, so any batch will do; a given
-    ``Q``/``p`` needs a ``uniform`` batch (``solve_cycle`` groups by contacts then)."""
-    if not any(k in options for k in OBJECTIVE_OPTIONS):
-        return np.eye(3 * batch.m), np.zeros((batch.B, 3 * batch.m))
-    from forcealloc.formulations._cvxpy import quadratic_objective
+    """(Hf (3m, 3m), q (B, 3m) scaled) of the quad objective over the free contacts
+    (:func:`forcealloc.objective.free_quadratic`)."""
+    from forcealloc.objective import free_quadratic
 
-    Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in OBJECTIVE_OPTIONS
-                                                     if k in options})
-    free = list(batch.free)
-    cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
-    fixed = [i for i in range(batch.n) if i not in batch.free]
-    fcols = np.array([3 * i + k for i in fixed for k in range(3)], dtype=int)
-    Hf = Q[np.ix_(cols, cols)]
-    lam = np.linalg.eigvalsh(Hf)
-    if lam.min() < -1e-9 * max(1.0, abs(lam.max())):
-        from forcealloc.errors import ProblemError
-
-        raise ProblemError(f"Q must be positive semidefinite (smallest eigenvalue {lam.min():.3g})")
-    q = np.broadcast_to(p[cols], (batch.B, len(cols))).copy()
-    if fcols.size:
-        q += batch.fixed_forces.reshape(batch.B, -1)[:, fcols] @ Q[np.ix_(cols, fcols)].T
-    return Hf, q / batch.sigma[:, None]
+    return free_quadratic(batch, options)
 
 
 def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> np.ndarray:
@@ -77,7 +59,7 @@ def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> 
     B = batch.B
     if not any(k in options for k in OBJECTIVE_OPTIONS):
         return 0.5 * (np.sum(free_forces.reshape(B, -1) ** 2, axis=1) + batch.fixed_sq)
-    from forcealloc.formulations._cvxpy import quadratic_objective
+    from forcealloc.objective import quadratic_objective
 
     Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in OBJECTIVE_OPTIONS
                                                      if k in options})

@@ -85,6 +85,14 @@ def _qp(dim: int, rows: int):
         return _CACHE[key]
 
 
+def parse_axis(options):
+    """The ``axis`` option: None, "x" or "y"."""
+    axis = options.get("axis")
+    if axis is not None and not (isinstance(axis, str) and axis in ("x", "y")):
+        raise ProblemError(f"{NAME}: axis must be 'x', 'y' or None, got {axis!r:.60}")
+    return axis
+
+
 def reduced_problem(stance, options):
     """Everything of eqs. (6)–(28) for this stance, in σ-scaled units (a dict)."""
     Q, p, w_c = C.quadratic_objective(stance, options)
@@ -100,11 +108,9 @@ def reduced_problem(stance, options):
                              "k = F̃_a/F̃_z is undefined and f_z >= 0 cannot hold")
         return out
     kx, ky = Wt[0] / Wt[2], Wt[1] / Wt[2]
-    axis = options.get("axis")
+    axis = parse_axis(options)
     if axis is None:
         axis = "y" if abs(ky) >= abs(kx) else "x"
-    if axis not in ("x", "y"):
-        raise ProblemError(f"axis must be 'x', 'y' or None, got {axis!r}")
     a, b = (0, 1) if axis == "x" else (1, 0)
     k = kx if axis == "x" else ky
     mu = stance.mu[free]
@@ -189,9 +195,13 @@ def interval(BN: np.ndarray, r: np.ndarray) -> tuple[float, float]:
 
 
 def solve(stance, solver, options):
+    from forcealloc._args import optional_boolean
+
     t0 = time.perf_counter()
     if solver is not None:
         C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)  # reject unknown names even if unused
+    parse_axis(options)                                    # every option checked up front
+    optional_boolean(options.get("closed_form", None), "closed_form", NAME)
     red = reduced_problem(stance, options)
     extras = {k: red[k] for k in ("axis", "k", "mu_star", "sizes") if k in red}
     name = "closed-form"
@@ -200,7 +210,9 @@ def solve(stance, solver, options):
         return RawResult(None, "infeasible", math.nan, name, message=red["infeasible"], extras=extras)
     rr, sigma = red["rr"], red["sigma"]
     dim = rr.dim
-    closed = options.get("closed_form", None)
+    from forcealloc._args import optional_boolean
+
+    closed = optional_boolean(options.get("closed_form", None), "closed_form", NAME)
     if closed is True and dim != 1:
         raise NotApplicable(f"closed_form=True needs exactly one free variable; this stance has {dim} "
                             "(three free feet give one)")
@@ -295,11 +307,12 @@ def batch(stance_batch, options):
     b = stance_batch
     B, m = b.B, b.m
     out = BatchResult.empty(b, "closed-form")
-    if not b.level or m != 3 or options.get("closed_form", None) is False:
+    from forcealloc._args import optional_boolean
+
+    if not b.level or m != 3 or optional_boolean(options.get("closed_form", None), "closed_form",
+                                                 NAME) is False:
         return out
-    axis = options.get("axis")
-    if axis not in (None, "x", "y"):
-        raise ProblemError(f"axis must be 'x', 'y' or None, got {axis!r}")
+    axis = parse_axis(options)
     from . import _chen_kernel as K
     from ._fast import _objective, physical_objective
 

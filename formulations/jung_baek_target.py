@@ -42,6 +42,8 @@ NAME = "jung_baek_target"
 
 def parse_alpha(options):
     alpha = options.get("alpha", 0.5)
+    if isinstance(alpha, (bool, np.bool_)):
+        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}")
     try:
         alpha = float(alpha)
     except (TypeError, ValueError) as exc:
@@ -51,12 +53,18 @@ def parse_alpha(options):
     return alpha
 
 
+def parse_normalize(options) -> bool:
+    from forcealloc._args import boolean
+
+    return boolean(options.get("normalize", True), "normalize", NAME)
+
+
 def target_normals(stance, options):
     """(ft, source, A, w, f_z, p, F_act) of the target-vector solution, eqs. (5)-(6)."""
     alpha = parse_alpha(options)
     ft, source, A, w, Ap, fz_pi = pseudo_inverse_normals(stance)
     F_act = np.hypot(ft[:, 0], ft[:, 1])
-    if options.get("normalize", True):
+    if parse_normalize(options):
         na = float(np.linalg.norm(F_act))
         F_act = F_act * (float(np.linalg.norm(fz_pi)) / na) if na > 0 else F_act
     p = alpha * F_act + (1.0 - alpha) * fz_pi
@@ -88,7 +96,7 @@ def batch(stance_batch, options):
     status, forces, obj = res.status, res.forces, res.objective
     ft, source, A, w, Ap, fz_pi, hres = pinv_batch(b)
     F_act = np.hypot(ft[..., 0], ft[..., 1])
-    if options.get("normalize", True):
+    if parse_normalize(options):
         na = np.linalg.norm(F_act, axis=1)
         scale = np.where(na > 0, np.linalg.norm(fz_pi, axis=1) / np.where(na > 0, na, 1.0), 1.0)
         F_act = F_act * scale[:, None]

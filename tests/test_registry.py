@@ -96,10 +96,26 @@ def test_solver_options_do_not_leak_between_calls(quad_stance):
     assert b.status == "optimal"
 
 
-def test_backend_failure_is_wrapped(quad_stance):
-    sol = fa.solve(quad_stance, method="socp_cone", solver_options={"no_such_setting": 1})
-    assert sol.status == "error" and sol.message
+def test_rejected_solver_setting_is_a_bad_argument(quad_stance):
+    """A setting the solver does not know is the caller's mistake: ProblemError naming
+    solver_options, with the solver's own exception as the cause."""
+    with pytest.raises(fa.ProblemError, match="solver_options") as exc:
+        fa.solve(quad_stance, method="socp_cone", solver_options={"no_such_setting": 1})
+    assert exc.value.__cause__ is not None
+
+
+def test_backend_failure_is_wrapped(quad_stance, monkeypatch):
+    """A backend that raises (not a bad argument) gives status error, or SolverError with
+    the original as its cause under strict=True — never a bare exception."""
+    import cvxpy as cp
+
+    def boom(self, *a, **k):
+        raise RuntimeError("simulated backend crash")
+
+    monkeypatch.setattr(cp.Problem, "solve", boom)
+    sol = fa.solve(quad_stance, method="socp_cone")
+    assert sol.status == "error" and "simulated backend crash" in sol.message
     assert np.all(np.isnan(sol.forces))
     with pytest.raises(fa.SolverError) as exc:
-        fa.solve(quad_stance, method="socp_cone", strict=True, solver_options={"no_such_setting": 1})
+        fa.solve(quad_stance, method="socp_cone", strict=True)
     assert exc.value.__cause__ is not None

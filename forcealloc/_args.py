@@ -1,0 +1,91 @@
+"""Argument checks shared by the public entry points: one message style, one error type.
+
+Every check raises :class:`~forcealloc.ProblemError` naming the argument, what it got and
+what it takes — never a bare TypeError or ValueError from deep inside numpy or a solver.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .errors import ProblemError
+
+__all__ = ["boolean", "optional_boolean", "choice", "number", "integer", "solver_name",
+           "solver_options"]
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def boolean(value: Any, name: str, where: str = "") -> bool:
+    """``value`` as a bool; only True/False (and numpy booleans) are accepted."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ProblemError(f"{where + ': ' if where else ''}{name} must be True or False, "
+                       f"got {_show(value)}")
+
+
+def optional_boolean(value: Any, name: str, where: str = "") -> bool | None:
+    """None, True or False."""
+    return None if value is None else boolean(value, name, where)
+
+
+def choice(value: Any, name: str, choices: Iterable[str], where: str = "") -> str:
+    """One of ``choices`` (strings)."""
+    choices = tuple(choices)
+    if isinstance(value, str) and value in choices:
+        return value
+    raise ProblemError(f"{where + ': ' if where else ''}{name} must be one of "
+                       f"{', '.join(map(repr, choices))}, got {_show(value)}")
+
+
+def number(value: Any, name: str, where: str = "", *, lo: float = -math.inf, hi: float = math.inf,
+           lo_open: bool = False, hi_open: bool = False, finite: bool = True) -> float:
+    """A real number (not a bool) in [lo, hi] (open ends as asked), finite unless ``finite``
+    is False."""
+    pre = f"{where + ': ' if where else ''}{name}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
+        raise ProblemError(f"{pre} must be a number, got {_show(value)}")
+    x = float(value)
+    if math.isnan(x) or (finite and math.isinf(x)):
+        raise ProblemError(f"{pre} must be a finite number, got {x}")
+    if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise ProblemError(f"{pre} must be in {lb}{lo:g}, {hi:g}{rb}, got {x:g}")
+    return x
+
+
+def integer(value: Any, name: str, where: str = "", *, lo: int | None = None) -> int:
+    """An integer (not a bool), ≥ ``lo`` when given."""
+    pre = f"{where + ': ' if where else ''}{name}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Integral, np.integer)):
+        raise ProblemError(f"{pre} must be an integer, got {_show(value)}")
+    v = int(value)
+    if lo is not None and v < lo:
+        raise ProblemError(f"{pre} must be an integer >= {lo}, got {v}")
+    return v
+
+
+def solver_name(value: Any, where: str = "") -> str | None:
+    """None or a solver name (str)."""
+    if value is None or isinstance(value, str):
+        return value
+    raise ProblemError(f"{where + ': ' if where else ''}solver must be a solver name (a string such "
+                       f"as 'CLARABEL') or None for the method's default, got {_show(value)}")
+
+
+def solver_options(value: Any, where: str = "") -> dict[str, Any]:
+    """None or a dict {setting name: value} for the backend solver."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+        raise ProblemError(f"{where + ': ' if where else ''}solver_options must be a dict "
+                           f"{{setting name: value}} passed to the solver, got {_show(value)}")
+    return dict(value)
