@@ -42,6 +42,7 @@ first access of ``CycleSolution.solutions``), with the same checks and messages 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -103,6 +104,21 @@ class CycleSolution:
 
     def __len__(self) -> int:
         return len(self.status)
+
+    def __getstate__(self):
+        # a fast-path result builds its Solutions lazily from batch data that need not pickle:
+        # a copy carries the Solutions themselves
+        state = dict(self.__dict__)
+        state["_items"] = self.solutions
+        state.pop("_solutions", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        for name in ("forces", "status", "times", "support", "objective", "solve_time", "wall_time"):
+            a = self.__dict__.get(name)
+            if isinstance(a, np.ndarray):
+                a.setflags(write=False)
 
     @property
     def solutions(self) -> tuple[Solution, ...]:
@@ -407,7 +423,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
             if stop_on_failure and sol.status != "optimal":
                 n = int(k) + 1
                 break
-        lazy_items: Any = (lambda: _lazy_solutions(parts, spec, diagnose, fast_wall, items[:n]))
+        lazy_items: Any = functools.partial(_lazy_solutions, parts, spec, diagnose, fast_wall, items[:n])
     else:
         forces = np.full((Tn, L, 3), np.nan)
         status = np.empty(Tn, dtype=object)

@@ -7,7 +7,9 @@ torque limits and
     cone      ‖(t1ᵢ·fᵢ, t2ᵢ·fᵢ)‖ ≤ λ μᵢ nᵢ·fᵢ        or
     pyramid   |t_kᵢ·fᵢ| ≤ λ (μᵢ/√2) nᵢ·fᵢ,
 
-and such a distribution.  The feasible set grows with λ, so λ is bracketed, and the bracket
+and such a distribution; the answer ``mu`` = λ max μᵢ is the ground friction it needs (with
+the contacts' μ in their given proportions).  Internally λ is measured in units of the
+largest μᵢ, so the search covers the physical range of μ whatever the stance's μ.  The feasible set grows with λ, so λ is bracketed, and the bracket
 is **certified at both ends**:
 
 * the upper end is the friction a distribution *itself* needs — max over loaded contacts of
@@ -37,6 +39,7 @@ contacts that could only be held in the limit of infinite friction.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field
@@ -45,7 +48,7 @@ import numpy as np
 
 from .errors import ProblemError
 from .solution import FEASIBILITY_RTOL
-from .stance import Stance
+from .stance import Stance, _Frozen
 
 __all__ = ["required_friction", "FrictionRequirement", "feasibility", "Feasibility"]
 
@@ -60,7 +63,7 @@ ZERO = 1e-12
 
 
 @dataclass(frozen=True, eq=False)
-class FrictionRequirement:
+class FrictionRequirement(_Frozen):
     """Result of :func:`required_friction`.
 
     Attributes
@@ -176,7 +179,11 @@ class _Family:
 
         self.stance = stance
         self.friction = friction
-        self.batch = group([stance])[0]
+        b0 = group([stance])[0]
+        # friction in units of the largest μ: λ is then the answer itself (a ground μ), and
+        # the search grid is the physical range whatever the stance's μ (even 1e300)
+        self.mu_max = float(np.max(b0.mu))
+        self.batch = dataclasses.replace(b0, mu=b0.mu / self.mu_max)
         A, b = equilibrium(self.batch)
         self.A, self.b = A, b
         self.g0, self.Z, self.rank, self.inconsistency = nullspace_svd(A[0], b[0])
@@ -352,19 +359,17 @@ def feasibility(stance: Stance, cone: str = "exact", scale: float = 1.0) -> Feas
     fam = _Family(stance, "cone" if cone == "exact" else "pyramid")
     if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
         return Feasibility("infeasible", None, math.nan, "equilibrium has no solution")
-    ev = fam.evaluate([float(scale)])
-    if not np.isfinite(ev.need[0]):
-        certified = ev.certified(0) or ev.settle(0)
-    else:
-        certified = False
-    if np.isfinite(ev.need[0]) and ev.need[0] <= float(scale) * (1 + 1e-9):
-        return Feasibility("feasible", fam.full(ev.forces[0]), float(ev.need[0]), "margin problem")
-    if certified or ev.certified(0):
+    lam = float(scale) * fam.mu_max                     # in the family's units (largest μ = 1)
+    ev = fam.evaluate([lam])
+    if np.isfinite(ev.need[0]) and ev.need[0] <= lam * (1 + 1e-9):
+        return Feasibility("feasible", fam.full(ev.forces[0]), float(ev.need[0]) / fam.mu_max,
+                           "margin problem")
+    if ev.certified(0) or (not ev.conv[0] and ev.settle(0)):
         return Feasibility("infeasible", None, math.nan, "Farkas certificate")
     return Feasibility("unknown", None, math.nan, "no solver settled it")
 
 
-def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7,
+def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6,
                       max_iter: int = 400) -> FrictionRequirement:
     """The smallest friction (common scale λ on every μᵢ) with a feasible distribution.
 
@@ -375,7 +380,9 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     cone:
         ``"exact"`` (Coulomb cone) or ``"pyramid"`` (inscribed pyramid, μ/√2 per axis).
     rtol:
-        Relative width of the final certified bracket, in [1e-12, 0.5].
+        Relative width of the final certified bracket, in [1e-12, 0.5].  The default 1e-6
+        matches the truthfulness tolerance the distributions are verified to (a bracket
+        tighter than that would claim more than the verification checks).
     max_iter:
         Most values of λ to test (16 per round) before giving up with ``inaccurate``.
 
@@ -394,9 +401,10 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     nan = np.full((stance.n, 3), np.nan)
 
     def result(lam, forces, status="optimal", message="", it=0, bracket=(0.0, math.inf)):
-        return FrictionRequirement(mu=lam * mmax, scale=lam, mu_per_contact=lam * mus, forces=forces,
-                                   status=status, cone=cone, message=message, iterations=it,
-                                   bracket=(bracket[0] * mmax, bracket[1] * mmax), stance=stance)
+        # λ is in units of the largest μ (see _Family): it is the ground μ asked for
+        return FrictionRequirement(mu=lam, scale=lam / mmax, mu_per_contact=lam * (mus / mmax),
+                                   forces=forces, status=status, cone=cone, message=message,
+                                   iterations=it, bracket=bracket, stance=stance)
 
     if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
         return result(math.inf, nan, "infeasible", (
@@ -477,7 +485,7 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
         if math.isinf(hi) and lo >= LARGE_GRID[-1]:
             return result(math.inf, nan, "infeasible", (
                 "no finite friction holds the stance: the friction cones admit it only in the limit "
-                f"(certified infeasible at {LARGE_GRID[-1] * mmax:.3g}): some foot must carry "
+                f"(certified infeasible at mu = {LARGE_GRID[-1]:.3g}): some foot must carry "
                 "tangential force without normal force"), it, (lo, math.inf))
     stalls = 0
     while math.isfinite(hi) and hi > 0.0 and hi - lo > rtol * hi and it < max_iter:
@@ -491,14 +499,14 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-7
     if best is None or math.isinf(hi):
         return result(math.inf, nan if best is None else fam.full(best), "inaccurate", (
             f"no verified distribution was found ({undecided} values of the friction scale were "
-            f"undecided by every solver); certified infeasible below {lo * mmax:.6g}"), it,
+            f"undecided by every solver); certified infeasible below {lo:.6g}"), it,
             (lo, math.inf))
     F = fam.full(best)
     if hi <= 0.0 or hi - lo <= rtol * hi:
         return result(hi, F, it=it, bracket=(lo, hi))
     why = ("max_iter reached" if it >= max_iter else
            "values of the friction scale near the threshold were not certified by any solver")
-    return result(hi, F, "inaccurate", f"bracket [{lo * mmax:.6g}, {hi * mmax:.6g}] not closed to "
+    return result(hi, F, "inaccurate", f"bracket [{lo:.6g}, {hi:.6g}] not closed to "
                   f"rtol={rtol:g}: {why}", it, (lo, hi))
 
 

@@ -103,7 +103,14 @@ class GaitCycle:
         at = self.stance_at
         return dataclasses.replace(
             self, stances=tuple(s.with_mu(mu) for s in self.stances),
-            stance_at=None if at is None else (lambda t, mask=None: at(t, mask).with_mu(mu)))
+            stance_at=None if at is None else _WithMu(at, float(mu)))
+
+    def __getstate__(self):
+        # caches of solve_cycle (keyed by object ids, which a copy does not keep) stay behind
+        return {k: v for k, v in self.__dict__.items() if k not in ("_blend_cache", "_group_cache")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def contact_legs(self, k: int) -> list[int]:
         """Leg indices of the contacts of sample k."""
@@ -134,6 +141,57 @@ class GaitCycle:
             for leg in np.flatnonzero(self.support[k] != prev):
                 out.append((k, int(leg), "touch-down" if self.support[k, leg] else "lift-off"))
         return out
+
+
+# --- picklable callables (GaitCycle.stance_at, constant loads): no local closures, so a
+# cycle can be sent to a Dask worker or another process ---------------------------------------
+@dataclass(frozen=True)
+class ConstantLoad:
+    """``load(t)`` of a constant wrench."""
+
+    wrench: Wrench
+
+    def __call__(self, t: float) -> Wrench:
+        return self.wrench
+
+
+@dataclass(frozen=True)
+class _WithMu:
+    """``stance_at`` of a cycle on ground of another friction (``GaitCycle.with_mu``)."""
+
+    at: Callable
+    mu: float
+
+    def __call__(self, t: float, mask=None) -> Stance:
+        return self.at(t, mask).with_mu(self.mu)
+
+
+@dataclass(frozen=True, eq=False)
+class _CrawlStanceAt:
+    """``stance_at(t, mask)`` of a crawl: the schedule evaluated at one time."""
+
+    robot: Any
+    feet0: np.ndarray
+    lift: np.ndarray
+    swing_time: float
+    period: float
+    speed: float
+    direction: tuple
+    stride: float
+    swing_height: float
+    landing_heights: Any
+    mu: float
+    load: Callable[[float], Wrench]
+
+    def __call__(self, t: float, mask=None) -> Stance:
+        sup, pp, _, _, _ = schedule(self.feet0, self.lift, swing_time=self.swing_time,
+                                    period=self.period, speed=self.speed, direction=self.direction,
+                                    stride_world=self.stride, times=[t],
+                                    swing_height=self.swing_height,
+                                    landing_heights=self.landing_heights)
+        mask = sup[0] if mask is None else np.asarray(mask, dtype=bool)
+        return self.robot.stance(pp[0], self.mu, self.load(t), legs=list(np.flatnonzero(mask)),
+                                 time=float(t))
 
 
 # --- schedule ---------------------------------------------------------------------------
@@ -232,18 +290,9 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     support, p, v, a, events = schedule(
         feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=direction,
         stride_world=stride, times=times, swing_height=swing_height, landing_heights=landing_heights)
-    load_fn = load if callable(load) else (lambda t: load)
-
-    def positions_at(t):
-        sup, pp, _, _, _ = schedule(feet0, lift, swing_time=swing_time, period=period, speed=speed,
-                                    direction=direction, stride_world=stride, times=[t],
-                                    swing_height=swing_height, landing_heights=landing_heights)
-        return sup[0], pp[0]
-
-    def stance_at(t, mask=None):
-        sup, pp = positions_at(t)
-        mask = sup if mask is None else np.asarray(mask, dtype=bool)
-        return robot.stance(pp, mu, load_fn(t), legs=list(np.flatnonzero(mask)), time=float(t))
+    load_fn = load if callable(load) else ConstantLoad(load)
+    stance_at = _CrawlStanceAt(robot, feet0, lift, swing_time, period, speed, tuple(direction), stride,
+                               swing_height, landing_heights, mu, load_fn)
 
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
@@ -278,7 +327,7 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
     support, p, v, a, events = schedule(feet0, lift, swing_time=swing_time, period=period, speed=speed,
                                         direction=direction, stride_world=stride, times=times,
                                         swing_height=swing_height)
-    load_fn = load if callable(load) else (lambda t: load)
+    load_fn = load if callable(load) else ConstantLoad(load)
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,

@@ -1,122 +1,189 @@
-"""Per-cycle metrics and the formulation-comparison table (SPEC §6).
+"""Per-cycle metrics and the formulation-comparison table (``docs/conventions.md``, "Metrics").
 
-Definitions (one gait cycle, one method; "solved" = samples whose status is ``optimal``)
----------------------------------------------------------------------------------------
-``required_mu``
-    max over solved samples and feet of ‖f_t‖/f_n — the ground friction these forces need.
-``walkable_mu``
-    the smallest ground μ (one value for every foot) at which the method returns
-    ``optimal`` at *every* sample of the cycle.  For methods that take μ (they enforce
-    friction: LP, QP, SOCP, Chen, ``jung_baek_opt``) it is found by bisection on μ, re-solving
-    the whole cycle (continuity schemes included) at each step, down to μ = 1e-4 (a cycle
-    walkable there is reported as walkable at 1e-4); for methods whose forces
-    ignore μ (pseudo-inverse, target vector, analytical) it equals ``required_mu`` when every
-    sample is solved.  NaN when no μ up to 16 × the cycle's works.
-``min_normal``
-    smallest normal force over solved samples and feet [N] (negative = a foot pulls).
-``violations``
-    number of (sample, foot, family) violations of the exact cone at the cycle's μ, the
-    normal-force bounds and the torque limits, over solved samples.
-``max_jump``
-    largest ‖f_k − f_{k−1}‖ of a foot in contact at both samples [N].
-``switch_jump``
-    largest force step at a contact switch [N]: ‖f‖ at a touch-down sample, ‖f‖ at the last
-    sample before a lift-off (the force that vanishes).  A GaitCycle is periodic, so the first
-    sample follows the last.
-``effort``
-    mean over solved samples of ½‖G‖² [N²], the internal-force effort that Chen's and the
-    QP methods minimise — the one yardstick every method can be measured by.
-``objective_gap``
-    mean over the samples a method solved of (its effort − the least effort any compared method
-    reached at that sample)/that least effort: 0 for a method that is the best wherever it
-    solves.  (The methods optimise different objectives; their own ``objective`` values are
-    not comparable with each other, so the common effort yardstick is used.)
-``time_*``
-    median / p95 / max of the solver-reported time per stance (compute time for closed forms)
-    and median / p95 / max of the wall time per ``solve`` call [s].
+Every metric is declared once, in :data:`METRICS` (name, unit, definition, how it is
+computed); :func:`cycle_metrics`, :func:`compare`, the harness and the reports iterate that
+list, so a new metric is one entry.  "Solved" means status ``optimal`` (verified by the
+truthfulness check of :func:`forcealloc.solve`).
+
+What inf and NaN mean — each one thing only:
+
+* **inf** — *no friction coefficient works*: a loaded foot pulls (f_n ≤ 0 with a load on
+  it: ``required_mu``), or the method fails at some sample for every μ up to
+  :data:`MU_CAP` (``walkable_mu``).
+* **NaN** — *not computed*: no sample was solved (nothing to measure), or the column was
+  not asked for (``walkable=False``).
+
+A foot carrying no more than the truthfulness tolerance (10⁻⁶ of the stance's force scale)
+is unloaded: its friction ratio is 0, not the ratio of two numerical zeros.  So
+``required_mu`` and ``walkable_mu`` of one row cannot contradict each other: for a method
+that ignores μ they are equal when every sample is solved (and both inf when a foot pulls);
+for a method that takes μ both are ≤ the cycle's own μ when every sample is solved there.
+
+The definitions are in :data:`METRICS`; ``fa.metrics.describe()`` prints them as a table.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
-from typing import Any, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from .cycle import CycleSolution, solve_cycle
 from . import _args
-from .errors import ProblemError
+from .cycle import CycleSolution, solve_cycle
+from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
 
-__all__ = ["cycle_metrics", "walkable_mu", "compare", "effort_per_sample"]
+__all__ = ["Metric", "METRICS", "cycle_metrics", "walkable_mu", "compare", "effort_per_sample",
+           "describe", "MU_FLOOR", "MU_CAP"]
 
-#: Walkable μ below this is reported as this bound (the bisection stops there).
+#: The walkable-μ search stops here: a cycle walkable at MU_FLOOR is reported as MU_FLOOR.
 MU_FLOOR = 1e-4
+#: A method that fails at some sample with μ = MU_CAP has walkable μ = inf.
+MU_CAP = 10.0
 
 
-def effort_per_sample(cs: CycleSolution) -> np.ndarray:
-    """(T,) ½‖G‖² per sample (NaN where not solved)."""
-    out = np.full(len(cs), np.nan)
-    for k, s in enumerate(cs.solutions):
-        if s.status == "optimal":
-            out[k] = 0.5 * float(np.sum(s.forces ** 2))
-    return out
+@dataclass(frozen=True)
+class Metric:
+    """One column of the comparison table.
+
+    ``scope``: ``"cycle"`` — computed from one :class:`~forcealloc.CycleSolution` by ``fn(data)``
+    (``data`` a :class:`_CycleData`); ``"compare"`` — needs more than one solve (other
+    methods, repeats or re-solves at other μ) and is filled by :func:`compare`."""
+
+    name: str
+    unit: str
+    definition: str
+    scope: str = "cycle"
+    fn: Callable[["_CycleData"], Any] | None = None
 
 
-def cycle_metrics(cs: CycleSolution, *, periodic: bool = True) -> dict[str, Any]:
-    """The per-cycle metrics of the module docstring (all but walkable_mu / objective_gap)."""
-    ok = cs.status == "optimal"
-    F = cs.forces
-    sup = cs.support
-    r = cs.friction_ratio
-    req = float(np.nanmax(r[ok])) if ok.any() and np.any(np.isfinite(r[ok])) else math.nan
-    if ok.any() and np.any(np.isnan(r[ok][sup[ok]])):
-        req = math.nan
-    normals = []
-    viol = 0
-    for k, s in enumerate(cs.solutions):
-        if s.status == "optimal":
-            normals.append(np.min(s.normal_forces))
-            viol += int(s.extras.get("physical_violations", {}).get("count", 0))
-    T = len(cs)
+class _CycleData:
+    """What the cycle-scope metrics read, computed once per CycleSolution."""
+
+    def __init__(self, cs: CycleSolution, periodic: bool):
+        self.cs, self.periodic = cs, periodic
+        self.ok = cs.status == "optimal"
+        self.solutions = cs.solutions
+        self.ratio = cs.friction_ratio                       # (T, L), unloaded feet 0
+        self.normals = [float(np.min(s.normal_forces)) for s, o in zip(self.solutions, self.ok) if o]
+
+
+def _required_mu(d: _CycleData) -> float:
+    if not d.ok.any():
+        return math.nan
+    r = d.ratio[d.ok][d.cs.support[d.ok]]
+    return float(np.max(r)) if r.size else 0.0
+
+
+def _jumps(d: _CycleData) -> tuple[float, float]:
+    F, sup, ok = d.cs.forces, d.cs.support, d.ok
+    T = len(d.cs)
     max_jump, switch = 0.0, 0.0
-    pairs = range(T) if periodic else range(1, T)
-    for k in pairs:
+    for k in (range(T) if d.periodic else range(1, T)):
         j = k - 1  # -1 wraps to the last sample
         if not (ok[k] and ok[j]):
             continue
         both = sup[k] & sup[j]
         if both.any():
             max_jump = max(max_jump, float(np.max(np.linalg.norm(F[k, both] - F[j, both], axis=1))))
-        down = sup[k] & ~sup[j]
-        up = ~sup[k] & sup[j]
+        down, up = sup[k] & ~sup[j], ~sup[k] & sup[j]
         if down.any():
             switch = max(switch, float(np.max(np.linalg.norm(F[k, down], axis=1))))
         if up.any():
             switch = max(switch, float(np.max(np.linalg.norm(F[j, up], axis=1))))
-    st = np.asarray(cs.solve_time, dtype=float)
-    wt = np.asarray(cs.wall_time, dtype=float)
-    eff = effort_per_sample(cs)
+    return (max_jump if ok.sum() > 1 else math.nan), (switch if ok.any() else math.nan)
 
-    def q(a, p):
-        a = a[np.isfinite(a)]
-        return float(np.percentile(a, p)) if a.size else math.nan
 
-    return {
-        "method": cs.method,
-        "samples": T,
-        "solved": int(ok.sum()),
-        "required_mu": req,
-        "min_normal": float(min(normals)) if normals else math.nan,
-        "violations": viol,
-        "max_jump": max_jump if ok.sum() > 1 else math.nan,
-        "switch_jump": switch,
-        "effort": float(np.nanmean(eff)) if ok.any() else math.nan,
-        "time_median": q(st, 50), "time_p95": q(st, 95), "time_max": q(st, 100),
-        "wall_median": q(wt, 50), "wall_p95": q(wt, 95), "wall_max": q(wt, 100),
-    }
+def effort_per_sample(cs: CycleSolution) -> np.ndarray:
+    """(T,) ½‖G‖² per sample (NaN where not solved)."""
+    ok = cs.status == "optimal"
+    F = np.where(ok[:, None, None], np.nan_to_num(cs.forces), np.nan)
+    return 0.5 * np.sum(F ** 2, axis=(1, 2))
+
+
+def _quantile(a: np.ndarray, p: float) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.percentile(a, p)) if a.size else math.nan
+
+
+METRICS: tuple[Metric, ...] = (
+    Metric("samples", "count", "samples in the cycle", fn=lambda d: len(d.cs)),
+    Metric("solved", "count", "samples whose status is optimal (verified)",
+           fn=lambda d: int(d.ok.sum())),
+    Metric("required_mu", "–",
+           "max over solved samples and loaded feet of ‖f_t‖/f_n of this method's forces at the "
+           "cycle's own μ; inf: a loaded foot pulls; NaN: no sample solved", fn=_required_mu),
+    Metric("walkable_mu", "–",
+           "smallest ground μ (every foot) at which the method is optimal at every sample: "
+           f"bisection on μ in [{MU_FLOOR:g}, {MU_CAP:g}] for methods that take μ (a cycle "
+           f"walkable at {MU_FLOOR:g} is reported as {MU_FLOOR:g}), = required_mu for methods "
+           "that ignore μ; inf: no μ up to the cap works; NaN: not computed", scope="compare"),
+    Metric("min_normal", "N", "smallest normal force over solved samples and feet (< 0: a foot pulls)",
+           fn=lambda d: float(min(d.normals)) if d.normals else math.nan),
+    Metric("violations", "count",
+           "(sample, foot, family) violations of the exact cone at the cycle's μ, the normal "
+           "bounds and the torque limits, over solved samples",
+           fn=lambda d: int(sum(s.extras.get("physical_violations", {}).get("count", 0)
+                                for s, o in zip(d.solutions, d.ok) if o))),
+    Metric("max_jump", "N",
+           "largest ‖f_k − f_{k−1}‖ of a foot in contact at both samples (periodic for a GaitCycle)",
+           fn=lambda d: _jumps(d)[0]),
+    Metric("switch_jump", "N",
+           "largest force step at a contact switch: ‖f‖ at a touch-down sample, ‖f‖ at the last "
+           "sample before a lift-off", fn=lambda d: _jumps(d)[1]),
+    Metric("effort", "N²", "mean over solved samples of ½‖G‖² (the internal-force effort)",
+           fn=lambda d: float(np.nanmean(effort_per_sample(d.cs))) if d.ok.any() else math.nan),
+    Metric("objective_gap", "–",
+           "mean over the samples this method solved of (its effort − the least effort any compared "
+           "method reached there) / that least effort; 0 for the best wherever it solves",
+           scope="compare"),
+    Metric("time_median", "s", "median solver-reported time per stance over the timed repeats",
+           scope="compare"),
+    Metric("time_p95", "s", "95th percentile of the solver-reported time per stance", scope="compare"),
+    Metric("time_max", "s", "largest solver-reported time per stance", scope="compare"),
+    Metric("wall_median", "s", "median wall time per stance (the fast path: its batch's wall time "
+           "shared out over the samples of one repeat)", scope="compare"),
+    Metric("wall_p95", "s", "95th percentile of the wall time per stance", scope="compare"),
+    Metric("wall_max", "s", "largest wall time per stance", scope="compare"),
+)
+
+#: Identity columns of the comparison table, before the metrics.
+ID_COLUMNS = ("method", "kind", "friction_model", "backend", "fallback")
+
+
+def describe():
+    """The metrics as a DataFrame: name, unit, definition, scope."""
+    import pandas as pd
+
+    return pd.DataFrame([{"name": m.name, "unit": m.unit, "definition": m.definition,
+                          "scope": m.scope} for m in METRICS])
+
+
+def cycle_metrics(cs: CycleSolution, *, periodic: bool = True) -> dict[str, Any]:
+    """The cycle-scope metrics of :data:`METRICS` for one CycleSolution (plus ``method``);
+    the solver-reported and wall times of this one run as ``time_*`` / ``wall_*``."""
+    if not isinstance(cs, CycleSolution):
+        raise ProblemError(f"cycle_metrics() takes a CycleSolution (from fa.solve_cycle), got "
+                           f"{type(cs).__name__}")
+    d = _CycleData(cs, periodic)
+    row: dict[str, Any] = {"method": cs.method}
+    for m in METRICS:
+        if m.fn is not None:
+            row[m.name] = m.fn(d)
+    row.update(_timing([cs]))
+    return row
+
+
+def _timing(runs: list[CycleSolution]) -> dict[str, float]:
+    st = np.concatenate([np.asarray(r.solve_time, dtype=float) for r in runs])
+    wt = np.concatenate([np.asarray(r.wall_time, dtype=float) for r in runs])
+    return {"time_median": _quantile(st, 50), "time_p95": _quantile(st, 95), "time_max": _quantile(st, 100),
+            "wall_median": _quantile(wt, 50), "wall_p95": _quantile(wt, 95), "wall_max": _quantile(wt, 100)}
 
 
 def _with_mu(cycle, mu: float):
@@ -134,9 +201,20 @@ def _all_optimal(cycle, method, solver, options) -> bool:
     return solve_cycle(cycle, method, solver, stop_on_failure=True, **options).ok
 
 
+def _takes_mu(spec) -> bool:
+    return "friction" in spec.enforces and spec.friction != "none"
+
+
 def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 1e-3,
                 solution: CycleSolution | None = None, **options) -> float:
-    """Smallest ground μ at which ``method`` solves every sample of ``cycle`` (module doc)."""
+    """Smallest ground μ at which ``method`` solves every sample of ``cycle`` (:data:`METRICS`).
+
+    For a method that takes μ: bisection on μ (every foot the same) between
+    :data:`MU_FLOOR` and :data:`MU_CAP`, re-solving the whole cycle (continuity schemes
+    included) at each step, to relative width ``rtol``; the reported value is the smallest
+    μ found to work.  For a method that ignores μ: its ``required_mu`` when every sample is
+    solved, else inf.  ``solution``: the method's CycleSolution on this cycle, if already
+    computed (saves a solve for methods that ignore μ)."""
     spec = get_method(method)
     solver = _args.solver_name(solver, "walkable_mu")
     rtol = _args.number(rtol, "rtol", "walkable_mu", lo=0.0, hi=0.5, lo_open=True)
@@ -144,19 +222,19 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
         raise ProblemError(f"walkable_mu: solution must be the CycleSolution of {spec.name!r} on this "
                            f"cycle (from fa.solve_cycle), or None; got {type(solution).__name__}")
     spec.check_options(options)
-    if "friction" not in spec.enforces or spec.friction == "none":
+    if not _takes_mu(spec):
         cs = solution if solution is not None else solve_cycle(cycle, method, solver, **options)
-        return cycle_metrics(cs)["required_mu"] if cs.ok else math.nan
-    mu0 = _cycle_mu(cycle)
-    hi = mu0
+        return _required_mu(_CycleData(cs, True)) if cs.ok else math.inf
+    hi = min(_cycle_mu(cycle), MU_CAP)
     while not _all_optimal(_with_mu(cycle, hi), method, solver, options):
-        hi *= 2.0
-        if hi > 16 * mu0:
-            return math.nan
-    lo = 0.0
-    # below MU_FLOOR the ground is frictionless for every practical purpose: stop there
-    while hi - lo > rtol * hi and hi > MU_FLOOR:
-        mid = 0.5 * (lo + hi)
+        if hi >= MU_CAP:
+            return math.inf
+        hi = min(2.0 * hi, MU_CAP)
+    if hi <= MU_FLOOR or _all_optimal(_with_mu(cycle, MU_FLOOR), method, solver, options):
+        return MU_FLOOR
+    lo = MU_FLOOR                               # fails at lo, works at hi
+    while hi - lo > rtol * hi:
+        mid = math.sqrt(lo * hi) if hi > 4.0 * lo else 0.5 * (lo + hi)
         if _all_optimal(_with_mu(cycle, mid), method, solver, options):
             hi = mid
         else:
@@ -164,29 +242,62 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     return hi
 
 
+def _notes(spec, row, mu0: float) -> str:
+    notes = []
+    if row["solved"] < row["samples"]:
+        notes.append(f"solved {row['solved']}/{row['samples']} at the cycle's mu = {mu0:.3g}")
+    if spec.friction == "pyramid":
+        notes.append("inscribed pyramid: mu/sqrt(2) per tangential axis, so up to sqrt(2) x the "
+                     "friction of the exact cone")
+    if not _takes_mu(spec):
+        notes.append("ignores mu: walkable_mu = required_mu when every sample is solved")
+    w = row.get("walkable_mu", math.nan)
+    if w == MU_FLOOR:
+        notes.append(f"walkable at the search floor mu = {MU_FLOOR:g} (may walk on less)")
+    elif w == math.inf and _takes_mu(spec):
+        notes.append(f"fails at some sample for every mu <= {MU_CAP:g}")
+    if row.get("fallback"):
+        notes.append(f"{row['fallback']} samples solved on the declarative path")
+    return "; ".join(notes)
+
+
 def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None = None,
             method_options: Mapping[str, Mapping[str, Any]] | None = None, walkable: bool = True,
-            rtol: float = 1e-3, return_solutions: bool = False):
-    """The comparison table: one row per method over one gait cycle (module docstring).
+            rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False):
+    """The comparison table: one row per method over one gait cycle.
+
+    Columns: ``method, kind, friction_model, backend, fallback``, every metric of
+    :data:`METRICS` in order, and ``notes`` (why a row's numbers are what they are).  Units
+    and definitions: :func:`describe`.
+
+    Timing protocol: each method is solved once untimed (the warm-up: JIT compilation,
+    CVXPY canonicalisation, caches — its results are the row's metrics), then ``repeats``
+    more times, timed; ``time_*`` / ``wall_*`` are the median / p95 / max over every
+    (repeat, sample) of the per-stance times — on the fast path a sample's time is its
+    batch's time shared out, so the spread is the spread between repeats.
 
     Parameters
     ----------
     cycle:
         A :class:`~forcealloc.GaitCycle` or a sequence of stances.
     methods:
-        Registry names (default: every method applicable to the cycle — level-ground-only
-        methods are skipped on tilted stances).
+        Registry names (default: every registered method).  Methods that do not apply to the
+        cycle (level-ground methods on tilted stances, too few contacts at some sample) are
+        left out: ``table.attrs["skipped"]`` maps each to the reason.
     method_options:
         {method: options} passed to that method (e.g. ``{"jung_baek_opt": {"epsilon": 20}}``).
     walkable:
         Compute ``walkable_mu`` (a bisection of whole-cycle solves per μ-taking method).
+    repeats:
+        Timed repeats per method (≥ 1).
+    return_solutions:
+        Also return {method: CycleSolution}.
     """
     import pandas as pd
 
     stances = cycle.stances if isinstance(cycle, GaitCycle) else list(cycle)
-    level = all(s.is_level for s in stances)
     if methods is None:
-        methods = [m for m in method_names() if level or not get_method(m).level_ground_only]
+        methods = method_names()
     if isinstance(methods, str) or not isinstance(methods, Iterable):
         raise ProblemError(f"compare: methods must be a list of registry names or None, got {methods!r:.60}")
     methods = list(methods)
@@ -199,6 +310,7 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     walkable = _args.boolean(walkable, "walkable", "compare")
     return_solutions = _args.boolean(return_solutions, "return_solutions", "compare")
     rtol = _args.number(rtol, "rtol", "compare", lo=0.0, hi=0.5, lo_open=True)
+    repeats = _args.integer(repeats, "repeats", "compare", lo=1)
     if method_options is not None and (not isinstance(method_options, Mapping) or not all(
             isinstance(v, Mapping) for v in method_options.values())):
         raise ProblemError("compare: method_options must be a dict {method: {option: value}}, "
@@ -206,29 +318,44 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     method_options = dict(method_options or {})
     unknown = set(method_options) - set(methods)
     if unknown:
-        raise ProblemError(f"method_options for methods not compared: {sorted(unknown)}")
-    rows, sols, efforts = [], {}, {}
+        raise ProblemError(f"compare: method_options for methods not compared: {sorted(unknown)}")
+    periodic = isinstance(cycle, GaitCycle)
+    mu0 = _cycle_mu(cycle) if stances else math.nan
+    rows, sols, efforts, skipped = [], {}, {}, {}
     for m in methods:
-        opts = dict(method_options.get(m, {}))
-        cs = solve_cycle(cycle, m, solver, **opts)
-        sols[m] = cs
-        row = cycle_metrics(cs, periodic=isinstance(cycle, GaitCycle))
         spec = get_method(m)
-        row["kind"] = spec.kind
+        opts = dict(method_options.get(m, {}))
+        try:
+            cs = solve_cycle(cycle, m, solver, **opts)             # warm-up: untimed
+        except NotApplicable as exc:
+            skipped[m] = str(exc)
+            continue
+        timed = [solve_cycle(cycle, m, solver, **opts) for _ in range(repeats)]
+        sols[m] = cs
+        row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction,
+                               "backend": cs.backend, "fallback": len(cs.extras.get("fallback", ()))}
+        d = _CycleData(cs, periodic)
+        for metric in METRICS:
+            if metric.fn is not None:
+                row[metric.name] = metric.fn(d)
         row["walkable_mu"] = (walkable_mu(cycle, m, solver=solver, rtol=rtol, solution=cs, **opts)
                               if walkable else math.nan)
+        row.update(_timing(timed))
         efforts[m] = effort_per_sample(cs)
         rows.append(row)
-    E = np.array([efforts[m] for m in methods])
-    with warnings.catch_warnings():   # samples no method solved are all-NaN columns
-        warnings.simplefilter("ignore", RuntimeWarning)
-        best = np.nanmin(np.where(np.isfinite(E), E, np.nan), axis=0) if len(E) else None
-    for row, e in zip(rows, E):
-        solved = np.isfinite(e)
-        row["objective_gap"] = (float(np.mean((e[solved] - best[solved]) / np.maximum(best[solved], 1e-300)))
-                                if solved.any() else math.nan)
-    cols = ["method", "kind", "samples", "solved", "required_mu", "walkable_mu", "min_normal",
-            "violations", "max_jump", "switch_jump", "effort", "objective_gap", "time_median",
-            "time_p95", "time_max", "wall_median", "wall_p95", "wall_max"]
-    df = pd.DataFrame(rows)[cols]
+    if efforts:
+        E = np.array([efforts[r["method"]] for r in rows])
+        with warnings.catch_warnings():   # samples no method solved are all-NaN columns
+            warnings.simplefilter("ignore", RuntimeWarning)
+            best = np.nanmin(E, axis=0)
+        for row, e in zip(rows, E):
+            solved = np.isfinite(e)
+            row["objective_gap"] = (float(np.mean((e[solved] - best[solved]) / np.maximum(best[solved], 1e-300)))
+                                    if solved.any() else math.nan)
+    for row in rows:
+        row["notes"] = _notes(get_method(row["method"]), row, mu0)
+    cols = list(ID_COLUMNS) + [m.name for m in METRICS] + ["notes"]
+    df = pd.DataFrame(rows, columns=cols)
+    df.attrs["skipped"] = skipped
+    df.attrs["units"] = {m.name: m.unit for m in METRICS}
     return (df, sols) if return_solutions else df

@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .stance import Stance
+from .stance import Stance, _Frozen
 
 __all__ = ["Solution", "STATUSES", "friction_ratio", "violations"]
 
@@ -29,17 +29,19 @@ FEASIBILITY_RTOL = 1e-6
 def friction_ratio(stance: Stance, forces: np.ndarray) -> np.ndarray:
     """(n,) ‖f_t‖ / f_n per contact.
 
-    A contact carrying (numerically) no force has ratio 0; one whose normal force is ≤ 0
-    while it carries a tangential force has ratio +inf (no friction coefficient holds it).
-    NaN forces give NaN.
+    A contact carrying no more than the truthfulness tolerance (``FEASIBILITY_RTOL`` × the
+    stance's force scale, i.e. numerically nothing) is *unloaded* and has ratio 0 — the
+    ratio of two numerical zeros is noise, not a friction need (the same rule as
+    :func:`forcealloc.required_friction`).  A loaded contact whose normal force is ≤ 0 has
+    ratio +inf (no friction coefficient holds it).  NaN forces give NaN.
     """
     L = stance.local_forces(forces)
     ft = np.hypot(L[:, 0], L[:, 1])
     fn = L[:, 2]
-    tiny = 1e-12 * stance.scale()
+    unloaded = np.hypot(ft, fn) <= FEASIBILITY_RTOL * stance.scale()
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(fn > tiny, ft / np.where(fn > tiny, fn, 1.0), np.inf)
-    r = np.where(np.hypot(ft, fn) <= tiny, 0.0, r)
+        r = np.where(fn > 0, ft / np.where(fn > 0, fn, 1.0), np.inf)
+    r = np.where(unloaded, 0.0, r)
     return np.where(np.isnan(ft) | np.isnan(fn), np.nan, r)
 
 
@@ -88,7 +90,7 @@ def violations(stance: Stance, forces: np.ndarray, *, friction: str = "cone",
 
 
 @dataclass(frozen=True, eq=False)
-class Solution:
+class Solution(_Frozen):
     """Forces found by one method on one stance, with everything needed to judge them.
 
     Attributes

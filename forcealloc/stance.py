@@ -47,6 +47,17 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+class _Frozen:
+    """Pickle support of the frozen dataclasses: arrays come back read-only (numpy does not
+    keep the flag across pickling)."""
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        for v in self.__dict__.values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+
+
 def _vector(value: Any, name: str, size: int, *, what: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
@@ -98,7 +109,7 @@ def contact_frame(normal: Sequence[float]) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class Contact:
+class Contact(_Frozen):
     """One foot contact.
 
     Parameters
@@ -220,7 +231,7 @@ class Contact:
 
 
 @dataclass(frozen=True, eq=False)
-class Wrench:
+class Wrench(_Frozen):
     """A force [N] and a moment about the body origin [N·m], both in the body frame."""
 
     force: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -261,7 +272,7 @@ def grasp_matrix(positions: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class Stance:
+class Stance(_Frozen):
     """Which feet touch the ground, where, and what load the body carries.
 
     Parameters

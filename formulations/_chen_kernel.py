@@ -42,7 +42,7 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
     for i in range(3):
         if mu[i] <= abs(k):
             slip = True
-        mus[i] = math.sqrt(max(mu[i] * mu[i] - k * k, 0.0))
+        mus[i] = mu[i] * math.sqrt(max(1.0 - (k / mu[i]) ** 2, 0.0))   # no overflow at huge μ
     if slip:
         return SLIP, k, use_y
     E[:] = 0.0
@@ -136,8 +136,9 @@ def _one(P, Wt, mu, lo_on, lo_v, hi_on, hi_v, T, trow, tmax, axis, Hf, qv, G, mu
     for i in range(3):
         nb, nz = N[3 * i + b], N[3 * i + 2]
         gb, gz = G0[3 * i + b], G0[3 * i + 2]
-        BN[n], rv[n] = nb - mus[i] * nz, -(gb - mus[i] * gz)
-        BN[n + 1], rv[n + 1] = -nb - mus[i] * nz, -(-gb - mus[i] * gz)
+        s = 1.0 / (1.0 + mus[i])                    # the band rows / (1 + μ*): O(1) for any μ
+        BN[n], rv[n] = (nb - mus[i] * nz) * s, -(gb - mus[i] * gz) * s
+        BN[n + 1], rv[n + 1] = (-nb - mus[i] * nz) * s, -(-gb - mus[i] * gz) * s
         n += 2
     for i in range(3):
         if lo_on[i]:

@@ -190,12 +190,15 @@ class ParametricProblem:
         R = np.array([c.frame for c in contacts])  # (m, 3, 3), columns t1 t2 n
         self.N.value = R[:, :, 2]
         if shape.friction is not None:
-            self.T1.value = R[:, :, 0]
-            self.T2.value = R[:, :, 1]
             c = np.array([ct.mu for ct in contacts])
             if shape.friction == "pyramid":
                 c = c / SQRT2
-            self.MuN.value = c[:, None] * R[:, :, 2]
+            # each contact's rows / (1 + μ): O(1) for any μ — except for the margin LP, whose
+            # margin is measured in force units on the rows as written
+            s = (1.0 / (1.0 + c))[:, None] if shape.objective != "margin" else np.ones((len(c), 1))
+            self.T1.value = s * R[:, :, 0]
+            self.T2.value = s * R[:, :, 1]
+            self.MuN.value = (c[:, None] * s) * R[:, :, 2]
         if self.lo is not None:
             self.lo.value = np.array([ct.fz_min for ct in contacts if math.isfinite(ct.fz_min)]) / sigma
         if self.hi is not None:
@@ -288,7 +291,7 @@ def conic_data(stance: Stance, shape: Shape, *, L: np.ndarray | None = None,
 
     b = group([stance])[0]
     A, rhs = equilibrium(b)
-    rows = inequality_rows(b, shape.friction)
+    rows = inequality_rows(b, shape.friction, normalize=shape.objective != "margin")
     return to_conic(rows, A, rhs, 0, H=None if L is None else L.T @ L, q=q)
 
 

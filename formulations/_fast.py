@@ -37,6 +37,7 @@ import numpy as np
 from forcealloc.batch import BatchResult, StanceBatch
 
 from forcealloc.conic import ipm as _ipm
+from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
 
 SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
@@ -68,69 +69,18 @@ def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> 
 
 
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
-    """The reduced cone QPs of the batch (module docstring) and what maps u back to forces."""
-    B, m = batch.B, batch.m
-    sig = batch.sigma
-    A = batch.grasp()
-    b = -batch.load / sig[:, None]
-    # Aᵀ = Q R (complete QR): Q₁ spans the row space, Q₂ the null space; A g = b with
-    # g = Q₁ y needs Rᵀ y = b (minimum-norm g₀)
-    Qf, Rf = np.linalg.qr(np.swapaxes(A, 1, 2), mode="complete")
-    d = np.abs(np.einsum("bii->bi", Rf[:, :6, :]))
-    rank_ok = d.min(axis=1) > 1e-9 * d.max(axis=1)
-    R1 = np.where(rank_ok[:, None, None], Rf[:, :6, :], np.eye(6))
-    y = np.linalg.solve(np.swapaxes(R1, 1, 2), b[..., None])
-    g0 = (Qf[:, :, :6] @ y)[..., 0]
-    Z = Qf[:, :, 6:]                                         # (B, 3m, k) orthonormal
-    R = batch.frames
-    t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]            # (B, m, 3)
-    # every row acts on one contact's force: rows are (B, r, 3) vectors with their contact
-    # (r,) and right-hand side (B, r); G u = vec · Z[contact] without (B, rows, 3m) zeros
-    vecs, who, rhs = [], [], []
-    ar = np.arange(m)
+    """The reduced cone QPs of the batch (module docstring) and what maps u back to forces:
+    the constraint rows of :mod:`forcealloc.conic.build` (the builder every path shares), the
+    equalities eliminated by its complete-QR null space."""
+    A, b = equilibrium(batch)
+    g0, Z, rank_ok = nullspace(A, b)
     margin = objective == "margin"
-    lin_friction_rows = 0
-    if friction == "pyramid":
-        kmu = (batch.mu / SQRT2)[..., None] * nrm
-        for v in (t1 - kmu, -t1 - kmu, t2 - kmu, -t2 - kmu):
-            vecs.append(v)
-            who.append(ar)
-            rhs.append(np.zeros((B, m)))
-        lin_friction_rows = 4 * m
-    if batch.lo.any():
-        vecs.append(-nrm[:, batch.lo])
-        who.append(ar[batch.lo])
-        rhs.append((-batch.fz_min / sig[:, None])[:, batch.lo])
-    if batch.hi.any():
-        vecs.append(nrm[:, batch.hi])
-        who.append(ar[batch.hi])
-        rhs.append((batch.fz_max / sig[:, None])[:, batch.hi])
-    if batch.torque_row.size:
-        tm = batch.tau_max / sig[:, None]
-        vecs += [batch.torque_map, -batch.torque_map]
-        who += [batch.torque_row, batch.torque_row]
-        rhs += [tm, tm]
-    nl = sum(len(w) for w in who)
-    q = m if friction == "cone" else 0
-    if q:
-        C = np.empty((B, m, 3, 3))
-        C[:, :, 0] = -batch.mu[..., None] * nrm               # s₀ = μ n·g
-        C[:, :, 1] = -t1                                      # s₁ = t1·g
-        C[:, :, 2] = -t2
-        vecs.append(C.reshape(B, 3 * m, 3))
-        who.append(np.repeat(ar, 3))
-        rhs.append(np.zeros((B, 3 * m)))
-    V = np.concatenate(vecs, axis=1)                          # (B, rows, 3)
-    rowc = np.concatenate(who)
-    k = Z.shape[2]
-    Zm = Z.reshape(B, m, 3, k)
-    g0m = g0.reshape(B, m, 3)
-    Gred = np.empty((B, len(rowc), k))
-    hred = np.concatenate(rhs, axis=1)
-    for ci in range(m):                                       # one small matmul per contact
-        sel = np.flatnonzero(rowc == ci)
-        Gred[:, sel] = V[:, sel] @ Zm[:, ci]
-        hred[:, sel] -= (V[:, sel] @ g0m[:, ci, :, None])[..., 0]
+    # the margin LP measures its margin in force units on the rows as written: no row scaling
+    rows = inequality_rows(batch, friction, normalize=not margin)
+    Gred, hred = reduce(rows, g0, Z)
+    nl, q = rows.n_lin, rows.n_soc
+    lin_friction_rows = sum(1 for kd in rows.kinds[:nl] if kd == "friction")   # they come first
+    B, k = batch.B, Z.shape[2]
     if margin:
         n_rows = Gred.shape[1] + 1
         Gu = np.zeros((B, n_rows, k + 1))
@@ -150,9 +100,8 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         Hf, qv = _objective(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
         c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
-    extra: dict = {}
     return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
-            "rank_ok": rank_ok, "k": k, **extra}
+            "rank_ok": rank_ok, "k": k}
 
 
 def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:

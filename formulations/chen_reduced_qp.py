@@ -120,7 +120,7 @@ def reduced_problem(stance, options):
         out["infeasible"] = (f"mu <= |k_{axis}| = {abs(k):.4g} at {', '.join(bad)}: the global ratio "
                              "alone exceeds the friction (mu* = sqrt(mu^2 - k^2) is imaginary)")
         return out
-    mus = np.sqrt(mu ** 2 - k ** 2)
+    mus = mu * np.sqrt(1.0 - (k / mu) ** 2)          # √(μ² − k²) without overflow at huge μ
     out["mu_star"] = mus
     n3 = 3 * m
     ratio = np.zeros((m, n3))
@@ -147,8 +147,9 @@ def reduced_problem(stance, options):
     for i, ct in enumerate(contacts):
         eb = np.eye(3)[b]
         ez = np.eye(3)[2]
-        add(i, eb - mus[i] * ez, 0.0)
-        add(i, -eb - mus[i] * ez, 0.0)
+        s = 1.0 / (1.0 + mus[i])               # the band rows / (1 + μ*): O(1) for any μ
+        add(i, (eb - mus[i] * ez) * s, 0.0)
+        add(i, (-eb - mus[i] * ez) * s, 0.0)
         if math.isfinite(ct.fz_min):
             add(i, -ez, -ct.fz_min / sigma)
         if math.isfinite(ct.fz_max):

@@ -83,7 +83,7 @@ def _dual_problem(K: int, ny: int):
 
 def reduced_primal(stance, sigma):
     """(B, c, G0, N, rank, inconsistency, sizes) of the reduced primal (P), scaled by σ."""
-    shape = C.Shape.of(stance, "pyramid", "quad")
+    shape = C.Shape.of(stance, "pyramid", "margin")       # rows as written: s is in newtons
     data = C.conic_data(stance, shape)
     rr = row_reduce(data.E, data.e)
     m3 = data.E.shape[1]

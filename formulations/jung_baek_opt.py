@@ -149,7 +149,7 @@ def solve(stance, solver, options):
     prob = _get((len(mu), d["lo"], d["hi"], eps is not None))
     extras = {"tangential": d["source"], "target_solution": fplus, "target": d["p"],
               "F_act": d["F_act"]}
-    k = 1.0 / math.sqrt(1.0 + float(np.max(mu)) ** 2)     # (8) / (1 + max μ²)
+    k = 1.0 / math.hypot(1.0, float(np.max(mu)))           # (8) / (1 + max μ²), no overflow
     with prob.lock:
         prob.A.value = d["A"]
         prob.c1.value = d["c1"]
@@ -172,7 +172,8 @@ def solve(stance, solver, options):
                    + (" and the continuity bound (12) — loosen epsilon" if eps is not None else ""))
         return RawResult(None, status, math.nan, name, t_solver, message=msg, extras=extras)
     fz = fplus + df
-    phi = float(np.sum((fz - fprev) ** 2) + np.sum((mu * fz - ftn) ** 2))
+    with np.errstate(over="ignore"):              # Φ overflows to inf at μ ~ 1e160 and beyond
+        phi = float(np.sum((fz - fprev) ** 2) + np.sum((mu * fz - ftn) ** 2))
     extras["delta_f"] = df
     return RawResult(_level.assemble(stance, d["ft"], fz), status, phi, name, t_solver, extras=extras)
 

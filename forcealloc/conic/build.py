@@ -15,7 +15,9 @@ torque         ±T_kᵢ gᵢ ≤ τ_kᵢ/σ                   (finite limits onl
 
 The coefficients a, c (default 1) scale the friction model without ill-conditioning:
 :func:`forcealloc.required_friction` tests the friction scale λ with a = λ/(1 + λ),
-c = 1/(1 + λ), which stays O(1) from λ = 0 (no friction) to λ = ∞ (f_n ≥ 0 only).
+c = 1/(1 + λ), which stays O(1) from λ = 0 (no friction) to λ = ∞ (f_n ≥ 0 only).  Each
+contact's friction rows are divided by c + aμᵢ (cone) or c + aμᵢ/√2 (pyramid) — the same
+constraint, with O(1) coefficients whatever μ (10⁻⁶ or 10³⁰⁰).
 
 Every inequality row acts on one contact's force, so a row is a 3-vector (:class:`Rows`):
 the linear rows come first (V g ≤ h), then the second-order-cone blocks of three rows
@@ -82,9 +84,12 @@ def _coef(value, shape) -> np.ndarray | float:
     return np.broadcast_to(np.asarray(value, dtype=float), shape)
 
 
-def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_coef=None) -> Rows:
+def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_coef=None,
+                    normalize: bool = True) -> Rows:
     """The friction (``"cone"``, ``"pyramid"`` or None), bound and torque rows of the batch
-    (module docstring); ``normal_coef`` a and ``tangent_coef`` c broadcast to (B, m)."""
+    (module docstring); ``normal_coef`` a and ``tangent_coef`` c broadcast to (B, m).
+    ``normalize=False`` keeps the friction rows unscaled — for the friction-margin LP, whose
+    margin is measured in force units on the rows as written."""
     B, m = batch.B, batch.m
     sig = batch.sigma[:, None]
     R = batch.frames
@@ -101,9 +106,11 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
         kinds.extend([kind] * len(rows))
 
     if friction == "pyramid":
-        kmu = (a * batch.mu / SQRT2)[..., None] * nrm
-        ct1 = t1 if tangent_coef is None else c[..., None] * t1
-        ct2 = t2 if tangent_coef is None else c[..., None] * t2
+        k = a * batch.mu / SQRT2
+        s = (1.0 / (c + k) if normalize else np.ones((B, m)))[..., None]     # O(1) for any μ
+        kmu = (k[..., None] * s) * nrm
+        ct1 = (c[..., None] * s) * t1 if tangent_coef is not None else s * t1
+        ct2 = (c[..., None] * s) * t2 if tangent_coef is not None else s * t2
         for v in (ct1 - kmu, -ct1 - kmu, ct2 - kmu, -ct2 - kmu):
             add(v, ar, np.zeros((B, m)), "friction")
     elif friction not in (None, "cone", "none"):
@@ -119,10 +126,13 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
     n_lin = len(kinds)
     n_soc = 0
     if friction == "cone":
+        am = a * batch.mu
+        s = 1.0 / (c + am) if normalize else np.ones((B, m))      # O(1) for any μ
+        cs = (c * s)[..., None] if tangent_coef is not None else s[..., None]
         C = np.empty((B, m, 3, 3))
-        C[:, :, 0] = -(a * batch.mu)[..., None] * nrm            # s₀ = a μ n·g
-        C[:, :, 1] = -t1 if tangent_coef is None else -c[..., None] * t1
-        C[:, :, 2] = -t2 if tangent_coef is None else -c[..., None] * t2
+        C[:, :, 0] = -(am * s)[..., None] * nrm                   # s₀ ∝ a μ n·g
+        C[:, :, 1] = -cs * t1
+        C[:, :, 2] = -cs * t2
         add(C.reshape(B, 3 * m, 3), np.repeat(ar, 3), np.zeros((B, 3 * m)), "friction")
         n_soc = m
     if vecs:

@@ -82,6 +82,13 @@ class PantographLeg:
     def mass(self) -> float:
         return float(sum(m for _, m, _ in self.links))
 
+    def __getstate__(self):
+        # the compiled CasADi functions are rebuilt on first use after unpickling
+        return {k: v for k, v in self.__dict__.items() if k != "_functions"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
     def inputs(self, foot_xz):
         """(x, y) putting the foot at (foot_x, foot_z) relative to the hip: F = 5A − 4B."""
         fx, fz = np.asarray(foot_xz, dtype=float)[..., 0], np.asarray(foot_xz, dtype=float)[..., 1]

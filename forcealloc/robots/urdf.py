@@ -98,6 +98,16 @@ class UrdfRobot:
     def __repr__(self) -> str:
         return f"UrdfRobot({self.name!r}, mass={self.mass:.3f} kg, feet={self.feet})"
 
+    def __getstate__(self):
+        # the pinocchio module and the model's work data are not pickled: the Model is
+        # (Pinocchio serialises it), and the rest is rebuilt
+        return {k: v for k, v in self.__dict__.items() if k not in ("pin", "data")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.pin = _pin()
+        self.data = self.model.createData()
+
     # --- configuration ------------------------------------------------------------------
     @property
     def nq(self) -> int:
