@@ -250,11 +250,12 @@ def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
 
 
 def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
-           enforces: Sequence[str]) -> np.ndarray:
+           enforces: Sequence[str], *, rtol: float = FEASIBILITY_RTOL) -> np.ndarray:
     """(B,) True where (B, m, 3) free-contact forces pass :func:`forcealloc.solve`'s check: finite, the
     equilibrium residual and the violations of ``enforces`` (friction model ``friction`` on
-    the free contacts) within 1e-6 σ — the same formulas as :func:`forcealloc.solution.violations`."""
-    tol = FEASIBILITY_RTOL * batch.sigma
+    the free contacts) within ``rtol`` σ (default 1e-6, the truthfulness tolerance) — the
+    same formulas as :func:`forcealloc.solution.violations`."""
+    tol = rtol * batch.sigma
     ok = np.all(np.isfinite(F), axis=(1, 2))
     with np.errstate(invalid="ignore"):
         ok &= residual(batch, F) <= tol

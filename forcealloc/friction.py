@@ -13,10 +13,11 @@ largest μᵢ, so the search covers the physical range of μ whatever the stance
 is **certified at both ends**:
 
 * the upper end is the friction a distribution *itself* needs — max over loaded contacts of
-  its tangential need over μᵢ nᵢ·fᵢ, computed from the forces — for a distribution whose
-  equilibrium residual, bound and torque violations were checked to the truthfulness
-  tolerance of :func:`forcealloc.solve` (1e-6 of the stance's force scale; a contact
-  carrying less than that is unloaded and needs no friction);
+  its tangential need over μᵢ nᵢ·fᵢ, computed from the forces — for a distribution that
+  satisfies every constraint at the tested friction (its margin t* ≥ 0 to round-off) and
+  whose equilibrium, bounds and torque limits hold to 1e-9 of the force scale (a contact
+  carrying less than the truthfulness tolerance of :func:`forcealloc.solve`, 1e-6 of the
+  force scale, is unloaded and needs no friction);
 * the lower end is a λ at which a Farkas certificate of infeasibility was verified in the
   full variables (:mod:`forcealloc.conic.certify`).
 
@@ -32,9 +33,10 @@ bracket.
 
 Statuses and values: ``optimal`` — ``mu`` is certified to ``rtol`` (requirements below
 10⁻¹² are reported as 0); ``inaccurate`` — ``mu`` is the certified upper end (inf if none
-was found) and ``bracket`` the certified interval; ``infeasible`` — no finite friction holds
-the stance (``mu`` = inf), with the reason: torque limits, geometry / normal bounds, or
-contacts that could only be held in the limit of infinite friction.
+was found) and ``bracket`` the certified interval; ``infeasible`` — no friction holds the
+stance (``mu`` = inf), with the reason: torque limits or geometry / normal bounds (certified
+at λ = ∞: only f_n ≥ 0 left), or a stance that needs more than :data:`MU_LIMIT` = 10⁶ × the
+largest μ (certified there) — held, if at all, only in the limit of infinite friction.
 """
 
 from __future__ import annotations
@@ -55,9 +57,17 @@ __all__ = ["required_friction", "FrictionRequirement", "feasibility", "Feasibili
 #: λ values of the first round (besides 0 and ∞): geometric from 1e-4 to 1e4.
 FIRST_GRID = tuple(float(x) for x in np.logspace(-4, 4, 14))
 #: λ values tried when only λ = ∞ is feasible.
-LARGE_GRID = tuple(float(x) for x in np.logspace(4.5, 12, 16))
+LARGE_GRID = tuple(float(x) for x in np.logspace(4.25, 6, 8))
+#: No ground has friction beyond this (× the largest μ): a stance that needs more is reported
+#: infeasible — certified infeasible at MU_LIMIT, held (if at all) only as μ → ∞.
+MU_LIMIT = 1e6
 #: λ values tested per round of the bisection.
 PER_ROUND = 16
+#: Tolerance (× σ) to which a distribution's equilibrium, bounds and torque limits must hold
+#: before its friction need counts as an upper bound (the polished IPM points hold to ~1e-13).
+POINT_RTOL = 1e-9
+#: A distribution counts as an upper bound only if its margin t* ≥ −MARGIN_SLACK (scaled).
+MARGIN_SLACK = 1e-11
 #: Requirements below this are reported as exactly 0.
 ZERO = 1e-12
 
@@ -69,8 +79,8 @@ class FrictionRequirement(_Frozen):
     Attributes
     ----------
     mu:
-        λ · max μᵢ — the smallest ground friction coefficient that holds the stance when all
-        contacts share one μ.  ``inf`` when no finite friction does (status
+        λ · max μᵢ (over the free contacts) — the smallest ground friction coefficient that
+        holds the stance when all contacts share one μ.  ``inf`` when no finite friction does (status
         ``infeasible``); the certified upper end of the bracket when ``inaccurate``.
     scale:
         λ, the factor on every contact's μ (inf when infeasible).
@@ -218,10 +228,13 @@ class _Family:
         return np.maximum(d / top, 1e-3) if top > 0 else np.ones_like(d)
 
     def _others_ok(self, free_forces: np.ndarray) -> np.ndarray:
+        """Equilibrium, bounds and torque limits hold to POINT_RTOL σ — far tighter than the
+        truthfulness tolerance, so that a distribution cannot buy a small friction need with a
+        violation the check would forgive (e.g. a little normal force on a foot capped at 0)."""
         from .batch import verify
 
         b = self.batch.take(np.zeros(len(free_forces), int))
-        return verify(b, free_forces, None, ("normal_min", "normal_max", "torque"))
+        return verify(b, free_forces, None, ("normal_min", "normal_max", "torque"), rtol=POINT_RTOL)
 
     def evaluate(self, lams, weights=None) -> "_Evaluation":
         """The margin problems at every λ of ``lams`` (batched IPM calls); ``weights`` (K, m)
@@ -260,7 +273,10 @@ class _Family:
         g = self.g0[None] + res.u[:, :k] @ self.Z.T
         F = g.reshape(K, m, 3) * self.sigma
         conv = res.status == ipm.OPTIMAL
-        good = conv & np.all(np.isfinite(F), axis=(1, 2))
+        tmargin = res.u[:, k]
+        # an upper bound only from a distribution that satisfies every constraint at λ (margin
+        # ≥ 0, to round-off): a tolerance-sized violation must not buy a smaller need
+        good = conv & np.all(np.isfinite(F), axis=(1, 2)) & (tmargin >= -MARGIN_SLACK)
         good &= self._others_ok(F)
         need = np.where(good, self.need(F), np.inf)
         F[~good] = np.nan
@@ -328,7 +344,7 @@ class _Evaluation:
         rows, j, _ = self.where[i]
         r = margin_solve(to_conic(rows, fam.A, fam.b, j), radius=fam.radius(self.lams[i]),
                          accept=usable)
-        if r.x is not None and usable(r.x, False):
+        if r.x is not None and r.t >= -MARGIN_SLACK and usable(r.x, False):
             F = (r.x.reshape(m, 3) * fam.sigma)[None]
             self.forces[i], self.need[i] = F[0], float(fam.need(F)[0])
         self.t[i] = r.t
@@ -397,7 +413,7 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
     friction = "cone" if cone == "exact" else "pyramid"
     fam = _Family(stance, friction)
     mus = stance.mu
-    mmax = float(np.max(mus))
+    mmax = fam.mu_max                     # the largest μ of the free contacts
     nan = np.full((stance.n, 3), np.nan)
 
     def result(lam, forces, status="optimal", message="", it=0, bracket=(0.0, math.inf)):
@@ -480,15 +496,11 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
                       (math.inf, math.inf))
     if math.isinf(hi):
         # no distribution with a finite need yet (λ = ∞ not certified infeasible either):
-        # larger finite scales
+        # larger finite scales, up to the physical limit
         run(list(LARGE_GRID))
-        if math.isinf(hi) and lo >= LARGE_GRID[-1]:
-            return result(math.inf, nan, "infeasible", (
-                "no finite friction holds the stance: the friction cones admit it only in the limit "
-                f"(certified infeasible at mu = {LARGE_GRID[-1]:.3g}): some foot must carry "
-                "tangential force without normal force"), it, (lo, math.inf))
     stalls = 0
-    while math.isfinite(hi) and hi > 0.0 and hi - lo > rtol * hi and it < max_iter:
+    while math.isfinite(hi) and hi > 0.0 and hi - lo > rtol * hi and it < max_iter \
+            and lo < MU_LIMIT:
         pts = _next_points(lo, hi, tested, stalls, rtol)
         if run(pts[:max(1, max_iter - it)]):
             stalls = 0
@@ -496,6 +508,11 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
             stalls += 1
             if stalls >= 3:
                 break
+    if lo >= MU_LIMIT:
+        return result(math.inf, nan, "infeasible", (
+            f"no friction up to mu = {MU_LIMIT:.3g} holds the stance (certified infeasible there): "
+            "it could be held, if at all, only in the limit of infinite friction — some foot must "
+            "carry tangential force with (almost) no normal force"), it, (lo, math.inf))
     if best is None or math.isinf(hi):
         return result(math.inf, nan if best is None else fam.full(best), "inaccurate", (
             f"no verified distribution was found ({undecided} values of the friction scale were "

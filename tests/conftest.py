@@ -63,3 +63,54 @@ def four_feet(mu: float = 0.6, z: float = -0.243, **kw) -> list[fa.Contact]:
 @pytest.fixture
 def quad_stance() -> fa.Stance:
     return fa.Stance(contacts=four_feet(), load=fa.Wrench(force=(-5, 10, -250), moment=(1, 0, 0)))
+
+
+# --- adversarial stances (hypothesis) -------------------------------------------------------
+from hypothesis import strategies as _st  # noqa: E402
+
+KINDS = ("generic", "unloaded", "collinear", "heights", "torque", "tilted", "bounds", "fixed")
+
+
+@_st.composite
+def adversarial_stances(draw, kinds=KINDS):
+    """Stances a user may bring that stress the numbers: a foot capped near zero load
+    ("unloaded"), feet spread 1e-7…1e-3 m off a line ("collinear"), feet at different heights,
+    torque-limited legs (3–40 N·m), tilted normals (≤ 25°), normal bounds, a fixed contact;
+    always per-contact μ in [0.2, 1.2] and loads of 100–600 N with horizontal pushes up to
+    40 % and moments up to 40 N·m (often beyond the support polygon: infeasible cases too)."""
+    kind = draw(_st.sampled_from(kinds))
+    seed = draw(_st.integers(0, 2 ** 31 - 1))
+    rng = np.random.default_rng(seed)
+    n = int(draw(_st.integers(3, 6)))
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(-0.4, 0.4, n)
+    rad = rng.uniform(0.2, 0.45, n)
+    P = np.column_stack([rad * np.cos(ang), rad * np.sin(ang), np.full(n, -0.25)])
+    if kind == "heights":
+        P[:, 2] += rng.uniform(-0.08, 0.08, n)
+    if kind == "collinear":
+        spread = 10 ** rng.uniform(-7, -3)
+        P[:, 0] = np.linspace(-0.3, 0.3, n) + rng.uniform(-0.02, 0.02, n)
+        P[:, 1] = spread * rng.uniform(-1, 1, n)
+    special = int(rng.integers(0, n))
+    contacts = []
+    for i in range(n):
+        kw = {}
+        if kind == "torque" and (i == special or rng.uniform() < 0.3):
+            kw["torque_map"] = rng.normal(size=(3, 3)) * 0.25
+            kw["tau_max"] = rng.uniform(3, 40, 3)
+        if kind == "tilted":
+            kw["normal"] = tilted_normal(rng, 25.0)
+        if kind == "bounds":
+            kw["fz_min"] = rng.uniform(0, 20)
+            kw["fz_max"] = rng.uniform(60, 400)
+        if kind == "unloaded" and i == special:
+            kw["fz_max"] = 10 ** rng.uniform(-6, -1)
+        contacts.append(fa.Contact(P[i], mu=float(rng.uniform(0.2, 1.2)), name=f"c{i}", **kw))
+    fz = rng.uniform(100, 600)
+    F = (rng.uniform(-0.4, 0.4) * fz, rng.uniform(-0.4, 0.4) * fz, -fz)
+    M = rng.uniform(-40, 40, 3)
+    if kind == "collinear":
+        M[0] = rng.uniform(-1, 1) * 1e-3                  # a small moment about the line
+    fixed = {special: np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(5, 40)])} \
+        if kind == "fixed" else None
+    return fa.Stance(contacts=contacts, load=fa.Wrench(force=F, moment=M), fixed=fixed)

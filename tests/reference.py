@@ -265,10 +265,11 @@ def polygon_feasible(stance, lam, *, cone="exact", sides=256, inner=False, slack
 
 
 def polygon_required_friction(stance, *, cone="exact", slack=0.0, inner=False, iters=60,
-                              cap=1e7):
+                              cap=1e7, sides=256):
     """λ* of :func:`polygon_feasible` by bisection (in log λ once bracketed); inf when
     infeasible at ``cap``; None when HiGHS does not decide somewhere."""
-    feas = lambda lam: polygon_feasible(stance, lam, cone=cone, slack=slack, inner=inner)  # noqa: E731
+    feas = lambda lam: polygon_feasible(stance, lam, cone=cone, slack=slack, inner=inner,  # noqa: E731
+                                        sides=sides)
     if feas(math.inf) is False:
         return math.inf
     f0 = feas(0.0)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import forcealloc as fa
@@ -92,3 +92,59 @@ def test_property_required_mu_never_below_global_ratio(k, angle):
     if r.status == "optimal":
         bound = np.hypot(*s2.load.force[:2]) / abs(s2.load.force[2])
         assert r.mu >= bound * (1 - 1e-6) - 1e-9
+
+
+# --- against an independent computation, on stances a user may bring ------------------------
+from conftest import adversarial_stances  # noqa: E402
+import reference as R  # noqa: E402
+
+
+def _reference_bracket(s, cone):
+    """[λ_lo, λ_hi] of the independent reference (tests/reference.py): polygonal friction
+    solved by HiGHS's simplex, bisected.  λ_lo: the outer polygon (for the exact cone) with
+    every inequality relaxed by the truthfulness tolerance 1e-6 σ — below it nothing holds the
+    stance even within the tolerance; λ_hi: the inner polygon, exact — a distribution exists."""
+    sig = s.scale()
+    if cone == "exact":
+        lo = R.polygon_required_friction(s, cone="exact", sides=128, slack=1e-6 * sig)
+        hi = R.polygon_required_friction(s, cone="exact", sides=128, inner=True)
+    else:
+        lo = R.polygon_required_friction(s, cone="pyramid", slack=1e-6 * sig)
+        hi = R.polygon_required_friction(s, cone="pyramid")
+    return lo, hi
+
+
+@pytest.mark.parametrize("cone", ["exact", "pyramid"])
+@settings(max_examples=110, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(s=adversarial_stances())
+def test_required_friction_against_an_independent_bisection(cone, s):
+    r = fa.required_friction(s, cone=cone)
+    lo, hi = _reference_bracket(s, cone)
+    if lo is None or hi is None:                      # HiGHS could not decide somewhere
+        return
+    assert r.status in ("optimal", "infeasible", "inaccurate")
+    if math.isinf(hi):
+        # the reference holds nothing for any friction: neither may we
+        assert r.status in ("infeasible", "inaccurate") and r.mu == math.inf or (
+            lo < math.inf and r.mu >= lo * (1 - 1e-6)), (r.status, r.mu, lo, hi, r.message)
+        return
+    if r.status == "infeasible":
+        pytest.fail(f"required_friction says infeasible ({r.message}); the reference holds the "
+                    f"stance at mu in [{lo}, {hi}]")
+    # the certified answer (λ, the scale on every contact's μ) lies between the relaxed and
+    # the exact reference values
+    lam = r.scale
+    assert lo * (1 - 1e-6) - 1e-12 <= lam <= hi * (1 + 1e-6) + 1e-12, (r.status, lam, lo, hi)
+    assert r.mu == pytest.approx(lam * max(s.mu[s.free]), rel=1e-12)
+    # and the returned distribution holds the stance at that friction
+    from forcealloc.solution import violations
+
+    v = violations(s, r.forces, friction="none", contacts=s.free)
+    assert all(v[k] <= 1e-6 * s.scale() for k in ("equilibrium", "normal_min", "normal_max", "torque"))
+    if cone == "exact":
+        need = fa.solution.friction_ratio(s, r.forces) / s.mu
+        assert np.max(need[s.free]) <= lam * (1 + 1e-9) + 1e-12
+    # the certified bracket contains the answer
+    assert r.bracket[0] <= r.mu * (1 + 1e-12) and r.bracket[1] == pytest.approx(r.mu, rel=1e-12)
+    if r.status == "optimal":
+        assert r.bracket[1] - r.bracket[0] <= 1e-6 * r.bracket[1] + 1e-12
