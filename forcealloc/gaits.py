@@ -379,9 +379,10 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
         else:                                                 # lifted tau0 ago, stroke/2 behind
             feet0[i, 0] += -stroke / 2 - speed * tau0
     times = _times(period, samples)
-    support, p, v, a, events = schedule(
-        feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=(1, 0, 0),
-        stride_world=stroke + speed * swing_time, times=times, swing_height=swing_height)
+    sched = dict(feet0=feet0, lift_times=lift, swing_time=swing_time, period=period, speed=speed,
+                 direction=(1.0, 0.0, 0.0), stride_world=stroke + speed * swing_time,
+                 swing_height=swing_height)
+    support, p, v, a, events = schedule(times=times, **sched)
     loads, states = robot.loads(p, v, a, support, reaction=reaction)
     stances = []
     for k, t in enumerate(times):
@@ -394,4 +395,5 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=tuple(stances),
                      events=events, duty_factor=duty_factor, blend=None, name=name,
                      extras={"speed": speed, "stroke": stroke, "leg_states": states,
-                             "actuator_forces": states["Q"], "reaction": reaction})
+                             "actuator_forces": states["Q"], "reaction": reaction,
+                             "schedule": sched})

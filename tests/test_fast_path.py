@@ -30,7 +30,10 @@ def _agree(ref: fa.CycleSolution, fast: fa.CycleSolution, method: str):
         return
     scale = np.nanmax(np.abs(ref.forces[ok]))
     if method == "lp_pyramid":        # LP optima need not be unique: equal optimum, feasible forces
-        np.testing.assert_allclose(fast.objective[ok], ref.objective[ok], rtol=1e-6, atol=1e-6 * scale)
+        # the margin agrees to 1e-8 of each stance's force scale (the IPM meets ~2e-10; an IPM
+        # tolerance loosened to 1e-6 gives ~1e-5)
+        sigma = np.array([s.stance.scale() for s in ref.solutions])[ok]
+        assert np.all(np.abs(fast.objective[ok] - ref.objective[ok]) <= 1e-8 * sigma)
     else:
         np.testing.assert_allclose(fast.forces[ok], ref.forces[ok], rtol=0, atol=1e-6 * scale)
         np.testing.assert_allclose(fast.objective[ok], ref.objective[ok], rtol=1e-6,
@@ -52,7 +55,10 @@ def test_convex_random_sequence_agrees(method, seed):
     fast = fa.solve_cycle(st_, method, continuity="none", backend="fast")
     assert fast.backend == "fast" and ref.backend == "cvxpy"
     _agree(ref, fast, method)
-    assert len(fast.extras["fallback"]) < len(st_)
+    # the fast path does the work itself: on these well-posed stances it hands back at most
+    # 2 % to the declarative path (it hands back none today; a loosened IPM tolerance or a
+    # broken polish sends 7–10 % back, unnoticed without this guard)
+    assert len(fast.extras["fallback"]) <= 0.02 * len(st_)
 
 
 @pytest.mark.parametrize("method", CONVEX)

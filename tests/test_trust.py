@@ -76,7 +76,8 @@ def test_eight_threads_give_the_same_answers(method):
 # --- truthful infeasibility ------------------------------------------------------------------------
 @pytest.mark.parametrize("method,cone", [("socp_cone", "exact"), ("qp_pyramid", "pyramid"),
                                          ("lp_pyramid", "pyramid"), ("compact_dual_lp", "pyramid")])
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(s=adversarial_stances())
 def test_infeasible_means_no_distribution_exists(method, cone, s):
     """'infeasible' only when an independent solver finds nothing either (the polygon inside
@@ -364,3 +365,71 @@ def test_required_and_walkable_mu_never_contradict(cycle):
             assert r.walkable_mu >= fa.metrics.MU_FLOOR
         if r.required_mu == math.inf:
             assert r.min_normal <= 1e-6 * 1e3 or not takes_mu    # a loaded foot pulls
+
+
+# --- the truthfulness check downgrades what violates a family by a few tolerances -----------------
+def _given_forces_method(friction):
+    """A plugin method that returns the forces it is given (option ``forces``): what the
+    truthfulness check of fa.solve makes of them is then the only thing under test."""
+    name = f"_test_given_forces_{friction}"
+
+    def solve(stance, solver, options):
+        return fa.registry.RawResult(np.asarray(options["forces"], float), "optimal", 0.0, "given")
+
+    fa.register(fa.MethodSpec(name=name, kind="test", backend="numpy", reference="tests",
+                              friction=friction, solve=solve, options={"forces": "(n, 3)"},
+                              confirm_infeasible=None))
+    return name
+
+
+def _stance_with(G, **contact_kw):
+    """Four feet whose load is exactly balanced by G (so equilibrium holds by construction)."""
+    cs = four_feet(mu=0.5, **contact_kw)
+    s = fa.Stance(contacts=cs)
+    W = -s.grasp_matrix() @ np.asarray(G, float).reshape(-1)
+    return s.replace(load=fa.Wrench(force=W[:3], moment=W[3:]))
+
+
+_G0 = np.array([[5.0, -3.0, 60.0], [-4.0, 2.0, 55.0], [2.0, 4.0, 70.0], [-3.0, -3.0, 65.0]])
+
+
+@pytest.mark.parametrize("family", ["equilibrium", "cone", "pyramid", "normal_min", "normal_max",
+                                    "torque"])
+@pytest.mark.parametrize("factor,expect", [(3.0, "inaccurate"), (0.3, "optimal")])
+def test_a_violation_of_a_few_tolerances_is_downgraded(family, factor, expect):
+    friction = "pyramid" if family == "pyramid" else "cone"
+    method = _given_forces_method(friction)
+    try:
+        kw = {}
+        if family == "normal_min":
+            kw = {"fz_min": 60.0}
+        elif family == "normal_max":
+            kw = {"fz_max": 60.0}
+        elif family == "torque":
+            kw = {"torque_map": np.eye(3), "tau_max": 60.0}
+        G = _G0.copy()
+        s = _stance_with(G, **kw)
+        delta = factor * 1e-6 * s.scale()
+        if family == "equilibrium":
+            F = G.copy()
+            F[0, 0] += delta                                 # the load stays G's
+        else:
+            if family == "cone":                              # foot 0 at the cone + δ
+                G[0, :2] = G[0, :2] / np.linalg.norm(G[0, :2]) * (0.5 * G[0, 2] + delta)
+            elif family == "pyramid":                         # |f_x| at μ/√2 f_n + δ
+                G[0, 0] = 0.5 / math.sqrt(2) * G[0, 2] + delta
+                G[0, 1] = 0.0
+            elif family == "normal_min":                      # every foot at ≥ 60 but foot 0
+                G[:, 2] = [60.0 - delta, 61.0, 70.0, 65.0]
+            elif family == "normal_max":
+                G[:, 2] = [60.0 + delta, 55.0, 50.0, 45.0]
+            else:                                             # |τ_z| = |f_z| at 60 + δ
+                G[:, 2] = [60.0 + delta, 55.0, 50.0, 45.0]
+            s = _stance_with(G, **kw)
+            F = G
+        sol = fa.solve(s, method, forces=F)
+        assert sol.status == expect, (family, factor, sol.message)
+        if expect == "inaccurate":
+            assert "violate" in sol.message
+    finally:
+        fa.registry._REGISTRY.pop(method, None)

@@ -36,7 +36,10 @@ What enters the load (SPEC §5)
 ``reaction="momentum"`` (default): the leg's net action on the body is the rate of change of
 its linear and angular momentum plus its weight, by D'Alembert
 
-    F_leg = Σ m_i (g − c̈_i),    M_leg = Σ c_i × m_i (g − c̈_i) − Σ I_i θ̈_i ŷ,
+    F_leg = Σ m_i (g − c̈_i),    M_leg = Σ c_i × m_i (g − c̈_i) + Σ I_i θ̈_i ŷ,
+
+(θ_i measured in the x–z plane from x towards z, a rotation about −y: the link's spin is
+−I_i θ̇_i ŷ and the body carries minus its rate),
 
 for every leg, supporting or in transfer.  This is Newton–Euler for the whole robot (body +
 legs), exact whatever the internal forces; the actuator forces alone omit the guides'
@@ -234,7 +237,9 @@ class JungBaekHexapod:
             f = self.leg.masses[None, None, :, None] * (gvec - xz(st["cdd"]))
             F += f.sum(axis=(1, 2))
             M += np.cross(c, f).sum(axis=(1, 2))
-            M[:, 1] -= (self.leg.inertias[None, None, :] * st["thdd"]).sum(axis=(1, 2))
+            # a link turning by +θ in the x–z plane (from x towards z) turns about −y: its spin
+            # is L = −I θ̇ ŷ, and the body carries −dL/dt = +I θ̈ ŷ
+            M[:, 1] += (self.leg.inertias[None, None, :] * st["thdd"]).sum(axis=(1, 2))
         else:
             # the paper's reading: each leg's weight at its hip, and for a transfer leg the
             # reaction −Q_x of its x actuator, along x at A (at the hip's height)
