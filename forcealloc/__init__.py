@@ -18,7 +18,7 @@ from __future__ import annotations
 from .errors import (ForceAllocError, MethodNotFound, NoSolutionFound, NotApplicable,
                      ProblemError, SolverError)
 from .friction import FrictionRequirement, required_friction
-from .registry import MethodSpec, get_method, method_names, methods, register
+from .registry import MethodSpec, cache_info, clear_caches, get_method, method_names, methods, register
 from .solution import Solution
 from .solve import solve
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
@@ -33,15 +33,10 @@ __version__ = "0.1.0.dev0"
 __all__ = [
     "Contact", "Stance", "Wrench", "Solution", "FrictionRequirement",
     "solve", "required_friction", "methods", "method_names", "get_method", "register",
-    "MethodSpec", "contact_frame", "grasp_matrix", "cache_info",
+    "MethodSpec", "contact_frame", "grasp_matrix", "cache_info", "clear_caches",
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep",
 ]
 
 
-def cache_info() -> dict[str, int]:
-    """How many parametrised CVXPY problems were built and re-used (see SPEC §8)."""
-    from .formulations import _cvxpy
-
-    return _cvxpy.cache_info()

@@ -9,11 +9,11 @@ Continuity schemes (``continuity=``)
     contact, moved into the load), and the method distributes the rest.  Samples outside such
     windows are solved as they are.
 ``"previous"`` — each sample gets the previous sample's forces as ``Stance.previous`` (legs
-    that were swinging carry zero force), for ``jung_baek_opt`` (f⁻ of eqs. 8, 12) and the QP
-    continuity weight ``w_c``.  The first sample's "previous" is its own solution without the
-    continuity terms.
+    that were swinging carry zero force), for methods that read it (``MethodSpec.previous``:
+    e.g. Jung & Baek's f⁻, a QP's continuity weight).  The first sample's "previous" is its
+    own solution without the options that chain samples (``MethodSpec.chain_options``).
 ``"auto"`` (default) — ``"delta"`` when the cycle asks for it (``GaitCycle.blend``), plus
-    ``"previous"`` when the method uses it (``jung_baek_opt``, or ``w_c`` given).
+    ``"previous"`` when the method uses it with these options (``MethodSpec.uses_previous``).
 ``"none"`` — every sample on its own.
 
 Every sample is returned with its own status — nothing is dropped; forces of swinging legs
@@ -58,8 +58,6 @@ from .solve import solve
 from .stance import Stance
 
 __all__ = ["CycleSolution", "solve_cycle"]
-
-_CONTINUITY_OPTIONS = {"w_c", "epsilon"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,8 +224,7 @@ def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options):
     if key is not None and key in cache:
         return cache[key]
     # the blend targets are single stances with no previous sample: no continuity terms
-    fixed = _delta_fixed(gc, spec.name, solver,
-                         {k: v for k, v in options.items() if k not in _CONTINUITY_OPTIONS})
+    fixed = _delta_fixed(gc, spec.name, solver, spec.unchained(options))
     out = []
     for k, s in enumerate(stances):
         if k in fixed:
@@ -250,8 +247,7 @@ def _batchable(spec, solver, options, use_prev) -> str:
     if solver is not None and str(solver) != spec.batch_solver:
         return (f"solver={solver!r} was asked for; the fast path runs {spec.batch_solver!r} "
                 "(pass solver=None)")
-    extra = [k for k, v in options.items()
-             if k not in spec.batch_options and not (k == "w_c" and not v)]
+    extra = spec.batch_unsupported(options)
     if extra:
         return f"option(s) {', '.join(extra)} are not supported by the fast path"
     return ""
@@ -289,8 +285,8 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
     # contact_leg[k, c]: the leg of contact c of sample k (contacts are the supporting legs
     # in leg order)
     contact_leg = np.argsort(~support, axis=1, kind="stable")
-    # a Q or p option couples free and fixed forces: batch only identical contact sets then
-    by_contacts = "Q" in options or "p" in options
+    # an objective that couples free and fixed forces: batch only identical contact sets then
+    by_contacts = spec.batch_by_contacts(options)
     for grp in _groups(stances, gc, by_contacts):
         res = spec.batch(grp, options)
         st = np.asarray(res.status, dtype=object).copy()
@@ -317,10 +313,10 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
 
 def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
     """Fill ``items`` (Solutions of fallback samples already in place) with the fast samples'
-    Solutions, built through :func:`forcealloc.solve`'s own ``_finish``."""
+    Solutions, built through :func:`forcealloc.solve.solution_from_raw` like any solve's."""
     from . import batch as B
     from .registry import RawResult
-    from .solve import _finish
+    from .solve import solution_from_raw
 
     for grp, res, st in parts:
         for r, k in enumerate(grp.index):
@@ -338,7 +334,7 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
             raw = RawResult(F, st[r],
                             float(res.objective[r]), res.solver, math.nan,
                             res.message(r) if st[r] != "optimal" else "", ext)
-            sol = _finish(stance, spec, raw, time.perf_counter(), strict=False,
+            sol = solution_from_raw(stance, spec, raw, time.perf_counter(), strict=False,
                           diagnose=diagnose)
             items[k] = replace(sol, wall_time=wall, solve_time=wall)
     return tuple(items)
@@ -380,8 +376,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     _args.choice(continuity, "continuity", ("auto", "delta", "previous", "delta+previous", "none"),
                  "solve_cycle")
     _args.choice(backend, "backend", ("auto", "fast", "cvxpy"), "solve_cycle")
-    use_prev = "previous" in continuity or (
-        continuity == "auto" and (spec.name == "jung_baek_opt" or options.get("w_c", 0)))
+    use_prev = "previous" in continuity or (continuity == "auto" and spec.uses_previous(options))
     use_delta = "delta" in continuity or (continuity == "auto" and gc is not None and gc.blend == "delta")
     if use_delta and gc is None:
         raise ProblemError("the delta blend needs a GaitCycle (its events and stance_at)")
@@ -435,8 +430,8 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
             contact_legs = list(np.flatnonzero(support[k]))
             if use_prev:
                 if prev_leg_forces is None:
-                    warm = {key: v for key, v in options.items() if key not in _CONTINUITY_OPTIONS}
-                    first = solve(s, method=method, solver=solver, diagnose=False, **warm)
+                    first = solve(s, method=method, solver=solver, diagnose=False,
+                                  **spec.unchained(options))
                     prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
                 else:
                     prev = np.nan_to_num(prev_leg_forces[contact_legs])

@@ -23,7 +23,7 @@ from .errors import ProblemError
 from .stance import Stance
 
 __all__ = ["OPTIONS", "quadratic_objective", "physical_quadratic", "scaled_quadratic",
-           "free_quadratic"]
+           "free_quadratic", "batch_physical_quadratic"]
 
 #: The objective options and what they mean (for MethodSpec.options).
 OPTIONS = {"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
@@ -133,3 +133,15 @@ def free_quadratic(batch, options: Mapping[str, Any]):
     if fcols.size:
         q += batch.fixed_forces.reshape(batch.B, -1)[:, fcols] @ Q[np.ix_(cols, fcols)].T
     return Hf, q / batch.sigma[:, None]
+
+
+def batch_physical_quadratic(batch, free_forces: np.ndarray, options: Mapping[str, Any]) -> np.ndarray:
+    """(B,) ½GᵀQG + pᵀG over *all* contacts (fixed ones included) of a batch's (B, m, 3) free
+    forces, as the declarative path reports it; ½‖G‖² = ½(‖G_free‖² + ‖G_fixed‖²) for the
+    default Q = I, p = 0."""
+    B = batch.B
+    if "Q" not in options and "p" not in options:
+        return 0.5 * (np.sum(free_forces.reshape(B, -1) ** 2, axis=1) + batch.fixed_sq)
+    Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in ("Q", "p") if k in options})
+    G = batch.full_forces(free_forces).reshape(B, -1)
+    return 0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p

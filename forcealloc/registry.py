@@ -16,7 +16,8 @@ from typing import Any, Callable, Mapping
 
 from .errors import MethodNotFound, ProblemError
 
-__all__ = ["MethodSpec", "RawResult", "register", "get_method", "methods", "method_names"]
+__all__ = ["MethodSpec", "RawResult", "register", "get_method", "methods", "method_names",
+           "register_caches", "cache_info", "clear_caches"]
 
 
 @dataclass
@@ -74,6 +75,18 @@ class MethodSpec:
         Constraint families the method guarantees besides equilibrium (``"friction"``,
         ``"normal_min"``, ``"normal_max"``, ``"torque"``); an ``optimal`` claim is verified
         against exactly these, and violations of the others are reported, not hidden.
+    previous:
+        Whether the method reads ``Stance.previous`` in a cycle: ``"never"``, ``"always"`` (its
+        objective is defined by the previous sample, e.g. Jung & Baek's f⁻) or ``"chained"``
+        (only when one of ``chain_options`` is set, e.g. a continuity weight).
+        ``solve_cycle(continuity="auto")`` chains the samples exactly then.
+    chain_options:
+        Options that couple a sample to its predecessor; dropped for a stance solved on its
+        own (a chain's first sample, Chen's δ-blend targets); left at zero they do not keep a
+        cycle off the fast path.
+    batch_couples:
+        Options that couple free and fixed forces (a full ``Q``, a ``p``): given, the fast path
+        batches only stances with identical contact sets.
     summary:
         What it solves, in one line.
     confirm_infeasible:
@@ -106,6 +119,41 @@ class MethodSpec:
     batch_solver: str = ""
     batch_options: tuple[str, ...] = ()
     confirm_infeasible: str | Callable[..., str] | None = "families"
+    previous: str = "never"
+    chain_options: tuple[str, ...] = ()
+    batch_couples: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if self.previous not in ("never", "always", "chained"):
+            raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "
+                               f"'chained', got {self.previous!r}")
+        missing = [o for o in self.chain_options + self.batch_couples + self.batch_options
+                   if o not in self.options]
+        if missing:
+            raise ProblemError(f"MethodSpec {self.name!r}: options {missing} are named in "
+                               "chain_options/batch_couples/batch_options but not in options")
+
+    def uses_previous(self, options: Mapping[str, Any]) -> bool:
+        """True when solving a cycle with these options chains each sample to the previous
+        one (``Stance.previous``): always, or when a chain option is given a non-zero value."""
+        if self.previous == "always":
+            return True
+        return self.previous == "chained" and any(options.get(k) for k in self.chain_options)
+
+    def unchained(self, options: Mapping[str, Any]) -> dict[str, Any]:
+        """The options without the ones that couple a sample to its predecessor — for a stance
+        solved on its own (the first sample of a chain, a δ-blend target)."""
+        return {k: v for k, v in options.items() if k not in self.chain_options}
+
+    def batch_unsupported(self, options: Mapping[str, Any]) -> list[str]:
+        """Options the fast path does not honour (chain options left at zero are harmless)."""
+        return [k for k, v in options.items()
+                if k not in self.batch_options and not (k in self.chain_options and not v)]
+
+    def batch_by_contacts(self, options: Mapping[str, Any]) -> bool:
+        """True when these options couple free and fixed forces, so the fast path may batch
+        only stances with identical contact sets."""
+        return any(k in options for k in self.batch_couples)
 
     @property
     def has_fast_path(self) -> bool:
@@ -154,6 +202,32 @@ def _ensure_loaded() -> None:
 
             warnings.warn("a forcealloc.formulations entry point failed to load", stacklevel=2)
         _LOADED = True
+
+
+_CACHE_HOOKS: list[tuple[Callable[[], Mapping[str, Any]], Callable[[], None]]] = []
+
+
+def register_caches(info: Callable[[], Mapping[str, Any]], clear: Callable[[], None]) -> None:
+    """Backends with compiled-problem caches register how to report and clear them (the core
+    never imports a backend: it asks the hooks)."""
+    _CACHE_HOOKS.append((info, clear))
+
+
+def cache_info() -> dict[str, Any]:
+    """{"builds", "hits", "size"} summed over every registered backend cache, and the
+    backends' own reports under ``backends``."""
+    _ensure_loaded()
+    reports = [dict(info()) for info, _ in _CACHE_HOOKS]
+    out: dict[str, Any] = {k: sum(int(r.get(k, 0)) for r in reports) for k in ("builds", "hits", "size")}
+    out["backends"] = reports
+    return out
+
+
+def clear_caches() -> None:
+    """Forget every compiled problem of every backend (their counters too)."""
+    _ensure_loaded()
+    for _, clear in _CACHE_HOOKS:
+        clear()
 
 
 def method_names() -> list[str]:

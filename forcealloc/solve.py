@@ -22,7 +22,7 @@ from .registry import RawResult, get_method
 from .solution import FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
 from .stance import Stance
 
-__all__ = ["solve"]
+__all__ = ["solve", "solution_from_raw"]
 
 
 def _check_stance(stance: Any) -> Stance:
@@ -73,9 +73,12 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
         options["solver_options"] = _args.solver_options(options["solver_options"], "solve")
     if spec.level_ground_only and not stance.is_level:
         tilted = [stance.names[i] for i, c in enumerate(stance.contacts) if not c.is_level]
+        from .registry import method_names
+
+        others = [m for m in method_names() if not get_method(m).level_ground_only]
         raise NotApplicable(
             f"method {spec.name!r} is defined for level ground (normals +z) only; contacts "
-            f"{', '.join(tilted)} have tilted normals — use socp_cone, qp_pyramid or lp_pyramid"
+            f"{', '.join(tilted)} have tilted normals — use one of {', '.join(others)}"
         )
     if len(stance.free) < spec.min_contacts:
         raise NotApplicable(
@@ -98,7 +101,8 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
             raise SolverError(f"{spec.name} failed: {type(exc).__name__}: {exc}") from exc
         raw = RawResult(None, "error", math.nan, str(solver_name),
                         message=f"{type(exc).__name__}: {exc}")
-    return _finish(stance, spec, raw, t0, strict=strict, diagnose=diagnose, options=options)
+    return solution_from_raw(stance, spec, raw, t0, strict=strict, diagnose=diagnose,
+                             options=options)
 
 
 def _physical_notes(stance: Stance, forces: np.ndarray, families: set[str]) -> str:
@@ -162,8 +166,14 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
                           f"solver confirms it ({by}); the stance is at the edge of feasibility")
 
 
-def _finish(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool,
-            diagnose: bool, options=None) -> Solution:
+def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool = False,
+                      diagnose: bool = False, options=None) -> Solution:
+    """The :class:`~forcealloc.Solution` of a method's :class:`~forcealloc.registry.RawResult`:
+    the truthfulness check of an ``optimal`` claim, the confirmation of an ``infeasible`` one
+    (``MethodSpec.confirm_infeasible``), the physical notes, the diagnosis and the metrics —
+    everything :func:`solve` does after the method ran (``solve_cycle``'s fast path builds its
+    per-sample Solutions through it too).  ``t0``: when the work started
+    (``time.perf_counter()``), for ``wall_time``."""
     status = raw.status if raw.status in STATUSES else "error"
     message = raw.message
     extras = dict(raw.extras)

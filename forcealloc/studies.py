@@ -32,9 +32,10 @@ def walkable_mu_wave(speed: float, duty_factor: float, method: str, stroke: floa
     cycle = fa.examples.jung_baek_wave(speed, duty_factor, stroke=stroke, samples=int(samples),
                                        swing_height=swing_height)
     opts: dict[str, Any] = {}
-    if alpha is not None and method in ("jung_baek_target", "jung_baek_opt"):
+    takes = fa.get_method(method).options         # pass alpha / epsilon to methods that have them
+    if alpha is not None and "alpha" in takes:
         opts["alpha"] = float(alpha)
-    if epsilon is not None and method == "jung_baek_opt":
+    if epsilon is not None and "epsilon" in takes:
         opts["epsilon"] = float(epsilon)
     cs = fa.solve_cycle(cycle, method, **opts)
     m = fa.cycle_metrics(cs)

@@ -45,7 +45,7 @@ from forcealloc.stance import Stance, grasp_matrix
 
 from forcealloc.conic.polish import ConicData, polish
 
-__all__ = ["Shape", "ParametricProblem", "get_problem", "cache_info", "clear_cache",
+__all__ = ["Shape", "ParametricProblem", "ProblemCache", "get_problem", "cache_info", "clear_cache",
            "solve_parametric", "quadratic_objective", "CVXPY_STATUS"]
 
 SQRT2 = math.sqrt(2.0)
@@ -172,11 +172,9 @@ class ParametricProblem:
             obj = cp.Minimize(0.5 * cp.sum_squares(self.L @ G) + self.q @ G)
         else:
             obj = cp.Maximize(self.s)
-        self.constraints = cons
         self.problem = cp.Problem(obj, cons)
         if not self.problem.is_dcp(dpp=True):  # pragma: no cover - a programming error
             raise AssertionError("forcealloc problem is not DPP")
-        self.solves = 0
 
     # ----------------------------------------------------------------------------------
     def update(self, stance: Stance, *, sigma: float,
@@ -227,7 +225,6 @@ class ParametricProblem:
         into a cached solver's old settings.  Identical calls give identical answers."""
         opts = dict(DEFAULT_SOLVER_OPTIONS.get(solver, {}))
         opts.update(solver_options or {})
-        self.solves += 1
         with quiet():
             return self.problem.solve(solver=solver, warm_start=False, **opts)
 
@@ -243,40 +240,68 @@ def quiet():
 
 
 # --- cache ----------------------------------------------------------------------------
-_CACHE: "OrderedDict[Shape, ParametricProblem]" = OrderedDict()
-_CACHE_LOCK = threading.Lock()
-_STATS = {"builds": 0, "hits": 0}
-MAX_CACHED = 256
+class ProblemCache:
+    """Compiled (DPP) CVXPY problems keyed by their structure: built once by ``build(*key)``,
+    re-used afterwards, least recently used evicted beyond ``maxsize``; thread-safe; counts
+    builds and hits.  Every method's problems live in one of these (``fa.cache_info()`` sums
+    them); a cached problem carries a ``lock`` held while its parameters are written and
+    solved, and no solver state between calls (:meth:`ParametricProblem.solve`)."""
+
+    caches: list["ProblemCache"] = []
+
+    def __init__(self, name: str, build, maxsize: int = 256):
+        self.name, self.build, self.maxsize = name, build, maxsize
+        self._items: "OrderedDict[Any, Any]" = OrderedDict()
+        self._lock = threading.Lock()
+        self.builds = self.hits = 0
+        ProblemCache.caches.append(self)
+
+    def get(self, key):
+        with self._lock:
+            prob = self._items.get(key)
+            if prob is not None:
+                self.hits += 1
+                self._items.move_to_end(key)
+                return prob
+        prob = self.build(*key) if isinstance(key, tuple) else self.build(key)
+        with self._lock:
+            prob = self._items.setdefault(key, prob)       # another thread may have won
+            self.builds += 1
+            self._items.move_to_end(key)
+            while len(self._items) > self.maxsize:
+                self._items.popitem(last=False)
+        return prob
+
+    def info(self) -> dict[str, int]:
+        with self._lock:
+            return {"builds": self.builds, "hits": self.hits, "size": len(self._items)}
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+            self.builds = self.hits = 0
+
+
+_PROBLEMS = ProblemCache("lp/qp/socp", lambda shape: ParametricProblem(shape))
 
 
 def get_problem(shape: Shape) -> ParametricProblem:
     """The cached problem of ``shape`` (built on first use)."""
-    with _CACHE_LOCK:
-        prob = _CACHE.get(shape)
-        if prob is not None:
-            _STATS["hits"] += 1
-            _CACHE.move_to_end(shape)
-            return prob
-    prob = ParametricProblem(shape)
-    with _CACHE_LOCK:
-        _STATS["builds"] += 1
-        _CACHE[shape] = prob
-        while len(_CACHE) > MAX_CACHED:
-            _CACHE.popitem(last=False)
-    return prob
+    return _PROBLEMS.get(shape)
 
 
-def cache_info() -> dict[str, int]:
-    """{"builds", "hits", "size"}: how many parametrised problems were built / reused."""
-    with _CACHE_LOCK:
-        return {**_STATS, "size": len(_CACHE)}
+def cache_info() -> dict[str, Any]:
+    """{"builds", "hits", "size"} summed over every method's cache, and ``per_cache``."""
+    per = {c.name: c.info() for c in ProblemCache.caches}
+    out: dict[str, Any] = {k: sum(v[k] for v in per.values()) for k in ("builds", "hits", "size")}
+    out["per_cache"] = per
+    return out
 
 
 def clear_cache() -> None:
     """Forget every cached problem (the counters too)."""
-    with _CACHE_LOCK:
-        _CACHE.clear()
-        _STATS.update(builds=0, hits=0)
+    for c in ProblemCache.caches:
+        c.clear()
 
 
 # --- the same problem as plain arrays (for polishing) -------------------------------------
@@ -449,3 +474,8 @@ def raw(status, forces, objective, solver, extras, message="") -> RawResult:
     return RawResult(forces=forces, status=status, objective=objective, solver=solver,
                      solve_time=extras.get("solver_time", math.nan), message=message,
                      extras=extras)
+
+
+from forcealloc.registry import register_caches  # noqa: E402  (the core asks, never imports us)
+
+register_caches(cache_info, clear_cache)

@@ -38,34 +38,10 @@ from forcealloc.batch import BatchResult, StanceBatch
 
 from forcealloc.conic import ipm as _ipm
 from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
+from forcealloc.objective import batch_physical_quadratic, free_quadratic
 
 SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
-
-
-OBJECTIVE_OPTIONS = ("Q", "p")
-
-
-def _objective(batch: StanceBatch, options):
-    """(Hf (3m, 3m), q (B, 3m) scaled) of the quad objective over the free contacts
-    (:func:`forcealloc.objective.free_quadratic`)."""
-    from forcealloc.objective import free_quadratic
-
-    return free_quadratic(batch, options)
-
-
-def physical_objective(batch: StanceBatch, free_forces: np.ndarray, options) -> np.ndarray:
-    """(B,) ½GᵀQG + pᵀG over *all* contacts (fixed ones included), as the declarative path
-    reports it; ½‖G‖² = ½(‖G_free‖² + ‖G_fixed‖²) for the default Q = I, p = 0."""
-    B = batch.B
-    if not any(k in options for k in OBJECTIVE_OPTIONS):
-        return 0.5 * (np.sum(free_forces.reshape(B, -1) ** 2, axis=1) + batch.fixed_sq)
-    from forcealloc.objective import quadratic_objective
-
-    Q, p, _ = quadratic_objective(batch.stances[0], {k: options[k] for k in OBJECTIVE_OPTIONS
-                                                     if k in options})
-    G = batch.full_forces(free_forces).reshape(B, -1)
-    return 0.5 * np.einsum("bi,ij,bj->b", G, Q, G) + G @ p
 
 
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
@@ -97,7 +73,7 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         nl += 1
     else:
         Gu, hu = Gred, hred
-        Hf, qv = _objective(batch, options)
+        Hf, qv = free_quadratic(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
         c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
     return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
@@ -129,7 +105,7 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     if objective == "margin":
         obj[opt] = res.u[opt, k] * batch.sigma[opt]
     else:
-        obj[opt] = physical_objective(batch, free_forces, options)[opt]
+        obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
     out.extras = {"iterations": res.iterations, "polished": res.polished}
     out.certified = f"Farkas certificate ({SOLVER}, reduced problem)"
     return out

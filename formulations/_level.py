@@ -20,12 +20,18 @@ On level ground (every normal +z) the six equilibrium equations of Chen's eq. (1
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from forcealloc import linalg
+from forcealloc.errors import ProblemError
+from forcealloc.registry import RawResult
 from forcealloc.stance import Stance
 
-__all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble"]
+__all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble",
+           "horizontal_check", "unbalanced_message", "pseudo_inverse_normals", "pinv_batch",
+           "parse_alpha", "parse_normalize", "target_normals"]
 
 
 def horizontal_min_norm(stance: Stance) -> np.ndarray:
@@ -63,6 +69,75 @@ def assemble(stance: Stance, ft: np.ndarray, fz: np.ndarray) -> np.ndarray:
     forces[stance.free, :2] = ft
     forces[stance.free, 2] = fz
     return forces
+
+
+
+# --- the Jung–Baek normal forces, shared by pseudo_inverse, jung_baek_target and jung_baek_opt ---
+def unbalanced_message(source, residual):
+    """Why prescribed tangential forces that leave (F_x, F_y, M_z) unbalanced are infeasible."""
+    return (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) unbalanced "
+            f"by {residual:.3g}; normal forces cannot fix that — prescribe balanced tangential "
+            "forces or omit Stance.tangential")
+
+
+def horizontal_check(stance, ft, source):
+    """None, or the infeasible RawResult when prescribed tangential forces are unbalanced."""
+    res = horizontal_residual(stance, ft)
+    tol = 1e-9 * stance.scale()
+    if res > tol:
+        return RawResult(None, "infeasible", math.nan, "closed-form",
+                         message=unbalanced_message(source, res),
+                         extras={"certified": "exact (unbalanced tangential forces)"})
+    return None
+
+
+def pseudo_inverse_normals(stance):
+    """(ft (m,2), source, A, w, A⁺, f_z = A⁺w) of the free contacts."""
+    ft, source = tangential_forces(stance)
+    A, w = vertical_system(stance, ft)
+    Ap = np.linalg.pinv(A)
+    return ft, source, A, w, Ap, Ap @ w
+
+
+def parse_alpha(options):
+    alpha = options.get("alpha", 0.5)
+    if isinstance(alpha, (bool, np.bool_)):
+        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}")
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}") from exc
+    if not 0.0 <= alpha <= 1.0:
+        raise ProblemError(f"alpha (weight of the actuator forces, eq. 6) must be in [0, 1], got {alpha}")
+    return alpha
+
+
+def parse_normalize(options) -> bool:
+    from forcealloc._args import boolean
+
+    return boolean(options.get("normalize", True), "normalize", "jung_baek_target")
+
+
+def target_normals(stance, options):
+    """(ft, source, A, w, f_z, p, F_act) of the target-vector solution, eqs. (5)-(6)."""
+    alpha = parse_alpha(options)
+    ft, source, A, w, Ap, fz_pi = pseudo_inverse_normals(stance)
+    F_act = np.hypot(ft[:, 0], ft[:, 1])
+    if parse_normalize(options):
+        na = float(np.linalg.norm(F_act))
+        F_act = F_act * (float(np.linalg.norm(fz_pi)) / na) if na > 0 else F_act
+    p = alpha * F_act + (1.0 - alpha) * fz_pi
+    fz = fz_pi + (np.eye(len(fz_pi)) - Ap @ A) @ p
+    return ft, source, A, w, fz, p, F_act
+
+
+def pinv_batch(batch):
+    """(ft, source, A, w, A⁺, f_z = A⁺w, horizontal residual) over a level StanceBatch."""
+    ft, source = batch_tangential(batch)
+    A, w = batch_vertical_system(batch, ft)
+    Ap = batch_pinv(A)
+    fz = (Ap @ w[..., None])[..., 0]
+    return ft, source, A, w, Ap, fz, batch_horizontal_residual(batch, ft)
 
 
 # --- the same decompositions over a StanceBatch (fast path) -------------------------------

@@ -67,22 +67,21 @@ from forcealloc.conic.polish import ConicData, polish
 NAME = "chen_reduced_qp"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
 
-_CACHE: dict[tuple[int, int], tuple] = {}
-_LOCK = threading.Lock()
+class _ReducedQP:
+    """DPP statement of the reduced QP (25)–(26) in x for one (dim, rows)."""
+
+    def __init__(self, dim: int, rows: int):
+        self.x = cp.Variable(dim, name="x")
+        self.L = cp.Parameter((dim, dim), name="L")
+        self.g = cp.Parameter(dim, name="g")
+        self.M = cp.Parameter((rows, dim), name="BN")
+        self.r = cp.Parameter(rows, name="C_minus_BG0")
+        self.problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(self.L @ self.x) + self.g @ self.x),
+                                  [self.M @ self.x <= self.r])
+        self.lock = threading.Lock()
 
 
-def _qp(dim: int, rows: int):
-    key = (dim, rows)
-    with _LOCK:
-        if key not in _CACHE:
-            x = cp.Variable(dim, name="x")
-            L = cp.Parameter((dim, dim), name="L")
-            g = cp.Parameter(dim, name="g")
-            M = cp.Parameter((rows, dim), name="BN")
-            r = cp.Parameter(rows, name="C_minus_BG0")
-            prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(L @ x) + g @ x), [M @ x <= r])
-            _CACHE[key] = (prob, x, L, g, M, r, threading.Lock())
-        return _CACHE[key]
+_PROBLEMS = C.ProblemCache(NAME, _ReducedQP)
 
 
 def parse_axis(options):
@@ -251,15 +250,15 @@ def solve(stance, solver, options):
         solve_time = time.perf_counter() - t0
     else:
         name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
-        prob, xv, Lp, gp, Mp, rp, lock = _qp(dim, len(red["r"]))
+        qp = _PROBLEMS.get((dim, len(red["r"])))
         lam, V = np.linalg.eigh(red["Hr"])
-        with lock:
-            Lp.value = np.sqrt(np.clip(lam, 0, None))[:, None] * V.T
-            gp.value = red["gr"]
-            Mp.value = red["BN"]
-            rp.value = red["r"]
-            status, solve_time = C.run(prob, name, options.get("solver_options"), "the reduced QP")
-            x = None if xv.value is None else np.asarray(xv.value, dtype=float).copy()
+        with qp.lock:
+            qp.L.value = np.sqrt(np.clip(lam, 0, None))[:, None] * V.T
+            qp.g.value = red["gr"]
+            qp.M.value = red["BN"]
+            qp.r.value = red["r"]
+            status, solve_time = C.run(qp.problem, name, options.get("solver_options"), "the reduced QP")
+            x = None if qp.x.value is None else np.asarray(qp.x.value, dtype=float).copy()
         if status not in ("optimal", "inaccurate") or x is None:
             return RawResult(None, status, math.nan, name, solve_time, extras=extras)
         if status == "optimal":
@@ -315,9 +314,9 @@ def batch(stance_batch, options):
         return out
     axis = parse_axis(options)
     from . import _chen_kernel as K
-    from ._fast import _objective, physical_objective
+    from forcealloc.objective import batch_physical_quadratic, free_quadratic
 
-    Hf, qv = _objective(b, options)
+    Hf, qv = free_quadratic(b, options)
     sig = b.sigma[:, None]
     G = np.zeros((B, 9))
     k = np.zeros(B)
@@ -335,7 +334,7 @@ def batch(stance_batch, options):
     out.status[good] = "optimal"
     out.status[(code == K.NO_LOAD) | (code == K.SLIP) | (code == K.EMPTY)] = "infeasible"
     out.forces[good] = free_forces[good]
-    out.objective[good] = physical_objective(b, free_forces, options)[good]
+    out.objective[good] = batch_physical_quadratic(b, free_forces, options)[good]
     def message(r):
         if code[r] == K.NO_LOAD:
             return ("the free feet carry no downward load (F̃_z >= 0): the global ratio "
@@ -362,6 +361,7 @@ SPEC = register(MethodSpec(
              "solver_options": "dict of solver options (generic QP)"},
     level_ground_only=True, min_contacts=3, confirm_infeasible=confirm_infeasible,
     batch=batch, batch_solver="closed-form", batch_options=("axis", "Q", "p", "closed_form"),
+    previous="chained", chain_options=("w_c",), batch_couples=("Q", "p"),
     summary="f_a = k f_z on the larger-ratio axis, |f_b| <= mu* f_z; equalities eliminated, "
             "closed form when dim x = 1",
 ))

@@ -61,24 +61,21 @@ from . import _cvxpy as C
 NAME = "compact_dual_lp"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
 
-_CACHE: dict[tuple[int, int], tuple] = {}
-_LOCK = threading.Lock()
+class _CompactDual:
+    """DPP statement of the compact dual (D) for one (K, dim y): min cᵀu s.t. Bᵀu = w, u ≥ 0."""
+
+    def __init__(self, K: int, ny: int):
+        self.B = cp.Parameter((K, ny), name="B")
+        self.c = cp.Parameter(K, name="c")
+        self.u = cp.Variable(K, name="u", nonneg=True)
+        w = np.zeros(ny)
+        w[-1] = 1.0
+        self.eq = self.B.T @ self.u == w
+        self.problem = cp.Problem(cp.Minimize(self.c @ self.u), [self.eq])
+        self.lock = threading.Lock()
 
 
-def _dual_problem(K: int, ny: int):
-    """(problem, u, eq-constraint, B param, c param) of the compact dual, cached per size."""
-    key = (K, ny)
-    with _LOCK:
-        if key not in _CACHE:
-            B = cp.Parameter((K, ny), name="B")
-            c = cp.Parameter(K, name="c")
-            u = cp.Variable(K, name="u", nonneg=True)
-            w = np.zeros(ny)
-            w[-1] = 1.0
-            eq = B.T @ u == w
-            prob = cp.Problem(cp.Minimize(c @ u), [eq])
-            _CACHE[key] = (prob, u, eq, B, c, threading.Lock())
-        return _CACHE[key]
+_PROBLEMS = C.ProblemCache(NAME, _CompactDual)
 
 
 def reduced_primal(stance, sigma):
@@ -117,16 +114,17 @@ def solve(stance, solver, options):
         return RawResult(None, "infeasible", math.nan, name, message=(
             "the equilibrium equations have no solution (rank-deficient contact geometry, "
             f"inconsistency {rr.inconsistency * sigma:.3g}): add or spread the contacts"), extras=extras)
-    prob, u, eq, Bp, cp_, lock = _dual_problem(*B.shape)
-    with lock:
-        Bp.value, cp_.value = B, c
-        _, extras["solver_time"] = C.run(prob, name, options.get("solver_options"), "the compact dual")
-        status = prob.status
+    dual = _PROBLEMS.get(B.shape)
+    with dual.lock:
+        dual.B.value, dual.c.value = B, c
+        _, extras["solver_time"] = C.run(dual.problem, name, options.get("solver_options"),
+                                         "the compact dual")
+        status = dual.problem.status
         extras["dual_status"] = status
         if status == cp.OPTIMAL:
-            y = -np.asarray(eq.dual_value, dtype=float).reshape(-1)
-            extras["dual_objective"] = float(prob.value) * sigma
-            extras["multipliers"] = np.asarray(u.value, dtype=float).copy()
+            y = -np.asarray(dual.eq.dual_value, dtype=float).reshape(-1)
+            extras["dual_objective"] = float(dual.problem.value) * sigma
+            extras["multipliers"] = np.asarray(dual.u.value, dtype=float).copy()
     if status == cp.OPTIMAL:
         x, s = y[:-1], y[-1]
         G = rr.G0 + rr.N @ x

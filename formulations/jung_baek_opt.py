@@ -50,14 +50,11 @@ from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _cvxpy as C
 from . import _level
-from .jung_baek_target import target_normals
-from .pseudo_inverse import horizontal_check
+from ._level import horizontal_check, target_normals
 
 NAME = "jung_baek_opt"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
 
-_CACHE: dict[tuple, "_Problem"] = {}
-_LOCK = threading.Lock()
 
 
 class _Problem:
@@ -93,11 +90,11 @@ class _Problem:
         self.problem = cp.Problem(cp.Minimize(obj), cons)
 
 
+_PROBLEMS = C.ProblemCache(NAME, _Problem)
+
+
 def _get(key):
-    with _LOCK:
-        if key not in _CACHE:
-            _CACHE[key] = _Problem(*key)
-        return _CACHE[key]
+    return _PROBLEMS.get(key)
 
 
 def parse_epsilon(options):
@@ -216,6 +213,6 @@ SPEC = register(MethodSpec(
              "epsilon": "continuity bound (12) in N per sample (default None: none)",
              "solver_options": "dict of solver options"},
     level_ground_only=True, min_contacts=3, enforces=("friction", "normal_min", "normal_max"),
-    confirm_infeasible=confirm_infeasible,
+    confirm_infeasible=confirm_infeasible, previous="always", chain_options=("epsilon",),
     summary="Δf in null(A) minimising (8) with no-slip (10), bounds (11), continuity (12)",
 ))

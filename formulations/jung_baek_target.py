@@ -31,45 +31,13 @@ import time
 
 import numpy as np
 
-from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _level
-from .pseudo_inverse import horizontal_check, pinv_batch, pseudo_inverse_normals, unbalanced_message
+from ._level import (horizontal_check, parse_alpha, parse_normalize, pinv_batch, target_normals,
+                     unbalanced_message)
 
 NAME = "jung_baek_target"
-
-
-def parse_alpha(options):
-    alpha = options.get("alpha", 0.5)
-    if isinstance(alpha, (bool, np.bool_)):
-        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}")
-    try:
-        alpha = float(alpha)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}") from exc
-    if not 0.0 <= alpha <= 1.0:
-        raise ProblemError(f"alpha (weight of the actuator forces, eq. 6) must be in [0, 1], got {alpha}")
-    return alpha
-
-
-def parse_normalize(options) -> bool:
-    from forcealloc._args import boolean
-
-    return boolean(options.get("normalize", True), "normalize", NAME)
-
-
-def target_normals(stance, options):
-    """(ft, source, A, w, f_z, p, F_act) of the target-vector solution, eqs. (5)-(6)."""
-    alpha = parse_alpha(options)
-    ft, source, A, w, Ap, fz_pi = pseudo_inverse_normals(stance)
-    F_act = np.hypot(ft[:, 0], ft[:, 1])
-    if parse_normalize(options):
-        na = float(np.linalg.norm(F_act))
-        F_act = F_act * (float(np.linalg.norm(fz_pi)) / na) if na > 0 else F_act
-    p = alpha * F_act + (1.0 - alpha) * fz_pi
-    fz = fz_pi + (np.eye(len(fz_pi)) - Ap @ A) @ p
-    return ft, source, A, w, fz, p, F_act
 
 
 def solve(stance, solver, options):

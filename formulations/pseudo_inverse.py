@@ -26,7 +26,6 @@ Prescribed tangential forces that do not balance (F_x, F_y, M_z) make the stance
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -34,34 +33,9 @@ import numpy as np
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _level
+from ._level import horizontal_check, pinv_batch, pseudo_inverse_normals, unbalanced_message
 
 NAME = "pseudo_inverse"
-
-
-def unbalanced_message(source, residual):
-    """Why prescribed tangential forces that leave (F_x, F_y, M_z) unbalanced are infeasible."""
-    return (f"the {source} tangential forces leave the horizontal load (F_x, F_y, M_z) unbalanced "
-            f"by {residual:.3g}; normal forces cannot fix that — prescribe balanced tangential "
-            "forces or omit Stance.tangential")
-
-
-def horizontal_check(stance, ft, source):
-    """None, or the infeasible RawResult when prescribed tangential forces are unbalanced."""
-    res = _level.horizontal_residual(stance, ft)
-    tol = 1e-9 * stance.scale()
-    if res > tol:
-        return RawResult(None, "infeasible", math.nan, "closed-form",
-                         message=unbalanced_message(source, res),
-                         extras={"certified": "exact (unbalanced tangential forces)"})
-    return None
-
-
-def pseudo_inverse_normals(stance):
-    """(ft (m,2), source, A, w, A⁺, f_z = A⁺w) of the free contacts."""
-    ft, source = _level.tangential_forces(stance)
-    A, w = _level.vertical_system(stance, ft)
-    Ap = np.linalg.pinv(A)
-    return ft, source, A, w, Ap, Ap @ w
 
 
 def solve(stance, solver, options):
@@ -73,15 +47,6 @@ def solve(stance, solver, options):
     forces = _level.assemble(stance, ft, fz)
     return RawResult(forces, "optimal", 0.5 * float(fz @ fz), "closed-form",
                      time.perf_counter() - t0, extras={"tangential": source})
-
-
-def pinv_batch(batch):
-    """(ft, source, A, w, A⁺, f_z = A⁺w, horizontal residual) over a level StanceBatch."""
-    ft, source = _level.batch_tangential(batch)
-    A, w = _level.batch_vertical_system(batch, ft)
-    Ap = _level.batch_pinv(A)
-    fz = (Ap @ w[..., None])[..., 0]
-    return ft, source, A, w, Ap, fz, _level.batch_horizontal_residual(batch, ft)
 
 
 def batch(stance_batch, options):

@@ -50,5 +50,6 @@ SPEC = register(MethodSpec(
              "w_c": "continuity weight against Stance.previous (default 0)",
              "solver_options": "dict of solver options"},
     batch=batch, batch_solver=_fast.SOLVER, batch_options=("Q", "p"),
+    previous="chained", chain_options=("w_c",), batch_couples=("Q", "p"),
     summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the inscribed friction pyramid",
 ))

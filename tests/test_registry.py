@@ -69,10 +69,8 @@ def test_same_shape_stances_are_compiled_once(method, monkeypatch):
     assert calls["n"] <= 1            # at most the first solve canonicalises
     assert fa.cache_info()["builds"] - before <= 1
     # and the re-used problem gives the same answer as a fresh one
-    from forcealloc.formulations import _cvxpy
-
     monkeypatch.setattr(SolvingChain, "apply", orig)
-    _cvxpy.clear_cache()
+    fa.clear_caches()
     fresh = fa.solve(stances[-1], method=method)
     assert fresh.status == sols[-1].status
     if fresh.status == "optimal":
@@ -80,9 +78,7 @@ def test_same_shape_stances_are_compiled_once(method, monkeypatch):
 
 
 def test_different_shapes_get_different_problems():
-    from forcealloc.formulations import _cvxpy
-
-    _cvxpy.clear_cache()
+    fa.clear_caches()
     fa.solve(random_stance(1, n=3, torque=False, bounds=False), method="qp_pyramid")
     fa.solve(random_stance(1, n=5, torque=False, bounds=False), method="qp_pyramid")
     assert fa.cache_info()["builds"] == 2
