@@ -56,6 +56,8 @@ import numpy as np
 
 import cvxpy as cp
 
+from forcealloc.batch import group
+from forcealloc.conic.build import inequality_rows
 from forcealloc.errors import NotApplicable, ProblemError
 from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
@@ -98,7 +100,6 @@ def reduced_problem(stance, options):
     sigma = stance.scale()
     L, q = C.scaled_quadratic(stance, sigma, Q, p, w_c)
     free = stance.free
-    contacts = [stance.contacts[i] for i in free]
     m = len(free)
     Wt = stance.reduced_load() / sigma
     out = {"Q": Q, "p": p, "w_c": w_c, "sigma": sigma}
@@ -135,29 +136,20 @@ def reduced_problem(stance, options):
                              f"(inconsistency {rr.inconsistency * sigma:.3g}); the contacts are "
                              "degenerate (collinear or coincident)")
         return out
+    # inequalities (26): the band ±f_b − μ* f_z ≤ 0 (divided by 1 + μ*: O(1) for any μ), then
+    # the bounds and torque limits of the one constraint builder
     rows, rhs = [], []
-
-    def add(i, v, c):
-        r = np.zeros(n3)
-        r[3 * i:3 * i + 3] = v
-        rows.append(r)
-        rhs.append(c)
-
-    for i, ct in enumerate(contacts):
-        eb = np.eye(3)[b]
-        ez = np.eye(3)[2]
-        s = 1.0 / (1.0 + mus[i])               # the band rows / (1 + μ*): O(1) for any μ
-        add(i, (eb - mus[i] * ez) * s, 0.0)
-        add(i, (-eb - mus[i] * ez) * s, 0.0)
-        if math.isfinite(ct.fz_min):
-            add(i, -ez, -ct.fz_min / sigma)
-        if math.isfinite(ct.fz_max):
-            add(i, ez, ct.fz_max / sigma)
-        if ct.torque_map is not None and ct.tau_max is not None:
-            for Tk, tk in zip(ct.torque_map, ct.tau_max):
-                if math.isfinite(tk):
-                    add(i, Tk, tk / sigma)
-                    add(i, -Tk, tk / sigma)
+    eb, ez = np.eye(3)[b], np.eye(3)[2]
+    for i in range(m):
+        s = 1.0 / (1.0 + mus[i])
+        for v in ((eb - mus[i] * ez) * s, (-eb - mus[i] * ez) * s):
+            r = np.zeros(n3)
+            r[3 * i:3 * i + 3] = v
+            rows.append(r)
+            rhs.append(0.0)
+    built = inequality_rows(group([stance])[0], None)
+    rows += list(built.dense(m)[0])
+    rhs += list(built.h[0])
     B = np.array(rows).reshape(-1, n3)
     Cv = np.array(rhs)
     H = L.T @ L
@@ -324,9 +316,9 @@ def batch(stance_batch, options):
     mus = np.zeros((B, m))
     code = np.full(B, K.FALLBACK, dtype=np.int64)
     f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    K.closed_form_all(f64(b.positions), f64(b.load / sig), f64(b.mu), b.lo.copy(),
-                      f64(b.fz_min / sig), b.hi.copy(), f64(b.fz_max / sig), f64(b.torque_map),
-                      b.torque_row.astype(np.int64), f64(b.tau_max / sig),
+    rows = inequality_rows(b, None)               # bounds and torque limits: the one builder
+    K.closed_form_all(f64(b.positions), f64(b.load / sig), f64(b.mu), f64(rows.V),
+                      rows.contact.astype(np.int64), f64(rows.h),
                       -1 if axis is None else int(axis == "y"), f64(Hf), f64(qv),
                       G, k, use_y, mus, code)
     free_forces = (G * sig).reshape(B, m, 3)
