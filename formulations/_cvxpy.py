@@ -41,7 +41,7 @@ import cvxpy as cp
 from forcealloc.errors import ProblemError, SolverError
 from forcealloc.objective import physical_quadratic, quadratic_objective, scaled_quadratic
 from forcealloc.registry import RawResult
-from forcealloc.stance import Stance, grasp_matrix
+from forcealloc.stance import Stance
 
 from forcealloc.conic.polish import ConicData, polish
 
@@ -103,21 +103,13 @@ class Shape:
 
     @classmethod
     def of(cls, stance: Stance, friction: str | None, objective: str) -> "Shape":
-        free = [stance.contacts[i] for i in stance.free]
-        rows = []
-        for c in free:
-            if c.torque_map is None or c.tau_max is None:
-                rows.append(0)
-            else:
-                rows.append(int(np.sum(np.isfinite(c.tau_max))))
-        return cls(
-            m=len(free),
-            lo=tuple(math.isfinite(c.fz_min) for c in free),
-            hi=tuple(math.isfinite(c.fz_max) for c in free),
-            torque_rows=tuple(rows),
-            friction=friction,
-            objective=objective,
-        )
+        """The shape of a stance's problem: the structure key of its packed batch data
+        (:attr:`forcealloc.Stance._batch_data` — free contacts, finite bounds, finite torque
+        rows), so the CVXPY problem and every other path agree on the structure."""
+        (m, lo, hi, rows, _level, _tang), _, _ = stance._batch_data
+        counts = tuple(int(np.sum(np.asarray(rows, dtype=int) == j)) for j in range(m))
+        return cls(m=m, lo=tuple(lo), hi=tuple(hi), torque_rows=counts, friction=friction,
+                   objective=objective)
 
 
 class ParametricProblem:
@@ -179,38 +171,31 @@ class ParametricProblem:
     # ----------------------------------------------------------------------------------
     def update(self, stance: Stance, *, sigma: float,
                L: np.ndarray | None = None, q: np.ndarray | None = None) -> None:
-        """Write the stance's numbers (scaled by 1/σ) into the parameters."""
+        """Write the stance's numbers (σ-scaled) into the parameters — read from the stance's
+        :class:`~forcealloc.batch.StanceBatch` and the one constraint builder
+        (:mod:`forcealloc.conic.build`), the numbers every other path states too."""
+        from forcealloc.batch import group
+        from forcealloc.conic.build import equilibrium, friction_coefficients
+
         shape = self.shape
-        free = stance.free
-        contacts = [stance.contacts[i] for i in free]
-        self.A.value = grasp_matrix(stance.positions[free])
-        self.b.value = -stance.reduced_load() / sigma
-        R = np.array([c.frame for c in contacts])  # (m, 3, 3), columns t1 t2 n
+        b = group([stance])[0]
+        A, rhs = equilibrium(b)
+        self.A.value, self.b.value = A[0], rhs[0]
+        R = b.frames[0]                                     # (m, 3, 3), columns t1 t2 n
         self.N.value = R[:, :, 2]
         if shape.friction is not None:
-            c = np.array([ct.mu for ct in contacts])
-            if shape.friction == "pyramid":
-                c = c / SQRT2
-            # each contact's rows / (1 + μ): O(1) for any μ — except for the margin LP, whose
-            # margin is measured in force units on the rows as written
-            s = (1.0 / (1.0 + c))[:, None] if shape.objective != "margin" else np.ones((len(c), 1))
-            self.T1.value = s * R[:, :, 0]
-            self.T2.value = s * R[:, :, 1]
-            self.MuN.value = (c[:, None] * s) * R[:, :, 2]
+            # the margin LP measures its margin in force units on the rows as written
+            kn, kt = friction_coefficients(b, shape.friction, normalize=shape.objective != "margin")
+            self.T1.value = kt[0][:, None] * R[:, :, 0]
+            self.T2.value = kt[0][:, None] * R[:, :, 1]
+            self.MuN.value = kn[0][:, None] * R[:, :, 2]
         if self.lo is not None:
-            self.lo.value = np.array([ct.fz_min for ct in contacts if math.isfinite(ct.fz_min)]) / sigma
+            self.lo.value = b.fz_min[0, b.lo] / b.sigma[0]
         if self.hi is not None:
-            self.hi.value = np.array([ct.fz_max for ct in contacts if math.isfinite(ct.fz_max)]) / sigma
+            self.hi.value = b.fz_max[0, b.hi] / b.sigma[0]
         if sum(shape.torque_rows):
-            Ts, ts = [], []
-            for ct in contacts:
-                if ct.torque_map is None or ct.tau_max is None:
-                    continue
-                keep = np.isfinite(ct.tau_max)
-                Ts.append(ct.torque_map[keep])
-                ts.append(ct.tau_max[keep])
-            self.Tq.value = np.vstack(Ts)
-            self.tmax.value = np.concatenate(ts) / sigma
+            self.Tq.value = b.torque_map[0]
+            self.tmax.value = b.tau_max[0] / b.sigma[0]
         if shape.objective == "quad":
             self.L.value = L
             self.q.value = q

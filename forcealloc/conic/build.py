@@ -38,8 +38,8 @@ import numpy as np
 
 from .polish import ConicData
 
-__all__ = ["Rows", "equilibrium", "inequality_rows", "nullspace", "nullspace_svd", "reduce",
-           "to_conic", "FAMILIES"]
+__all__ = ["Rows", "equilibrium", "friction_coefficients", "inequality_rows", "nullspace",
+           "nullspace_svd", "reduce", "to_conic", "FAMILIES"]
 
 SQRT2 = math.sqrt(2.0)
 #: The constraint families besides equilibrium, in row order.
@@ -84,6 +84,23 @@ def _coef(value, shape) -> np.ndarray | float:
     return np.broadcast_to(np.asarray(value, dtype=float), shape)
 
 
+def friction_coefficients(batch, friction: str, *, normal_coef=None, tangent_coef=None,
+                          normalize: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(kn, kt), each (B, m): the friction model of every contact as
+    ``kt ‖(t1·g, t2·g)‖ ≤ kn n·g`` (cone) or ``kt |t_k·g| ≤ kn n·g`` (pyramid), i.e.
+    kn = a μ (a μ/√2 for the pyramid) and kt = c, both divided by kt + kn when ``normalize``
+    (the same constraint, O(1) coefficients for any μ)."""
+    B, m = batch.B, batch.m
+    a = _coef(normal_coef, (B, m))
+    c = _coef(tangent_coef, (B, m))
+    kn = a * batch.mu / (SQRT2 if friction == "pyramid" else 1.0)
+    kt = np.broadcast_to(c, (B, m)).astype(float)
+    if normalize:
+        s = 1.0 / (kt + kn)
+        kn, kt = kn * s, kt * s
+    return np.asarray(kn, dtype=float), np.asarray(kt, dtype=float)
+
+
 def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_coef=None,
                     normalize: bool = True) -> Rows:
     """The friction (``"cone"``, ``"pyramid"`` or None), bound and torque rows of the batch
@@ -94,8 +111,6 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
     sig = batch.sigma[:, None]
     R = batch.frames
     t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]             # (B, m, 3)
-    a = _coef(normal_coef, (B, m))
-    c = _coef(tangent_coef, (B, m))
     vecs, who, rhs, kinds = [], [], [], []
     ar = np.arange(m)
 
@@ -105,12 +120,12 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
         rhs.append(h)
         kinds.extend([kind] * len(rows))
 
+    if friction in ("cone", "pyramid"):
+        kn, kt = friction_coefficients(batch, friction, normal_coef=normal_coef,
+                                       tangent_coef=tangent_coef, normalize=normalize)
     if friction == "pyramid":
-        k = a * batch.mu / SQRT2
-        s = (1.0 / (c + k) if normalize else np.ones((B, m)))[..., None]     # O(1) for any μ
-        kmu = (k[..., None] * s) * nrm
-        ct1 = (c[..., None] * s) * t1 if tangent_coef is not None else s * t1
-        ct2 = (c[..., None] * s) * t2 if tangent_coef is not None else s * t2
+        kmu = kn[..., None] * nrm
+        ct1, ct2 = kt[..., None] * t1, kt[..., None] * t2
         for v in (ct1 - kmu, -ct1 - kmu, ct2 - kmu, -ct2 - kmu):
             add(v, ar, np.zeros((B, m)), "friction")
     elif friction not in (None, "cone", "none"):
@@ -126,13 +141,10 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
     n_lin = len(kinds)
     n_soc = 0
     if friction == "cone":
-        am = a * batch.mu
-        s = 1.0 / (c + am) if normalize else np.ones((B, m))      # O(1) for any μ
-        cs = (c * s)[..., None] if tangent_coef is not None else s[..., None]
         C = np.empty((B, m, 3, 3))
-        C[:, :, 0] = -(am * s)[..., None] * nrm                   # s₀ ∝ a μ n·g
-        C[:, :, 1] = -cs * t1
-        C[:, :, 2] = -cs * t2
+        C[:, :, 0] = -kn[..., None] * nrm                         # s₀ = kn n·g
+        C[:, :, 1] = -kt[..., None] * t1
+        C[:, :, 2] = -kt[..., None] * t2
         add(C.reshape(B, 3 * m, 3), np.repeat(ar, 3), np.zeros((B, 3 * m)), "friction")
         n_soc = m
     if vecs:
