@@ -10,6 +10,8 @@ A gait is built in two steps, kinematics then loads:
    vertical velocity at touch-down) from its lift-off point to its next foothold;
 2. the robot turns the schedule into :class:`~forcealloc.Stance` objects: contacts of the
    supporting feet (with torque maps), and the load (constant, or from the legs' dynamics).
+   What a robot must provide is the :class:`~forcealloc.robots.Robot` protocol
+   (:mod:`forcealloc.robots.base`).
 
 Samples are t_k = k T / N, k = 0 … N−1 (no duplicate end point).  Transfer intervals are
 half-open, [lift-off, touch-down): at a lift-off instant the leg is already in transfer, at a
@@ -26,6 +28,7 @@ import numpy as np
 
 from .errors import ProblemError
 from .linalg import horizontal_min_norm
+from .robots.base import as_robot
 from .stance import Stance, Wrench
 from .trajectory import swing
 
@@ -116,10 +119,6 @@ class GaitCycle:
         """Leg indices of the contacts of sample k."""
         return [int(i) for i in np.flatnonzero(self.support[k])]
 
-    def phase_labels(self) -> np.ndarray:
-        """(T, L) "support" / "transfer"."""
-        return np.where(self.support, "support", "transfer")
-
     def measured_duty_factors(self) -> np.ndarray:
         """(L,) support time / period, from the events (exact)."""
         L = len(self.legs)
@@ -195,10 +194,6 @@ class _CrawlStanceAt:
 
 
 # --- schedule ---------------------------------------------------------------------------
-def _intervals(lift: np.ndarray, swing_time: float, period: float):
-    return [(float(l % period), float(l % period) + swing_time) for l in lift]
-
-
 def schedule(feet0: np.ndarray, lift_times: Sequence[float], *, swing_time: float, period: float,
              speed: float, direction, stride_world: float, times: np.ndarray,
              swing_height: float, landing_heights=None):
@@ -272,7 +267,7 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     moves ``stride`` per cycle along ``direction``; a swinging foot lands ``stride`` further
     in the world.  ``load`` is one Wrench or a function of time.
     """
-    robot = robot.legged() if hasattr(robot, "legged") else robot
+    robot = as_robot(robot)
     feet0 = np.asarray(robot.nominal_feet if feet0 is None else feet0, dtype=float)
     L = len(feet0)
     sequence = list(range(L)) if sequence is None else list(sequence)
@@ -310,7 +305,7 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
     for (1 − β) T.  With β > 1/2 there are four-leg phases between the two-leg ones; a two-leg
     phase is only statically feasible when the load line meets the diagonal, which is what the
     per-sample statuses then show (nothing is hidden)."""
-    robot = robot.legged() if hasattr(robot, "legged") else robot
+    robot = as_robot(robot)
     feet0 = np.asarray(robot.nominal_feet, dtype=float)
     L = len(feet0)
     if sorted(i for pr in pairs for i in pr) != list(range(L)):
@@ -358,6 +353,7 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
     the supporting legs' tangential demands — the minimum-norm split of the horizontal load
     (F_x, F_y, M_z) — are recorded in ``Stance.tangential``.
     """
+    robot = as_robot(robot, dynamics=True)
     if not 0.5 <= duty_factor < 1:
         raise ProblemError(f"a statically stable wave gait needs 1/2 <= duty_factor < 1, got {duty_factor}")
     if not speed > 0:

@@ -76,7 +76,7 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         Hf, qv = free_quadratic(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
         c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
-    return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, l=nl, q=q), "g0": g0, "Z": Z,
+    return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, n_lin=nl, n_soc=q), "g0": g0, "Z": Z,
             "rank_ok": rank_ok, "k": k}
 
 

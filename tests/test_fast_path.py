@@ -204,9 +204,9 @@ def _clarabel(prob, b):
     import cvxpy as cp
 
     u = cp.Variable(prob.P.shape[1])
-    l = prob.l
+    l = prob.n_lin
     cons = [prob.G[b, :l] @ u <= prob.h[b, :l]]
-    for j in range(prob.q):
+    for j in range(prob.n_soc):
         sv = prob.h[b, l + 3 * j:l + 3 * j + 3] - prob.G[b, l + 3 * j:l + 3 * j + 3] @ u
         cons.append(cp.SOC(sv[0], sv[1:]))
     pr = cp.Problem(cp.Minimize(0.5 * cp.quad_form(u, cp.psd_wrap(prob.P[b])) + prob.c[b] @ u), cons)
@@ -238,8 +238,8 @@ def test_ipm_optimum_is_a_kkt_point():
         u, z = res.u[b], res.z[b]
         s = prob.h[b] - prob.G[b] @ u
         assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
-        assert _ipm._cone_violation(s[None], prob.l, prob.q)[0] < 1e-10
-        assert _ipm._cone_violation(z[None], prob.l, prob.q)[0] < 1e-10
+        assert _ipm._cone_violation(s[None], prob.n_lin, prob.n_soc)[0] < 1e-10
+        assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] < 1e-10
         assert abs(s @ z) < 1e-10
     assert res.polished.sum() >= 0.9 * prob.B
 
@@ -249,7 +249,7 @@ def test_ipm_infeasibility_certificate_is_a_farkas_certificate():
     res = _ipm.solve_batch(prob)
     for b in np.flatnonzero(res.status == _ipm.INFEASIBLE):
         z = res.z[b]
-        assert _ipm._cone_violation(z[None], prob.l, prob.q)[0] <= 0
+        assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] <= 0
         assert prob.h[b] @ z < 0
         assert np.abs(prob.G[b].T @ z).max() <= 1e-9 * -(prob.h[b] @ z)
 

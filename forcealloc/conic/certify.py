@@ -307,7 +307,7 @@ def margin_ipm_problem(G, h, mask, l: int, q: int):
     # the dual residual by ~1e-13 ‖u‖, below what a certificate needs
     P = np.zeros((B, k + 1, k + 1))
     P[:, np.arange(k), np.arange(k)] = MARGIN_PROX
-    return ipm.BatchConeQP(P=P, c=c, G=Gm, h=hm, l=l + 1, q=q)
+    return ipm.BatchConeQP(P=P, c=c, G=Gm, h=hm, n_lin=l + 1, n_soc=q)
 
 
 def violation(data: ConicData, x: np.ndarray) -> float:

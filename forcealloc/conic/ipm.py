@@ -1,11 +1,11 @@
 r"""A batched primal-dual interior-point method for many small cone QPs at once (numpy).
 
-The fast path of :func:`forcealloc.solve_cycle` (and :func:`forcealloc.required_friction`) solves every sample of a gait cycle that has
-the same *structure* (number of free contacts, which bounds and torque limits are finite) as
-one batch: B independent problems
+The fast path of :func:`forcealloc.solve_cycle` (and :func:`forcealloc.required_friction`)
+solves every sample of a gait cycle that has the same *structure* (number of free contacts,
+which bounds and torque limits are finite) as one batch: B independent problems
 
     minimise    ½ uᵀP u + cᵀu
-    subject to  G u + s = h,     s ∈ K = ℝ₊^l × Q³ × … × Q³                        (P)
+    subject to  G u + s = h,     s ∈ K = ℝ₊^n_lin × (Q³)^n_soc                      (P)
 
 with u ∈ ℝ^k, P ⪰ 0, Q³ = {(s₀, s₁, s₂): s₀ ≥ ‖(s₁, s₂)‖} the three-dimensional
 second-order cone (one per contact for the exact friction cone).  Equality constraints are
@@ -32,8 +32,9 @@ with one step of iterative refinement of the combined direction:
       (P + G̃ᵀG̃) Δu = r_x − G̃ᵀ(t − W⁻¹ r_z),   G̃ = W⁻¹G,
       Δz̃ = G̃ Δu + t − W⁻¹ r_z,   Δs̃ = t − Δz̃;
 
-* affine step (r_s = −λ∘λ), centring σ = (1 − α_aff)³, combined step with the second-order
-  correction r_s = −λ∘λ − Δs̃_aff∘Δz̃_aff + σ μ e, step 0.99 × the step to the boundary.
+* affine step (r_s = −λ∘λ), centring σ = (1 − α_aff)³ (``centering``), combined step with
+  the second-order correction r_s = −λ∘λ − Δs̃_aff∘Δz̃_aff + σ μ e (μ = sᵀz/ν: ``gap_mean``),
+  step 0.99 × the step to the boundary.
 
 Termination per problem (scaled units, see :mod:`._fast`):
 
@@ -67,15 +68,16 @@ OPTIMAL, INFEASIBLE, UNKNOWN = 0, 1, 2
 
 @dataclass
 class BatchConeQP:
-    """B problems (P) of one structure: ``P`` (B, k, k), ``c`` (B, k), ``G`` (B, l + 3q, k),
-    ``h`` (B, l + 3q); the first ``l`` rows are linear, then ``q`` Q³ blocks."""
+    """B problems (P) of one structure: ``P`` (B, k, k), ``c`` (B, k), ``G`` (B, n_lin + 3 n_soc,
+    k), ``h`` (B, n_lin + 3 n_soc); the first ``n_lin`` rows are linear, then ``n_soc`` Q³
+    blocks."""
 
     P: np.ndarray
     c: np.ndarray
     G: np.ndarray
     h: np.ndarray
-    l: int
-    q: int
+    n_lin: int
+    n_soc: int
 
     @property
     def B(self) -> int:
@@ -92,9 +94,9 @@ class IPMResult:
     polished: np.ndarray   # (B,) the optimum was polished (see :func:`_polish`)
 
 
-# --- cone algebra (vectors are (B, l + 3q): linear part, then the Q³ blocks) ----------------
-def _split(v, l, q):
-    return v[:, :l], v[:, l:].reshape(v.shape[0], q, 3)
+# --- cone algebra (vectors are (B, n_lin + 3 n_soc): linear part, then the Q³ blocks) ------
+def _split(v, n_lin, n_soc):
+    return v[:, :n_lin], v[:, n_lin:].reshape(v.shape[0], n_soc, 3)
 
 
 def _join(a, b):
@@ -106,20 +108,20 @@ def _jdet(x):
     return x[..., 0] ** 2 - x[..., 1] ** 2 - x[..., 2] ** 2
 
 
-def _jprod(x, y, l, q):
+def _jprod(x, y, n_lin, n_soc):
     """Jordan product x ∘ y."""
-    xl, xc = _split(x, l, q)
-    yl, yc = _split(y, l, q)
+    xl, xc = _split(x, n_lin, n_soc)
+    yl, yc = _split(y, n_lin, n_soc)
     out = np.empty_like(xc)
     out[..., 0] = xc[..., 0] * yc[..., 0] + xc[..., 1] * yc[..., 1] + xc[..., 2] * yc[..., 2]
     out[..., 1:] = xc[..., :1] * yc[..., 1:] + yc[..., :1] * xc[..., 1:]
     return _join(xl * yl, out)
 
 
-def _jdiv(lam, v, l, q):
+def _jdiv(lam, v, n_lin, n_soc):
     """u with lam ∘ u = v (lam in the interior of K)."""
-    ll, lc = _split(lam, l, q)
-    vl, vc = _split(v, l, q)
+    ll, lc = _split(lam, n_lin, n_soc)
+    vl, vc = _split(v, n_lin, n_soc)
     det = _jdet(lc)
     out = np.empty_like(vc)
     u0 = (lc[..., 0] * vc[..., 0] - lc[..., 1] * vc[..., 1] - lc[..., 2] * vc[..., 2]) / det
@@ -128,10 +130,10 @@ def _jdiv(lam, v, l, q):
     return _join(vl / ll, out)
 
 
-def _max_step(x, d, l, q):
+def _max_step(x, d, n_lin, n_soc):
     """(B,) largest α ≥ 0 with x + α d ∈ K (inf when unbounded), x in the interior."""
-    xl, xc = _split(x, l, q)
-    dl, dc = _split(d, l, q)
+    xl, xc = _split(x, n_lin, n_soc)
+    dl, dc = _split(d, n_lin, n_soc)
     with np.errstate(divide="ignore", invalid="ignore"):
         # linear rows: x + αd ≥ 0 ⇔ α ≤ 1 / max(−d/x) (x > 0); no infinities in the big array
         rmax = np.max(-dl / xl, axis=1, initial=0.0)
@@ -146,27 +148,27 @@ def _max_step(x, d, l, q):
         cone = np.where(hit, 2.0 * c / np.where(den > 0, den, 1.0), np.inf)
         cone = np.minimum(cone, np.where(dc[..., 0] < 0, -xc[..., 0] / dc[..., 0], np.inf))
     out = np.full(x.shape[0], np.inf)
-    if l:
+    if n_lin:
         out = np.minimum(out, lin)
-    if q:
+    if n_soc:
         out = np.minimum(out, cone.min(axis=1))
     return out
 
 
-def _max_step2(x, d1, d2, l, q):
+def _max_step2(x, d1, d2, n_lin, n_soc):
     """(B,) largest α with x + α d1 and x + α d2 both in K (one vectorised pass)."""
     n = x.shape[0]
-    a = _max_step(np.concatenate([x, x]), np.concatenate([d1, d2]), l, q)
+    a = _max_step(np.concatenate([x, x]), np.concatenate([d1, d2]), n_lin, n_soc)
     return np.minimum(a[:n], a[n:])
 
 
-def _shift_into_cone(x, l, q):
+def _shift_into_cone(x, n_lin, n_soc):
     """x + (1 + t) e when x is not safely inside K (t = −the smallest 'eigenvalue')."""
-    xl, xc = _split(x, l, q)
+    xl, xc = _split(x, n_lin, n_soc)
     t = np.full(x.shape[0], -np.inf)
-    if l:
+    if n_lin:
         t = np.maximum(t, (-xl).max(axis=1))
-    if q:
+    if n_soc:
         t = np.maximum(t, (np.linalg.norm(xc[..., 1:], axis=-1) - xc[..., 0]).max(axis=1))
     norm = np.maximum(np.abs(x).max(axis=1), 1.0)
     shift = np.where(t >= -1e-8 * norm, 1.0 + t, 0.0)
@@ -176,10 +178,10 @@ def _shift_into_cone(x, l, q):
     return _join(xl, xc)
 
 
-def _identity(B, l, q):
-    e = np.zeros((B, l + 3 * q))
-    e[:, :l] = 1.0
-    e[:, l::3] = 1.0
+def _identity(B, n_lin, n_soc):
+    e = np.zeros((B, n_lin + 3 * n_soc))
+    e[:, :n_lin] = 1.0
+    e[:, n_lin::3] = 1.0
     return e
 
 
@@ -190,13 +192,13 @@ class _Scaling:
     W v = η (w̄₀v₀ + w̄₁·v₁,  v₁ + v₀w̄₁ + w̄₁(w̄₁·v₁)/(1 + w̄₀)), and W⁻¹ the same with
     −w̄₁ and 1/η."""
 
-    def __init__(self, s, z, l, q):
-        self.l, self.q = l, q
-        sl, sc = _split(s, l, q)
-        zl, zc = _split(z, l, q)
+    def __init__(self, s, z, n_lin, n_soc):
+        self.n_lin, self.n_soc = n_lin, n_soc
+        sl, sc = _split(s, n_lin, n_soc)
+        zl, zc = _split(z, n_lin, n_soc)
         self.w = np.sqrt(sl / zl)
         lam_l = np.sqrt(sl * zl)
-        if q:
+        if n_soc:
             js, jz = _jdet(sc), _jdet(zc)
             sb = sc / np.sqrt(js)[..., None]
             zb = zc / np.sqrt(jz)[..., None]
@@ -228,21 +230,21 @@ class _Scaling:
         return out
 
     def apply(self, v, inverse=False):
-        vl, vc = _split(v, self.l, self.q)
+        vl, vc = _split(v, self.n_lin, self.n_soc)
         out_l = vl / self.w if inverse else vl * self.w
-        if not self.q:
+        if not self.n_soc:
             return out_l
         return _join(out_l, self._cone(vc[..., 0], vc[..., 1:], inverse, ()))
 
     def gram(self, G, JG):
         """Gᵀ W⁻² G of (B, l + 3q, k): Σ g gᵀ/w² over the linear rows, and per Q³ block
         (1/η²)(2 aaᵀ − Gᵀ J G) with a = Gᵀ J w̄ (W̄⁻² = 2(Jw̄)(Jw̄)ᵀ − J for J(w̄) = 1)."""
-        l = self.l
-        Gl = G[:, :l, :]
+        n_lin = self.n_lin
+        Gl = G[:, :n_lin, :]
         out = np.swapaxes(Gl, 1, 2) @ (Gl / (self.w ** 2)[..., None])
-        if self.q:
+        if self.n_soc:
             B, _, k = G.shape
-            Gc = G[:, l:, :].reshape(B, self.q, 3, k)
+            Gc = G[:, n_lin:, :].reshape(B, self.n_soc, 3, k)
             w1 = self.w1[..., None]
             a = Gc[:, :, 0] * self.w0[..., None] - Gc[:, :, 1] * w1[:, :, 0] - Gc[:, :, 2] * w1[:, :, 1]
             ie2 = 1.0 / self.eta ** 2
@@ -250,13 +252,13 @@ class _Scaling:
         return out
 
 
-def _interior(x, l, q):
+def _interior(x, n_lin, n_soc):
     """(B,) x strictly inside K and finite."""
-    xl, xc = _split(x, l, q)
+    xl, xc = _split(x, n_lin, n_soc)
     ok = np.all(np.isfinite(x), axis=1)
-    if l:
+    if n_lin:
         ok &= np.all(xl > 0, axis=1)
-    if q:
+    if n_soc:
         ok &= np.all((xc[..., 0] > 0) & (_jdet(xc) > 0), axis=1)
     return ok
 
@@ -277,7 +279,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
 
     ``compiled``: run the numba kernel of :mod:`.ipm_kernel` (same algorithm, one problem at
     a time) instead of the lock-step numpy loop; default: when numba is importable."""
-    l, q = prob.l, prob.q
+    n_lin, n_soc = prob.n_lin, prob.n_soc
     B, m, k = prob.G.shape
     kern = _kernel() if compiled in (None, True) else None
     if compiled and kern is None:  # pragma: no cover
@@ -286,14 +288,14 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         U, S, Z = np.zeros((B, k)), np.zeros((B, m)), np.zeros((B, m))
         status, iters = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
         c64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-        kern.solve_all(c64(prob.P), c64(prob.c), c64(prob.G), c64(prob.h), l, q, tol, tol_inf,
+        kern.solve_all(c64(prob.P), c64(prob.c), c64(prob.G), c64(prob.h), n_lin, n_soc, tol, tol_inf,
                        max_iter, reg, U, S, Z, status, iters)
         res = IPMResult(u=U, s=S, z=Z, status=status, iterations=iters,
                         polished=np.zeros(B, dtype=bool))
         if polish and np.any(status == OPTIMAL):
             _polish(prob, res)
         return res
-    nu = l + q                                   # degree of K
+    nu = n_lin + n_soc                                   # degree of K
     # --- starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted
     Gt_all = np.swapaxes(prob.G, 1, 2)
     try:
@@ -302,17 +304,17 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     except np.linalg.LinAlgError:
         u_all = np.zeros((B, k))
     s0 = prob.h - (prob.G @ u_all[..., None])[..., 0]
-    s_all = _shift_into_cone(s0, l, q)
-    z_all = _shift_into_cone(-s0, l, q)
+    s_all = _shift_into_cone(s0, n_lin, n_soc)
+    z_all = _shift_into_cone(-s0, n_lin, n_soc)
     # per Q³ block: g₀g₀ᵀ − g₁g₁ᵀ − g₂g₂ᵀ = Gᵀ J G of its three rows (constant), and the
     # linear rows, for M = P + Gᵀ W⁻² G without forming W⁻¹G (module docstring)
-    Gc_all = prob.G[:, l:, :].reshape(B, q, 3, k)
+    Gc_all = prob.G[:, n_lin:, :].reshape(B, n_soc, 3, k)
     JG_all = (np.einsum("bqi,bqj->bqij", Gc_all[:, :, 0], Gc_all[:, :, 0])
-              - np.einsum("bqri,bqrj->bqij", Gc_all[:, :, 1:], Gc_all[:, :, 1:])) if q else None
+              - np.einsum("bqri,bqrj->bqij", Gc_all[:, :, 1:], Gc_all[:, :, 1:])) if n_soc else None
     status = np.full(B, UNKNOWN)
     iters = np.zeros(B, dtype=int)
-    idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1) & _interior(s_all, l, q)
-                         & _interior(z_all, l, q))                 # the problems still iterating
+    idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1) & _interior(s_all, n_lin, n_soc)
+                         & _interior(z_all, n_lin, n_soc))                 # the problems still iterating
     for it in range(max_iter):
         if idx.size == 0:
             break
@@ -322,7 +324,7 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         else:
             P, c, G, h = prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx]
             u, s, z = u_all[idx], s_all[idx], z_all[idx]
-            JG = JG_all[idx] if q else None
+            JG = JG_all[idx] if n_soc else None
         Gt = np.swapaxes(G, 1, 2)
         Gtz = (Gt @ z[..., None])[..., 0]
         rx = (P @ u[..., None])[..., 0] + c + Gtz
@@ -338,15 +340,15 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         go = ~(done | cert)                          # s, z are interior (checked after each step)
         if not go.all():
             idx, P, c, G, Gt, h = idx[go], P[go], c[go], G[go], Gt[go], h[go]
-            JG = JG[go] if q else None
+            JG = JG[go] if n_soc else None
             u, s, z, rx, rz, gap = u[go], s[go], z[go], rx[go], rz[go], gap[go]
         if idx.size == 0:
             break
         iters[idx] = it + 1
-        mu = gap / nu
-        e = _identity(idx.size, l, q)
+        gap_mean = gap / nu
+        e = _identity(idx.size, n_lin, n_soc)
         with np.errstate(all="ignore"):
-            W = _Scaling(s, z, l, q)
+            W = _Scaling(s, z, n_lin, n_soc)
             lam = W.lam
             M = P + W.gram(G, JG)                      # P + Gᵀ W⁻² G
             Wi_bz = W.apply(-rz, inverse=True)       # W⁻¹ b_z with b_z = −r_z
@@ -387,16 +389,16 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
                 return du + cu, ds_ - cz, dz_ + cz
 
             du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ
-            a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, l, q))
-            sigma = np.clip(1.0 - a_aff, 0.0, 1.0) ** 3
-            rs = -_jprod(lam, lam, l, q) - _jprod(ds_a, dz_a, l, q) + (sigma * mu)[:, None] * e
-            du, ds_t, dz_t = direction(_jdiv(lam, rs, l, q))
-            amax = _max_step2(lam, ds_t, dz_t, l, q)
+            a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, n_lin, n_soc))
+            centering = np.clip(1.0 - a_aff, 0.0, 1.0) ** 3
+            rs = -_jprod(lam, lam, n_lin, n_soc) - _jprod(ds_a, dz_a, n_lin, n_soc) + (centering * gap_mean)[:, None] * e
+            du, ds_t, dz_t = direction(_jdiv(lam, rs, n_lin, n_soc))
+            amax = _max_step2(lam, ds_t, dz_t, n_lin, n_soc)
             alpha = np.where(np.isfinite(amax), np.minimum(1.0, 0.99 * amax), 1.0)
             u_new = u + alpha[:, None] * du
             s_new = s + alpha[:, None] * W.apply(ds_t)
             z_new = z + alpha[:, None] * W.apply(dz_t, inverse=True)
-        ok &= np.all(np.isfinite(u_new), axis=1) & _interior(s_new, l, q) & _interior(z_new, l, q)
+        ok &= np.all(np.isfinite(u_new), axis=1) & _interior(s_new, n_lin, n_soc) & _interior(z_new, n_lin, n_soc)
         keep = idx[ok]
         u_all[keep], s_all[keep], z_all[keep] = u_new[ok], s_new[ok], z_new[ok]
         idx = keep                                   # numerical breakdown: stays UNKNOWN
@@ -407,13 +409,13 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     return res
 
 
-def _cone_violation(x, l, q):
+def _cone_violation(x, n_lin, n_soc):
     """(B,) how far x is outside K (0 inside)."""
-    xl, xc = _split(x, l, q)
+    xl, xc = _split(x, n_lin, n_soc)
     v = np.zeros(x.shape[0])
-    if l:
+    if n_lin:
         v = np.maximum(v, (-xl).max(axis=1))
-    if q:
+    if n_soc:
         v = np.maximum(v, (np.linalg.norm(xc[..., 1:], axis=-1) - xc[..., 0]).max(axis=1))
     return v
 
@@ -437,18 +439,18 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
     wrong, up to ``passes`` guesses are tried, each dropping the rows (blocks) whose
     multiplier left the dual cone and adding those the polished point violates — as the
     per-stance :func:`.polish.polish` does."""
-    l, q = prob.l, prob.q
+    n_lin, n_soc = prob.n_lin, prob.n_soc
     idx = np.flatnonzero(res.status == OPTIMAL)
     z0, s0 = res.z[idx], res.s[idx]
     act = np.zeros(z0.shape, dtype=bool)
-    act[:, :l] = z0[:, :l] > s0[:, :l]
-    if q:
-        act[:, l:] = np.repeat(z0[:, l::3] > 1e-4 * s0[:, l::3], 3, axis=1)
+    act[:, :n_lin] = z0[:, :n_lin] > s0[:, :n_lin]
+    if n_soc:
+        act[:, n_lin:] = np.repeat(z0[:, n_lin::3] > 1e-4 * s0[:, n_lin::3], 3, axis=1)
     for _ in range(passes):
         if idx.size == 0:
             return
         u, z, s, good = _newton_polish(prob.P[idx], prob.c[idx], prob.G[idx], prob.h[idx],
-                                       act, res.u[idx].copy(), res.z[idx].copy(), l, q, steps, tol)
+                                       act, res.u[idx].copy(), res.z[idx].copy(), n_lin, n_soc, steps, tol)
         sel = idx[good]
         res.u[sel], res.z[sel], res.s[sel] = u[good], z[good], s[good]
         res.polished[sel] = True
@@ -457,19 +459,19 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
             return
         # next guess: drop what went out of the dual cone, add what the point violates
         a, zz, ss = act[bad], z[bad], s[bad]
-        a[:, :l] = (a[:, :l] & (zz[:, :l] >= -tol)) | (ss[:, :l] < -tol)
-        if q:
-            zc, sc = zz[:, l:].reshape(len(zz), q, 3), ss[:, l:].reshape(len(ss), q, 3)
+        a[:, :n_lin] = (a[:, :n_lin] & (zz[:, :n_lin] >= -tol)) | (ss[:, :n_lin] < -tol)
+        if n_soc:
+            zc, sc = zz[:, n_lin:].reshape(len(zz), n_soc, 3), ss[:, n_lin:].reshape(len(ss), n_soc, 3)
             z_out = np.linalg.norm(zc[..., 1:], axis=-1) - zc[..., 0] > tol
             s_out = np.linalg.norm(sc[..., 1:], axis=-1) - sc[..., 0] > tol
-            blk = (a[:, l::3] & ~z_out) | s_out
-            a[:, l:] = np.repeat(blk, 3, axis=1)
+            blk = (a[:, n_lin::3] & ~z_out) | s_out
+            a[:, n_lin:] = np.repeat(blk, 3, axis=1)
         if np.array_equal(a, act[bad]):
             return
         idx, act = idx[bad], a
 
 
-def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
+def _newton_polish(P, c, G, h, act, u, z, n_lin, n_soc, steps, tol):
     """The Newton iterations and the certificate of :func:`_polish` for one active-set guess;
     returns (u, z, s, certified)."""
     Bn, n = G.shape[:2]
@@ -484,10 +486,10 @@ def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
     # Arw(x) restricted to the selected rows, without forming the full (n, n) matrix: a linear
     # row has x_i on the diagonal; a cone row has its block's x₀ on the diagonal and couples
     # to the other rows of its block through the head row (Arw = [[x₀, x₁ᵀ], [x₁, x₀ I]])
-    cone = order >= l
-    blk = np.where(cone, (order - l) // 3, -1)
-    head = np.where(cone, l + 3 * np.maximum(blk, 0), order)
-    is_head = cone & ((order - l) % 3 == 0)
+    cone = order >= n_lin
+    blk = np.where(cone, (order - n_lin) // 3, -1)
+    head = np.where(cone, n_lin + 3 * np.maximum(blk, 0), order)
+    is_head = cone & ((order - n_lin) % 3 == 0)
     same = (cone[:, :, None] & cone[:, None, :] & (blk[:, :, None] == blk[:, None, :])
             & ~np.eye(na, dtype=bool) & valid[:, :, None] & valid[:, None, :])
     from_j = same & is_head[:, :, None]          # row i is the head: entry x_j
@@ -508,7 +510,7 @@ def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
             zfull = np.zeros_like(sfull)
             np.put_along_axis(zfull, order, zA, axis=1)     # zA is 0 on the padding rows
             rx = (P @ u[..., None])[..., 0] + c + (GAt @ zA[..., None])[..., 0]
-            rc = np.take_along_axis(_jprod(sfull, zfull, l, q), order, axis=1) * valid
+            rc = np.take_along_axis(_jprod(sfull, zfull, n_lin, n_soc), order, axis=1) * valid
             Kk = np.zeros((Bn, k + na, k + na))
             Kk[:, :k, :k] = P
             Kk[:, :k, k:] = GAt
@@ -535,6 +537,6 @@ def _newton_polish(P, c, G, h, act, u, z, l, q, steps, tol):
         s = h - (G @ u[..., None])[..., 0]
         rx = (P @ u[..., None])[..., 0] + c + (np.swapaxes(G, 1, 2) @ z[..., None])[..., 0]
         good = (alive & np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(z), axis=1)
-                & (_cone_violation(s, l, q) <= tol) & (_cone_violation(z, l, q) <= tol)
+                & (_cone_violation(s, n_lin, n_soc) <= tol) & (_cone_violation(z, n_lin, n_soc) <= tol)
                 & (np.abs(rx).max(axis=1) <= tol) & (np.abs(np.sum(s * z, axis=1)) <= tol))
     return u, z, s, good

@@ -31,12 +31,12 @@ _FM = {"reassoc", "contract"}
 
 
 @njit(cache=True, fastmath=_FM)
-def _apply(v, out, l, q, w, w0, w1, eta, inverse):
+def _apply(v, out, n_lin, n_soc, w, w0, w1, eta, inverse):
     """out = W v (or W⁻¹ v) for one problem (module docstring of ._ipm)."""
-    for i in range(l):
+    for i in range(n_lin):
         out[i] = v[i] / w[i] if inverse else v[i] * w[i]
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         v0, v1, v2 = v[o], v[o + 1], v[o + 2]
         a, b = w1[j, 0], w1[j, 1]
         dot = a * v1 + b * v2
@@ -49,7 +49,7 @@ def _apply(v, out, l, q, w, w0, w1, eta, inverse):
 
 
 @njit(cache=True, fastmath=_FM)
-def _wi_g(G, x, tmp, out, l, q, w, w0, w1, eta):
+def _wi_g(G, x, tmp, out, n_lin, n_soc, w, w0, w1, eta):
     """out = W⁻¹ (G x) (tmp: work vector of the rows)."""
     n, k = G.shape
     for r in range(n):
@@ -57,20 +57,20 @@ def _wi_g(G, x, tmp, out, l, q, w, w0, w1, eta):
         for i in range(k):
             acc += G[r, i] * x[i]
         tmp[r] = acc
-    _apply(tmp, out, l, q, w, w0, w1, eta, True)
+    _apply(tmp, out, n_lin, n_soc, w, w0, w1, eta, True)
 
 
 @njit(cache=True, fastmath=_FM)
-def _max_step(x, d, l, q):
+def _max_step(x, d, n_lin, n_soc):
     """Largest α ≥ 0 with x + α d ∈ K (inf when unbounded), x interior."""
     best = math.inf
-    for i in range(l):
+    for i in range(n_lin):
         if d[i] < 0.0:
             a = -x[i] / d[i]
             if a < best:
                 best = a
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         x0, x1, x2 = x[o], x[o + 1], x[o + 2]
         d0, d1, d2 = d[o], d[o + 1], d[o + 2]
         a = d0 * d0 - d1 * d1 - d2 * d2
@@ -91,23 +91,23 @@ def _max_step(x, d, l, q):
 
 
 @njit(cache=True, fastmath=_FM)
-def _jprod(x, y, out, l, q):
-    for i in range(l):
+def _jprod(x, y, out, n_lin, n_soc):
+    for i in range(n_lin):
         out[i] = x[i] * y[i]
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         out[o] = x[o] * y[o] + x[o + 1] * y[o + 1] + x[o + 2] * y[o + 2]
         out[o + 1] = x[o] * y[o + 1] + y[o] * x[o + 1]
         out[o + 2] = x[o] * y[o + 2] + y[o] * x[o + 2]
 
 
 @njit(cache=True, fastmath=_FM)
-def _jdiv(lam, v, out, l, q):
+def _jdiv(lam, v, out, n_lin, n_soc):
     """out with lam ∘ out = v."""
-    for i in range(l):
+    for i in range(n_lin):
         out[i] = v[i] / lam[i]
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         l0, l1, l2 = lam[o], lam[o + 1], lam[o + 2]
         det = l0 * l0 - l1 * l1 - l2 * l2
         u0 = (l0 * v[o] - l1 * v[o + 1] - l2 * v[o + 2]) / det
@@ -117,12 +117,12 @@ def _jdiv(lam, v, out, l, q):
 
 
 @njit(cache=True, fastmath=_FM)
-def _interior(x, l, q):
-    for i in range(l):
+def _interior(x, n_lin, n_soc):
+    for i in range(n_lin):
         if not (x[i] > 0.0) or not math.isfinite(x[i]):
             return False
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         if not (x[o] > 0.0) or not (x[o] * x[o] - x[o + 1] * x[o + 1] - x[o + 2] * x[o + 2] > 0.0):
             return False
         if not (math.isfinite(x[o]) and math.isfinite(x[o + 1]) and math.isfinite(x[o + 2])):
@@ -131,25 +131,25 @@ def _interior(x, l, q):
 
 
 @njit(cache=True, fastmath=_FM)
-def _shift(x, l, q):
+def _shift(x, n_lin, n_soc):
     t = -math.inf
     norm = 1.0
-    for i in range(l + 3 * q):
+    for i in range(n_lin + 3 * n_soc):
         if abs(x[i]) > norm:
             norm = abs(x[i])
-    for i in range(l):
+    for i in range(n_lin):
         if -x[i] > t:
             t = -x[i]
-    for j in range(q):
-        o = l + 3 * j
+    for j in range(n_soc):
+        o = n_lin + 3 * j
         v = math.sqrt(x[o + 1] ** 2 + x[o + 2] ** 2) - x[o]
         if v > t:
             t = v
     if t >= -1e-8 * norm:
-        for i in range(l):
+        for i in range(n_lin):
             x[i] += 1.0 + t
-        for j in range(q):
-            x[l + 3 * j] += 1.0 + t
+        for j in range(n_soc):
+            x[n_lin + 3 * j] += 1.0 + t
 
 
 @njit(cache=True, fastmath=_FM)
@@ -186,9 +186,9 @@ def _chol_solve(L, b, x, k):
 
 
 @njit(cache=True, fastmath=_FM)
-def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
+def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, z):
     n, k = G.shape
-    nu = l + q
+    nu = n_lin + n_soc
     M = np.empty((k, k))
     rhs = np.empty(k)
     # starting point: min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted into K
@@ -211,9 +211,9 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
             acc -= G[r, i] * u[i]
         s[r] = acc
         z[r] = -acc
-    _shift(s, l, q)
-    _shift(z, l, q)
-    if not (_interior(s, l, q) and _interior(z, l, q)):
+    _shift(s, n_lin, n_soc)
+    _shift(z, n_lin, n_soc)
+    if not (_interior(s, n_lin, n_soc) and _interior(z, n_lin, n_soc)):
         return UNKNOWN, 0
     hn = 1.0
     for r in range(n):
@@ -224,10 +224,10 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
     rx = np.empty(k)
     rz = np.empty(n)
     Gtz = np.empty(k)
-    w = np.empty(max(l, 1))
-    w0 = np.empty(max(q, 1))
-    w1 = np.empty((max(q, 1), 2))
-    eta = np.empty(max(q, 1))
+    w = np.empty(max(n_lin, 1))
+    w0 = np.empty(max(n_soc, 1))
+    w1 = np.empty((max(n_soc, 1), 2))
+    eta = np.empty(max(n_soc, 1))
     lam = np.empty(n)
     wbz = np.empty(n)
     tmp = np.empty(n)
@@ -241,10 +241,10 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
     dz_t = np.empty(n)
     rs = np.empty(n)
     e = np.zeros(n)
-    for i in range(l):
+    for i in range(n_lin):
         e[i] = 1.0
-    for j in range(q):
-        e[l + 3 * j] = 1.0
+    for j in range(n_soc):
+        e[n_lin + 3 * j] = 1.0
     du_a = np.empty(k)
     for it in range(max_iter):
         # residuals and termination
@@ -277,13 +277,13 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
             return OPTIMAL, it
         if hz < 0.0 and gtz <= tol_inf * -hz:
             return INFEASIBLE, it
-        mu = gap / nu
+        gap_mean = gap / nu
         # Nesterov–Todd scaling
-        for i in range(l):
+        for i in range(n_lin):
             w[i] = math.sqrt(s[i] / z[i])
             lam[i] = math.sqrt(s[i] * z[i])
-        for j in range(q):
-            o = l + 3 * j
+        for j in range(n_soc):
+            o = n_lin + 3 * j
             js = s[o] ** 2 - s[o + 1] ** 2 - s[o + 2] ** 2
             jz = z[o] ** 2 - z[o + 1] ** 2 - z[o + 2] ** 2
             rs_ = math.sqrt(js)
@@ -295,22 +295,22 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
             w1[j, 0] = (sb1 - zb1) / (2.0 * gamma)
             w1[j, 1] = (sb2 - zb2) / (2.0 * gamma)
             eta[j] = (js / jz) ** 0.25
-        _apply(z, tmp, l, q, w, w0, w1, eta, False)
-        for j in range(q):
-            o = l + 3 * j
+        _apply(z, tmp, n_lin, n_soc, w, w0, w1, eta, False)
+        for j in range(n_soc):
+            o = n_lin + 3 * j
             lam[o], lam[o + 1], lam[o + 2] = tmp[o], tmp[o + 1], tmp[o + 2]
         # M = P + Gᵀ W⁻² G
         for i in range(k):
             for j in range(i + 1):
                 M[i, j] = P[i, j]
-        for r in range(l):
+        for r in range(n_lin):
             f = 1.0 / (w[r] * w[r])
             for i in range(k):
                 gi = G[r, i] * f
                 for j in range(i + 1):
                     M[i, j] += gi * G[r, j]
-        for jb in range(q):
-            o = l + 3 * jb
+        for jb in range(n_soc):
+            o = n_lin + 3 * jb
             ie2 = 1.0 / (eta[jb] * eta[jb])
             for i in range(k):
                 ai = G[o, i] * w0[jb] - G[o + 1, i] * w1[jb, 0] - G[o + 2, i] * w1[jb, 1]
@@ -329,39 +329,39 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
             return UNKNOWN, it
         for r in range(n):
             tmp[r] = -rz[r]
-        _apply(tmp, wbz, l, q, w, w0, w1, eta, True)
-        sigma = 0.0
+        _apply(tmp, wbz, n_lin, n_soc, w, w0, w1, eta, True)
+        centering = 0.0
         for stage in range(2):
             if stage == 0:
                 for r in range(n):
                     t[r] = -lam[r]                       # λ ⧵ (−λ∘λ)
             else:
-                _jprod(lam, lam, tmp, l, q)
-                _jprod(ds_a, dz_a, tmp2, l, q)
+                _jprod(lam, lam, tmp, n_lin, n_soc)
+                _jprod(ds_a, dz_a, tmp2, n_lin, n_soc)
                 for r in range(n):
-                    rs[r] = -tmp[r] - tmp2[r] + sigma * mu * e[r]
-                _jdiv(lam, rs, t, l, q)
+                    rs[r] = -tmp[r] - tmp2[r] + centering * gap_mean * e[r]
+                _jdiv(lam, rs, t, n_lin, n_soc)
             ds_x = ds_a if stage == 0 else ds_t
             dz_x = dz_a if stage == 0 else dz_t
             dux = du_a if stage == 0 else du
             # kkt: du = M⁻¹(−rx − Gᵀ W⁻¹(t − wbz)); dz̃ = W⁻¹ G du + t − wbz; ds̃ = t − dz̃
             for r in range(n):
                 tmp[r] = t[r] - wbz[r]
-            _apply(tmp, tmp2, l, q, w, w0, w1, eta, True)
+            _apply(tmp, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
             for i in range(k):
                 acc = -rx[i]
                 for r in range(n):
                     acc -= Gt[i, r] * tmp2[r]
                 rhs[i] = acc
             _chol_solve(M, rhs, dux, k)
-            _wi_g(G, dux, tmp, tmp2, l, q, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
+            _wi_g(G, dux, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
             for r in range(n):
                 dz_x[r] = tmp2[r] + t[r] - wbz[r]
                 ds_x[r] = t[r] - dz_x[r]
             if stage == 1:
                 # refinement: r1 = −rx − P du − Gᵀ W⁻¹ dz̃ (the other blocks hold exactly);
                 # M here is the *regularised* factor, so this corrects the regularisation too
-                _apply(dz_x, tmp2, l, q, w, w0, w1, eta, True)
+                _apply(dz_x, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
                 for i in range(k):
                     acc = -rx[i]
                     for j in range(k):
@@ -370,19 +370,19 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
                         acc -= Gt[i, r] * tmp2[r]
                     rhs[i] = acc
                 _chol_solve(M, rhs, cu, k)
-                _wi_g(G, cu, tmp, tmp2, l, q, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
+                _wi_g(G, cu, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
                 for i in range(k):
                     dux[i] += cu[i]
                 for r in range(n):
                     ds_x[r] -= tmp2[r]
                     dz_x[r] += tmp2[r]
             if stage == 0:
-                a_aff = min(1.0, _max_step(lam, ds_a, l, q), _max_step(lam, dz_a, l, q))
-                sigma = max(0.0, min(1.0, 1.0 - a_aff)) ** 3
-        amax = min(_max_step(lam, ds_t, l, q), _max_step(lam, dz_t, l, q))
+                a_aff = min(1.0, _max_step(lam, ds_a, n_lin, n_soc), _max_step(lam, dz_a, n_lin, n_soc))
+                centering = max(0.0, min(1.0, 1.0 - a_aff)) ** 3
+        amax = min(_max_step(lam, ds_t, n_lin, n_soc), _max_step(lam, dz_t, n_lin, n_soc))
         alpha = min(1.0, 0.99 * amax) if math.isfinite(amax) else 1.0
-        _apply(ds_t, tmp, l, q, w, w0, w1, eta, False)
-        _apply(dz_t, tmp2, l, q, w, w0, w1, eta, True)
+        _apply(ds_t, tmp, n_lin, n_soc, w, w0, w1, eta, False)
+        _apply(dz_t, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
         for r in range(n):
             s[r] += alpha * tmp[r]
             z[r] += alpha * tmp2[r]
@@ -390,16 +390,16 @@ def _solve_one(P, c, G, Gt, h, l, q, tol, tol_inf, max_iter, reg, u, s, z):
             u[i] += alpha * du[i]
             if not math.isfinite(u[i]):
                 return UNKNOWN, it + 1
-        if not (_interior(s, l, q) and _interior(z, l, q)):
+        if not (_interior(s, n_lin, n_soc) and _interior(z, n_lin, n_soc)):
             return UNKNOWN, it + 1
     return UNKNOWN, max_iter
 
 
 @njit(cache=True, fastmath=_FM)
-def solve_all(P, c, G, h, l, q, tol, tol_inf, max_iter, reg, U, S, Z, status, iters):
+def solve_all(P, c, G, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, U, S, Z, status, iters):
     """Run :func:`_solve_one` on every problem of the batch (outputs in U, S, Z, status, iters)."""
     for b in range(G.shape[0]):
-        st, it = _solve_one(P[b], c[b], G[b], np.ascontiguousarray(G[b].T), h[b], l, q, tol,
+        st, it = _solve_one(P[b], c[b], G[b], np.ascontiguousarray(G[b].T), h[b], n_lin, n_soc, tol,
                             tol_inf, max_iter, reg, U[b], S[b], Z[b])
         status[b] = st
         iters[b] = it

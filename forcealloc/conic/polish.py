@@ -102,7 +102,7 @@ def polish(data: ConicData, g0: np.ndarray, *, act_tol: float = 1e-6, max_newton
             act_cone.add(k)
     f0 = data.objective(g0)
     for _ in range(passes):
-        g, lam_ok, mult = _newton(data, g0, np.array(sorted(act_lin), dtype=int),
+        g, mult = _newton(data, g0, np.array(sorted(act_lin), dtype=int),
                                   sorted(act_cone), sorted(apex), max_newton, tol * scale)
         if g is None:
             return g0, False
@@ -136,7 +136,7 @@ def _newton(data: ConicData, g0, act_lin, act_cone, apex, max_newton, tol):
         if np.max(np.abs(r_g)) < tol and np.max(np.abs(r_c), initial=0.0) < tol:
             break
         if it == max_newton:
-            return None, False, (None, None)
+            return None, (None, None)
         ncone = len(act_cone)
         Hl = data.H.copy()
         if ncone:
@@ -149,10 +149,10 @@ def _newton(data: ConicData, g0, act_lin, act_cone, apex, max_newton, tol):
         g = g + step[:N]
         mult = mult + step[N:]
         if not np.all(np.isfinite(g)):
-            return None, False, (None, None)
+            return None, (None, None)
     n_eq = data.E.shape[0]
     n_lin = len(act_lin)
     n_apex = sum(len(data.cone_blocks[k]) for k in apex)
     nu = mult[n_eq:n_eq + n_lin]
     kappa = mult[n_eq + n_lin + n_apex:]
-    return g, True, (nu, kappa)
+    return g, (nu, kappa)

@@ -147,10 +147,6 @@ class ChenQuadruped:
         legs = range(len(self.legs)) if legs is None else legs
         return Stance(contacts=[self.contact(i, feet[i], mu) for i in legs], load=load, **kw)
 
-    def joint_torques(self, leg: int, position, force) -> np.ndarray:
-        """τ = T_i f (eq. 31) of ``leg`` with its foot at ``position`` under ground reaction ``force``."""
-        return self.legs[leg].torque_map(position) @ np.asarray(force, dtype=float)
-
 
 def chen_quadruped(tau_max: float = TAU_MAX) -> ChenQuadruped:
     """Chen et al.'s quadruped (a = 0.043, b = 0.2, d = 0.155, e = 0.045 m, τ_max = 40 N·m)."""

@@ -236,7 +236,7 @@ def example_robot_data_dir() -> Path:
                        "or pass the URDF path to fa.robots.from_urdf")
 
 
-def from_urdf(urdf_path: str | Path, feet: Sequence[str], package_dirs=None, *, srdf: str | Path | None = None,
+def from_urdf(urdf_path: str | Path, feet: Sequence[str], *, srdf: str | Path | None = None,
               name: str | None = None) -> UrdfRobot:
     """A :class:`UrdfRobot` with a floating base from ``urdf_path``; ``feet`` are frame names."""
     pin = _pin()
