@@ -340,6 +340,138 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
     return tuple(items)
 
 
+@dataclass
+class _Plan:
+    """How a cycle is solved (:func:`_plan`): the method, its checked options, the coupling
+    of consecutive samples and the backend."""
+
+    spec: Any
+    solver: str | None
+    options: dict
+    diagnose: bool
+    stop_on_failure: bool
+    use_prev: bool
+    use_delta: bool
+    use_fast: bool
+    why_not: str
+    backend: str
+
+
+@dataclass
+class _Run:
+    """The per-sample arrays a backend fills (``n``: samples covered)."""
+
+    forces: np.ndarray
+    status: np.ndarray
+    objective: np.ndarray
+    solve_time: np.ndarray
+    wall_time: np.ndarray
+    items: Any
+    n: int
+    fallback: list = field(default_factory=list)
+
+    @classmethod
+    def empty(cls, Tn: int, L: int) -> "_Run":
+        return cls(np.full((Tn, L, 3), np.nan), np.empty(Tn, dtype=object), np.full(Tn, np.nan),
+                   np.full(Tn, np.nan), np.full(Tn, np.nan), (), 0)
+
+    def record(self, k: int, sol: Solution, legs) -> None:
+        self.status[k], self.objective[k] = sol.status, sol.objective
+        self.solve_time[k], self.wall_time[k] = sol.solve_time, sol.wall_time
+        self.forces[k, legs] = sol.forces
+
+
+def _plan(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, options) -> _Plan:
+    """Check the arguments and decide continuity and backend (module docstring)."""
+    solver = _args.solver_name(solver, "solve_cycle")
+    diagnose = _args.boolean(diagnose, "diagnose", "solve_cycle")
+    stop_on_failure = _args.boolean(stop_on_failure, "stop_on_failure", "solve_cycle")
+    spec.check_options(options)
+    if "solver_options" in options:
+        options["solver_options"] = _args.solver_options(options["solver_options"], "solve_cycle")
+    _args.choice(continuity, "continuity", ("auto", "delta", "previous", "delta+previous", "none"),
+                 "solve_cycle")
+    _args.choice(backend, "backend", ("auto", "fast", "cvxpy"), "solve_cycle")
+    use_prev = "previous" in continuity or (continuity == "auto" and spec.uses_previous(options))
+    use_delta = "delta" in continuity or (continuity == "auto" and gc is not None and gc.blend == "delta")
+    if use_delta and gc is None:
+        raise ProblemError("the delta blend needs a GaitCycle (its events and stance_at)")
+    why_not = _batchable(spec, solver, options, use_prev) if backend != "cvxpy" else "backend='cvxpy'"
+    if backend == "fast" and why_not:
+        raise NotApplicable(f"backend='fast' cannot run: {why_not}; use backend='auto' or 'cvxpy'")
+    use_fast = not why_not
+    if use_fast and solver is not None:
+        solver = None            # named the fast path's own solver; fallbacks use the default
+    return _Plan(spec, solver, options, diagnose, stop_on_failure, use_prev, use_delta, use_fast,
+                 why_not, backend)
+
+
+def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
+    """The method's batch function over the cycle; samples it hands back are solved on the
+    declarative path, in order (``stop_on_failure`` stops at the first failure either way)."""
+    from .batch import FALLBACK
+
+    spec = plan.spec
+    forces, status, objective, parts, fast_wall = _fast(stances, support, spec, plan.options, gc)
+    Tn = len(stances)
+    run = _Run(forces, status, objective, np.full(Tn, np.nan), np.full(Tn, np.nan), None, Tn)
+    todo = status == FALLBACK
+    run.solve_time[~todo] = fast_wall
+    run.wall_time[~todo] = fast_wall
+    items: list[Any] = [None] * Tn
+    if plan.stop_on_failure:
+        bad = np.flatnonzero((status != "optimal") & ~todo)
+        # fallback samples before the first fast failure are solved in order (below)
+        run.n = int(bad[0]) + 1 if bad.size else Tn
+    for k in np.flatnonzero(todo[:run.n]):
+        run.fallback.append(int(k))
+        sol = solve(stances[k], method=spec.name, solver=plan.solver, diagnose=plan.diagnose,
+                    **plan.options)
+        sol.extras["backend"] = "cvxpy"          # handed back by the fast path
+        items[k] = sol
+        run.record(k, sol, np.flatnonzero(support[k]))
+        if plan.stop_on_failure and sol.status != "optimal":
+            run.n = int(k) + 1
+            break
+    run.items = functools.partial(_lazy_solutions, parts, spec, plan.diagnose, fast_wall,
+                                  items[:run.n])
+    return run
+
+
+def _solve_sequential(plan: _Plan, stances, support) -> _Run:
+    """Every sample through :func:`forcealloc.solve`, in order, each getting the previous
+    sample's forces as ``Stance.previous`` when the samples are chained."""
+    spec, options = plan.spec, plan.options
+    Tn, L = support.shape
+    run = _Run.empty(Tn, L)
+    items = []
+    prev_leg_forces = None
+    for k, s in enumerate(stances):
+        contact_legs = list(np.flatnonzero(support[k]))
+        if plan.use_prev:
+            if prev_leg_forces is None:
+                first = solve(s, method=spec.name, solver=plan.solver, diagnose=False,
+                              **spec.unchained(options))
+                prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
+            else:
+                prev = np.nan_to_num(prev_leg_forces[contact_legs])
+            s = s.replace(previous=prev)
+        sol = solve(s, method=spec.name, solver=plan.solver, diagnose=plan.diagnose, **options)
+        items.append(sol)
+        run.record(k, sol, contact_legs)
+        run.n = k + 1
+        if plan.use_prev:
+            prev_leg_forces = np.zeros((L, 3))
+            if sol.status == "optimal":
+                prev_leg_forces[contact_legs] = sol.forces
+            elif k > 0:
+                prev_leg_forces = np.nan_to_num(run.forces[k - 1])
+        if plan.stop_on_failure and sol.status != "optimal":
+            break
+    run.items = tuple(items)
+    return run
+
+
 def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", solver: str | None = None,
                 *, continuity: str = "auto", backend: str = "auto", diagnose: bool = False,
                 stop_on_failure: bool = False, **options) -> CycleSolution:
@@ -366,102 +498,25 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     from .registry import get_method
 
     stances, times, legs, support, gc = _as_cycle(cycle)
-    spec = get_method(method)
-    solver = _args.solver_name(solver, "solve_cycle")
-    diagnose = _args.boolean(diagnose, "diagnose", "solve_cycle")
-    stop_on_failure = _args.boolean(stop_on_failure, "stop_on_failure", "solve_cycle")
-    spec.check_options(options)
-    if "solver_options" in options:
-        options["solver_options"] = _args.solver_options(options["solver_options"], "solve_cycle")
-    _args.choice(continuity, "continuity", ("auto", "delta", "previous", "delta+previous", "none"),
-                 "solve_cycle")
-    _args.choice(backend, "backend", ("auto", "fast", "cvxpy"), "solve_cycle")
-    use_prev = "previous" in continuity or (continuity == "auto" and spec.uses_previous(options))
-    use_delta = "delta" in continuity or (continuity == "auto" and gc is not None and gc.blend == "delta")
-    if use_delta and gc is None:
-        raise ProblemError("the delta blend needs a GaitCycle (its events and stance_at)")
-    why_not = _batchable(spec, solver, options, use_prev) if backend != "cvxpy" else "backend='cvxpy'"
-    if backend == "fast" and why_not:
-        raise NotApplicable(f"backend='fast' cannot run: {why_not}; use backend='auto' or 'cvxpy'")
-    use_fast = not why_not
-    if use_fast and solver is not None:
-        solver = None            # named the fast path's own solver; fallbacks use the default
-    if use_delta:
-        fixed, stances = _blended(gc, stances, spec, solver, options)
-    else:
-        fixed = {}
-    Tn, L = support.shape
-    solve_time = np.full(Tn, np.nan)
-    wall_time = np.full(Tn, np.nan)
-    fallback: list[int] = []
-    if use_fast:
-        from .batch import FALLBACK
-
-        forces, status, objective, parts, fast_wall = _fast(stances, support, spec, options, gc)
-        todo = status == FALLBACK
-        solve_time[~todo] = fast_wall
-        wall_time[~todo] = fast_wall
-        items: list[Any] = [None] * Tn
-        n = Tn
-        if stop_on_failure:
-            bad = np.flatnonzero((status != "optimal") & ~todo)
-            # fallback samples before the first fast failure are solved in order (below)
-            n = int(bad[0]) + 1 if bad.size else Tn
-        for k in np.flatnonzero(todo[:n]):
-            fallback.append(int(k))
-            sol = solve(stances[k], method=method, solver=solver, diagnose=diagnose, **options)
-            sol.extras["backend"] = "cvxpy"          # handed back by the fast path
-            items[k] = sol
-            status[k], objective[k] = sol.status, sol.objective
-            solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time
-            forces[k, np.flatnonzero(support[k])] = sol.forces
-            if stop_on_failure and sol.status != "optimal":
-                n = int(k) + 1
-                break
-        lazy_items: Any = functools.partial(_lazy_solutions, parts, spec, diagnose, fast_wall, items[:n])
-    else:
-        forces = np.full((Tn, L, 3), np.nan)
-        status = np.empty(Tn, dtype=object)
-        objective = np.full(Tn, np.nan)
-        items = []
-        prev_leg_forces = None
-        n = 0
-        for k, s in enumerate(stances):
-            contact_legs = list(np.flatnonzero(support[k]))
-            if use_prev:
-                if prev_leg_forces is None:
-                    first = solve(s, method=method, solver=solver, diagnose=False,
-                                  **spec.unchained(options))
-                    prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
-                else:
-                    prev = np.nan_to_num(prev_leg_forces[contact_legs])
-                s = s.replace(previous=prev)
-            sol = solve(s, method=method, solver=solver, diagnose=diagnose, **options)
-            items.append(sol)
-            status[k], objective[k] = sol.status, sol.objective
-            solve_time[k], wall_time[k] = sol.solve_time, sol.wall_time
-            forces[k, contact_legs] = sol.forces
-            n = k + 1
-            if use_prev:
-                prev_leg_forces = np.zeros((L, 3))
-                if sol.status == "optimal":
-                    prev_leg_forces[contact_legs] = sol.forces
-                elif k > 0:
-                    prev_leg_forces = np.nan_to_num(forces[k - 1])
-            if stop_on_failure and sol.status != "optimal":
-                break
-        lazy_items = tuple(items)
-    extras = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
-    if use_fast:
-        extras["fallback"] = fallback
-    elif backend == "auto":
-        extras["fast_path_skipped"] = why_not
+    plan = _plan(get_method(method), gc, solver, continuity, backend, diagnose, stop_on_failure,
+                 options)
+    fixed: dict = {}
+    if plan.use_delta:
+        fixed, stances = _blended(gc, stances, plan.spec, plan.solver, plan.options)
+    run = _solve_fast(plan, stances, support, gc) if plan.use_fast else \
+        _solve_sequential(plan, stances, support)
+    n, Tn = run.n, len(stances)
+    extras: dict[str, Any] = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
+    if plan.use_fast:
+        extras["fallback"] = run.fallback
+    elif plan.backend == "auto":
+        extras["fast_path_skipped"] = plan.why_not
     if n < Tn:
         extras["stopped_at"] = n - 1
+    chained = [x for x, on in (("delta", plan.use_delta), ("previous", plan.use_prev)) if on]
     return CycleSolution(
-        forces=forces[:n], status=status[:n].astype(str), times=times[:n], legs=legs,
-        support=support[:n], method=spec.name,
-        continuity="+".join([x for x, on in (("delta", use_delta), ("previous", use_prev)) if on]) or "none",
-        objective=objective[:n], solve_time=solve_time[:n], wall_time=wall_time[:n],
-        backend="fast" if use_fast else "cvxpy", extras=extras, _items=lazy_items,
+        forces=run.forces[:n], status=run.status[:n].astype(str), times=times[:n], legs=legs,
+        support=support[:n], method=plan.spec.name, continuity="+".join(chained) or "none",
+        objective=run.objective[:n], solve_time=run.solve_time[:n], wall_time=run.wall_time[:n],
+        backend="fast" if plan.use_fast else "cvxpy", extras=extras, _items=run.items,
     )

@@ -166,6 +166,64 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
                           f"solver confirms it ({by}); the stance is at the edge of feasibility")
 
 
+def _join(message: str, note: str) -> str:
+    return (message + "; " if message else "") + note if note else message
+
+
+def _check_optimal(stance: Stance, spec, forces: np.ndarray, extras: dict) -> tuple[str, str]:
+    """(status, note) of an ``optimal`` claim: the truthfulness check against the families the
+    method enforces (downgraded to ``inaccurate`` with the violations), and notes on what the
+    forces do physically to the families it does not enforce."""
+    status, message = "optimal", ""
+    if not np.all(np.isfinite(forces)):
+        return "inaccurate", "solver returned non-finite forces"
+    viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
+    extras["violations"] = viol
+    tol = FEASIBILITY_RTOL * stance.scale()
+    checked = ("equilibrium",) + tuple(spec.enforces)
+    bad = {k: v for k, v in viol.items() if k in checked and not v <= tol}
+    if bad:
+        status = "inaccurate"
+        message = ("solver claimed optimal but the forces violate "
+                   + ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
+                   + f" (tolerance {tol:.3g}); tighten the solver tolerances or try another solver")
+    # what the forces do physically (exact cone, f_n bounds, torques), whatever the method
+    # enforces: methods that ignore friction or f_n >= 0 say so here instead of hiding it
+    phys = violations(stance, forces, friction="cone")
+    extras["physical_violations"] = phys
+    ignored = {"friction", "normal_min", "normal_max", "torque"} - set(spec.enforces)
+    if phys["count"] and any(phys[k] > 0 for k in ignored):
+        notes = _physical_notes(stance, forces, ignored)
+        if notes:
+            message = _join(message, "this method does not enforce " + notes)
+    return status, message
+
+
+def _explain(stance: Stance, spec, status: str, raw: RawResult, extras: dict, diagnose: bool) -> str:
+    """The message of a failed solve that did not bring one (and, for an infeasible friction
+    problem with ``diagnose``, the friction it would need)."""
+    if status == "infeasible":
+        message = f"no force distribution satisfies the {spec.name} constraints"
+        if diagnose and spec.friction in ("cone", "pyramid") and spec.confirm_infeasible == "families":
+            from .friction import required_friction
+
+            try:
+                req = required_friction(stance, cone="exact" if spec.friction == "cone" else "pyramid")
+            except ForceAllocError:  # pragma: no cover - diagnosis must never mask the result
+                req = None
+            if req is not None:
+                extras["required_friction"] = req
+                message += "; " + req.explain()
+        return message
+    if status == "unbounded":
+        return "the objective is unbounded (internal forces can grow without limit; bound fz_max)"
+    if status in ("inaccurate", "error"):
+        why = extras.get("cvxpy_status", status)
+        return (f"{raw.solver} stopped without reaching its tolerances (status {why!r}); the "
+                "forces, where given, are its last iterate, not a certified optimum")
+    return ""
+
+
 def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict: bool = False,
                       diagnose: bool = False, options=None) -> Solution:
     """The :class:`~forcealloc.Solution` of a method's :class:`~forcealloc.registry.RawResult`:
@@ -179,52 +237,14 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     extras = dict(raw.extras)
     if status == "infeasible" and not extras.get("certified"):
         status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
-        if note:
-            message = (message + "; " if message else "") + note
-    if raw.forces is None:
-        forces = np.full((stance.n, 3), np.nan)
-    else:
-        forces = np.asarray(raw.forces, dtype=float).reshape(stance.n, 3)
-        if status == "optimal" and not np.all(np.isfinite(forces)):
-            status, message = "inaccurate", "solver returned non-finite forces"
+        message = _join(message, note)
+    forces = (np.full((stance.n, 3), np.nan) if raw.forces is None
+              else np.asarray(raw.forces, dtype=float).reshape(stance.n, 3))
     if status == "optimal":
-        viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
-        extras["violations"] = viol
-        tol = FEASIBILITY_RTOL * stance.scale()
-        checked = ("equilibrium",) + tuple(spec.enforces)
-        bad = {k: v for k, v in viol.items() if k in checked and not v <= tol}
-        if bad:
-            status = "inaccurate"
-            message = ("solver claimed optimal but the forces violate "
-                       + ", ".join(f"{k} by {v:.3g}" for k, v in bad.items())
-                       + f" (tolerance {tol:.3g}); tighten the solver tolerances or try another solver")
-        # what the forces do physically (exact cone, f_n bounds, torques), whatever the method
-        # enforces: methods that ignore friction or f_n >= 0 say so here instead of hiding it
-        phys = violations(stance, forces, friction="cone")
-        extras["physical_violations"] = phys
-        ignored = {"friction", "normal_min", "normal_max", "torque"} - set(spec.enforces)
-        if phys["count"] and any(phys[k] > 0 for k in ignored):
-            notes = _physical_notes(stance, forces, ignored)
-            if notes:
-                message = (message + "; " if message else "") + "this method does not enforce " + notes
-    if status == "infeasible" and not message:
-        message = f"no force distribution satisfies the {spec.name} constraints"
-        if diagnose and spec.friction in ("cone", "pyramid") and spec.confirm_infeasible == "families":
-            from .friction import required_friction
-
-            try:
-                req = required_friction(stance, cone="exact" if spec.friction == "cone" else "pyramid")
-            except ForceAllocError:  # pragma: no cover - diagnosis must never mask the result
-                req = None
-            if req is not None:
-                extras["required_friction"] = req
-                message += "; " + req.explain()
-    elif status == "unbounded" and not message:
-        message = "the objective is unbounded (internal forces can grow without limit; bound fz_max)"
-    elif status in ("inaccurate", "error") and not message:
-        why = extras.get("cvxpy_status", status)
-        message = (f"{raw.solver} stopped without reaching its tolerances (status {why!r}); the "
-                   "forces, where given, are its last iterate, not a certified optimum")
+        status, note = _check_optimal(stance, spec, forces, extras)
+        message = _join(message, note)
+    if not message:
+        message = _explain(stance, spec, status, raw, extras, diagnose)
     sol = Solution(
         forces=forces,
         status=status,  # type: ignore[arg-type]

@@ -8,6 +8,11 @@ regularisation), one refinement step on the combined direction, step 0.99 × the
 boundary, and per problem: optimal when the scaled residuals and sᵀz are ≤ ``tol``,
 infeasible on a Farkas certificate, unknown otherwise.
 
+In named steps: :func:`_start` (initial point), :func:`_residuals` (and the termination
+tests), :func:`_scaling` (Nesterov–Todd), :func:`_normal_matrix` (M = P + Gᵀ W⁻² G,
+regularised and factored), :func:`_direction` (the Newton direction, called once for the
+predictor and once, refined, for the corrector), then the step.
+
 Why a second implementation: with numpy the batch advances in lock-step and pays ~100
 array operations per iteration on (B, rows, k) arrays; compiled, each problem is a few
 thousand floating-point operations per iteration in cache.  The numpy loop stays the
@@ -186,12 +191,10 @@ def _chol_solve(L, b, x, k):
 
 
 @njit(cache=True, fastmath=_FM)
-def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, z):
+def _start(P, c, G, h, n_lin, n_soc, M, rhs, u, s, z):
+    """Starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, both shifted
+    into the cone; False when that fails (the problem is then UNKNOWN)."""
     n, k = G.shape
-    nu = n_lin + n_soc
-    M = np.empty((k, k))
-    rhs = np.empty(k)
-    # starting point: min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted into K
     for i in range(k):
         for j in range(k):
             acc = P[i, j]
@@ -203,7 +206,7 @@ def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, 
             acc += G[r, i] * h[r]
         rhs[i] = acc
     if not _chol(M, k):
-        return UNKNOWN, 0
+        return False
     _chol_solve(M, rhs, u, k)
     for r in range(n):
         acc = h[r]
@@ -213,7 +216,147 @@ def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, 
         z[r] = -acc
     _shift(s, n_lin, n_soc)
     _shift(z, n_lin, n_soc)
-    if not (_interior(s, n_lin, n_soc) and _interior(z, n_lin, n_soc)):
+    return _interior(s, n_lin, n_soc) and _interior(z, n_lin, n_soc)
+
+
+@njit(cache=True, fastmath=_FM)
+def _residuals(P, c, G, Gt, h, u, s, z, rx, rz, Gtz):
+    """rx = Pu + c + Gᵀz, rz = Gu + s − h, Gtz = Gᵀz; returns (‖rz‖∞, ‖rx‖∞, sᵀz, hᵀz, ‖Gᵀz‖∞)."""
+    n, k = G.shape
+    for i in range(k):
+        acc = c[i]
+        g = 0.0
+        for r in range(n):
+            g += Gt[i, r] * z[r]
+        for j in range(k):
+            acc += P[i, j] * u[j]
+        Gtz[i] = g
+        rx[i] = acc + g
+    gap = 0.0
+    hz = 0.0
+    pres = 0.0
+    for r in range(n):
+        acc = s[r] - h[r]
+        for i in range(k):
+            acc += G[r, i] * u[i]
+        rz[r] = acc
+        pres = max(pres, abs(acc))
+        gap += s[r] * z[r]
+        hz += h[r] * z[r]
+    dres = 0.0
+    gtz = 0.0
+    for i in range(k):
+        dres = max(dres, abs(rx[i]))
+        gtz = max(gtz, abs(Gtz[i]))
+    return pres, dres, gap, hz, gtz
+
+
+@njit(cache=True, fastmath=_FM)
+def _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp):
+    """Nesterov–Todd scaling at (s, z) into (w; w̄₀, w̄₁, η) and λ = W z."""
+    for i in range(n_lin):
+        w[i] = math.sqrt(s[i] / z[i])
+        lam[i] = math.sqrt(s[i] * z[i])
+    for j in range(n_soc):
+        o = n_lin + 3 * j
+        js = s[o] ** 2 - s[o + 1] ** 2 - s[o + 2] ** 2
+        jz = z[o] ** 2 - z[o + 1] ** 2 - z[o + 2] ** 2
+        rs_ = math.sqrt(js)
+        rz_ = math.sqrt(jz)
+        sb0, sb1, sb2 = s[o] / rs_, s[o + 1] / rs_, s[o + 2] / rs_
+        zb0, zb1, zb2 = z[o] / rz_, z[o + 1] / rz_, z[o + 2] / rz_
+        gamma = math.sqrt(0.5 * (1.0 + sb0 * zb0 + sb1 * zb1 + sb2 * zb2))
+        w0[j] = (sb0 + zb0) / (2.0 * gamma)
+        w1[j, 0] = (sb1 - zb1) / (2.0 * gamma)
+        w1[j, 1] = (sb2 - zb2) / (2.0 * gamma)
+        eta[j] = (js / jz) ** 0.25
+    _apply(z, tmp, n_lin, n_soc, w, w0, w1, eta, False)
+    for j in range(n_soc):
+        o = n_lin + 3 * j
+        lam[o], lam[o + 1], lam[o + 2] = tmp[o], tmp[o + 1], tmp[o + 2]
+
+
+@njit(cache=True, fastmath=_FM)
+def _normal_matrix(P, G, n_lin, n_soc, w, w0, w1, eta, reg, M):
+    """M = P + Gᵀ W⁻² G (+ static regularisation), factored in place (lower Cholesky);
+    False when it is not positive definite."""
+    k = G.shape[1]
+    for i in range(k):
+        for j in range(i + 1):
+            M[i, j] = P[i, j]
+    for r in range(n_lin):
+        f = 1.0 / (w[r] * w[r])
+        for i in range(k):
+            gi = G[r, i] * f
+            for j in range(i + 1):
+                M[i, j] += gi * G[r, j]
+    for jb in range(n_soc):
+        o = n_lin + 3 * jb
+        ie2 = 1.0 / (eta[jb] * eta[jb])
+        for i in range(k):
+            ai = G[o, i] * w0[jb] - G[o + 1, i] * w1[jb, 0] - G[o + 2, i] * w1[jb, 1]
+            for j in range(i + 1):
+                aj = G[o, j] * w0[jb] - G[o + 1, j] * w1[jb, 0] - G[o + 2, j] * w1[jb, 1]
+                jg = G[o, i] * G[o, j] - G[o + 1, i] * G[o + 1, j] - G[o + 2, i] * G[o + 2, j]
+                M[i, j] += ie2 * (2.0 * ai * aj - jg)
+    dmax = 1.0
+    for i in range(k):
+        dmax = max(dmax, M[i, i])
+    for i in range(k):
+        M[i, i] += reg * dmax
+        for j in range(i):
+            M[j, i] = M[i, j]
+    return _chol(M, k)
+
+
+@njit(cache=True, fastmath=_FM)
+def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
+               rhs, du, ds, dz, cu, tmp, tmp2):
+    """The Newton direction for the complementarity right-hand side λ∘t (scaled):
+    du = M⁻¹(−rx − Gᵀ W⁻¹(t − W⁻¹b_z)), dz̃ = W⁻¹ G du + t − W⁻¹b_z, ds̃ = t − dz̃; with
+    ``refine`` one step of iterative refinement of the first block (M is the regularised
+    factor, so this also corrects the regularisation)."""
+    n, k = G.shape
+    for r in range(n):
+        tmp[r] = t[r] - wbz[r]
+    _apply(tmp, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
+    for i in range(k):
+        acc = -rx[i]
+        for r in range(n):
+            acc -= Gt[i, r] * tmp2[r]
+        rhs[i] = acc
+    _chol_solve(M, rhs, du, k)
+    _wi_g(G, du, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
+    for r in range(n):
+        dz[r] = tmp2[r] + t[r] - wbz[r]
+        ds[r] = t[r] - dz[r]
+    if refine:
+        # r1 = −rx − P du − Gᵀ W⁻¹ dz̃ (the other blocks hold exactly)
+        _apply(dz, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
+        for i in range(k):
+            acc = -rx[i]
+            for j in range(k):
+                acc -= P[i, j] * du[j]
+            for r in range(n):
+                acc -= Gt[i, r] * tmp2[r]
+            rhs[i] = acc
+        _chol_solve(M, rhs, cu, k)
+        _wi_g(G, cu, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
+        for i in range(k):
+            du[i] += cu[i]
+        for r in range(n):
+            ds[r] -= tmp2[r]
+            dz[r] += tmp2[r]
+
+
+@njit(cache=True, fastmath=_FM)
+def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, z):
+    """One problem: returns (status, iterations); u, s, z hold the last iterate."""
+    n, k = G.shape
+    nu = n_lin + n_soc
+    M = np.empty((k, k))
+    rhs = np.empty(k)
+    if not _start(P, c, G, h, n_lin, n_soc, M, rhs, u, s, z):
         return UNKNOWN, 0
     hn = 1.0
     for r in range(n):
@@ -221,164 +364,46 @@ def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, 
     cn = 1.0
     for i in range(k):
         cn = max(cn, 1.0 + abs(c[i]))
-    rx = np.empty(k)
-    rz = np.empty(n)
-    Gtz = np.empty(k)
-    w = np.empty(max(n_lin, 1))
-    w0 = np.empty(max(n_soc, 1))
-    w1 = np.empty((max(n_soc, 1), 2))
-    eta = np.empty(max(n_soc, 1))
-    lam = np.empty(n)
-    wbz = np.empty(n)
-    tmp = np.empty(n)
-    tmp2 = np.empty(n)
-    t = np.empty(n)
-    du = np.empty(k)
-    cu = np.empty(k)
-    ds_a = np.empty(n)
-    dz_a = np.empty(n)
-    ds_t = np.empty(n)
-    dz_t = np.empty(n)
-    rs = np.empty(n)
+    rx, rz, Gtz = np.empty(k), np.empty(n), np.empty(k)
+    w, w0 = np.empty(max(n_lin, 1)), np.empty(max(n_soc, 1))
+    w1, eta = np.empty((max(n_soc, 1), 2)), np.empty(max(n_soc, 1))
+    lam, wbz, tmp, tmp2, t, rs = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                                  np.empty(n), np.empty(n))
+    du, du_a, cu = np.empty(k), np.empty(k), np.empty(k)
+    ds_a, dz_a, ds_t, dz_t = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     e = np.zeros(n)
     for i in range(n_lin):
         e[i] = 1.0
     for j in range(n_soc):
         e[n_lin + 3 * j] = 1.0
-    du_a = np.empty(k)
     for it in range(max_iter):
-        # residuals and termination
-        for i in range(k):
-            acc = c[i]
-            g = 0.0
-            for r in range(n):
-                g += Gt[i, r] * z[r]
-            for j in range(k):
-                acc += P[i, j] * u[j]
-            Gtz[i] = g
-            rx[i] = acc + g
-        gap = 0.0
-        hz = 0.0
-        pres = 0.0
-        for r in range(n):
-            acc = s[r] - h[r]
-            for i in range(k):
-                acc += G[r, i] * u[i]
-            rz[r] = acc
-            pres = max(pres, abs(acc))
-            gap += s[r] * z[r]
-            hz += h[r] * z[r]
-        dres = 0.0
-        gtz = 0.0
-        for i in range(k):
-            dres = max(dres, abs(rx[i]))
-            gtz = max(gtz, abs(Gtz[i]))
+        pres, dres, gap, hz, gtz = _residuals(P, c, G, Gt, h, u, s, z, rx, rz, Gtz)
         if pres / hn <= tol and dres / cn <= tol and gap <= tol:
             return OPTIMAL, it
         if hz < 0.0 and gtz <= tol_inf * -hz:
             return INFEASIBLE, it
         gap_mean = gap / nu
-        # Nesterov–Todd scaling
-        for i in range(n_lin):
-            w[i] = math.sqrt(s[i] / z[i])
-            lam[i] = math.sqrt(s[i] * z[i])
-        for j in range(n_soc):
-            o = n_lin + 3 * j
-            js = s[o] ** 2 - s[o + 1] ** 2 - s[o + 2] ** 2
-            jz = z[o] ** 2 - z[o + 1] ** 2 - z[o + 2] ** 2
-            rs_ = math.sqrt(js)
-            rz_ = math.sqrt(jz)
-            sb0, sb1, sb2 = s[o] / rs_, s[o + 1] / rs_, s[o + 2] / rs_
-            zb0, zb1, zb2 = z[o] / rz_, z[o + 1] / rz_, z[o + 2] / rz_
-            gamma = math.sqrt(0.5 * (1.0 + sb0 * zb0 + sb1 * zb1 + sb2 * zb2))
-            w0[j] = (sb0 + zb0) / (2.0 * gamma)
-            w1[j, 0] = (sb1 - zb1) / (2.0 * gamma)
-            w1[j, 1] = (sb2 - zb2) / (2.0 * gamma)
-            eta[j] = (js / jz) ** 0.25
-        _apply(z, tmp, n_lin, n_soc, w, w0, w1, eta, False)
-        for j in range(n_soc):
-            o = n_lin + 3 * j
-            lam[o], lam[o + 1], lam[o + 2] = tmp[o], tmp[o + 1], tmp[o + 2]
-        # M = P + Gᵀ W⁻² G
-        for i in range(k):
-            for j in range(i + 1):
-                M[i, j] = P[i, j]
-        for r in range(n_lin):
-            f = 1.0 / (w[r] * w[r])
-            for i in range(k):
-                gi = G[r, i] * f
-                for j in range(i + 1):
-                    M[i, j] += gi * G[r, j]
-        for jb in range(n_soc):
-            o = n_lin + 3 * jb
-            ie2 = 1.0 / (eta[jb] * eta[jb])
-            for i in range(k):
-                ai = G[o, i] * w0[jb] - G[o + 1, i] * w1[jb, 0] - G[o + 2, i] * w1[jb, 1]
-                for j in range(i + 1):
-                    aj = G[o, j] * w0[jb] - G[o + 1, j] * w1[jb, 0] - G[o + 2, j] * w1[jb, 1]
-                    jg = G[o, i] * G[o, j] - G[o + 1, i] * G[o + 1, j] - G[o + 2, i] * G[o + 2, j]
-                    M[i, j] += ie2 * (2.0 * ai * aj - jg)
-        dmax = 1.0
-        for i in range(k):
-            dmax = max(dmax, M[i, i])
-        for i in range(k):
-            M[i, i] += reg * dmax
-            for j in range(i):
-                M[j, i] = M[i, j]
-        if not _chol(M, k):
+        _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp)
+        if not _normal_matrix(P, G, n_lin, n_soc, w, w0, w1, eta, reg, M):
             return UNKNOWN, it
         for r in range(n):
             tmp[r] = -rz[r]
-        _apply(tmp, wbz, n_lin, n_soc, w, w0, w1, eta, True)
-        centering = 0.0
-        for stage in range(2):
-            if stage == 0:
-                for r in range(n):
-                    t[r] = -lam[r]                       # λ ⧵ (−λ∘λ)
-            else:
-                _jprod(lam, lam, tmp, n_lin, n_soc)
-                _jprod(ds_a, dz_a, tmp2, n_lin, n_soc)
-                for r in range(n):
-                    rs[r] = -tmp[r] - tmp2[r] + centering * gap_mean * e[r]
-                _jdiv(lam, rs, t, n_lin, n_soc)
-            ds_x = ds_a if stage == 0 else ds_t
-            dz_x = dz_a if stage == 0 else dz_t
-            dux = du_a if stage == 0 else du
-            # kkt: du = M⁻¹(−rx − Gᵀ W⁻¹(t − wbz)); dz̃ = W⁻¹ G du + t − wbz; ds̃ = t − dz̃
-            for r in range(n):
-                tmp[r] = t[r] - wbz[r]
-            _apply(tmp, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
-            for i in range(k):
-                acc = -rx[i]
-                for r in range(n):
-                    acc -= Gt[i, r] * tmp2[r]
-                rhs[i] = acc
-            _chol_solve(M, rhs, dux, k)
-            _wi_g(G, dux, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
-            for r in range(n):
-                dz_x[r] = tmp2[r] + t[r] - wbz[r]
-                ds_x[r] = t[r] - dz_x[r]
-            if stage == 1:
-                # refinement: r1 = −rx − P du − Gᵀ W⁻¹ dz̃ (the other blocks hold exactly);
-                # M here is the *regularised* factor, so this corrects the regularisation too
-                _apply(dz_x, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
-                for i in range(k):
-                    acc = -rx[i]
-                    for j in range(k):
-                        acc -= P[i, j] * dux[j]
-                    for r in range(n):
-                        acc -= Gt[i, r] * tmp2[r]
-                    rhs[i] = acc
-                _chol_solve(M, rhs, cu, k)
-                _wi_g(G, cu, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
-                for i in range(k):
-                    dux[i] += cu[i]
-                for r in range(n):
-                    ds_x[r] -= tmp2[r]
-                    dz_x[r] += tmp2[r]
-            if stage == 0:
-                a_aff = min(1.0, _max_step(lam, ds_a, n_lin, n_soc), _max_step(lam, dz_a, n_lin, n_soc))
-                centering = max(0.0, min(1.0, 1.0 - a_aff)) ** 3
+        _apply(tmp, wbz, n_lin, n_soc, w, w0, w1, eta, True)        # W⁻¹ b_z, b_z = −r_z
+        # predictor (affine): t = λ ⧵ (−λ∘λ) = −λ
+        for r in range(n):
+            t[r] = -lam[r]
+        _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, False,
+                   rhs, du_a, ds_a, dz_a, cu, tmp, tmp2)
+        a_aff = min(1.0, _max_step(lam, ds_a, n_lin, n_soc), _max_step(lam, dz_a, n_lin, n_soc))
+        centering = max(0.0, min(1.0, 1.0 - a_aff)) ** 3
+        # corrector: r_s = −λ∘λ − Δs̃_aff∘Δz̃_aff + σ μ e
+        _jprod(lam, lam, tmp, n_lin, n_soc)
+        _jprod(ds_a, dz_a, tmp2, n_lin, n_soc)
+        for r in range(n):
+            rs[r] = -tmp[r] - tmp2[r] + centering * gap_mean * e[r]
+        _jdiv(lam, rs, t, n_lin, n_soc)
+        _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, True,
+                   rhs, du, ds_t, dz_t, cu, tmp, tmp2)
         amax = min(_max_step(lam, ds_t, n_lin, n_soc), _max_step(lam, dz_t, n_lin, n_soc))
         alpha = min(1.0, 0.99 * amax) if math.isfinite(amax) else 1.0
         _apply(ds_t, tmp, n_lin, n_soc, w, w0, w1, eta, False)
