@@ -42,37 +42,47 @@ def run(cycles: Iterable[tuple[str, object]], methods: Sequence[str] | None = No
     """Solve every (cycle, method, solver); return the long-form per-sample table.
 
     ``solvers``: {method: [solver names]} (default: each method's default solver only).
-    """
+    Methods that do not apply to a cycle (level-ground methods on tilted stances, too few
+    contacts) are left out of it, as in :func:`forcealloc.compare`.  The per-cycle metrics of
+    :data:`forcealloc.metrics.METRICS` of every run are in ``table.attrs["summary"]``
+    (:func:`summarize`)."""
     import pandas as pd
 
-    frames = []
+    from forcealloc.metrics import cycle_metrics
+
+    frames, summary = [], []
     for cname, cycle in cycles:
-        stances = cycle.stances if isinstance(cycle, fa.GaitCycle) else list(cycle)
-        level = all(s.is_level for s in stances)
-        names = methods or [m for m in fa.method_names() if level or not fa.get_method(m).level_ground_only]
+        names = methods or fa.method_names()
         for m in names:
             for solver in (solvers or {}).get(m, [None]):
-                cs = fa.solve_cycle(cycle, m, solver, **dict((method_options or {}).get(m, {})))
+                try:
+                    cs = fa.solve_cycle(cycle, m, solver, **dict((method_options or {}).get(m, {})))
+                except fa.NotApplicable:
+                    continue
                 df = cs.to_frame()
                 df.insert(0, "cycle", cname)
                 df["solver_requested"] = solver or "default"
                 frames.append(df)
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+                row = cycle_metrics(cs, periodic=isinstance(cycle, fa.GaitCycle))
+                summary.append({"cycle": cname, "solver_requested": solver or "default",
+                                "backend": cs.backend, **row})
+    long = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    long.attrs["summary"] = pd.DataFrame(summary)
+    return long
 
 
 def summarize(long):
-    """Per (cycle, method, solver) summary of a long-form table."""
-    g = long.groupby(["cycle", "method", "solver_requested"], sort=False)
-    out = g.agg(
-        samples=("sample", "nunique"),
-        optimal=("status", lambda s: int((s == "optimal").sum())),
-        required_mu=("friction_ratio", "max"),
-        min_normal=("fn", "min"),
-        time_median=("solve_time", "median"),
-        time_p95=("solve_time", lambda s: float(np.nanpercentile(s, 95))),
-        wall_median=("wall_time", "median"),
-    ).reset_index()
-    return out
+    """Per (cycle, method, solver) summary of a :func:`run` table: the cycle-scope metrics of
+    :data:`forcealloc.metrics.METRICS` (one column each, in that order) — computed by
+    :func:`forcealloc.cycle_metrics` from the solved cycles, not re-derived here."""
+    from forcealloc.metrics import METRICS
+
+    s = long.attrs.get("summary")
+    if s is None:
+        raise ValueError("summarize() takes the table harness.run returned (it carries the metrics)")
+    cols = ["cycle", "method", "solver_requested", "backend"] + [m.name for m in METRICS
+                                                                   if m.name in s.columns]
+    return s[cols].reset_index(drop=True)
 
 
 def environment() -> dict[str, str]:
@@ -157,6 +167,7 @@ class Progress:
         self.total, self.n, self.enabled, self.width = total, 0, enabled, width
 
     def step(self, label: str) -> None:
+        """Advance the bar by one, showing ``label``."""
         self.n += 1
         if not self.enabled:
             return

@@ -29,6 +29,9 @@ __all__ = ["Verdict", "reproduce", "REPRODUCTIONS"]
 
 @dataclass
 class Verdict:
+    """One row of the reproduction report: figure, quantity, the paper's value, ours, the
+    verdict and its reason."""
+
     figure: str
     quantity: str
     paper: str
@@ -68,6 +71,7 @@ def _fmt(x, nd=4):
 
 # --- Chen ---------------------------------------------------------------------------------
 def chen_fig5(out, quick, files):
+    """Chen Fig. 5: the analytical method's negative normal forces (F_z = 200 N, F_y = 20 N)."""
     c = fa.examples.chen_crawl("fig5", samples=40 if quick else 200)
     cs = fa.solve_cycle(c, "analytical_equal_ratio")
     ok = fa.solve_cycle(c, "socp_cone")
@@ -100,6 +104,7 @@ def _chen_torques(c, cs, leg=1):
 
 
 def chen_cases(out, quick, files):
+    """Chen Figs. 6–9: forces, ratios and leg-2 torques of load cases I and II."""
     n = 40 if quick else 200
     rows = []
     plt = _plt()
@@ -153,6 +158,7 @@ def _req_mu(cycle, method, **opts):
 
 
 def jb_fig6(out, quick, files):
+    """Jung–Baek Fig. 6: the transfer leg's x-actuator force at 2.0 m/s."""
     w = fa.examples.jung_baek_wave(2.0, 0.5, samples=120 if quick else 480)
     Q = w.extras["actuator_forces"][..., 0]
     leg = 1  # the paper's "second leg"
@@ -177,6 +183,7 @@ def jb_fig6(out, quick, files):
 
 
 def jb_fig7_8(out, quick, files):
+    """Jung–Baek Figs. 7–8: the pseudo-inverse's friction need against stroke, speed and duty factor."""
     import pandas as pd
 
     strokes = np.linspace(0.4, 1.2, 5 if quick else 9)
@@ -245,6 +252,7 @@ def jb_fig7_8(out, quick, files):
 
 
 def jb_fig9_12(out, quick, files):
+    """Jung–Baek Figs. 9 and 12: friction over the cycle and walkable μ of the three methods."""
     import pandas as pd
 
     n = 60 if quick else 240
@@ -308,6 +316,7 @@ def jb_fig9_12(out, quick, files):
 
 
 def jb_fig10_11(out, quick, files):
+    """Jung–Baek Figs. 10–11: the target vector's weight α and the duty factor."""
     import pandas as pd
 
     n = 60 if quick else 240
@@ -369,6 +378,7 @@ def jb_fig10_11(out, quick, files):
 
 
 def cross_method(out, quick, files):
+    """The cross-method table: every method on Chen's crawl, Jung–Baek's wave and Go1's crawl."""
     n_c, n_w = (20, 24) if quick else (200, 240)
     cycles = [("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
               ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w)),

@@ -150,6 +150,7 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
 
 
 def main(argv=None) -> int:
+    """``python -m forcealloc.benchmarks.solve_time``: run and write the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=15)

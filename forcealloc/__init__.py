@@ -9,7 +9,7 @@ description and measured against the others::
     sol = fa.solve(s, method="socp_cone")
     sol.forces, sol.status, sol.required_mu
 
-Conventions are those of SPEC §2 (see :mod:`forcealloc.stance`).  The core never imports a
+Conventions (frames, units, signs, statuses, tolerances): ``docs/conventions.md``.  The core never imports a
 formulation at import time; ``forcealloc.formulations`` is loaded on first use.
 """
 

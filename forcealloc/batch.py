@@ -94,10 +94,12 @@ class StanceBatch:
 
     @property
     def B(self) -> int:
+        """Number of stances in the batch."""
         return len(self.index)
 
     @property
     def m(self) -> int:
+        """Free contacts per stance."""
         return self.positions.shape[1]
 
     @property

@@ -139,6 +139,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``forcealloc`` console script with ``argv`` (default: sys.argv); the exit status."""
     parser = argparse.ArgumentParser(prog="forcealloc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")

@@ -120,6 +120,7 @@ class CycleSolution:
 
     @property
     def solutions(self) -> tuple[Solution, ...]:
+        """Per-sample :class:`~forcealloc.Solution` objects (built on first access on the fast path)."""
         cached = self.__dict__.get("_solutions")
         if cached is None:
             cached = self._items() if callable(self._items) else tuple(self._items)
@@ -141,6 +142,7 @@ class CycleSolution:
 
     @property
     def required_mu(self) -> float:
+        """Largest friction ratio over the cycle's loaded feet (NaN when nothing is known)."""
         r = self.friction_ratio
         return float(np.nanmax(r)) if np.any(np.isfinite(r)) else math.nan
 

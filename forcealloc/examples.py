@@ -1,7 +1,7 @@
 """The papers' examples as ready-made gait cycles.
 
 ``chen_crawl(case)``
-    Chen et al. §4 exactly as SPEC §5 fixes it: the quadruped of :mod:`forcealloc.robots.chen`,
+    Chen et al. §4: the quadruped of :mod:`forcealloc.robots.chen`,
     feet at (∓0.3, ±0.2, −0.243) at t = 0 when leg 3 lifts, crawl along +Y, swing order
     3 → 1 → 4 → 2, stride 0.2 m per cycle, β = 0.8 (swing T/5, four-leg phase T/20), next
     foot heights z = (−0.243, −0.238, −0.243, −0.248), μ = 0.05, constant body load

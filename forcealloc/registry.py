@@ -44,7 +44,7 @@ class MethodSpec:
     Attributes
     ----------
     name:
-        Registry name (SPEC §4).
+        Registry name (docs/conventions.md, "Methods").
     kind:
         ``"LP"``, ``"QP"``, ``"SOCP"``, ``"reduced QP"`` or ``"closed-form"``.
     backend:
@@ -161,6 +161,7 @@ class MethodSpec:
         return self.batch is not None
 
     def check_options(self, options: Mapping[str, Any]) -> None:
+        """Raise ProblemError for option names the method does not have (listing the ones it has)."""
         unknown = sorted(set(options) - set(self.options))
         if unknown:
             known = ", ".join(sorted(self.options)) or "(none)"

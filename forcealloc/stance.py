@@ -1,7 +1,7 @@
 """The shared stance description: contacts, load wrench, previous and fixed forces.
 
-Conventions (SPEC §2)
----------------------
+Conventions (docs/conventions.md)
+---------------------------------
 * SI units; body frame x forward, y left, z up, origin at the body's centre of mass.
 * ``Contact.position`` p_i is the contact point in the body frame; ``Contact.normal`` n_i
   fixes the contact frame R_i = [t1 t2 n] (columns): t1 is the body x axis projected on the
@@ -92,7 +92,7 @@ def skew(p: Sequence[float]) -> np.ndarray:
 
 
 def contact_frame(normal: Sequence[float]) -> np.ndarray:
-    """Contact frame R = [t1 t2 n] (columns) for a unit normal n (SPEC §2).
+    """Contact frame R = [t1 t2 n] (columns) for a unit normal n (docs/conventions.md).
 
     t1 is the body x axis projected onto the contact plane and normalised; when n is within
     25° of the x axis that projection is ill-conditioned and the body y axis is used instead.

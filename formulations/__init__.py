@@ -5,7 +5,7 @@ project called ``formulations`` exists, so this is never a top-level import pack
 Importing this package imports every method module; the core imports it lazily.
 """
 
-from . import (  # noqa: F401  (registration side effects, in SPEC §4 order)
+from . import (  # noqa: F401  (registration side effects, in the order of docs/conventions.md)
     pseudo_inverse,
     jung_baek_target,
     jung_baek_opt,

@@ -13,7 +13,7 @@ of a stance (fixed contacts are moved into the load, Chen eq. 14):
 in the non-dimensional forces g = G/σ, σ = :meth:`Stance.scale` (so solvers see O(1) data
 from milli-newtons to mega-newtons).  Every number that changes from stance to stance is a
 ``cp.Parameter`` and every expression is DPP, so a problem is canonicalised once per
-:class:`Shape` and re-solved with new parameter values afterwards (SPEC §8).  Products that
+:class:`Shape` and re-solved with new parameter values afterwards.  Products that
 would not be DPP are folded into single parameters (μᵢ nᵢ, the factor L of Q, ...).
 
 The objective is one of
@@ -242,6 +242,7 @@ class ProblemCache:
         ProblemCache.caches.append(self)
 
     def get(self, key):
+        """The problem of ``key``, built on first use."""
         with self._lock:
             prob = self._items.get(key)
             if prob is not None:
@@ -258,10 +259,12 @@ class ProblemCache:
         return prob
 
     def info(self) -> dict[str, int]:
+        """{"builds", "hits", "size"} of this cache."""
         with self._lock:
             return {"builds": self.builds, "hits": self.hits, "size": len(self._items)}
 
     def clear(self) -> None:
+        """Forget every problem (and the counters)."""
         with self._lock:
             self._items.clear()
             self.builds = self.hits = 0
@@ -456,6 +459,7 @@ def solve_quadratic(stance, solver, options, *, friction: str, solvers: tuple[st
 
 
 def raw(status, forces, objective, solver, extras, message="") -> RawResult:
+    """A :class:`~forcealloc.registry.RawResult` with the solver's time taken from ``extras``."""
     return RawResult(forces=forces, status=status, objective=objective, solver=solver,
                      solve_time=extras.get("solver_time", math.nan), message=message,
                      extras=extras)

@@ -15,7 +15,7 @@ On level ground (every normal +z) the six equilibrium equations of Chen's eq. (1
   from (p × f)_x = y f_z − z f_y and (p × f)_y = z f_x − x f_z.  W̃ = W + A_fixed G_fixed is
   the load of the free contacts (fixed ones moved into the load).  Jung & Baek write w as
   [W f_T g_T] with the transfer legs' forces inside f_T, g_T; here those legs' reactions
-  are part of the load W, so the same rows come out with SPEC §2's signs.
+  are part of the load W, so the same rows come out with the signs of docs/conventions.md.
 """
 
 from __future__ import annotations
@@ -100,6 +100,7 @@ def pseudo_inverse_normals(stance):
 
 
 def parse_alpha(options):
+    """The ``alpha`` option of eq. (6): a number in [0, 1] (default 0.5)."""
     alpha = options.get("alpha", 0.5)
     if isinstance(alpha, (bool, np.bool_)):
         raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}")
@@ -113,6 +114,7 @@ def parse_alpha(options):
 
 
 def parse_normalize(options) -> bool:
+    """The ``normalize`` option of the target vector: True or False (default True)."""
     from forcealloc._args import boolean
 
     return boolean(options.get("normalize", True), "normalize", "jung_baek_target")

@@ -64,6 +64,7 @@ def equal_ratio(stance):
 
 
 def solve(stance, solver, options):
+    """The equal-ratio forces of one stance (module docstring)."""
     t0 = time.perf_counter()
     kx, ky, fz, res = equal_ratio(stance)
     if fz is None:

@@ -187,6 +187,7 @@ def interval(BN: np.ndarray, r: np.ndarray) -> tuple[float, float]:
 
 
 def solve(stance, solver, options):
+    """Chen's reduced QP of one stance: closed form when dim x = 1, the small QP otherwise."""
     from forcealloc._args import optional_boolean
 
     t0 = time.perf_counter()

@@ -37,7 +37,7 @@ Status mapping by LP duality: (D) optimal → (P) optimal; (D) unbounded → (P)
 Deviations from Cheng & Orin: they solve (D) with a revised simplex tailored to its
 structure; here (D) is a declarative CVXPY LP (HiGHS by default).  Their elimination picks
 pivots by the problem's structure; here complete pivoting (same solution set).  The objective
-is the pyramid margin of SPEC §4, not their general linear cost.
+is the pyramid margin of ``lp_pyramid`` (docs/conventions.md), not their general linear cost.
 
 ``Solution.extras["sizes"]`` gives (variables, equality rows, inequality rows) of the full
 primal, the reduced primal and the compact dual; ``extras["dual_objective"]`` = cᵀu* [N].
@@ -105,6 +105,7 @@ def _primal_feasible(B, c) -> bool:
 
 
 def solve(stance, solver, options):
+    """The compact dual of one stance's margin LP, its primal recovered from the multipliers."""
     name = C.cvxpy_solver_name(solver, "HIGHS", SOLVERS)
     sigma = stance.scale()
     B, c, rr, sizes = reduced_primal(stance, sigma)

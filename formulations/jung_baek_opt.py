@@ -98,6 +98,7 @@ def _get(key):
 
 
 def parse_epsilon(options):
+    """The ``epsilon`` option of eq. (12): newtons per sample ≥ 0, or None (no bound)."""
     eps = options.get("epsilon", None)
     if eps is None:
         return None
@@ -138,6 +139,7 @@ def _data(stance, options):
 
 
 def solve(stance, solver, options):
+    """Eqs. (7)–(12) for one stance (module docstring)."""
     name = C.cvxpy_solver_name(solver, "CLARABEL", SOLVERS)
     d = _data(stance, options)
     if isinstance(d, RawResult):

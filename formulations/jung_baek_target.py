@@ -41,6 +41,7 @@ NAME = "jung_baek_target"
 
 
 def solve(stance, solver, options):
+    """Eqs. (5)–(6) for one stance (module docstring)."""
     t0 = time.perf_counter()
     ft, source, A, w, fz, p, F_act = target_normals(stance, options)
     bad = horizontal_check(stance, ft, source)

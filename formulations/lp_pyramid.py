@@ -21,7 +21,7 @@ The pyramid is a hard constraint (s ≥ 0): when no distribution avoids slipping
 other on inclined surfaces with no fz_max) the LP is ``unbounded`` and says so.
 ``Solution.objective`` = s in newtons.  Deviation: Klein & Kittivatcharapong maximise the
 margin relative to the cone; the margin here is in force units on the inscribed pyramid,
-which keeps the problem an LP (SPEC §4).  Solved in σ-scaled forces.
+which keeps the problem an LP (docs/conventions.md, "Methods").  Solved in σ-scaled forces.
 
 Options: ``solver_options``.
 """
@@ -38,6 +38,7 @@ SOLVERS = ("HIGHS", "CLARABEL", "SCS")
 
 
 def solve(stance, solver, options):
+    """The margin LP of one stance (module docstring)."""
     name = C.cvxpy_solver_name(solver, "HIGHS", SOLVERS)
     shape = C.Shape.of(stance, "pyramid", "margin")
     status, forces, extras = C.solve_parametric(stance, shape, name, options.get("solver_options"))

@@ -17,7 +17,7 @@ the metrics (and the message), not prevented — that is the method.  ``objectiv
 the quantity the pseudo-inverse minimises.
 
 Deviations: Jung & Baek's w = [W f_T g_T] carries the transfer legs' forces explicitly; here
-they are part of the load W (SPEC §2), giving the same equations.  ``numpy.linalg.pinv`` is
+they are part of the load W (docs/conventions.md), giving the same equations.  ``numpy.linalg.pinv`` is
 used instead of Aᵀ(AAᵀ)⁻¹ so collinear feet (rank-deficient A) give the least-squares
 solution, whose equilibrium residual is then reported instead of a division by zero.
 Prescribed tangential forces that do not balance (F_x, F_y, M_z) make the stance
@@ -39,6 +39,7 @@ NAME = "pseudo_inverse"
 
 
 def solve(stance, solver, options):
+    """Eqs. (3)–(4) for one stance (module docstring)."""
     t0 = time.perf_counter()
     ft, source, A, w, Ap, fz = pseudo_inverse_normals(stance)
     bad = horizontal_check(stance, ft, source)

@@ -34,6 +34,7 @@ SOLVERS = ("CLARABEL", "OSQP", "SCS")
 
 
 def solve(stance, solver, options):
+    """The pyramid QP of one stance (module docstring)."""
     return C.solve_quadratic(stance, solver, options, friction="pyramid", solvers=SOLVERS)
 
 

@@ -38,6 +38,7 @@ SOLVERS = ("CLARABEL", "SCS")
 
 
 def solve(stance, solver, options):
+    """The cone SOCP of one stance (module docstring)."""
     return C.solve_quadratic(stance, solver, options, friction="cone", solvers=SOLVERS)
 
 

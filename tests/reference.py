@@ -19,7 +19,7 @@ from scipy.optimize import lsq_linear
 
 
 def _frames(stance):
-    # re-derive the contact frames from SPEC §2 instead of calling the library
+    # re-derive the contact frames from docs/conventions.md instead of calling the library
     out = []
     for c in stance.contacts:
         n = np.asarray(c.normal) / np.linalg.norm(c.normal)

@@ -19,10 +19,19 @@ def test_run_summarize_and_report(tmp_path):
     assert {"cycle", "method", "solver", "sample", "leg", "fx", "fz", "status", "solve_time"} <= set(long.columns)
     summary = harness.summarize(long)
     assert len(summary) == 2 * 3
+    from forcealloc.metrics import METRICS
+
+    assert [m.name for m in METRICS if m.name in summary.columns] == \
+        [m.name for m in METRICS if m.scope == "cycle"] + ["time_median", "time_p95", "time_max",
+                                                           "wall_median", "wall_p95", "wall_max"]
     osqp = summary[(summary.method == "qp_pyramid") & (summary.solver_requested == "OSQP")]
     clar = summary[(summary.method == "qp_pyramid") & (summary.solver_requested == "CLARABEL")]
     assert np.allclose(osqp.required_mu.values, clar.required_mu.values, atol=1e-5, equal_nan=True)
-    assert (osqp.optimal.values == clar.optimal.values).all()
+    assert (osqp.solved.values == clar.solved.values).all()
+    # the summary's metrics are cycle_metrics of the same solves
+    direct = fa.cycle_metrics(fa.solve_cycle(cycles[0][1], "socp_cone"))
+    row = summary[(summary.cycle == "chen_II") & (summary.method == "socp_cone")].iloc[0]
+    assert row.required_mu == direct["required_mu"] and row.solved == direct["solved"]
     files = harness.write_report(long, tmp_path)
     report = (tmp_path / "harness.md").read_text()
     assert "cvxpy" in report and "cpu" in report and "| cycle |" in report

@@ -1,4 +1,4 @@
-"""`pip install .` and `pip install -e .` both give `forcealloc.formulations` (SPEC §1).
+"""`pip install .` and `pip install -e .` both give `forcealloc.formulations` (README, Layout).
 
 Each install goes into a fresh virtual environment without pip of its own: the wheel (or the
 PEP 660 editable wheel) is built by setuptools' build hooks, installed by the outer pip with

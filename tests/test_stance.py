@@ -1,4 +1,4 @@
-"""Stance description: conventions (SPEC §2), immutability, validation messages."""
+"""Stance description: conventions (docs/conventions.md), immutability, validation messages."""
 
 from __future__ import annotations
 

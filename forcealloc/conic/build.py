@@ -63,6 +63,7 @@ class Rows:
 
     @property
     def R(self) -> int:
+        """Number of rows."""
         return self.V.shape[1]
 
     def dense(self, m: int) -> np.ndarray:

@@ -81,11 +81,15 @@ class BatchConeQP:
 
     @property
     def B(self) -> int:
+        """Number of problems in the batch."""
         return self.G.shape[0]
 
 
 @dataclass
 class IPMResult:
+    """What :func:`solve_batch` returns: the last iterates, statuses, iteration counts and
+    whether each optimum was polished."""
+
     u: np.ndarray          # (B, k)
     s: np.ndarray          # (B, l + 3q)
     z: np.ndarray          # (B, l + 3q)  multipliers of G u ≤_K h

@@ -46,9 +46,11 @@ class ConicData:
     kinds: list[str] = field(default_factory=list)  # family of each row of C
 
     def objective(self, g: np.ndarray) -> float:
+        """½gᵀHg + qᵀg."""
         return float(0.5 * g @ self.H @ g + self.q @ g)
 
     def max_violation(self, g: np.ndarray) -> float:
+        """Largest violation of any constraint at g (0 when feasible)."""
         v = [float(np.max(np.abs(self.E @ g - self.e), initial=0.0))]
         if len(self.d):
             v.append(np.max(self.C @ g - self.d))

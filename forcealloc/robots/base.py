@@ -66,6 +66,7 @@ class HasLegs(Protocol):
     """Something that becomes a :class:`Robot` through ``legged()``."""
 
     def legged(self) -> Robot:
+        """The :class:`Robot` view of this object (e.g. with leg inverse kinematics)."""
         ...
 
 

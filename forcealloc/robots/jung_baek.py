@@ -31,8 +31,8 @@ which has the structure of eq. (1): the x-equation A(·)ẍ + B(·)ẋ + C(y)x =
 y counterpart.  Q_x is the x-actuator force of Fig. 6.  The body moves at constant velocity,
 so the body frame is inertial and accelerations in it are absolute.
 
-What enters the load (SPEC §5)
-------------------------------
+What enters the load
+--------------------
 ``reaction="momentum"`` (default): the leg's net action on the body is the rate of change of
 its linear and angular momentum plus its weight, by D'Alembert
 
@@ -83,6 +83,7 @@ class PantographLeg:
 
     @property
     def mass(self) -> float:
+        """Total mass of the four links [kg]."""
         return float(sum(m for _, m, _ in self.links))
 
     def __getstate__(self):
@@ -158,10 +159,12 @@ class PantographLeg:
 
     @property
     def masses(self) -> np.ndarray:
+        """(4,) link masses [kg] (Table 1)."""
         return self._functions[1]
 
     @property
     def inertias(self) -> np.ndarray:
+        """(4,) link moments of inertia about their centres [kg m²] (Table 1)."""
         return self._functions[2]
 
 
@@ -190,6 +193,7 @@ class JungBaekHexapod:
 
     @property
     def total_mass(self) -> float:
+        """Body and six legs [kg]."""
         return self.body_mass + 6 * self.leg.mass
 
     def __repr__(self) -> str:
@@ -255,6 +259,7 @@ class JungBaekHexapod:
         return [Wrench(F[t], M[t]) for t in range(k)], st
 
     def stance(self, feet, mu: float, load: Wrench, legs, **kw) -> Stance:
+        """The stance with ``legs`` supporting at ``feet`` (the :class:`~forcealloc.robots.Robot` protocol)."""
         feet = np.asarray(feet, dtype=float)
         return Stance(contacts=[self.contact(i, feet[i], mu) for i in legs], load=load, **kw)
 

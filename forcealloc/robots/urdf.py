@@ -4,7 +4,7 @@
 returns a :class:`UrdfRobot`.  ``robot.stance(q, mu=...)`` places the base at the identity
 pose (body frame = base frame) and gives, per foot in contact,
 
-* position: the foot frame's origin relative to the robot's centre of mass (SPEC §2: the
+* position: the foot frame's origin relative to the robot's centre of mass (docs/conventions.md: the
   body-frame origin is the CoM), in the base frame;
 * torque map: T_i = J_iᵀ (k × 3), J_i the foot's translational Jacobian (LOCAL_WORLD_ALIGNED)
   restricted to the joints of its own leg (the joints supporting the foot frame, base joint
@@ -111,6 +111,7 @@ class UrdfRobot:
     # --- configuration ------------------------------------------------------------------
     @property
     def nq(self) -> int:
+        """Size of the configuration vector (7 for the floating base + the joints)."""
         return self.model.nq
 
     def reference_configuration(self, name: str = "standing") -> np.ndarray:
@@ -158,6 +159,7 @@ class UrdfRobot:
         return out
 
     def effort_limits(self, leg: int) -> np.ndarray:
+        """(k,) URDF effort limits of ``leg``'s joints [N·m or N]."""
         return np.asarray(self.model.effortLimit, dtype=float)[self.leg_v[leg]]
 
     def stance(self, q, *, mu: float, load: Wrench | None = None, feet: Sequence[str] | None = None,
