@@ -289,9 +289,9 @@ def confirm_infeasible(stance, options):
 
 def batch(stance_batch, options):
     """Fast path: the closed form of eq. (28) for a whole batch of level stances with three
-    free feet (dim x = 1), compiled one stance at a time (:mod:`._chen_kernel`).  The
-    null-space direction N comes from the projector onto the null space of the equalities
-    instead of the row-reduction column (same line of solutions, so the same forces);
+    free feet (dim x = 1), compiled one stance at a time (:mod:`._chen_kernel`): the same
+    Gauss–Jordan elimination with complete pivoting as the declarative path, but the
+    direction N of the line of solutions is normalised (same line, so the same forces);
     ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
     Everything else — four free feet, degenerate contacts, a reduced objective that is not
     strictly convex — is handed to the declarative path."""
