@@ -390,3 +390,26 @@ def test_bad_jung_baek_options(bad):
     method = "jung_baek_opt" if "epsilon" in bad else "jung_baek_target"
     with pytest.raises(fa.ProblemError):
         fa.solve(jb_stance(0), method=method, **bad)
+
+
+def test_chen_equals_direct_statement_where_the_band_binds():
+    """The band |f_b| ≤ μ* f_z of eq. (8) made active: μ is chosen so that μ* = √(μ² − k²) sits
+    just below the band ratio the unconstrained optimum uses, so μ* decides the forces."""
+    active = 0
+    for seed in range(10):
+        rng = np.random.default_rng(100 + seed)
+        s = chen_stance(seed)
+        s = s.replace(load=fa.Wrench(force=(4.0, 15.0, -250.0),
+                                     moment=s.load.moment + (0.0, 0.0, rng.uniform(2.0, 4.0))))
+        k = s.load.force[1] / s.load.force[2]              # the y axis has the larger ratio
+        F0 = fa.solve(s.with_mu(0.9), method="chen_reduced_qp").forces[s.free]
+        mus = 0.995 * float(np.max(np.abs(F0[:, 0]) / F0[:, 2]))
+        s = s.with_mu(math.sqrt(mus ** 2 + k ** 2))
+        sol = fa.solve(s, method="chen_reduced_qp")
+        status, forces = direct_chen(s)
+        assert sol.status == status, sol.message
+        if status == "optimal":
+            assert close(sol.forces, forces, 1e-6)
+            F = sol.forces[s.free]
+            active += bool(np.any(np.isclose(np.abs(F[:, 0]), mus * F[:, 2], rtol=1e-6, atol=1e-6)))
+    assert active >= 5, f"the band was active in {active} of 10 stances"

@@ -438,3 +438,48 @@ def test_verify_is_the_check_of_solve(friction):
                 tol = FEASIBILITY_RTOL * s.scale()
                 want = np.all(np.isfinite(Fp[r])) and all(v[key] <= tol for key in ("equilibrium",) + enforces)
                 assert got[r] == want
+
+
+def test_verify_checks_both_sides_of_the_torque_limits():
+    """A torque beyond −τ_max is as much a violation as one beyond +τ_max."""
+    from forcealloc.solution import FEASIBILITY_RTOL
+
+    for sign in (1.0, -1.0):
+        cs = [fa.Contact(p, mu=0.8, torque_map=sign * np.eye(3), tau_max=60.0)
+              for p in [(-0.3, 0.2, -0.25), (0.3, 0.2, -0.25), (-0.3, -0.2, -0.25), (0.3, -0.2, -0.25)]]
+        G = np.array([[0, 0, 60.0], [0, 0, 40.0], [0, 0, 40.0], [0, 0, 60.0]])
+        s0 = fa.Stance(contacts=cs)
+        W = -s0.grasp_matrix() @ G.reshape(-1)
+        s = s0.replace(load=fa.Wrench(force=W[:3], moment=W[3:]))
+        grp = B.group([s])[0]
+        tol = FEASIBILITY_RTOL * s.scale()
+        for over, ok in ((0.3 * tol, True), (3 * tol, False)):
+            F = G.copy()
+            F[0, 2] += over
+            F[1, 2] -= over                                    # keep equilibrium up to a moment
+            s2 = s0.replace(load=fa.Wrench(*np.split(-s0.grasp_matrix() @ F.reshape(-1), 2)))
+            g2 = B.group([s2])[0]
+            assert bool(B.verify(g2, F[None], "cone", ("torque",))[0]) is ok, (sign, over)
+
+
+@pytest.mark.parametrize("method", CONVEX)
+def test_lower_torque_limits_binding_are_solved_by_the_fast_path(method):
+    """Torque maps T = −I: the limit |τ| ≤ τ_max binds from below (τ = −f ≥ −τ_max caps f_z).
+    The fast path must solve these itself (no fallback) and agree with the declarative one."""
+    rng = np.random.default_rng(3)
+    stances = []
+    for k in range(24):
+        cs = [fa.Contact(np.array(p) + rng.uniform(-0.02, 0.02, 3), mu=0.7,
+                         torque_map=-np.eye(3), tau_max=float(rng.uniform(55, 70)))
+              for p in [(-0.3, 0.2, -0.25), (0.3, 0.2, -0.25), (-0.3, -0.2, -0.25), (0.3, -0.2, -0.25)]]
+        load = fa.Wrench(force=(rng.uniform(-10, 10), rng.uniform(-10, 10), -230.0),
+                         moment=(rng.uniform(-8, 8), rng.uniform(-8, 8), 0.0))
+        stances.append(fa.Stance(contacts=cs, load=load))
+    ref = fa.solve_cycle(stances, method, continuity="none", backend="cvxpy")
+    fast = fa.solve_cycle(stances, method, continuity="none", backend="fast")
+    _agree(ref, fast, method)
+    assert not fast.extras["fallback"]
+    # the limits do bind: some normal force sits at its foot's τ_max
+    fz = np.nan_to_num(ref.forces[..., 2])
+    caps = np.array([[c.tau_max[2] for c in s.contacts] for s in stances])
+    assert np.any(np.isclose(fz, caps, rtol=1e-6))

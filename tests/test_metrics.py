@@ -96,3 +96,22 @@ def test_stop_on_failure_truncates_and_says_so():
     stances = [equal_ratio_stance(0.1), equal_ratio_stance(0.5, mu=0.2), equal_ratio_stance(0.1)]
     cs = fa.solve_cycle(stances, "socp_cone", stop_on_failure=True)
     assert len(cs) == 2 and cs.extras["stopped_at"] == 1 and not cs.ok
+
+
+def test_objective_gap_has_the_sign_and_size_of_the_extra_effort():
+    """Where the inscribed pyramid binds, the QP needs more effort than the cone: its gap is
+    the mean relative excess, computed here by hand from the two methods' forces."""
+    from conftest import random_stance
+
+    stances = []
+    for seed in range(3):                       # μ 2 % above what the pyramid needs: it binds
+        s = random_stance(seed, n=4, level=True, torque=False, bounds=False).replace(previous=None)
+        stances.append(s.with_mu(s.mu * fa.required_friction(s, cone="pyramid").scale * 1.02))
+    df, sols = fa.compare(stances, methods=["socp_cone", "qp_pyramid"], walkable=False, repeats=1,
+                          return_solutions=True)
+    e = {m: 0.5 * np.nansum(sols[m].forces ** 2, axis=(1, 2)) for m in sols}
+    assert np.all(e["qp_pyramid"] > e["socp_cone"] * (1 + 1e-6))     # the pyramid binds
+    want = float(np.mean((e["qp_pyramid"] - e["socp_cone"]) / e["socp_cone"]))
+    gap = df.set_index("method")["objective_gap"]
+    assert gap["qp_pyramid"] == pytest.approx(want, rel=1e-9) and want > 0
+    assert gap["socp_cone"] == 0.0

@@ -275,6 +275,22 @@ def test_wave_tangential_demands_balance_the_horizontal_load(wave_2ms):
 def test_actuator_reading_of_the_load():
     w = fa.examples.jung_baek_wave(speed=1.0, duty_factor=2 / 3, samples=60, reaction="actuator")
     assert w.extras["reaction"] == "actuator"
+    # hand-derived, sample by sample: body and leg weights (each leg's at its hip) plus, for a
+    # transfer leg, −Q_x along x at A = hip + (x_A, 0, 0)
+    robot = fa.robots.jung_baek_hexapod()
+    g = np.array([0.0, 0.0, -9.81])
+    Q = w.extras["actuator_forces"]
+    q = w.extras["leg_states"]["q"]
+    for k in (3, 17, 41):
+        F = (robot.body_mass + 6 * robot.leg.mass) * g
+        M = np.cross(robot.hips, robot.leg.mass * g).sum(axis=0)
+        for i in np.flatnonzero(~w.support[k]):
+            f = np.array([-Q[k, i, 0], 0.0, 0.0])
+            A = robot.hips[i] + np.array([q[k, i, 0], 0.0, 0.0])
+            F = F + f
+            M = M + np.cross(A, f)
+        np.testing.assert_allclose(w.stances[k].load.force, F, atol=1e-9)
+        np.testing.assert_allclose(w.stances[k].load.moment, M, atol=1e-9)
     with pytest.raises(fa.ProblemError, match="reaction"):
         fa.examples.jung_baek_wave(speed=1.0, duty_factor=2 / 3, samples=12, reaction="magic")
 
