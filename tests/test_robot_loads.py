@@ -170,3 +170,19 @@ def test_jung_baek_cycle_loads_match_finite_differences_sample_by_sample():
         W = c.stances[k].load
         np.testing.assert_allclose(W.force, F, rtol=0, atol=2e-4 * np.abs(F).max())
         np.testing.assert_allclose(W.moment, M, rtol=0, atol=2e-4 * np.abs(M).max())
+
+
+@pytest.mark.parametrize("name", ["go1", "solo12"])
+def test_urdf_crawl_load_is_the_weight_from_the_urdf_masses(name):
+    """The URDF robots carry their own weight: the masses summed straight from the URDF's XML
+    (no Pinocchio) times g, on every sample."""
+    import xml.etree.ElementTree as ET
+
+    robot = fa.robots.load(name)
+    root = ET.parse(robot.source).getroot()
+    mass = sum(float(m.get("value")) for m in root.iter("mass"))
+    assert robot.mass == pytest.approx(mass, rel=1e-12)
+    c = fa.examples.urdf_crawl(name, samples=8)
+    for s in c.stances:
+        np.testing.assert_allclose(s.load.force, (0.0, 0.0, -mass * 9.81), rtol=1e-12)
+        np.testing.assert_allclose(s.load.moment, 0.0, atol=1e-12)
