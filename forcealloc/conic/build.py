@@ -19,6 +19,12 @@ c = 1/(1 + λ), which stays O(1) from λ = 0 (no friction) to λ = ∞ (f_n ≥ 
 contact's friction rows are divided by c + aμᵢ (cone) or c + aμᵢ/√2 (pyramid) — the same
 constraint, with O(1) coefficients whatever μ (10⁻⁶ or 10³⁰⁰).
 
+Null spaces of the equalities, two ways for two jobs: :func:`nullspace` (complete QR, batched,
+for full-rank grasp matrices: the fast path) and :func:`nullspace_svd` (one system of any rank:
+certificates and required friction on collinear feet).  The row reduction of
+:func:`forcealloc.linalg.row_reduce` is not a third: it is the papers' own elimination
+(Chen eqs. 20–24, Cheng & Orin), part of the definition of the methods that use it.
+
 Every inequality row acts on one contact's force, so a row is a 3-vector (:class:`Rows`):
 the linear rows come first (V g ≤ h), then the second-order-cone blocks of three rows
 (h − V g ∈ Q³, h = 0).  That is exactly the form ``G u + s = h, s ∈ ℝ₊^l × (Q³)^q`` of the
