@@ -15,7 +15,7 @@ import numpy as np
 from .errors import ProblemError
 
 __all__ = ["boolean", "optional_boolean", "choice", "number", "integer", "solver_name",
-           "solver_options"]
+           "solver_options", "method_call"]
 
 
 def _show(value: Any) -> str:
@@ -89,3 +89,15 @@ def solver_options(value: Any, where: str = "") -> dict[str, Any]:
         raise ProblemError(f"{where + ': ' if where else ''}solver_options must be a dict "
                            f"{{setting name: value}} passed to the solver, got {_show(value)}")
     return dict(value)
+
+
+def method_call(spec, solver: Any, options: dict, where: str, **flags: Any) -> tuple[str | None, dict]:
+    """The common checks of a call that runs a method: the solver name, boolean ``flags``
+    (name → value), the option names (``spec.check_options``) and ``solver_options``.
+    Returns (solver, {flag: bool}); ``options`` is normalised in place."""
+    solver = solver_name(solver, where)
+    checked = {name: boolean(value, name, where) for name, value in flags.items()}
+    spec.check_options(options)
+    if "solver_options" in options:
+        options["solver_options"] = solver_options(options["solver_options"], where)
+    return solver, checked

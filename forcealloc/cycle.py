@@ -385,12 +385,9 @@ class _Run:
 
 def _plan(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, options) -> _Plan:
     """Check the arguments and decide continuity and backend (module docstring)."""
-    solver = _args.solver_name(solver, "solve_cycle")
-    diagnose = _args.boolean(diagnose, "diagnose", "solve_cycle")
-    stop_on_failure = _args.boolean(stop_on_failure, "stop_on_failure", "solve_cycle")
-    spec.check_options(options)
-    if "solver_options" in options:
-        options["solver_options"] = _args.solver_options(options["solver_options"], "solve_cycle")
+    solver, flags = _args.method_call(spec, solver, options, "solve_cycle", diagnose=diagnose,
+                                      stop_on_failure=stop_on_failure)
+    diagnose, stop_on_failure = flags["diagnose"], flags["stop_on_failure"]
     _args.choice(continuity, "continuity", ("auto", "delta", "previous", "delta+previous", "none"),
                  "solve_cycle")
     _args.choice(backend, "backend", ("auto", "fast", "cvxpy"), "solve_cycle")

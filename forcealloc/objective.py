@@ -14,11 +14,11 @@ LᵀL = Q_ff + w_c I and q = (p_f + Q_f,fixed G_fixed − w_c G_prev,f)/σ.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 import numpy as np
 
+from ._args import number
 from .errors import ProblemError
 from .stance import Stance
 
@@ -69,15 +69,7 @@ def quadratic_objective(stance: Stance, options: Mapping[str, Any]):
     if p.shape != (n3,):
         raise ProblemError(f"p must be a scalar or a ({n3},) vector (3 components per contact), "
                            f"got shape {p.shape}")
-    w_c = options.get("w_c", 0.0)
-    if isinstance(w_c, (bool, np.bool_)):
-        raise ProblemError(f"w_c must be a number >= 0, got {w_c!r}")
-    try:
-        w_c = float(w_c)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"w_c must be a number >= 0, got {w_c!r:.60}") from exc
-    if not math.isfinite(w_c) or w_c < 0:
-        raise ProblemError(f"w_c (continuity weight) must be finite and >= 0, got {w_c}")
+    w_c = number(options.get("w_c", 0.0), "w_c (continuity weight)", lo=0.0)
     if w_c > 0 and stance.previous is None:
         raise ProblemError("w_c > 0 needs Stance.previous (the previous sample's (n, 3) forces); "
                            "pass previous=... or set w_c=0")

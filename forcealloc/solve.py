@@ -65,12 +65,8 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
     t0 = time.perf_counter()
     _check_stance(stance)
     spec = get_method(method)
-    solver = _args.solver_name(solver, "solve")
-    strict = _args.boolean(strict, "strict", "solve")
-    diagnose = _args.boolean(diagnose, "diagnose", "solve")
-    spec.check_options(options)
-    if "solver_options" in options:
-        options["solver_options"] = _args.solver_options(options["solver_options"], "solve")
+    solver, flags = _args.method_call(spec, solver, options, "solve", strict=strict, diagnose=diagnose)
+    strict, diagnose = flags["strict"], flags["diagnose"]
     if spec.level_ground_only and not stance.is_level:
         tilted = [stance.names[i] for i, c in enumerate(stance.contacts) if not c.is_level]
         from .registry import method_names

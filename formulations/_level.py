@@ -25,7 +25,6 @@ import math
 import numpy as np
 
 from forcealloc import linalg
-from forcealloc.errors import ProblemError
 from forcealloc.registry import RawResult
 from forcealloc.stance import Stance
 
@@ -101,16 +100,10 @@ def pseudo_inverse_normals(stance):
 
 def parse_alpha(options):
     """The ``alpha`` option of eq. (6): a number in [0, 1] (default 0.5)."""
-    alpha = options.get("alpha", 0.5)
-    if isinstance(alpha, (bool, np.bool_)):
-        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}")
-    try:
-        alpha = float(alpha)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"alpha must be a number in [0, 1], got {alpha!r}") from exc
-    if not 0.0 <= alpha <= 1.0:
-        raise ProblemError(f"alpha (weight of the actuator forces, eq. 6) must be in [0, 1], got {alpha}")
-    return alpha
+    from forcealloc._args import number
+
+    return number(options.get("alpha", 0.5), "alpha (weight of the actuator forces, eq. 6)",
+                  lo=0.0, hi=1.0)
 
 
 def parse_normalize(options) -> bool:
