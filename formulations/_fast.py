@@ -2,28 +2,33 @@ r"""Fast path of ``lp_pyramid``, ``qp_pyramid`` and ``socp_cone``: a whole batch
 
 The declarative CVXPY statement in :mod:`._cvxpy` stays the single source of truth; this
 module writes *the same problem* — same variables g = G/σ over the free contacts, same
-constraint families, same σ — for a :class:`~forcealloc.batch.StanceBatch` of B stances as
-stacked arrays, and solves them with the batched interior-point method of :mod:`._ipm`.
+constraint families (the rows of :func:`forcealloc.conic.build.inequality_rows`), same σ —
+for a :class:`~forcealloc.batch.StanceBatch` of B stances as stacked arrays:
 
-Reduction (Cheng & Orin 1990; Chen et al. 2000 eqs. 20–24, with an orthonormal basis):
-the equalities A g = b (A: 6 × 3m grasp matrix of the free contacts, b = −W̃/σ) are
-eliminated with the complete QR factorisation Aᵀ = [Q₁ Q₂] [R; 0],
-
-    g = g₀ + Z u,    g₀ = Q₁ R⁻ᵀ b (minimum norm),   Z = Q₂ (orthonormal null-space basis),
-
-so each problem keeps k = 3m − 6 variables (+1 for the LP margin) and only inequalities:
-
-* ``pyramid`` (per contact i, k = 1, 2):  ±t_kᵢ·gᵢ − (μᵢ/√2) nᵢ·gᵢ (+ s) ≤ 0
+* ``pyramid`` (per contact i, k = 1, 2):  ±t_kᵢ·gᵢ − (μᵢ/√2) nᵢ·gᵢ (+ t) ≤ 0
 * ``cone``:  (μᵢ nᵢ·gᵢ, t1ᵢ·gᵢ, t2ᵢ·gᵢ) ∈ Q³
 * bounds  −nᵢ·gᵢ ≤ −fz_minᵢ/σ,  nᵢ·gᵢ ≤ fz_maxᵢ/σ (finite ones);  torque  ±T_k gᵢ ≤ τ_k/σ;
+* equilibrium A g = b (A: 6 × 3m grasp matrix of the free contacts, b = −W̃/σ);
 * objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
-  :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise s ≥ 0.
+  :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise t ≥ 0.
+
+Two solvers, one statement:
+
+* :mod:`forcealloc.conic.contact_ipm` (whenever Q_ff is block diagonal over the contacts —
+  the default Q = I and every per-contact weighting): the forces stay the variables, every
+  Newton step is a 6 × 6 Schur complement, O(m) per iteration (Boyd & Wegbreit 2007).
+  Tolerance 1e-11 for the QP/SOCP (forces within ~1e-9 σ of the optimum, no polish needed),
+  1e-10 for the LP.
+* :mod:`forcealloc.conic.ipm` for a Q that couples contacts: the equalities eliminated by the
+  complete QR factorisation Aᵀ = [Q₁ Q₂][R; 0] (Cheng & Orin 1990; Chen et al. 2000 eqs.
+  20–24, with an orthonormal basis), g = g₀ + Z u, a dense (3m − 6)-variable cone QP, and an
+  active-set polish of the QP/SOCP optimum.
 
 Stances whose free contacts do not span the six equilibrium equations (rank A < 6:
 collinear feet, fewer than three contacts), every sample the IPM neither solves to its
-tolerance nor proves infeasible, and (for the QP/SOCP) every optimum whose active-set polish
-is not certified, come back as ``fallback`` and are solved on the declarative
-path by ``solve_cycle`` — so the statuses are the declarative ones by construction where the
+tolerance nor proves infeasible, and (dense path) every optimum whose polish is not
+certified, come back as ``fallback`` and are solved on the declarative path by
+``solve_cycle`` — so the statuses are the declarative ones by construction where the
 fast path is unsure.  Continuity against ``Stance.previous`` (``w_c``) couples consecutive
 samples and is never batched.
 """
@@ -36,12 +41,75 @@ import numpy as np
 
 from forcealloc.batch import BatchResult, StanceBatch
 
+from forcealloc.conic import contact_ipm as _cipm
 from forcealloc.conic import ipm as _ipm
 from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
 from forcealloc.objective import batch_physical_quadratic, free_quadratic
 
 SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
+#: Stopping tolerances of the structured IPM (module docstring).
+TOL_QUAD, TOL_MARGIN = 1e-11, 1e-10
+#: Its static regularisation δᵢ = reg · max(1, diag Dᵢ): small where P ≻ 0 (the refinement
+#: contracts by δ/(λmin(Dᵢ) + δ), λmin ≥ 1), larger for the LP (P = 0, λmin(Dᵢ) → 0; below
+#: 1e-11 up to a tenth of random LPs stall before the tolerance — measured, see the tests).
+REG_QUAD, REG_MARGIN = 1e-14, 1e-11
+#: Free contacts whose positions lie within this fraction of their spread from one line
+#: leave A rank-deficient (the fast path hands them to the declarative one).
+COLLINEAR_RTOL = 1e-9
+
+
+def spans_equilibrium(positions: np.ndarray) -> np.ndarray:
+    """(B,) whether the grasp matrix of (B, m, 3) contact positions has rank 6, i.e. the points
+    are not all on one line (Aᵀy = 0 needs y_m ∥ every pᵢ − pⱼ): O(m) per stance — the
+    farthest point p_f from p₀ fixes the line, and some point must leave it by more than
+    ``COLLINEAR_RTOL`` × |p_f − p₀|."""
+    d = positions - positions[:, :1]
+    L = np.linalg.norm(d, axis=2)
+    far = np.take_along_axis(d, np.argmax(L, axis=1)[:, None, None], axis=1)[:, 0]
+    Lmax = L.max(axis=1)
+    u = far / np.where(Lmax > 0, Lmax, 1.0)[:, None]
+    off = np.linalg.norm(np.cross(d, u[:, None, :]), axis=2).max(axis=1)
+    return (Lmax > 0) & (off > COLLINEAR_RTOL * Lmax)
+
+
+def _contact_blocks(Hf: np.ndarray, m: int) -> np.ndarray | None:
+    """(1, m, 3, 3) the diagonal blocks of Hf (3m × 3m), or None if Hf couples contacts."""
+    H4 = Hf.reshape(m, 3, m, 3)
+    blocks = np.stack([H4[i, :, i, :] for i in range(m)])
+    off = H4.copy()
+    for i in range(m):
+        off[i, :, i, :] = 0.0
+    return None if np.any(off) else blocks[None]
+
+
+def build_contact(batch: StanceBatch, friction: str, objective: str, options):
+    """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
+    objective couples contacts (then :func:`build`)."""
+    B, m = batch.B, batch.m
+    b = equilibrium(batch)[1]
+    margin = objective == "margin"
+    rows = inequality_rows(batch, friction, normalize=not margin)
+    V, h, contact, nl = rows.V, rows.h, rows.contact, rows.n_lin
+    e = np.zeros(rows.R)
+    if margin:
+        nf = sum(1 for kd in rows.kinds[:nl] if kd == "friction")   # they come first
+        e[:nf] = 1.0                                                # pyramid rows: … + t ≤ 0
+        V = np.concatenate([V[:, :nl], np.zeros((B, 1, 3)), V[:, nl:]], axis=1)
+        h = np.concatenate([h[:, :nl], np.zeros((B, 1)), h[:, nl:]], axis=1)
+        contact = np.concatenate([contact[:nl], [-1], contact[nl:]])
+        e = np.concatenate([e[:nl], [-1.0], e[nl:]])                # −t ≤ 0
+        nl += 1
+        P, q = np.zeros((1, m, 3, 3)), np.zeros((B, m, 3))
+    else:
+        Hf, qv = free_quadratic(batch, options)
+        P = _contact_blocks(Hf, m)
+        if P is None:
+            return None
+        q = qv.reshape(B, m, 3)
+    return _cipm.ContactQP(P=P, q=q, positions=batch.positions, b=b, V=V, h=h, contact=contact,
+                           e=e, n_lin=nl, n_soc=rows.n_soc, c_t=-1.0 if margin else 0.0,
+                           margin=margin)
 
 
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
@@ -82,10 +150,94 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
 
 def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
     """Solve the batch; rows the IPM cannot certify come back as ``fallback``."""
+    if 3 * batch.m <= 6:                                     # no freedom left: the reference path
+        return BatchResult.empty(batch, SOLVER)
+    prob = build_contact(batch, friction, objective, options)
+    if prob is None:
+        return _solve_reduced(batch, friction, objective, options)
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
-    if 3 * batch.m <= 6:                                     # no freedom left: the reference path
-        return out
+    status, forces, obj = out.status, out.forces, out.objective
+    res = _cipm.solve(prob, tol=TOL_MARGIN if prob.margin else TOL_QUAD,
+                      reg=REG_MARGIN if prob.margin else REG_QUAD)
+    rank_ok = spans_equilibrium(batch.positions)
+    free_forces = res.g * batch.sigma[:, None, None]
+    opt = (res.status == _cipm.OPTIMAL) & rank_ok
+    inf = (res.status == _cipm.INFEASIBLE) & rank_ok
+    polished = np.zeros(B, dtype=bool)
+    if not prob.margin:
+        weak = np.flatnonzero(opt & _weakly_active(res, prob))
+        if weak.size:
+            ok_w, g_w = _polish_weak(batch.take(weak), friction, objective, options, res, weak)
+            polished[weak] = ok_w
+            free_forces[weak[ok_w]] = g_w[ok_w] * batch.sigma[weak[ok_w], None, None]
+            opt[weak[~ok_w]] = False                 # uncertified: the declarative path
+    status[opt] = "optimal"
+    status[inf] = "infeasible"
+    forces[opt] = free_forces[opt]
+    if prob.margin:
+        obj[opt] = res.t[opt] * batch.sigma[opt]
+    else:
+        obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
+    iterations = res.iterations.copy()
+    # what the structured IPM leaves open (mostly infeasible stances whose iterates break down
+    # before the Farkas test holds) goes to the dense path first, the declarative one after
+    rest = np.flatnonzero(~opt & ~inf & rank_ok)
+    if rest.size:
+        sub = _solve_reduced(batch.take(rest), friction, objective, options)
+        status[rest], forces[rest], obj[rest] = sub.status, sub.forces, sub.objective
+        polished[rest] = sub.extras["polished"]
+        iterations[rest] += sub.extras["iterations"]
+    dense = np.zeros(B, dtype=bool)
+    dense[rest] = True
+    out.extras = {"iterations": iterations, "polished": polished, "dense_path": dense}
+    out.certified = f"Farkas certificate ({SOLVER})"
+    return out
+
+
+#: A row (a cone) is weakly active where its slack and its multiplier both stay below this
+#: at the IPM's optimum (σ-scaled units, forces and multipliers O(1)).
+WEAK = 1e-3
+
+
+def _weakly_active(res, prob) -> np.ndarray:
+    """(B,) some row has slack and multiplier both below ``WEAK``, or some cone is active:
+    there the IPM point is only ≈ √(sᵀz) accurate (1e-6 of the forces at tol 1e-11) and
+    needs the active-set polish."""
+    nl = prob.n_lin
+    s, z = res.s, res.z
+    weak = np.zeros(len(s), dtype=bool)
+    if nl:
+        weak |= np.any(np.maximum(s[:, :nl], z[:, :nl]) < WEAK, axis=1)
+    if prob.n_soc:
+        # and a cone active on its boundary (z₀ > 0, s ≠ 0): measured, the IPM's forces there
+        # also converge only as √(sᵀz) (1e-6 σ at 1e-11, 5e-8 σ at 1e-14)
+        weak |= np.any(z[:, nl::3] > 1e-8, axis=1)
+    return weak
+
+
+def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows):
+    """The active-set polish of :func:`forcealloc.conic.ipm._polish` for the stances ``rows``
+    of a structured-IPM result, on their reduced problem (:func:`build`): (certified (b,),
+    g (b, m, 3))."""
+    d = build(sub, friction, objective, options)
+    g = res.g[rows].reshape(len(rows), -1)
+    u = np.einsum("bik,bi->bk", d["Z"], g - d["g0"])
+    prob = d["prob"]
+    s = prob.h - np.einsum("brk,bk->br", prob.G, u)
+    r = _ipm.IPMResult(u=u, s=s, z=res.z[rows].copy(),
+                       status=np.where(d["rank_ok"], _ipm.OPTIMAL, _ipm.UNKNOWN),
+                       iterations=res.iterations[rows].copy(),
+                       polished=np.zeros(len(rows), dtype=bool))
+    _ipm._polish(prob, r)
+    gp = d["g0"] + np.einsum("bik,bk->bi", d["Z"], r.u)
+    return r.polished & d["rank_ok"], gp.reshape(len(rows), sub.m, 3)
+
+
+def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
+    """The dense path (module docstring): a Q that couples contacts."""
+    B = batch.B
+    out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
     d = build(batch, friction, objective, options)
     res = _ipm.solve_batch(d["prob"], polish=objective == "quad")   # LP optima need not be unique
