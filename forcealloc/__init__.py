@@ -23,6 +23,7 @@ from .solution import Solution
 from .solve import solve
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
 from .gaits import GaitCycle
+from .batch import StanceBatch
 from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
@@ -36,7 +37,7 @@ __all__ = [
     "MethodSpec", "contact_frame", "grasp_matrix", "cache_info", "clear_caches",
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
-    "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep",
+    "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
 ]
 
 

@@ -70,7 +70,7 @@ class StanceBatch:
     """
 
     index: np.ndarray
-    stances: tuple[Stance, ...]
+    stances: Sequence[Stance]
     free_index: np.ndarray
     positions: np.ndarray
     frames: np.ndarray
@@ -141,17 +141,29 @@ class StanceBatch:
         A[:, 5, :, 0], A[:, 5, :, 1] = -y, x
         return A.reshape(B, 6, 3 * m)
 
+    @classmethod
+    def from_arrays(cls, positions, mu, load, **arrays) -> "StanceBatch":
+        """B stances straight from arrays, validated vectorised (positions (B, m, 3), mu,
+        load (B, 6); keywords ``normals``, ``fz_min``, ``fz_max``, ``torque_map``,
+        ``tau_max``, ``time``): see :mod:`forcealloc.arrays`.  ``fa.solve_cycle`` takes the
+        batch as it is; its Stance objects are made only when one is read."""
+        from .arrays import from_arrays
+
+        return from_arrays(positions, mu, load, **arrays)
+
     def take(self, rows) -> "StanceBatch":
         """The batch of stances ``rows`` (indices into this batch, repeats allowed): e.g.
         ``batch.take(np.zeros(K, int))`` is K copies of the first stance."""
         rows = np.asarray(rows, dtype=int)
+        take = getattr(self.stances, "take", None)
+        stances = take(rows) if take is not None else tuple(self.stances[r] for r in rows)
         # every copy carries its stance's fixed forces (batch row i of the result ← rows[i])
         sel = [(i, j) for i, r in enumerate(rows) for j in np.flatnonzero(self.fixed_rows == r)]
         fr = np.array([i for i, _ in sel], dtype=int)
         pick = np.array([j for _, j in sel], dtype=int)
         fc, fv = self.fixed_contacts[pick], self.fixed_values[pick]
         return dataclasses.replace(
-            self, index=self.index[rows], stances=tuple(self.stances[r] for r in rows),
+            self, index=self.index[rows], stances=stances,
             free_index=self.free_index[rows], positions=self.positions[rows],
             frames=self.frames[rows], mu=self.mu[rows], fz_min=self.fz_min[rows],
             fz_max=self.fz_max[rows], torque_map=self.torque_map[rows], tau_max=self.tau_max[rows],

@@ -170,8 +170,16 @@ class CycleSolution:
 
 
 def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndarray, GaitCycle | None]:
+    from .batch import StanceBatch
+
     if isinstance(cycle, GaitCycle):
         return list(cycle.stances), cycle.times, cycle.legs, cycle.support, cycle
+    if isinstance(cycle, StanceBatch):
+        # an array batch (StanceBatch.from_arrays): its stances stay lazy
+        B, m = cycle.B, cycle.m
+        t = getattr(cycle.stances, "times", None)
+        times = np.arange(B, dtype=float) if t is None else t
+        return cycle.stances, times, tuple(f"c{i}" for i in range(m)), np.ones((B, m), bool), None
     try:
         stances = list(cycle)
     except TypeError as exc:
@@ -260,6 +268,9 @@ def _groups(stances: list[Stance], gc: GaitCycle | None, by_contacts: bool):
     stance objects, so blended stances are cached too)."""
     from . import batch as B
 
+    batch = getattr(stances, "batch", None)
+    if batch is not None:                        # the stances of an array batch: one structure
+        return [batch]
     if gc is None:
         return B.group(stances, by_contacts=by_contacts)
     cache = gc.__dict__.setdefault("_group_cache", {})
@@ -479,7 +490,8 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     Parameters
     ----------
     cycle:
-        A :class:`~forcealloc.GaitCycle` or a sequence of :class:`~forcealloc.Stance`.
+        A :class:`~forcealloc.GaitCycle`, a sequence of :class:`~forcealloc.Stance`, or a
+        :class:`~forcealloc.StanceBatch` made by ``StanceBatch.from_arrays``.
     method, solver, **options:
         As for :func:`forcealloc.solve`.
     continuity:
