@@ -80,6 +80,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from forcealloc.benchmarks import solve_time
 
+    if args.peers:
+        from forcealloc.benchmarks import peers
+
+        have = ", ".join(peers.available()) or "none"
+        print(f"time per stance beside the peer solvers (installed: {have}; "
+              "pip install -e \".[bench]\" for all):")
+        df = peers.run(repeats=args.repeats if args.repeats != 15 else 5)
+        for f in peers.write(df, args.out):
+            print("wrote", f)
+        return 0
     print("time per stance, fast path vs CVXPY (median over stances / repeats):")
     df = solve_time.run(args.samples, args.repeats, args.methods, progress=True)
     for f in solve_time.write(df, args.out):
@@ -172,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=15, help="timed calls of the fast path (15)")
     p.add_argument("--methods", nargs="*", help="methods to time (default: all with a fast path)")
     p.add_argument("--out", default="benchmarks/results", help="where to write the tables")
+    p.add_argument("--peers", action="store_true",
+                   help="time lp/qp/socp from raw arrays beside DAQP, CasADi, quadprog, OSQP, "
+                        "Clarabel, QOCO (the [bench] extra), m = 4…32, B = 10…10000")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("methods", help="list the registered force-distribution methods")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")

@@ -22,7 +22,7 @@ from .gaits import GaitCycle, crawl, wave
 from .robots import chen_quadruped, jung_baek_hexapod
 from .stance import Wrench
 
-__all__ = ["chen_crawl", "jung_baek_wave", "urdf_crawl", "urdf_trot", "random_sequence", "CHEN_LOADS"]
+__all__ = ["chen_crawl", "jung_baek_wave", "urdf_crawl", "urdf_trot", "random_sequence", "random_arrays", "CHEN_LOADS"]
 
 CHEN_LOADS = {
     "I": Wrench(force=(0.0, 0.0, -250.0)),
@@ -114,4 +114,37 @@ def random_sequence(samples: int = 1000, *, feet: int = 4, seed: int = 0, level:
         load = Wrench(force=(rng.uniform(-20, 20), rng.uniform(-20, 20), -rng.uniform(150, 300)),
                       moment=rng.uniform(-5, 5, 3))
         out.append(Stance(contacts=contacts, load=load, time=float(k)))
+    return out
+
+
+def random_arrays(samples: int = 1000, *, feet: int = 4, seed: int = 0, level: bool = True,
+                  torque: bool = True, mu: tuple[float, float] = (0.5, 1.0)) -> dict:
+    """The stances of :func:`random_sequence` (same distribution, its own random stream) as
+    raw arrays — the keyword arguments of :meth:`forcealloc.StanceBatch.from_arrays`:
+    ``positions`` (B, m, 3), ``mu`` (B, m), ``load`` (B, 6), ``normals`` (B, m, 3) unless
+    ``level``, ``fz_min`` 0, ``fz_max`` 600 N and, with ``torque``, ``torque_map``
+    (B, m, 3, 3) and ``tau_max`` (B, m, 3).  Made vectorised: what a simulator or a sweep
+    hands over."""
+    import math
+
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    B, m = samples, feet
+    ang = np.linspace(0, 2 * math.pi, m, endpoint=False) + rng.uniform(-0.3, 0.3, (B, m))
+    rad = rng.uniform(0.25, 0.45, (B, m))
+    pos = np.stack([rad * np.cos(ang), rad * np.sin(ang), -0.25 + rng.uniform(-0.03, 0.03, (B, m))],
+                   axis=2)
+    out = {"positions": pos, "mu": rng.uniform(*mu, (B, m)),
+           "load": np.concatenate([rng.uniform(-20, 20, (B, 2)), -rng.uniform(150, 300, (B, 1)),
+                                   rng.uniform(-5, 5, (B, 3))], axis=1),
+           "fz_min": 0.0, "fz_max": 600.0}
+    if not level:
+        th = math.radians(20.0) * np.sqrt(rng.uniform(size=(B, m)))
+        ph = rng.uniform(0, 2 * math.pi, (B, m))
+        out["normals"] = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)],
+                                  axis=2)
+    if torque:
+        out["torque_map"] = rng.normal(size=(B, m, 3, 3)) * 0.25
+        out["tau_max"] = rng.uniform(60.0, 120.0, (B, m, 3))
     return out
