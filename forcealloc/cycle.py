@@ -81,9 +81,12 @@ class CycleSolution:
     backend:
         ``"cvxpy"`` or ``"fast"`` (the module docstring); ``extras["fallback"]`` lists the
         samples the fast path handed to the reference path.
+    solvers:
+        (T,) the solver that produced each sample.
     solutions:
         The per-sample :class:`~forcealloc.Solution` objects (built on first access on the
-        fast path).
+        fast path).  ``friction_ratio``, ``required_mu``, ``normal_forces``, ``residuals``,
+        ``violation_counts`` and ``to_frame`` are computed from arrays and never build them.
     """
 
     forces: np.ndarray
@@ -98,7 +101,9 @@ class CycleSolution:
     wall_time: np.ndarray
     backend: str = "cvxpy"
     extras: dict[str, Any] = field(default_factory=dict)
+    solvers: np.ndarray | None = None
     _items: Any = field(default=(), repr=False)   # Solutions, or a function building them
+    _arrays: Any = field(default=None, repr=False)  # _StanceArrays, or a function making it
 
     def __len__(self) -> int:
         return len(self.status)
@@ -108,7 +113,9 @@ class CycleSolution:
         # a copy carries the Solutions themselves
         state = dict(self.__dict__)
         state["_items"] = self.solutions
+        state["_arrays"] = self.stance_arrays
         state.pop("_solutions", None)
+        state.pop("_stance_arrays", None)
         return state
 
     def __setstate__(self, state):
@@ -133,12 +140,39 @@ class CycleSolution:
         return bool(np.all(self.status == "optimal"))
 
     @property
+    def stance_arrays(self) -> "_StanceArrays":
+        """What the array metrics read of the stances, per sample and leg (made once)."""
+        cached = self.__dict__.get("_stance_arrays")
+        if cached is None:
+            a = self._arrays
+            cached = a() if callable(a) else a
+            object.__setattr__(self, "_stance_arrays", cached)
+        return cached
+
+    def _local(self) -> np.ndarray:
+        """(T, L, 3) forces in the contact frames (f_t1, f_t2, f_n)."""
+        R = self.stance_arrays.frames
+        return np.einsum("tlji,tlj->tli", R, self.forces)
+
+    @property
+    def normal_forces(self) -> np.ndarray:
+        """(T, L) normal components f_n (NaN where not in contact or not solved)."""
+        return self._local()[..., 2]
+
+    @property
     def friction_ratio(self) -> np.ndarray:
-        """(T, L) ‖f_t‖/f_n per leg (NaN where not in contact)."""
-        out = np.full(self.support.shape, np.nan)
-        for k, s in enumerate(self.solutions):
-            out[k, np.flatnonzero(self.support[k])] = s.friction_ratio
-        return out
+        """(T, L) ‖f_t‖/f_n per leg (NaN where not in contact), the rule of
+        :func:`forcealloc.solution.friction_ratio`: an unloaded foot (‖f‖ ≤ 1e-6 σ) has 0, a
+        loaded one with f_n ≤ 0 has inf."""
+        from .solution import FEASIBILITY_RTOL
+
+        Lf = self._local()
+        ft, fn = np.hypot(Lf[..., 0], Lf[..., 1]), Lf[..., 2]
+        unloaded = np.hypot(ft, fn) <= FEASIBILITY_RTOL * self.stance_arrays.scale[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(fn > 0, ft / np.where(fn > 0, fn, 1.0), np.inf)
+        r = np.where(unloaded, 0.0, r)
+        return np.where(np.isnan(ft) | np.isnan(fn) | ~self.support, np.nan, r)
 
     @property
     def required_mu(self) -> float:
@@ -146,27 +180,110 @@ class CycleSolution:
         r = self.friction_ratio
         return float(np.nanmax(r)) if np.any(np.isfinite(r)) else math.nan
 
+    @property
+    def residuals(self) -> np.ndarray:
+        """(T,) equilibrium residual ‖A G + W‖∞ per sample (NaN where not solved)."""
+        a = self.stance_arrays
+        F = np.where(self.support[..., None], self.forces, 0.0)
+        bad = np.any(np.isnan(self.forces) & self.support[..., None], axis=(1, 2))
+        F = np.nan_to_num(F)
+        r = np.concatenate([F.sum(axis=1), np.cross(a.positions, F).sum(axis=1)], axis=1) + a.wrench
+        return np.where(bad, np.nan, np.abs(r).max(axis=1))
+
+    @property
+    def violation_counts(self) -> np.ndarray:
+        """(T,) (foot, family) pairs violated by more than 1e-9 σ — the exact cone at the
+        stance's μ, the normal bounds and the torque limits (the ``count`` of
+        :func:`forcealloc.solution.violations`, ``physical_violations`` of a Solution)."""
+        a = self.stance_arrays
+        Lf = self._local()
+        ft, fn = np.hypot(Lf[..., 0], Lf[..., 1]), Lf[..., 2]
+        tol = 1e-9 * a.scale[:, None]
+        with np.errstate(invalid="ignore"):
+            fam = [ft - a.mu * fn,
+                   np.where(np.isfinite(a.fz_min), a.fz_min - fn, -np.inf),
+                   np.where(np.isfinite(a.fz_max), fn - a.fz_max, -np.inf)]
+            tq = np.full(self.support.shape, -np.inf)
+            if a.tq_sample.size:
+                f = self.forces[a.tq_sample, a.tq_leg]
+                v = np.abs(np.einsum("kj,kj->k", a.tq_T, f)) - a.tq_tau
+                np.maximum.at(tq, (a.tq_sample, a.tq_leg), np.nan_to_num(v, nan=-np.inf))
+            fam.append(tq)
+            count = sum(((v > tol) & self.support).sum(axis=1) for v in fam)
+        return count
+
     def to_frame(self):
         """Long-form DataFrame: one row per (sample, leg in contact)."""
         import pandas as pd
 
-        rows = []
-        for k, s in enumerate(self.solutions):
-            legs = np.flatnonzero(self.support[k])
-            local = s.stance.local_forces(s.forces) if s.stance is not None else None
-            for j, leg in enumerate(legs):
-                f = self.forces[k, leg]
-                rows.append({
-                    "sample": k, "time": float(self.times[k]), "leg": self.legs[leg],
-                    "fx": f[0], "fy": f[1], "fz": f[2],
-                    "fn": float(local[j, 2]) if local is not None else math.nan,
-                    "friction_ratio": float(s.friction_ratio[j]),
-                    "fixed": bool(s.stance is not None and s.stance.fixed and j in s.stance.fixed),
-                    "status": s.status, "objective": s.objective, "method": self.method,
-                    "solver": s.solver, "solve_time": s.solve_time, "wall_time": s.wall_time,
-                    "residual": s.residual,
-                })
-        return pd.DataFrame(rows)
+        k, leg = np.nonzero(self.support)
+        f = self.forces[k, leg]
+        fixed = self.stance_arrays.fixed[k, leg]
+        solvers = self.solvers if self.solvers is not None else np.array([s.solver for s in self.solutions])
+        res = self.residuals
+        return pd.DataFrame({
+            "sample": k, "time": self.times[k].astype(float), "leg": np.asarray(self.legs, dtype=object)[leg],
+            "fx": f[:, 0], "fy": f[:, 1], "fz": f[:, 2], "fn": self.normal_forces[k, leg],
+            "friction_ratio": self.friction_ratio[k, leg], "fixed": fixed.astype(bool),
+            "status": self.status[k], "objective": self.objective[k], "method": self.method,
+            "solver": solvers[k], "solve_time": self.solve_time[k], "wall_time": self.wall_time[k],
+            "residual": res[k],
+        })
+
+
+@dataclass(frozen=True)
+class _StanceArrays:
+    """The stances of a cycle as (T, L, …) arrays per sample and leg (NaN / 0 where a leg is
+    not in contact): what CycleSolution's array metrics read."""
+
+    frames: np.ndarray      # (T, L, 3, 3)
+    positions: np.ndarray   # (T, L, 3)
+    mu: np.ndarray          # (T, L)
+    fz_min: np.ndarray      # (T, L)
+    fz_max: np.ndarray      # (T, L)
+    wrench: np.ndarray      # (T, 6)
+    scale: np.ndarray       # (T,)
+    fixed: np.ndarray       # (T, L) bool
+    tq_sample: np.ndarray   # (K,) torque-limit rows: sample, leg, T row (3,), limit
+    tq_leg: np.ndarray
+    tq_T: np.ndarray        # (K, 3)
+    tq_tau: np.ndarray      # (K,)
+
+
+def _stance_arrays(stances, support: np.ndarray) -> _StanceArrays:
+    """:class:`_StanceArrays` of the samples (an array batch's own arrays where it has them)."""
+    T, L = support.shape
+    batch = getattr(stances, "batch", None)
+    if batch is not None and batch.B == T:
+        K = batch.torque_row.size
+        return _StanceArrays(batch.frames, batch.positions, batch.mu, batch.fz_min, batch.fz_max,
+                             batch.load, batch.sigma, np.zeros((T, L), bool),
+                             np.repeat(np.arange(T), K), np.tile(batch.torque_row, T),
+                             batch.torque_map.reshape(-1, 3), batch.tau_max.reshape(-1))
+    R = np.full((T, L, 3, 3), np.nan)
+    P = np.zeros((T, L, 3))
+    mu, lo, hi = np.full((T, L), np.nan), np.full((T, L), -np.inf), np.full((T, L), np.inf)
+    W, sc, fixed = np.zeros((T, 6)), np.ones(T), np.zeros((T, L), bool)
+    ts, tl, tT, tt = [], [], [], []
+    for k in range(T):
+        s = stances[k]
+        legs = np.flatnonzero(support[k])
+        R[k, legs], P[k, legs], mu[k, legs] = s.frames, s.positions, s.mu
+        lo[k, legs] = [c.fz_min for c in s.contacts]
+        hi[k, legs] = [c.fz_max for c in s.contacts]
+        W[k], sc[k] = s.wrench, s.scale()
+        if s.fixed:
+            fixed[k, legs[list(s.fixed)]] = True
+        for j, c in enumerate(s.contacts):
+            if c.torque_map is not None and c.tau_max is not None:
+                keep = np.isfinite(c.tau_max)
+                ts += [k] * int(keep.sum())
+                tl += [legs[j]] * int(keep.sum())
+                tT.append(c.torque_map[keep])
+                tt.append(c.tau_max[keep])
+    return _StanceArrays(R, P, mu, lo, hi, W, sc, fixed, np.array(ts, dtype=int),
+                         np.array(tl, dtype=int), np.vstack(tT) if tT else np.zeros((0, 3)),
+                         np.concatenate(tt) if tt else np.zeros(0))
 
 
 def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndarray, GaitCycle | None]:
@@ -382,6 +499,11 @@ class _Run:
     items: Any
     n: int
     fallback: list = field(default_factory=list)
+    solver: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.solver is None:
+            self.solver = np.full(len(self.status), "", dtype=object)
 
     @classmethod
     def empty(cls, Tn: int, L: int) -> "_Run":
@@ -389,6 +511,7 @@ class _Run:
                    np.full(Tn, np.nan), np.full(Tn, np.nan), (), 0)
 
     def record(self, k: int, sol: Solution, legs) -> None:
+        self.solver[k] = sol.solver
         self.status[k], self.objective[k] = sol.status, sol.objective
         self.solve_time[k], self.wall_time[k] = sol.solve_time, sol.wall_time
         self.forces[k, legs] = sol.forces
@@ -425,6 +548,8 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
     forces, status, objective, parts, fast_wall = _fast(stances, support, spec, plan.options, gc)
     Tn = len(stances)
     run = _Run(forces, status, objective, np.full(Tn, np.nan), np.full(Tn, np.nan), None, Tn)
+    for grp, res, _ in parts:
+        run.solver[grp.index] = res.solver
     todo = status == FALLBACK
     run.solve_time[~todo] = fast_wall
     run.wall_time[~todo] = fast_wall
@@ -529,5 +654,16 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
         forces=run.forces[:n], status=run.status[:n].astype(str), times=times[:n], legs=legs,
         support=support[:n], method=plan.spec.name, continuity="+".join(chained) or "none",
         objective=run.objective[:n], solve_time=run.solve_time[:n], wall_time=run.wall_time[:n],
-        backend="fast" if plan.use_fast else "cvxpy", extras=extras, _items=run.items,
+        backend="fast" if plan.use_fast else "cvxpy", extras=extras, solvers=run.solver[:n],
+        _items=run.items, _arrays=functools.partial(_cut_arrays, stances, support, n),
     )
+
+
+def _cut_arrays(stances, support, n: int) -> _StanceArrays:
+    """The stance arrays of the first n samples."""
+    a = _stance_arrays(stances, support)
+    if n == len(support):
+        return a
+    return _StanceArrays(*(x[:n] for x in (a.frames, a.positions, a.mu, a.fz_min, a.fz_max,
+                                           a.wrench, a.scale, a.fixed)),
+                         *(x[a.tq_sample < n] for x in (a.tq_sample, a.tq_leg, a.tq_T, a.tq_tau)))

@@ -67,9 +67,11 @@ class _CycleData:
     def __init__(self, cs: CycleSolution, periodic: bool):
         self.cs, self.periodic = cs, periodic
         self.ok = cs.status == "optimal"
-        self.solutions = cs.solutions
+        # from the cycle's arrays: no per-sample Solution is built for a metric
         self.ratio = cs.friction_ratio                       # (T, L), unloaded feet 0
-        self.normals = [float(np.min(s.normal_forces)) for s, o in zip(self.solutions, self.ok) if o]
+        fn = cs.normal_forces[self.ok][cs.support[self.ok]]
+        self.normals = [float(np.min(fn))] if fn.size else []
+        self.violations = int(cs.violation_counts[self.ok].sum())
 
 
 def _required_mu(d: _CycleData) -> float:
@@ -128,8 +130,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("violations", "count",
            "(sample, foot, family) violations of the exact cone at the cycle's μ, the normal "
            "bounds and the torque limits, over solved samples",
-           fn=lambda d: int(sum(s.extras.get("physical_violations", {}).get("count", 0)
-                                for s, o in zip(d.solutions, d.ok) if o))),
+           fn=lambda d: d.violations),
     Metric("max_jump", "N",
            "largest ‖f_k − f_{k−1}‖ of a foot in contact at both samples (periodic for a GaitCycle)",
            fn=lambda d: _jumps(d)[0]),

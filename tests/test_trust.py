@@ -258,7 +258,7 @@ def _assert_same(a, b, path="obj", seen=None):
     if hasattr(a, "__dataclass_fields__"):
         assert type(a) is type(b), path
         for name in a.__dataclass_fields__:
-            if name in ("stance_at", "_items"):
+            if name in ("stance_at", "_items", "_arrays"):   # lazy vs made: same content
                 continue
             _assert_same(getattr(a, name), getattr(b, name), f"{path}.{name}", seen)
         return
