@@ -37,6 +37,7 @@ __all__ = ["Contact", "Wrench", "Stance", "contact_frame", "skew", "grasp_matrix
 
 #: A normal within this angle of the body x axis takes t1 from the body y axis instead.
 FRAME_SWITCH_ANGLE = math.radians(25.0)
+_COS_SWITCH = math.cos(FRAME_SWITCH_ANGLE)
 #: Normals closer to +z than this (in radians) count as level ground.
 LEVEL_TOLERANCE = 1e-9
 
@@ -98,14 +99,21 @@ def contact_frame(normal: Sequence[float]) -> np.ndarray:
     25° of the x axis that projection is ill-conditioned and the body y axis is used instead.
     t2 = n × t1 completes a right-handed frame.
     """
-    n = np.asarray(normal, dtype=float)
-    n = n / np.linalg.norm(n)
-    ex = np.array([1.0, 0.0, 0.0])
-    ref = ex if abs(n @ ex) < math.cos(FRAME_SWITCH_ANGLE) else np.array([0.0, 1.0, 0.0])
-    t1 = ref - (ref @ n) * n
-    t1 /= np.linalg.norm(t1)
-    t2 = np.cross(n, t1)
-    return np.column_stack([t1, t2, n])
+    # scalar arithmetic: numpy's per-call cost on 3-vectors is ~20× the arithmetic here
+    n0, n1, n2 = (float(v) for v in normal)
+    r = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    n0, n1, n2 = n0 / r, n1 / r, n2 / r
+    if abs(n0) < _COS_SWITCH:
+        d = n0
+        a0, a1, a2 = 1.0 - d * n0, -d * n1, -d * n2
+    else:
+        d = n1
+        a0, a1, a2 = -d * n0, 1.0 - d * n1, -d * n2
+    r = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0, a1, a2 = a0 / r, a1 / r, a2 / r
+    return np.array([[a0, n1 * a2 - n2 * a1, n0],
+                     [a1, n2 * a0 - n0 * a2, n1],
+                     [a2, n0 * a1 - n1 * a0, n2]])
 
 
 @dataclass(frozen=True, eq=False)
