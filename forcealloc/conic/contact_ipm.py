@@ -83,8 +83,10 @@ OPTIMAL, INFEASIBLE, UNKNOWN = 0, 1, 2
 #: Problems advanced together, one per SIMD lane (every loop's innermost index).
 LANES = 32
 
-#: Most iterative-refinement steps per Newton solve (corrector and start).
+#: Most iterative-refinement steps per Newton solve (corrector and start) …
 REFINE = 4
+#: … taken once some running lane's gap sᵀz is below this (earlier steps do not need them).
+REFINE_GAP = 1e-5
 
 #: Reassociation and contraction only (fused multiply-add, SIMD); IEEE infinities and NaNs
 #: keep their meaning (a failed lane's NaNs stay in that lane), and float errors are numpy's
@@ -195,12 +197,12 @@ def _aty(pos, y, m, out):
 
 
 @njit(**_JIT)
-def _apply(v, out, n_lin, n_soc, w, w0, w1, eta, inverse):
+def _apply(v, out, n_lin, n_soc, w, wi, w0, w1, eta, inverse):
     """out = W v, or W⁻¹ v (Nesterov–Todd scaling, :mod:`.ipm`)."""
     if inverse:
         for r in range(n_lin):
             for l in range(LANES):
-                out[r, l] = v[r, l] / w[r, l]
+                out[r, l] = v[r, l] * wi[r, l]
     else:
         for r in range(n_lin):
             for l in range(LANES):
@@ -220,13 +222,14 @@ def _apply(v, out, n_lin, n_soc, w, w0, w1, eta, inverse):
 
 
 @njit(**_JIT)
-def _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp):
+def _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tmp):
     """Nesterov–Todd scaling at (s, z) into (w; w̄₀, w̄₁, η) and λ = W z."""
     for r in range(n_lin):
         for l in range(LANES):
             lr = np.sqrt(s[r, l] * z[r, l])
             lam[r, l] = lr
             w[r, l] = lr / z[r, l]
+            wi[r, l] = z[r, l] / lr
     for j in range(n_soc):
         o = n_lin + 3 * j
         for l in range(LANES):
@@ -241,7 +244,7 @@ def _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp):
             w1[j, 1, l] = (sb2 - zb2) / (2.0 * gamma)
             eta[j, l] = np.sqrt(np.sqrt(js / jz))
     if n_soc:
-        _apply(z, tmp, n_lin, n_soc, w, w0, w1, eta, False)
+        _apply(z, tmp, n_lin, n_soc, w, wi, w0, w1, eta, False)
         for r in range(n_lin, n_lin + 3 * n_soc):
             for l in range(LANES):
                 lam[r, l] = tmp[r, l]
@@ -343,40 +346,45 @@ def _shift(x, n_lin, n_soc, t, norm):
 # --- the structured Newton system ---------------------------------------------------------
 @njit(**_JIT)
 def _chol6(M, ok):
-    """In-place lower Cholesky factor of 6 × 6 matrices; ok &= positive definite."""
+    """In-place lower Cholesky factor of 6 × 6 matrices; ok &= positive definite (lanes
+    innermost, so every loop is a SIMD loop)."""
     for j in range(6):
+        for p in range(j):
+            for l in range(LANES):
+                M[j, j, l] -= M[j, p, l] * M[j, p, l]
         for l in range(LANES):
-            s = M[j, j, l]
+            d = M[j, j, l]
+            ok[l] &= d > 0.0
+            M[j, j, l] = np.sqrt(d if d > 0.0 else 1.0)
+        for i in range(j + 1, 6):
             for p in range(j):
-                s -= M[j, p, l] * M[j, p, l]
-            ok[l] &= s > 0.0
-            d = np.sqrt(s if s > 0.0 else 1.0)
-            M[j, j, l] = d
-            for i in range(j + 1, 6):
-                v = M[i, j, l]
-                for p in range(j):
-                    v -= M[i, p, l] * M[j, p, l]
-                M[i, j, l] = v / d
+                for l in range(LANES):
+                    M[i, j, l] -= M[i, p, l] * M[j, p, l]
+            for l in range(LANES):
+                M[i, j, l] /= M[j, j, l]
 
 
 @njit(**_JIT)
 def _chol6_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b."""
-    for l in range(LANES):
-        for i in range(6):
-            s = b[i, l]
-            for p in range(i):
-                s -= L[i, p, l] * x[p, l]
-            x[i, l] = s / L[i, i, l]
-        for i in range(5, -1, -1):
-            s = x[i, l]
-            for p in range(i + 1, 6):
-                s -= L[p, i, l] * x[p, l]
-            x[i, l] = s / L[i, i, l]
+    for i in range(6):
+        for l in range(LANES):
+            x[i, l] = b[i, l]
+        for p in range(i):
+            for l in range(LANES):
+                x[i, l] -= L[i, p, l] * x[p, l]
+        for l in range(LANES):
+            x[i, l] /= L[i, i, l]
+    for i in range(5, -1, -1):
+        for p in range(i + 1, 6):
+            for l in range(LANES):
+                x[i, l] -= L[p, i, l] * x[p, l]
+        for l in range(LANES):
+            x[i, l] /= L[i, i, l]
 
 
 @njit(**_JIT)
-def _factor(P, V, contact, e, n_lin, n_soc, w, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+def _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
             delta, M6, av, den, cu, ok):
     """The blocks Dᵢ = Pᵢ + Σ_r VᵣVᵣᵀ/wᵣ² + Σ_j Vⱼᵀ Wⱼ⁻² Vⱼ, regularised by δᵢ and inverted
     through their Cholesky factors; the t-coupling cᵢ; M₆ = Σ Aᵢ Dᵢ⁻¹ Aᵢᵀ; with the margin
@@ -393,7 +401,7 @@ def _factor(P, V, contact, e, n_lin, n_soc, w, w0, w1, eta, reg, pos, margin, D,
         i, er = contact[r], e[r]
         if i >= 0:
             for l in range(LANES):
-                f = 1.0 / (w[r, l] * w[r, l])
+                f = wi[r, l] * wi[r, l]
                 v0, v1, v2 = V[r, 0, l] * f, V[r, 1, l] * f, V[r, 2, l] * f
                 D[i, 0, 0, l] += v0 * V[r, 0, l]
                 D[i, 1, 0, l] += v1 * V[r, 0, l]
@@ -517,10 +525,10 @@ def _factor(P, V, contact, e, n_lin, n_soc, w, w0, w1, eta, reg, pos, margin, D,
                 for l in range(LANES):
                     res = er - (V[r, 0, l] * cu[i, 0, l] + V[r, 1, l] * cu[i, 1, l]
                                 + V[r, 2, l] * cu[i, 2, l])
-                    den[l] += res * res / (w[r, l] * w[r, l])
+                    den[l] += res * res * (wi[r, l] * wi[r, l])
             else:
                 for l in range(LANES):
-                    den[l] += er * er / (w[r, l] * w[r, l])
+                    den[l] += er * er * (wi[r, l] * wi[r, l])
     if margin:
         # t first (the 7 × 7 system in (Δy, Δt) is quasi-definite): S = M₆ + a aᵀ/β is the
         # operator of Δy with t eliminated, well conditioned where M₆ alone is not
@@ -627,7 +635,7 @@ def _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req,
 
 
 @njit(**_JIT)
-def _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc, M6, av, den,
+def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6, av, den,
                margin, rx, ry, t, wbz, refine, dx, dy, ds, dz, ws):
     """The Newton direction for the scaled complementarity right-hand side t, u = t − W⁻¹b_z:
 
@@ -646,20 +654,20 @@ def _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc, M6
     for r in range(n):
         for l in range(LANES):
             tr[r, l] = t[r, l] - wbz[r, l]
-    _apply(tr, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+    _apply(tr, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
     _gtz(V, contact, e, tr2, m, gz)
     for k in range(N):
         for l in range(LANES):
             rhs[k, l] = -rx[k, l] - gz[k, l]
     _kkt(pos, Dinv, cc, M6, av, den, margin, rhs, ry, dx, dy, u, rho, w6, tmp)
     _gx(V, contact, e, dx, m, cz)
-    _apply(cz, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+    _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
     for r in range(n):
         for l in range(LANES):
             dz[r, l] = tr2[r, l] + tr[r, l]
     for it in range(refine):
         # residuals of the three block rows
-        _apply(dz, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+        _apply(dz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         _gtz(V, contact, e, tr2, m, gz)
         _aty(pos, dy, m, tmp)
         need = False
@@ -685,7 +693,7 @@ def _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc, M6
                 ey[k, l] = v
                 need |= abs(v) > 1e-14 * (1.0 + abs(ry[k, l]))
         _gx(V, contact, e, dx, m, cz)
-        _apply(cz, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+        _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         for r in range(n):
             for l in range(LANES):
                 v = dz[r, l] - tr[r, l] - tr2[r, l]
@@ -694,14 +702,14 @@ def _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc, M6
         if not need:
             break
         # the same system with right-hand side (ex, ey, ez)
-        _apply(ez, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+        _apply(ez, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         _gtz(V, contact, e, tr2, m, gz)
         for k in range(N):
             for l in range(LANES):
                 rhs[k, l] = ex[k, l] + gz[k, l]
         _kkt(pos, Dinv, cc, M6, av, den, margin, rhs, ey, cx, cy, u, rho, w6, tmp)
         _gx(V, contact, e, cx, m, cz)
-        _apply(cz, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+        _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         for r in range(n):
             for l in range(LANES):
                 dz[r, l] += tr2[r, l] - ez[r, l]
@@ -852,7 +860,7 @@ def _lost(x, s, z, n_lin, n_soc, it, act, status, iters):
 
 
 @njit(**_JIT)
-def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, w0, w1, eta, D,
+def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
            Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a, dz_a, tl,
            nl_, wsn):
     """CVXOPT's start: minimise ½gᵀPg + qᵀg + c_t t + ½‖Gx − h‖² s.t. A g = b (W = I), i.e. the
@@ -860,7 +868,7 @@ def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, w0
     m = pos.shape[0]
     n = n_lin + 3 * n_soc
     gz = wsn[2]
-    _factor(P, V, contact, e, n_lin, n_soc, w, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+    _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
             delta, M6, av, den, cu, ok)
     _gtz(V, contact, e, h, m, gz)
     for i in range(m):
@@ -874,7 +882,7 @@ def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, w0
             ry[k, l] = b[k, l]
     t[:] = 0.0
     wbz[:] = 0.0
-    _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc, M6,
+    _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6,
                av, den, margin, rx, ry, t, wbz, REFINE, x, y, ds_a, dz_a, wsn)
     _gx(V, contact, e, x, m, s)
     for r in range(n):
@@ -902,7 +910,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
     M6, av, AA = np.empty((6, 6, L)), np.empty((6, L)), np.empty((6, 6, L))
     rho6, yc, far = np.empty((6, L)), np.empty((6, L)), np.empty((2, L))
     ns = max(n_soc, 1)
-    w, w0 = np.ones((max(n_lin, 1), L)), np.ones((ns, L))
+    w, wi, w0 = np.ones((max(n_lin, 1), L)), np.ones((max(n_lin, 1), L)), np.ones((ns, L))
     w1, eta = np.zeros((ns, 2, L)), np.ones((ns, L))
     den, ok, act = np.empty(L), np.ones(L, dtype=np.bool_), np.ones(L, dtype=np.bool_)
     alpha, a2, tl, nl_ = np.empty(L), np.empty(L), np.empty(L), np.empty(L)
@@ -920,7 +928,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
     tr, tr2, gz, tmp = wsn[0], wsn[1], wsn[2], wsn[11]
     status[:] = UNKNOWN
     iters[:] = 0
-    _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, w0, w1, eta, D,
+    _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
            Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a, dz_a, tl,
            nl_, wsn)
     _grasp_gram(pos, AA, ok)
@@ -932,14 +940,14 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
         _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
         if not _terminate(nrm, far, yc, y, tol, tol_inf, bn, hn, cn, it, act, status, iters):
             return
-        _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tr)
+        _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tr)
         ok[:] = True
-        _factor(P, V, contact, e, n_lin, n_soc, w, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+        _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
                 delta, M6, av, den, cu, ok)
         for r in range(n):
             for l in range(L):
                 tr[r, l] = -rz[r, l]
-        _apply(tr, wbz, n_lin, n_soc, w, w0, w1, eta, True)          # W⁻¹ b_z, b_z = −r_z
+        _apply(tr, wbz, n_lin, n_soc, w, wi, w0, w1, eta, True)          # W⁻¹ b_z, b_z = −r_z
         for k in range(6):
             for l in range(L):
                 ry[k, l] = -req[k, l]
@@ -947,23 +955,29 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
         for r in range(n):
             for l in range(L):
                 t[r, l] = -lam[r, l]
-        _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc,
+        _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, 0, dxa, dya, ds_a, dz_a, wsn)
         a2[:] = 1.0
         _max_step(lam, ds_a, n_lin, n_soc, a2)
         _max_step(lam, dz_a, n_lin, n_soc, a2)
         _corrector_rhs(lam, ds_a, dz_a, a2, nrm[3], nu, n_lin, n_soc, rs, tr, tr2)
         _jdiv(lam, rs, t, n_lin, n_soc)
-        _direction(V, contact, e, n_lin, n_soc, w, w0, w1, eta, pos, P, Dinv, cc,
-                   M6, av, den, margin, rx, ry, t, wbz, REFINE, dx, dy, ds_t, dz_t, wsn)
+        # refinement is needed only at the end game, where the weights 1/wᵣ² spread widely
+        small = np.inf
+        for l in range(L):
+            if act[l]:
+                small = min(small, nrm[3, l])
+        refine = REFINE if small < REFINE_GAP else 0
+        _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
+                   M6, av, den, margin, rx, ry, t, wbz, refine, dx, dy, ds_t, dz_t, wsn)
         alpha[:] = np.inf
         _max_step(lam, ds_t, n_lin, n_soc, alpha)
         _max_step(lam, dz_t, n_lin, n_soc, alpha)
         for l in range(L):
             if not ok[l] and act[l]:
                 status[l], iters[l], act[l] = UNKNOWN, it, False
-        _apply(ds_t, tr, n_lin, n_soc, w, w0, w1, eta, False)
-        _apply(dz_t, tr2, n_lin, n_soc, w, w0, w1, eta, True)
+        _apply(ds_t, tr, n_lin, n_soc, w, wi, w0, w1, eta, False)
+        _apply(dz_t, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         _update(alpha, act, ok, s, z, x, y, tr, tr2, dx, dy)
         _lost(x, s, z, n_lin, n_soc, it, act, status, iters)
     for l in range(L):
