@@ -85,7 +85,10 @@ class _Problem:
         self.eps = cp.Parameter(nonneg=True, name="epsilon") if has_eps else None
         if has_eps:
             cons += [df + self.c1 <= self.eps, df + self.c1 >= -self.eps]
-        obj = (cp.sum_squares(self.w1 * (df + self.c1))
+        # DPP: a parameter may only multiply parameter-free expressions, so w1 (df + c1) is
+        # written w1 df + (w1 c1) — otherwise CVXPY recompiles the problem at every solve
+        self.w1c1 = cp.Parameter(m, name="weighted_fplus_minus_fprev")
+        obj = (cp.sum_squares(self.w1 * df + self.w1c1)
                + cp.sum_squares(cp.multiply(self.w2, df) + self.c2))
         self.problem = cp.Problem(cp.Minimize(obj), cons)
 
@@ -153,6 +156,7 @@ def solve(stance, solver, options):
         prob.A.value = d["A"]
         prob.c1.value = d["c1"]
         prob.w1.value = k
+        prob.w1c1.value = k * d["c1"]
         prob.w2.value = k * mu
         prob.c2.value = k * (mu * fplus - ftn) / sigma
         prob.slip.value = d["slip"]

@@ -12,6 +12,8 @@ import sys
 
 import pytest
 
+import forcealloc as fa
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ["forcealloc", "formulations", "benchmarks"]
 METHOD_MODULES = sorted(p.stem for p in (ROOT / "formulations").glob("*.py")
@@ -101,3 +103,28 @@ def test_no_function_of_cyclomatic_grade_f():
             if block.complexity > 40:                    # radon's grade F
                 worst.append(f"{f.relative_to(ROOT)}:{block.lineno} {block.name} ({block.complexity})")
     assert not worst, "\n".join(worst)
+
+
+def test_every_cached_cvxpy_problem_is_dpp():
+    """A cached problem that is not DPP is recompiled by CVXPY at every solve (jung_baek_opt's
+    objective once was: 10 ms instead of 2 ms per stance, a third of `forcealloc reproduce`)."""
+    from forcealloc.formulations._cvxpy import ProblemCache
+
+    wave = fa.examples.jung_baek_wave(samples=12)
+    crawl = fa.examples.chen_crawl("fig5", samples=12)
+    tilted = fa.examples.random_sequence(3, seed=1)
+    for name in fa.method_names():
+        for cyc in (wave, crawl, tilted):
+            for opts in ({}, {"epsilon": 30.0}) if name == "jung_baek_opt" else ({},):
+                try:
+                    fa.solve_cycle(cyc, name, backend="cvxpy", **opts)
+                except fa.NotApplicable:
+                    pass
+    seen = 0
+    for cache in ProblemCache.caches:
+        for key, prob in list(cache._items.items()):
+            problem = getattr(prob, "problem", None)
+            if problem is not None:
+                seen += 1
+                assert problem.is_dpp(), (cache.name, key)
+    assert seen >= 4
