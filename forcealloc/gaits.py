@@ -232,18 +232,21 @@ def schedule(feet0: np.ndarray, lift_times: Sequence[float], *, swing_time: floa
                 f[2] = float(landing_heights[i])
             return f
 
-        for k, t in enumerate(times):
-            n = math.floor((t - t_l) / period + 1e-12)
-            tau = t - t_l - n * period
-            if tau < swing_time - 1e-12:
-                pw, vw, aw = swing(foothold(n), foothold(n + 1), swing_time, [tau], height=swing_height)
-                pw, vw, aw = pw[0], vw[0], aw[0]
-                support[k, i] = False
-            else:
-                pw, vw, aw = foothold(n + 1), np.zeros(3), np.zeros(3)
-            p[k, i] = pw - vb * t
-            v[k, i] = vw - vb
-            a[k, i] = aw
+        # every sample of this leg at once; the swings one call per swing (vectorised in t)
+        n = np.floor((times - t_l) / period + 1e-12)
+        tau = times - t_l - n * period
+        sw = tau < swing_time - 1e-12
+        support[sw, i] = False
+        pw, vw, aw = np.zeros((T, 3)), np.zeros((T, 3)), np.zeros((T, 3))
+        for k in np.flatnonzero(~sw):
+            pw[k] = foothold(int(n[k]) + 1)
+        for nv in np.unique(n[sw]):
+            idx = np.flatnonzero(sw & (n == nv))
+            pw[idx], vw[idx], aw[idx] = swing(foothold(int(nv)), foothold(int(nv) + 1),
+                                              swing_time, tau[idx], height=swing_height)
+        p[:, i] = pw - vb * times[:, None]
+        v[:, i] = vw - vb
+        a[:, i] = aw
     events.sort(key=lambda e: (e.time, e.kind != "lift-off", e.leg))
     return support, p, v, a, tuple(events)
 

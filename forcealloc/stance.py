@@ -86,6 +86,16 @@ def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False) -> flo
     return x
 
 
+def _mu(value: Any, what: str) -> float:
+    mu = _scalar(value, "mu", what=what)
+    if mu <= 0.0:
+        raise ProblemError(
+            f"{what}: mu must be > 0 (a friction coefficient), got {mu}; "
+            "for a frictionless contact use a small positive mu such as 1e-6"
+        )
+    return mu
+
+
 def skew(p: Sequence[float]) -> np.ndarray:
     """The cross-product matrix [p]_x, so that ``skew(p) @ f == np.cross(p, f)`` (Chen's B_i)."""
     x, y, z = p
@@ -154,13 +164,7 @@ class Contact(_Frozen):
         what = f"Contact {self.name!r}" if self.name else "Contact"
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
         set_("position", _vector(self.position, "position", 3, what=what))
-        mu = _scalar(self.mu, "mu", what=what)
-        if mu <= 0.0:
-            raise ProblemError(
-                f"{what}: mu must be > 0 (a friction coefficient), got {mu}; "
-                "for a frictionless contact use a small positive mu such as 1e-6"
-            )
-        set_("mu", mu)
+        set_("mu", _mu(self.mu, what))
         n = _vector(self.normal, "normal", 3, what=what)
         norm = float(np.linalg.norm(n))
         if norm < 1e-12:
@@ -237,6 +241,14 @@ class Contact(_Frozen):
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def with_mu(self, mu: float) -> "Contact":
+        """A copy with friction coefficient ``mu`` (only μ is validated again: the rest is
+        known good, and its cached frame stays valid)."""
+        new = object.__new__(Contact)
+        new.__dict__.update(self.__dict__)
+        object.__setattr__(new, "mu", _mu(mu, f"Contact {self.name!r}" if self.name else "Contact"))
+        return new
+
 
 @dataclass(frozen=True, eq=False)
 class Wrench(_Frozen):
@@ -277,6 +289,10 @@ def grasp_matrix(positions: np.ndarray) -> np.ndarray:
         A[:3, 3 * i : 3 * i + 3] = np.eye(3)
         A[3:, 3 * i : 3 * i + 3] = skew(p)
     return A
+
+
+#: Stance attributes cached on first use that depend on μ (dropped by ``with_mu``).
+_MU_CACHED = ("mu", "_batch_data")
 
 
 @dataclass(frozen=True, eq=False)
@@ -512,9 +528,19 @@ class Stance(_Frozen):
         return dataclasses.replace(self, **changes)
 
     def with_mu(self, mu: float | Iterable[float]) -> "Stance":
-        """A copy with every contact's μ replaced (one value or one per contact)."""
-        mus = np.broadcast_to(np.asarray(mu, dtype=float), (self.n,))
-        return self.replace(contacts=tuple(c.replace(mu=float(m)) for c, m in zip(self.contacts, mus)))
+        """A copy with every contact's μ replaced (one value or one per contact).  Only μ is
+        validated again; what does not depend on μ (positions, frames, grasp matrix) is kept
+        (walkable-μ searches make thousands of these)."""
+        try:
+            mus = np.broadcast_to(np.asarray(mu, dtype=float), (self.n,))
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"Stance.with_mu: mu must be a number or {self.n} numbers, "
+                               f"got {mu!r}") from exc
+        contacts = tuple(c.with_mu(float(m)) for c, m in zip(self.contacts, mus))
+        new = object.__new__(Stance)
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in _MU_CACHED})
+        object.__setattr__(new, "contacts", contacts)
+        return new
 
     def __repr__(self) -> str:
         return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "
