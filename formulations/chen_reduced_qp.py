@@ -29,7 +29,8 @@ and the QP of eqs. (16)–(19) becomes, in x,
 
 With three free feet dim x = 1 and the optimum is the vertex −a1/(2a0) clipped to the
 interval [b1, b2] of eq. (28) — closed form, no solver.  With four free feet (dim x = 3) the
-small reduced QP is solved declaratively (CVXPY) and polished to its active-set KKT point.
+small reduced QP is solved declaratively (CVXPY) and polished to its active-set KKT point; the
+fast path solves those QPs batched (the dense IPM of forcealloc.conic.ipm, same polish).
 
 Deviations: (i) eq. (7)/(10) are printed one-sided (f_y ≤ μ* f_z); the two-sided band
 |f_b| ≤ μ* f_z is what keeps the foot in its cone, and is used.  (ii) k is taken from the
@@ -292,9 +293,9 @@ def batch(stance_batch, options):
     free feet (dim x = 1), compiled one stance at a time (:mod:`._chen_kernel`): the same
     Gauss–Jordan elimination with complete pivoting as the declarative path, but the
     direction N of the line of solutions is normalised (same line, so the same forces);
-    ``extras`` therefore omit x, the interval and the vertex, which are in N's units.
-    Everything else — four free feet, degenerate contacts, a reduced objective that is not
-    strictly convex — is handed to the declarative path."""
+    ``extras`` therefore omit x, the interval and the vertex, which are in N's units.  Four
+    or more free feet (dim x ≥ 2): :func:`_batch_reduced`.  Degenerate contacts and a reduced
+    objective that is not strictly convex are handed to the declarative path."""
     from forcealloc.batch import BatchResult
 
     b = stance_batch
@@ -302,8 +303,10 @@ def batch(stance_batch, options):
     out = BatchResult.empty(b, "closed-form")
     from forcealloc._args import optional_boolean
 
-    if not b.level or m != 3 or optional_boolean(options.get("closed_form", None), "closed_form",
-                                                 NAME) is False:
+    closed = optional_boolean(options.get("closed_form", None), "closed_form", NAME)
+    if b.level and (m > 3 or closed is False):
+        return _batch_reduced(b, options)
+    if not b.level or m != 3:
         return out
     axis = parse_axis(options)
     from . import _chen_kernel as K
@@ -340,6 +343,58 @@ def batch(stance_batch, options):
     out.message = message
     out.extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
                   "dim": np.full(B, 1)}
+    return out
+
+
+def _batch_reduced(b, options):
+    """Fast path of the generic reduced QP (four or more free feet, or ``closed_form=False``):
+    eqs. (6)–(26) built per stance exactly as the declarative path does
+    (:func:`reduced_problem`), the QPs in x of one (dim x, rows) shape solved together by the
+    batched interior-point method of :mod:`forcealloc.conic.ipm` with its active-set polish
+    (where the declarative path polishes Clarabel's point).  Stances the algebra proves
+    infeasible are reported so; a Farkas certificate of (26) proves the rest infeasible;
+    everything not polished and certified goes to the declarative path."""
+    from forcealloc.batch import BatchResult
+    from forcealloc.conic import ipm
+    from forcealloc.objective import batch_physical_quadratic
+
+    out = BatchResult.empty(b, "forcealloc-ipm")
+    B, m = b.B, b.m
+    reds = [reduced_problem(s, options) for s in b.stances]
+    msgs: dict[int, str] = {}
+    shapes: dict[tuple, list[int]] = {}
+    for r, red in enumerate(reds):
+        if "infeasible" in red:
+            out.status[r] = "infeasible"
+            msgs[r] = red["infeasible"]
+        elif red["rr"].dim >= 1:
+            shapes.setdefault((red["rr"].dim, len(red["r"])), []).append(r)
+    free_forces = np.full((B, m, 3), np.nan)
+    xs: list = [None] * B
+    for (dim, rows), idx in shapes.items():
+        prob = ipm.BatchConeQP(P=np.stack([reds[r]["Hr"] for r in idx]),
+                               c=np.stack([reds[r]["gr"] for r in idx]),
+                               G=np.stack([reds[r]["BN"] for r in idx]),
+                               h=np.stack([reds[r]["r"] for r in idx]), n_lin=rows, n_soc=0)
+        res = ipm.solve_batch(prob, polish=True)
+        for j, r in enumerate(idx):
+            if res.status[j] == ipm.OPTIMAL and res.polished[j]:
+                rr = reds[r]["rr"]
+                free_forces[r] = (rr.G0 + rr.N @ res.u[j]).reshape(m, 3) * reds[r]["sigma"]
+                xs[r] = res.u[j] * reds[r]["sigma"]
+                out.status[r] = "optimal"
+            elif res.status[j] == ipm.INFEASIBLE:
+                out.status[r] = "infeasible"
+                msgs[r] = "no design variable x satisfies the inequalities (26) (Farkas certificate)"
+    good = out.status == "optimal"
+    out.forces[good] = free_forces[good]
+    out.objective[good] = batch_physical_quadratic(b, free_forces, options)[good]
+    out.message = lambda r: msgs.get(r, "")
+    out.extras = {"axis": np.array([red.get("axis", "") for red in reds], dtype=object),
+                  "k": np.array([red.get("k", np.nan) for red in reds]),
+                  "dim": np.array([red["rr"].dim if "rr" in red else -1 for red in reds]),
+                  "x": np.array(xs, dtype=object)}
+    out.certified = "exact algebra (eqs. 6–15) or a Farkas certificate of (26) (forcealloc-ipm)"
     return out
 
 

@@ -483,3 +483,21 @@ def test_lower_torque_limits_binding_are_solved_by_the_fast_path(method):
     fz = np.nan_to_num(ref.forces[..., 2])
     caps = np.array([[c.tau_max[2] for c in s.contacts] for s in stances])
     assert np.any(np.isclose(fz, caps, rtol=1e-6))
+
+
+@pytest.mark.parametrize("cycle", ["fig5", "random4"])
+@pytest.mark.parametrize("closed_form", [None, False])
+def test_chen_reduced_qp_with_four_free_feet_fast_equals_declarative(cycle, closed_form):
+    """dim x = 3 (four free feet) and closed_form=False: the batched reduced QPs (dense IPM +
+    polish) give the declarative statuses and forces, and do the work themselves."""
+    c = (fa.examples.chen_crawl("fig5", samples=60) if cycle == "fig5"
+         else fa.examples.random_sequence(50, seed=5, level=True, mu=(0.2, 0.8)))
+    opts = {} if closed_form is None else {"closed_form": closed_form}
+    # no δ blend: the four-leg phases then have four free feet
+    ref = fa.solve_cycle(c, "chen_reduced_qp", backend="cvxpy", continuity="none", **opts)
+    fast = fa.solve_cycle(c, "chen_reduced_qp", backend="fast", continuity="none", **opts)
+    _agree(ref, fast, "chen_reduced_qp")
+    assert len(fast.extras["fallback"]) <= 0.05 * len(fast)
+    four = [k for k, s in enumerate(fast.solutions) if s.stance is not None and len(s.stance.free) == 4]
+    assert four and all(fast.solutions[k].extras["backend"] == "fast" for k in four
+                        if k not in fast.extras["fallback"])
