@@ -389,7 +389,10 @@ def cross_method(out, quick, files):
     frames = []
     for name, c in cycles:
         opts = {"jung_baek_target": {"alpha": 0.5}, "jung_baek_opt": {"alpha": 0.5, "epsilon": eps}}
-        df = fa.compare(c, method_options=opts, rtol=1e-2 if quick else 1e-3)
+        # one timed repeat (after the untimed warm-up): the table's times are per-stance
+        # medians over the cycle's samples, and three repeats of the CVXPY-path methods cost
+        # a sixth of the whole reproduction
+        df = fa.compare(c, method_options=opts, rtol=1e-2 if quick else 1e-3, repeats=1)
         df.insert(0, "cycle", name)
         frames.append(df)
     tab = pd.concat(frames, ignore_index=True)

@@ -135,10 +135,11 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
                                     "chen_reduced_qp"])]
     for r in closed.itertuples():
         target = 5.0 if r.kind == "GaitCycle" else 10.0
-        if r.method == "chen_reduced_qp" and r.fallback == r.samples:
-            lines.append(f"- {r.method} on {r.sequence}: n/a — every stance has four free feet "
-                         "(dim x = 3), which the closed-form target does not cover; solved on the "
-                         "reference path")
+        if r.method == "chen_reduced_qp" and r.sequence != "chen_crawl":
+            lines.append(f"- {r.method} on {r.sequence}: {r.median_us:.1f} µs per stance — every "
+                         "stance has four free feet (dim x = 3): batched reduced QPs (dense IPM + "
+                         "polish), which the closed-form target does not cover"
+                         + (f"; {r.fallback} samples on the reference path" if r.fallback else ""))
             continue
         lines.append(f"- {r.method} on {r.sequence} ({r.kind}): {r.median_us:.1f} µs per stance "
                      f"({'meets' if r.median_us <= target else 'misses'} ≤ {target:g} µs)"

@@ -263,6 +263,13 @@ class ArrayStances(Sequence):
             self._cache[r] = self._make(r)
         return self._cache[r]
 
+    def with_mu(self, mu: float) -> "ArrayStances":
+        """The same stances with friction ``mu`` everywhere (made on demand, like these)."""
+        if not (math.isfinite(mu) and mu > 0.0):
+            raise ProblemError(f"{WHAT}: mu must be a finite number > 0, got {mu}")
+        data = dict(self._data, mu=np.full_like(self._data["mu"], mu))
+        return ArrayStances(data, self._rows)
+
     def take(self, rows) -> "ArrayStances":
         """The stances at ``rows`` (positions in this sequence)."""
         return ArrayStances(self._data, self._rows[np.asarray(rows, dtype=int)], self._cache)

@@ -151,6 +151,22 @@ class StanceBatch:
 
         return from_arrays(positions, mu, load, **arrays)
 
+    def with_mu(self, mu: float) -> "StanceBatch":
+        """The same batch on ground of friction ``mu`` (every contact; its stances too, made
+        on demand for an array batch)."""
+        from .arrays import ArrayStances
+
+        mu = float(mu)
+        st = self.stances
+        if isinstance(st, ArrayStances):
+            stances = st.with_mu(mu)
+        else:
+            stances = tuple(s.with_mu(mu) for s in st)
+        out = dataclasses.replace(self, mu=np.full_like(self.mu, mu), stances=stances)
+        if getattr(st, "batch", None) is self:
+            stances.batch = out
+        return out
+
     def take(self, rows) -> "StanceBatch":
         """The batch of stances ``rows`` (indices into this batch, repeats allowed): e.g.
         ``batch.take(np.zeros(K, int))`` is K copies of the first stance."""

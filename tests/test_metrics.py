@@ -115,3 +115,18 @@ def test_objective_gap_has_the_sign_and_size_of_the_extra_effort():
     gap = df.set_index("method")["objective_gap"]
     assert gap["qp_pyramid"] == pytest.approx(want, rel=1e-9) and want > 0
     assert gap["socp_cone"] == 0.0
+
+
+@pytest.mark.parametrize("method", ["lp_pyramid", "socp_cone", "chen_reduced_qp"])
+def test_walkable_mu_batched_steps_equal_the_generic_bisection(method, monkeypatch):
+    """The fast-path evaluator (packed once, μ replaced per step) and re-solving the cycle at
+    each μ give the same walkable μ, on stance lists and on array batches."""
+    from forcealloc import metrics as M
+
+    cycles = [fa.examples.random_sequence(20, seed=4, level=True),
+              fa.StanceBatch.from_arrays(**fa.examples.random_arrays(20, seed=5))]
+    fast = [fa.walkable_mu(c, method) for c in cycles]
+    monkeypatch.setattr(M, "_fast_evaluator", lambda *a: None)
+    slow = [fa.walkable_mu(c, method) for c in cycles]
+    assert fast == slow
+    assert all(0 < v < 10 for v in fast)
