@@ -409,9 +409,12 @@ def _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin
                 D[i, 2, 0, l] += v2 * V[r, 0, l]
                 D[i, 2, 1, l] += v2 * V[r, 1, l]
                 D[i, 2, 2, l] += v2 * V[r, 2, l]
-                cc[i, 0, l] += er * v0
-                cc[i, 1, l] += er * v1
-                cc[i, 2, l] += er * v2
+            if er != 0.0:                     # rows with the margin t only
+                for l in range(LANES):
+                    f = er * wi[r, l] * wi[r, l]
+                    cc[i, 0, l] += f * V[r, 0, l]
+                    cc[i, 1, l] += f * V[r, 1, l]
+                    cc[i, 2, l] += f * V[r, 2, l]
     for j in range(n_soc):
         o = n_lin + 3 * j
         i = contact[o]
@@ -937,7 +940,15 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
     for it in range(max_iter):
         _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
                    nrm)
-        _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
+        # (only once some running lane has bᵀy + hᵀz < 0 or hᵀz < 0: a certificate in sight)
+        far[0, :] = 0.0
+        for l in range(L):
+            hz = nrm[4, l]
+            for k in range(6):
+                hz -= b[k, l] * y[k, l]
+            if act[l] and (nrm[4, l] < 0.0 or hz < 0.0):
+                _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
+                break
         if not _terminate(nrm, far, yc, y, tol, tol_inf, bn, hn, cn, it, act, status, iters):
             return
         _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tr)
