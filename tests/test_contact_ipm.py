@@ -118,6 +118,7 @@ def test_optimal_points_satisfy_kkt_and_infeasible_ones_carry_a_farkas_certifica
             assert np.abs(grad).max() <= 1e-8
             assert np.abs(A @ x - b).max() <= 1e-8
             assert _cone_violation(h - G @ x, nl, nq) <= 1e-8
+            assert np.abs(G @ x + s - h).max() <= 1e-8 and _cone_violation(s, nl, nq) <= 1e-12
             assert _cone_violation(z, nl, nq) <= 1e-12
             assert abs(z @ (h - G @ x)) <= 1e-8
         elif res.status[k] == C.INFEASIBLE:

@@ -830,7 +830,7 @@ def _corrector_rhs(lam, ds_a, dz_a, a2, gap, nu, n_lin, n_soc, rs, tr, tr2):
 
 
 @njit(**_JIT)
-def _update(alpha, act, ok, s, z, x, y, tr, tr2, dx, dy):
+def _update(alpha, act, s, z, x, y, tr, tr2, dx, dy):
     """Take the step α on the running lanes; a finished lane keeps its iterates (its direction
     may be NaN, and 0 × NaN is NaN)."""
     for l in range(LANES):
@@ -989,7 +989,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
                 status[l], iters[l], act[l] = UNKNOWN, it, False
         _apply(ds_t, tr, n_lin, n_soc, w, wi, w0, w1, eta, False)
         _apply(dz_t, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
-        _update(alpha, act, ok, s, z, x, y, tr, tr2, dx, dy)
+        _update(alpha, act, s, z, x, y, tr, tr2, dx, dy)
         _lost(x, s, z, n_lin, n_soc, it, act, status, iters)
     for l in range(L):
         if act[l]:
@@ -1025,7 +1025,9 @@ def _unlanes(a: np.ndarray, B: int) -> np.ndarray:
 
 def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_iter: int = 60,
           reg: float = 1e-11) -> ContactResult:
-    """Solve every problem of the batch (module docstring)."""
+    """Solve every problem of the batch (module docstring): ``tol`` the optimality tolerance,
+    ``tol_inf`` the Farkas test's, ``reg`` the relative static regularisation δᵢ of the 3 × 3
+    blocks (the fast path uses 1e-14 where P ≻ 0, 1e-11 for the LP)."""
     B, m = prob.positions.shape[:2]
     R = prob.V.shape[1]
     if prob.margin and prob.n_soc:
