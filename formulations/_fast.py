@@ -83,22 +83,50 @@ def _contact_blocks(Hf: np.ndarray, m: int) -> np.ndarray | None:
     return None if np.any(off) else blocks[None]
 
 
+def _pairs(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(plus, minus, rest) row indices of :func:`inequality_rows`' linear rows: the ± pairs
+    (normal_max with normal_min of one contact, each torque row with its negation), whose row
+    vectors are opposite, and the other linear rows in their order (friction first)."""
+    kinds, nl, contact = rows.kinds, rows.n_lin, rows.contact
+    lo = [r for r in range(nl) if kinds[r] == "normal_min"]
+    hi = {int(contact[r]): r for r in range(nl) if kinds[r] == "normal_max"}
+    plus, minus = [], []
+    for r in lo:
+        if int(contact[r]) in hi:
+            plus.append(hi[int(contact[r])])
+            minus.append(r)
+    tq = [r for r in range(nl) if kinds[r] == "torque"]
+    K = len(tq) // 2                                          # + rows, then their negations
+    plus += tq[:K]
+    minus += tq[K:]
+    used = set(plus) | set(minus)
+    rest = [r for r in range(nl) if r not in used]
+    return np.array(plus, dtype=int), np.array(minus, dtype=int), np.array(rest, dtype=int)
+
+
 def build_contact(batch: StanceBatch, friction: str, objective: str, options):
     """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
-    objective couples contacts (then :func:`build`)."""
+    objective couples contacts (then :func:`build`).  The linear rows are reordered — ± pairs
+    first (``n_pair``: the kernel treats each pair as one row vector), then the rest — and
+    ``prob.perm`` maps them back (row j of the problem is row ``perm[j]`` of
+    :func:`forcealloc.conic.build.inequality_rows`, −1 for the margin's own row)."""
     B, m = batch.B, batch.m
     b = equilibrium(batch)[1]
     margin = objective == "margin"
     rows = inequality_rows(batch, friction, normalize=not margin)
-    V, h, contact, nl = rows.V, rows.h, rows.contact, rows.n_lin
+    plus, minus, rest = _pairs(rows)
+    nl = rows.n_lin
+    perm = np.concatenate([plus, minus, rest, np.arange(nl, rows.R)]).astype(int)
+    V, h, contact = rows.V[:, perm], rows.h[:, perm], rows.contact[perm]
+    kinds = [rows.kinds[r] for r in perm]
     e = np.zeros(rows.R)
     if margin:
-        nf = sum(1 for kd in rows.kinds[:nl] if kd == "friction")   # they come first
-        e[:nf] = 1.0                                                # pyramid rows: … + t ≤ 0
+        e[:nl] = [1.0 if kd == "friction" else 0.0 for kd in kinds[:nl]]   # … + t ≤ 0
         V = np.concatenate([V[:, :nl], np.zeros((B, 1, 3)), V[:, nl:]], axis=1)
         h = np.concatenate([h[:, :nl], np.zeros((B, 1)), h[:, nl:]], axis=1)
         contact = np.concatenate([contact[:nl], [-1], contact[nl:]])
-        e = np.concatenate([e[:nl], [-1.0], e[nl:]])                # −t ≤ 0
+        e = np.concatenate([e[:nl], [-1.0], e[nl:]])                        # −t ≤ 0
+        perm = np.concatenate([perm[:nl], [-1], perm[nl:]])
         nl += 1
         P, q = np.zeros((1, m, 3, 3)), np.zeros((B, m, 3))
     else:
@@ -107,9 +135,11 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options):
         if P is None:
             return None
         q = qv.reshape(B, m, 3)
-    return _cipm.ContactQP(P=P, q=q, positions=batch.positions, b=b, V=V, h=h, contact=contact,
+    prob = _cipm.ContactQP(P=P, q=q, positions=batch.positions, b=b, V=V, h=h, contact=contact,
                            e=e, n_lin=nl, n_soc=rows.n_soc, c_t=-1.0 if margin else 0.0,
-                           margin=margin)
+                           margin=margin, n_pair=len(plus))
+    prob.perm = perm
+    return prob
 
 
 def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
@@ -168,7 +198,8 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     if not prob.margin:
         weak = np.flatnonzero(opt & _weakly_active(res, prob))
         if weak.size:
-            ok_w, g_w = _polish_weak(batch.take(weak), friction, objective, options, res, weak)
+            ok_w, g_w = _polish_weak(batch.take(weak), friction, objective, options, res, weak,
+                                     prob.perm)
             polished[weak] = ok_w
             free_forces[weak[ok_w]] = g_w[ok_w] * batch.sigma[weak[ok_w], None, None]
             opt[weak[~ok_w]] = False                 # uncertified: the declarative path
@@ -216,7 +247,7 @@ def _weakly_active(res, prob) -> np.ndarray:
     return weak
 
 
-def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows):
+def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows, perm):
     """The active-set polish of :func:`forcealloc.conic.ipm._polish` for the stances ``rows``
     of a structured-IPM result, on their reduced problem (:func:`build`): (certified (b,),
     g (b, m, 3))."""
@@ -225,7 +256,9 @@ def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows):
     u = np.einsum("bik,bi->bk", d["Z"], g - d["g0"])
     prob = d["prob"]
     s = prob.h - np.einsum("brk,bk->br", prob.G, u)
-    r = _ipm.IPMResult(u=u, s=s, z=res.z[rows].copy(),
+    z = np.empty((len(rows), prob.G.shape[1]))
+    z[:, perm] = res.z[rows]                            # back to the builder's row order
+    r = _ipm.IPMResult(u=u, s=s, z=z,
                        status=np.where(d["rank_ok"], _ipm.OPTIMAL, _ipm.UNKNOWN),
                        iterations=res.iterations[rows].copy(),
                        polished=np.zeros(len(rows), dtype=bool))

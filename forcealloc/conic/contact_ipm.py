@@ -116,6 +116,7 @@ class ContactQP:
     n_soc: int
     c_t: float = 0.0
     margin: bool = False
+    n_pair: int = 0
 
     @property
     def B(self) -> int:
@@ -140,9 +141,15 @@ class ContactResult:
 
 # --- products with G, A and the cone algebra ---------------------------------------------
 @njit(**_JIT)
-def _gx(V, contact, e, x, m, out):
-    """out = G x, x = (g, t) (3m + 1)."""
-    for r in range(V.shape[0]):
+def _gx(V, contact, e, n_pair, x, m, out):
+    """out = G x, x = (g, t) (3m + 1); rows k and n_pair + k (k < n_pair) are ± one row."""
+    for k in range(n_pair):
+        i = contact[k]
+        for l in range(LANES):
+            v = V[k, 0, l] * x[3 * i, l] + V[k, 1, l] * x[3 * i + 1, l] + V[k, 2, l] * x[3 * i + 2, l]
+            out[k, l] = v
+            out[n_pair + k, l] = -v
+    for r in range(2 * n_pair, V.shape[0]):
         i, er = contact[r], e[r]
         if i >= 0:
             for l in range(LANES):
@@ -154,10 +161,17 @@ def _gx(V, contact, e, x, m, out):
 
 
 @njit(**_JIT)
-def _gtz(V, contact, e, z, m, out):
+def _gtz(V, contact, e, n_pair, z, m, out):
     """out = Gᵀ z (3m + 1)."""
     out[:] = 0.0
-    for r in range(V.shape[0]):
+    for k in range(n_pair):
+        i = contact[k]
+        for l in range(LANES):
+            w = z[k, l] - z[n_pair + k, l]
+            out[3 * i, l] += V[k, 0, l] * w
+            out[3 * i + 1, l] += V[k, 1, l] * w
+            out[3 * i + 2, l] += V[k, 2, l] * w
+    for r in range(2 * n_pair, V.shape[0]):
         i, er = contact[r], e[r]
         if i >= 0:
             for l in range(LANES):
@@ -384,7 +398,7 @@ def _chol6_solve(L, b, x):
 
 
 @njit(**_JIT)
-def _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
             delta, M6, av, den, cu, ok):
     """The blocks Dᵢ = Pᵢ + Σ_r VᵣVᵣᵀ/wᵣ² + Σ_j Vⱼᵀ Wⱼ⁻² Vⱼ, regularised by δᵢ and inverted
     through their Cholesky factors; the t-coupling cᵢ; M₆ = Σ Aᵢ Dᵢ⁻¹ Aᵢᵀ; with the margin
@@ -397,7 +411,18 @@ def _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin
                 for l in range(LANES):
                     D[i, a, b, l] = P[i, a, b, l]
     cc[:] = 0.0
-    for r in range(n_lin):
+    for k in range(n_pair):                   # ± pairs: one rank-one term, both weights
+        i = contact[k]
+        for l in range(LANES):
+            f = wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l]
+            v0, v1, v2 = V[k, 0, l] * f, V[k, 1, l] * f, V[k, 2, l] * f
+            D[i, 0, 0, l] += v0 * V[k, 0, l]
+            D[i, 1, 0, l] += v1 * V[k, 0, l]
+            D[i, 1, 1, l] += v1 * V[k, 1, l]
+            D[i, 2, 0, l] += v2 * V[k, 0, l]
+            D[i, 2, 1, l] += v2 * V[k, 1, l]
+            D[i, 2, 2, l] += v2 * V[k, 2, l]
+    for r in range(2 * n_pair, n_lin):
         i, er = contact[r], e[r]
         if i >= 0:
             for l in range(LANES):
@@ -596,7 +621,7 @@ def _kkt(pos, Dinv, cc, M6, av, den, margin, rg, ry, dx, dy, u, rho, w6, tmp):
 
 
 @njit(**_JIT)
-def _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
+def _residuals(P, q, pos, b, V, h, contact, e, n_pair, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
                nrm):
     """rx = P g + q + Gᵀz + Aᵀy (t: c_t + eᵀz), req = A g − b, rz = G x + s − h; nrm[:, l] =
     (‖req‖∞, ‖rz‖∞, ‖rx‖∞, sᵀz, bᵀy + hᵀz, ‖Gᵀz + Aᵀy‖∞).  With ``t_sign`` (a row −t ≤ 0)
@@ -604,7 +629,7 @@ def _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req,
     and leaves bᵀy + hᵀz and z ∈ K as they are, so the Farkas test need not wait for it."""
     m = pos.shape[0]
     n = V.shape[0]
-    _gtz(V, contact, e, z, m, gz)
+    _gtz(V, contact, e, n_pair, z, m, gz)
     _aty(pos, y, m, tmp)
     nrm[:] = 0.0
     for l in range(LANES):
@@ -627,7 +652,7 @@ def _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req,
             req[k, l] -= b[k, l]
             nrm[0, l] = max(nrm[0, l], abs(req[k, l]))
             nrm[4, l] += b[k, l] * y[k, l]
-    _gx(V, contact, e, x, m, rz)
+    _gx(V, contact, e, n_pair, x, m, rz)
     for r in range(n):
         for l in range(LANES):
             v = rz[r, l] + s[r, l] - h[r, l]
@@ -638,7 +663,7 @@ def _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req,
 
 
 @njit(**_JIT)
-def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6, av, den,
+def _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6, av, den,
                margin, rx, ry, t, wbz, refine, dx, dy, ds, dz, ws):
     """The Newton direction for the scaled complementarity right-hand side t, u = t − W⁻¹b_z:
 
@@ -658,12 +683,12 @@ def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc
         for l in range(LANES):
             tr[r, l] = t[r, l] - wbz[r, l]
     _apply(tr, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
-    _gtz(V, contact, e, tr2, m, gz)
+    _gtz(V, contact, e, n_pair, tr2, m, gz)
     for k in range(N):
         for l in range(LANES):
             rhs[k, l] = -rx[k, l] - gz[k, l]
     _kkt(pos, Dinv, cc, M6, av, den, margin, rhs, ry, dx, dy, u, rho, w6, tmp)
-    _gx(V, contact, e, dx, m, cz)
+    _gx(V, contact, e, n_pair, dx, m, cz)
     _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
     for r in range(n):
         for l in range(LANES):
@@ -671,7 +696,7 @@ def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc
     for it in range(refine):
         # residuals of the three block rows
         _apply(dz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
-        _gtz(V, contact, e, tr2, m, gz)
+        _gtz(V, contact, e, n_pair, tr2, m, gz)
         _aty(pos, dy, m, tmp)
         need = False
         for l in range(LANES):
@@ -695,7 +720,7 @@ def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc
                 v = ry[k, l] - cy[k, l]
                 ey[k, l] = v
                 need |= abs(v) > 1e-14 * (1.0 + abs(ry[k, l]))
-        _gx(V, contact, e, dx, m, cz)
+        _gx(V, contact, e, n_pair, dx, m, cz)
         _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         for r in range(n):
             for l in range(LANES):
@@ -706,12 +731,12 @@ def _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc
             break
         # the same system with right-hand side (ex, ey, ez)
         _apply(ez, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
-        _gtz(V, contact, e, tr2, m, gz)
+        _gtz(V, contact, e, n_pair, tr2, m, gz)
         for k in range(N):
             for l in range(LANES):
                 rhs[k, l] = ex[k, l] + gz[k, l]
         _kkt(pos, Dinv, cc, M6, av, den, margin, rhs, ey, cx, cy, u, rho, w6, tmp)
-        _gx(V, contact, e, cx, m, cz)
+        _gx(V, contact, e, n_pair, cx, m, cz)
         _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         for r in range(n):
             for l in range(LANES):
@@ -863,7 +888,7 @@ def _lost(x, s, z, n_lin, n_soc, it, act, status, iters):
 
 
 @njit(**_JIT)
-def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
+def _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
            Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a, dz_a, tl,
            nl_, wsn):
     """CVXOPT's start: minimise ½gᵀPg + qᵀg + c_t t + ½‖Gx − h‖² s.t. A g = b (W = I), i.e. the
@@ -871,9 +896,9 @@ def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi
     m = pos.shape[0]
     n = n_lin + 3 * n_soc
     gz = wsn[2]
-    _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+    _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
             delta, M6, av, den, cu, ok)
-    _gtz(V, contact, e, h, m, gz)
+    _gtz(V, contact, e, n_pair, h, m, gz)
     for i in range(m):
         for a in range(3):
             for l in range(LANES):
@@ -885,9 +910,9 @@ def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi
             ry[k, l] = b[k, l]
     t[:] = 0.0
     wbz[:] = 0.0
-    _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6,
+    _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc, M6,
                av, den, margin, rx, ry, t, wbz, REFINE, x, y, ds_a, dz_a, wsn)
-    _gx(V, contact, e, x, m, s)
+    _gx(V, contact, e, n_pair, x, m, s)
     for r in range(n):
         for l in range(LANES):
             s[r, l] = h[r, l] - s[r, l]
@@ -899,7 +924,7 @@ def _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi
 
 
 @njit(**_JIT)
-def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_sign, tol,
+def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
                  tol_inf, max_iter, reg, x, y, s, z, status, iters):
     """LANES problems (C) at once: x = (g, t), y, s, z hold the last iterates; status and
     iterations per lane."""
@@ -931,14 +956,14 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
     tr, tr2, gz, tmp = wsn[0], wsn[1], wsn[2], wsn[11]
     status[:] = UNKNOWN
     iters[:] = 0
-    _start(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
+    _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
            Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a, dz_a, tl,
            nl_, wsn)
     _grasp_gram(pos, AA, ok)
     _scales(q, b, h, c_t, bn, hn, cn)
     act[:] = ok
     for it in range(max_iter):
-        _residuals(P, q, pos, b, V, h, contact, e, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
+        _residuals(P, q, pos, b, V, h, contact, e, n_pair, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
                    nrm)
         # (only once some running lane has bᵀy + hᵀz < 0 or hᵀz < 0: a certificate in sight)
         far[0, :] = 0.0
@@ -953,7 +978,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
             return
         _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tr)
         ok[:] = True
-        _factor(P, V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
+        _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
                 delta, M6, av, den, cu, ok)
         for r in range(n):
             for l in range(L):
@@ -966,7 +991,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
         for r in range(n):
             for l in range(L):
                 t[r, l] = -lam[r, l]
-        _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
+        _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, 0, dxa, dya, ds_a, dz_a, wsn)
         a2[:] = 1.0
         _max_step(lam, ds_a, n_lin, n_soc, a2)
@@ -979,7 +1004,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
             if act[l]:
                 small = min(small, nrm[3, l])
         refine = REFINE if small < REFINE_GAP else 0
-        _direction(V, contact, e, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
+        _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, refine, dx, dy, ds_t, dz_t, wsn)
         alpha[:] = np.inf
         _max_step(lam, ds_t, n_lin, n_soc, alpha)
@@ -997,11 +1022,11 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_si
 
 
 @njit(**_JIT)
-def _solve_all(P, q, pos, b, V, h, contact, e, n_lin, n_soc, c_t, margin, t_sign, tol,
+def _solve_all(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
                tol_inf, max_iter, reg, X, Y, S, Z, status, iters):
     """Every group of LANES problems (inputs and outputs with the group first, lane last)."""
     for k in range(b.shape[0]):
-        _solve_group(P[k], q[k], pos[k], b[k], V[k], h[k], contact, e, n_lin, n_soc, c_t, margin,
+        _solve_group(P[k], q[k], pos[k], b[k], V[k], h[k], contact, e, n_pair, n_lin, n_soc, c_t, margin,
                      t_sign, tol, tol_inf, max_iter, reg, X[k], Y[k], S[k], Z[k], status[k],
                      iters[k])
 
@@ -1050,7 +1075,8 @@ def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_ite
     _solve_all(_lanes(prob.P, B, G), _lanes(prob.q, B, G), _lanes(prob.positions, B, G),
                _lanes(prob.b, B, G), _lanes(prob.V, B, G), _lanes(prob.h, B, G),
                np.ascontiguousarray(prob.contact, dtype=np.int64),
-               np.ascontiguousarray(prob.e, dtype=float), int(prob.n_lin), int(prob.n_soc),
+               np.ascontiguousarray(prob.e, dtype=float), int(prob.n_pair), int(prob.n_lin),
+               int(prob.n_soc),
                float(prob.c_t), bool(prob.margin), t_sign, float(tol), float(tol_inf),
                int(max_iter), float(reg), X, Y, S, Z, status, iters)
     Xb = _unlanes(X, B)
