@@ -307,7 +307,9 @@ def _timed(fn, repeats):
 def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed: int = 0) -> list:
     """Rows of the long-form table for one (problem, m, B)."""
     arrays = fa.examples.random_arrays(B, feet=m, seed=seed)
-    _ours(fa.examples.random_arrays(min(B, 64), feet=m, seed=seed + 1), problem)   # JIT caches
+    # warm-up on other stances of the same size: JIT caches and every code path (the dense
+    # second try, the polish) loaded, so that "fresh" measures new stances, not a new process
+    _ours(fa.examples.random_arrays(B, feet=m, seed=seed + 1), problem)
     fresh_t, _ = _timed(lambda: _ours(arrays, problem), 1)
     t_raw, ref = _timed(lambda: _ours(arrays, problem), repeats)
     batch = fa.StanceBatch.from_arrays(**arrays)

@@ -54,6 +54,10 @@ TOL_QUAD, TOL_MARGIN = 1e-11, 1e-10
 #: contracts by δ/(λmin(Dᵢ) + δ), λmin ≥ 1), larger for the LP (P = 0, λmin(Dᵢ) → 0; below
 #: 1e-11 up to a tenth of random LPs stall before the tolerance — measured, see the tests).
 REG_QUAD, REG_MARGIN = 1e-14, 1e-11
+#: Its iteration cap: random stances converge in 7–15 iterations (≤ 23 seen in 3200); a lane
+#: still running at 30 is stalled and goes to the dense path — waiting longer holds its
+#: 31 lane-mates (one stalled LP lane made a 100-stance batch 2.5× slower at 60).
+MAX_ITER = 30
 #: Free contacts whose positions lie within this fraction of their spread from one line
 #: leave A rank-deficient (the fast path hands them to the declarative one).
 COLLINEAR_RTOL = 1e-9
@@ -189,7 +193,7 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
     res = _cipm.solve(prob, tol=TOL_MARGIN if prob.margin else TOL_QUAD,
-                      reg=REG_MARGIN if prob.margin else REG_QUAD)
+                      reg=REG_MARGIN if prob.margin else REG_QUAD, max_iter=MAX_ITER)
     rank_ok = spans_equilibrium(batch.positions)
     free_forces = res.g * batch.sigma[:, None, None]
     opt = (res.status == _cipm.OPTIMAL) & rank_ok
