@@ -294,6 +294,18 @@ def _ours(arrays, problem):
     return cs
 
 
+def _warm_second_tries(problem: str, m: int) -> None:
+    """Load the kernels of the paths a few stances take (the dense IPM and its polish), which
+    a warm-up set need not have touched: their first load is a cost of the process, not of
+    a fresh sequence."""
+    from forcealloc.formulations import _fast
+
+    friction, objective = {"qp_pyramid": ("pyramid", "quad"), "socp_cone": ("cone", "quad"),
+                           "lp_pyramid": ("pyramid", "margin")}[problem]
+    batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(4, feet=m, seed=99))
+    _fast._solve_reduced(batch, friction, objective, {})
+
+
 def _timed(fn, repeats):
     times, out = [], None
     with _no_gc():
@@ -310,6 +322,7 @@ def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed:
     # warm-up on other stances of the same size: JIT caches and every code path (the dense
     # second try, the polish) loaded, so that "fresh" measures new stances, not a new process
     _ours(fa.examples.random_arrays(B, feet=m, seed=seed + 1), problem)
+    _warm_second_tries(problem, m)
     fresh_t, _ = _timed(lambda: _ours(arrays, problem), 1)
     t_raw, ref = _timed(lambda: _ours(arrays, problem), repeats)
     batch = fa.StanceBatch.from_arrays(**arrays)
