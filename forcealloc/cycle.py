@@ -24,8 +24,9 @@ Backends (``backend=``)
 ``"cvxpy"`` — the reference: every sample through :func:`forcealloc.solve` (the declarative
     formulation, one compiled problem per shape).
 ``"fast"`` — the method's batch function (``MethodSpec.batch``): the samples are grouped by
-    structure (:func:`forcealloc.batch.group`) and each group is solved at once — numpy closed
-    forms, or the batched interior-point method of ``formulations/_ipm.py`` for the LP, QP
+    structure (:func:`forcealloc.batch.group`; an array batch from ``StanceBatch.from_arrays``
+    is one group already) and each group is solved at once — numpy/numba closed forms, or the
+    structured interior-point method of :mod:`forcealloc.conic.contact_ipm` for the LP, QP
     and SOCP.  Every ``optimal`` answer passes the same truthfulness check as ``solve``
     (:func:`forcealloc.batch.verify`); samples the fast path cannot certify (rank-deficient
     contacts, no convergence, unboundedness) are solved on the reference path, so no status
