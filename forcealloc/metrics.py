@@ -325,7 +325,8 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     Parameters
     ----------
     cycle:
-        A :class:`~forcealloc.GaitCycle` or a sequence of stances.
+        A :class:`~forcealloc.GaitCycle`, a sequence of stances or an array batch
+        (``StanceBatch.from_arrays``).
     methods:
         Registry names (default: every registered method).  Methods that do not apply to the
         cycle (level-ground methods on tilted stances, too few contacts at some sample) are
@@ -341,7 +342,9 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     """
     import pandas as pd
 
-    stances = cycle.stances if isinstance(cycle, GaitCycle) else list(cycle)
+    from .batch import StanceBatch
+
+    stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
     if methods is None:
         methods = method_names()
     if isinstance(methods, str) or not isinstance(methods, Iterable):

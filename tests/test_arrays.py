@@ -164,3 +164,13 @@ def test_bad_arrays_raise_problem_errors_that_say_where(kwargs, match):
     args.update(kwargs)
     with pytest.raises(fa.ProblemError, match=match):
         fa.StanceBatch.from_arrays(args.pop("positions"), args.pop("mu"), args.pop("load"), **args)
+
+
+def test_compare_and_walkable_mu_take_an_array_batch():
+    arrays = fa.examples.random_arrays(8, seed=6)
+    batch = fa.StanceBatch.from_arrays(**arrays)
+    stances = list(batch.stances)                      # the same stances as objects
+    ours = fa.compare(batch, methods=["qp_pyramid", "lp_pyramid"]).set_index("method")
+    ref = fa.compare(stances, methods=["qp_pyramid", "lp_pyramid"]).set_index("method")
+    for col in ("required_mu", "walkable_mu", "min_normal", "solved", "violations"):
+        np.testing.assert_allclose(ours[col].astype(float), ref[col].astype(float), rtol=1e-9)
