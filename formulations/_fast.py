@@ -56,7 +56,7 @@ TOL_QUAD, TOL_MARGIN = 1e-11, 1e-10
 REG_QUAD, REG_MARGIN = 1e-14, 1e-11
 #: Its iteration cap: random stances converge in 7–15 iterations (≤ 23 seen in 3200); a lane
 #: still running at 30 is stalled and goes to the dense path — waiting longer holds its
-#: 31 lane-mates (one stalled LP lane made a 100-stance batch 2.5× slower at 60).
+#: lane-mates (one stalled LP lane made a 100-stance batch 2.5× slower at 60).
 MAX_ITER = 30
 #: Free contacts whose positions lie within this fraction of their spread from one line
 #: leave A rank-deficient (the fast path hands them to the declarative one).

@@ -80,8 +80,11 @@ __all__ = ["ContactQP", "ContactResult", "solve", "OPTIMAL", "INFEASIBLE", "UNKN
 
 OPTIMAL, INFEASIBLE, UNKNOWN = 0, 1, 2
 
-#: Problems advanced together, one per SIMD lane (every loop's innermost index).
-LANES = 32
+#: Problems advanced together, one per SIMD lane (every loop's innermost index).  Measured
+#: per stance at 4 / 8 feet (QP): 8 lanes 20.6 / 40.1 µs, 16: 19.5 / 38.5, 32: 14.7 / 26.4,
+#: 64: 11.6 / 21.4, 128: 13.0 / 24.0 — longer loops amortise their overhead until the
+#: group's arrays leave the caches (and a group waits for its slowest lane).
+LANES = 64
 
 #: Most iterative-refinement steps per Newton solve (corrector and start) …
 REFINE = 4
