@@ -400,6 +400,18 @@ def _chol6_solve(L, b, x):
             x[i, l] /= L[i, i, l]
 
 
+@njit(inline="always", **_JIT)
+def _rank1(D, i, V, r, f, l):
+    """Dᵢ += f VᵣVᵣᵀ (lower triangle) in lane l."""
+    v0, v1, v2 = V[r, 0, l] * f, V[r, 1, l] * f, V[r, 2, l] * f
+    D[i, 0, 0, l] += v0 * V[r, 0, l]
+    D[i, 1, 0, l] += v1 * V[r, 0, l]
+    D[i, 1, 1, l] += v1 * V[r, 1, l]
+    D[i, 2, 0, l] += v2 * V[r, 0, l]
+    D[i, 2, 1, l] += v2 * V[r, 1, l]
+    D[i, 2, 2, l] += v2 * V[r, 2, l]
+
+
 @njit(**_JIT)
 def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
             delta, M6, av, den, cu, ok):
@@ -417,26 +429,12 @@ def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos
     for k in range(n_pair):                   # ± pairs: one rank-one term, both weights
         i = contact[k]
         for l in range(LANES):
-            f = wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l]
-            v0, v1, v2 = V[k, 0, l] * f, V[k, 1, l] * f, V[k, 2, l] * f
-            D[i, 0, 0, l] += v0 * V[k, 0, l]
-            D[i, 1, 0, l] += v1 * V[k, 0, l]
-            D[i, 1, 1, l] += v1 * V[k, 1, l]
-            D[i, 2, 0, l] += v2 * V[k, 0, l]
-            D[i, 2, 1, l] += v2 * V[k, 1, l]
-            D[i, 2, 2, l] += v2 * V[k, 2, l]
+            _rank1(D, i, V, k, wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l], l)
     for r in range(2 * n_pair, n_lin):
         i, er = contact[r], e[r]
         if i >= 0:
             for l in range(LANES):
-                f = wi[r, l] * wi[r, l]
-                v0, v1, v2 = V[r, 0, l] * f, V[r, 1, l] * f, V[r, 2, l] * f
-                D[i, 0, 0, l] += v0 * V[r, 0, l]
-                D[i, 1, 0, l] += v1 * V[r, 0, l]
-                D[i, 1, 1, l] += v1 * V[r, 1, l]
-                D[i, 2, 0, l] += v2 * V[r, 0, l]
-                D[i, 2, 1, l] += v2 * V[r, 1, l]
-                D[i, 2, 2, l] += v2 * V[r, 2, l]
+                _rank1(D, i, V, r, wi[r, l] * wi[r, l], l)
             if er != 0.0:                     # rows with the margin t only
                 for l in range(LANES):
                     f = er * wi[r, l] * wi[r, l]
