@@ -428,9 +428,13 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
     """
     import pandas as pd
 
+    todo = [(n, f) for n, f in REPRODUCTIONS if not only or any(o.lower() in n.lower() for o in only)]
+    if not todo:
+        names = "; ".join(n for n, _ in REPRODUCTIONS)
+        raise fa.ProblemError(f"reproduce: --only {' '.join(only)} matches no reproduction; "
+                              f"the names are: {names}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    todo = [(n, f) for n, f in REPRODUCTIONS if not only or any(o.lower() in n.lower() for o in only)]
     bar = Progress(len(todo), enabled=progress)
     files: list[Path] = []
     verdicts: list[Verdict] = []

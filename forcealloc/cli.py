@@ -30,7 +30,9 @@ def _cmd_methods(args: argparse.Namespace) -> int:
     df = fa.methods()
     cols = ["name", "kind", "backend", "default_solver", "friction", "reference"]
     if args.markdown:
-        print(df[cols].to_markdown(index=False) if hasattr(df, "to_markdown") else df[cols])
+        from forcealloc.benchmarks.harness import markdown   # no tabulate needed
+
+        print(markdown(df[cols]))
     else:
         with pd.option_context("display.max_colwidth", 80, "display.width", 200):
             print(df[cols].to_string(index=False))
@@ -200,7 +202,32 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return args.func(args)
+    return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The sub-command, its failures as one line on stderr: ``forcealloc: error: …`` with exit
+    status 2 for bad input (ProblemError, an unknown method), 1 for a run that failed (another
+    ForceAllocError, an OS error), 130 for Ctrl-C."""
+    from forcealloc.errors import ForceAllocError, MethodNotFound, ProblemError
+
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("forcealloc: interrupted", file=sys.stderr)
+        return 130
+    except (ProblemError, MethodNotFound) as exc:
+        print(f"forcealloc: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except (ForceAllocError, OSError) as exc:
+        print(f"forcealloc: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    """The exception's message on one line (KeyError quotes its message: unquoted here)."""
+    text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+    return " ".join(str(text).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover
