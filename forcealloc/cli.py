@@ -22,6 +22,53 @@ import sys
 __all__ = ["main"]
 
 
+def _number(lo: float | None = None, hi: float | None = None, *, integer: bool = False,
+            lo_open: bool = False):
+    """An argparse type: a finite number (an integer with ``integer``) in [lo, hi] (lo
+    excluded with ``lo_open``), checked when the command line is parsed."""
+    def parse(text: str):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if integer else 'a number'}")
+        if not integer and v != v or v in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise argparse.ArgumentTypeError(f"{text} must be {'>' if lo_open else '>='} {lo:g}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+        return v
+    return parse
+
+
+def _writable_file(path: str) -> None:
+    """Fail before any work if ``path`` cannot be written (its folder missing or a file)."""
+    from pathlib import Path
+
+    from forcealloc.errors import ProblemError
+
+    p = Path(path)
+    if p.is_dir():
+        raise ProblemError(f"--out {path} is a folder; give a file name")
+    if not p.parent.is_dir():
+        raise ProblemError(f"--out {path}: folder {p.parent} does not exist")
+
+
+def _writable_folder(path: str) -> None:
+    from pathlib import Path
+
+    from forcealloc.errors import ProblemError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ProblemError(f"--out {path} is a file; give a folder")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ProblemError(f"--out {path}: {parent} is a file, not a folder")
+            break
+
+
 def _cmd_methods(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -68,6 +115,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     from forcealloc.benchmarks.reproduce import reproduce
 
+    _writable_folder(args.out)
+
     df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only)
     with pd.option_context("display.max_colwidth", 60, "display.width", 220):
         print(df[["figure", "quantity", "paper", "ours", "verdict"]].to_string(index=False))
@@ -81,6 +130,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from forcealloc.benchmarks import solve_time
+
+    _writable_folder(args.out)
 
     if args.peers:
         from forcealloc.benchmarks import peers
@@ -104,18 +155,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     import forcealloc as fa
 
+    if args.out:
+        _writable_file(args.out)
+
     if args.robot in ("go1", "solo12"):
         gait = args.gait or "crawl"
         make = fa.examples.urdf_crawl if gait == "crawl" else fa.examples.urdf_trot
-        cycle = make(args.robot, samples=args.samples or 80)
+        cycle = make(args.robot, samples=args.samples if args.samples is not None else 80)
     elif args.robot == "chen":
         if args.gait not in (None, "crawl"):
             raise SystemExit("the chen robot walks the crawl gait (--gait crawl)")
-        cycle = fa.examples.chen_crawl(args.case, samples=args.samples or 200)
+        cycle = fa.examples.chen_crawl(args.case, samples=args.samples if args.samples is not None else 200)
     else:
         if args.gait not in (None, "wave"):
             raise SystemExit("the jung_baek robot walks the wave gait (--gait wave)")
-        cycle = fa.examples.jung_baek_wave(args.speed, args.duty_factor, samples=args.samples or 240)
+        cycle = fa.examples.jung_baek_wave(args.speed, args.duty_factor,
+                                           samples=args.samples if args.samples is not None else 240)
     methods = args.methods or None
     df = fa.compare(cycle, methods=methods, walkable=not args.no_walkable)
     with pd.option_context("display.width", 250, "display.max_columns", 30):
@@ -132,6 +187,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from forcealloc.studies import bind, load_config
 
     fn, grid, options = load_config(args.config)
+    _writable_file(args.out)
     client = None
     if args.scheduler:
         from dask.distributed import Client
@@ -150,48 +206,77 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+_SWEEP_EXAMPLE = """Example: forcealloc sweep study.toml --out results.parquet
+with study.toml:
+
+    study = "walkable_mu_crawl"
+    [grid]
+    case = ["I", "II"]
+    method = ["qp_pyramid", "socp_cone"]
+    [options]
+    samples = 60
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ``forcealloc`` console script with ``argv`` (default: sys.argv); the exit status."""
-    parser = argparse.ArgumentParser(prog="forcealloc", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="forcealloc",
+        description="Optimal foot-force distribution for legged robots: reproduce the papers, "
+                    "compare the methods over a gait cycle, run parameter sweeps, benchmark.",
+        epilog="Example: forcealloc reproduce --quick   (forcealloc COMMAND --help for each)")
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")
-    p = sub.add_parser("reproduce", help="regenerate the papers' figures and tables (the main job)")
+    p = sub.add_parser("reproduce", help="regenerate the papers' figures and tables (the main job)", description="Regenerate Chen et al.'s and Jung & Baek's figures and tables with ours beside theirs, and REPORT.md with a verdict and its reason for each.",
+                       epilog='Example: forcealloc reproduce --quick --out reproduce-out')
     p.add_argument("--out", default="reproduce-out", help="output folder (default reproduce-out)")
     p.add_argument("--quick", action="store_true", help="coarse samples and sweeps (about a minute)")
     p.add_argument("--only", nargs="*", help="run only reproductions whose name contains these")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_reproduce)
-    p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle")
+    p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle", description='The comparison table (optimality, continuity, friction, time) of the methods over one gait cycle of a built-in robot.',
+                       epilog='Example: forcealloc compare --robot jung_baek --speed 1.2 --methods qp_pyramid socp_cone')
     p.add_argument("--robot", choices=["chen", "jung_baek", "go1", "solo12"], default="chen")
     p.add_argument("--gait", choices=["crawl", "wave", "trot"], default=None)
     p.add_argument("--case", default="II", help="Chen's load case: I, II or fig5")
-    p.add_argument("--speed", type=float, default=1.6, help="wave gait body speed [m/s]")
-    p.add_argument("--duty-factor", type=float, default=2 / 3, help="wave gait duty factor")
-    p.add_argument("--samples", type=int, default=None)
+    p.add_argument("--speed", type=_number(0.0, 10.0), default=1.6, help="wave gait body speed [m/s]")
+    p.add_argument("--duty-factor", type=_number(0.0, 1.0, lo_open=True), default=2 / 3,
+                   help="wave gait duty factor in (0, 1]")
+    p.add_argument("--samples", type=_number(2, integer=True), default=None,
+                   help="samples per cycle (≥ 2; default per robot)")
     p.add_argument("--methods", nargs="*", help="registry names (default: all applicable)")
     p.add_argument("--no-walkable", action="store_true", help="skip the walkable-μ bisection")
     p.add_argument("--out", default=None, help="also write the table as CSV")
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser("sweep", help="run a parameter study from a TOML file (serially or on Dask)")
+    p = sub.add_parser("sweep", help="run a parameter study from a TOML file (serially or on Dask)", description='Run a built-in parameter study (forcealloc.studies: walkable_mu_wave, walkable_mu_crawl) from a TOML file, serially or on a Dask cluster; --resume keeps the points already written.',
+                       epilog=_SWEEP_EXAMPLE,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="study file (TOML), see forcealloc.studies")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--out", default="results.parquet", help="results file (parquet)")
     p.add_argument("--resume", action="store_true", help="keep points already written, compute the rest")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd_sweep)
-    p = sub.add_parser("bench", help="time per stance of every fast path against the CVXPY path")
-    p.add_argument("--samples", type=int, default=1000, help="stances in the random sequence (1000)")
-    p.add_argument("--repeats", type=int, default=15, help="timed calls of the fast path (15)")
+    p = sub.add_parser("bench", help="time per stance of every fast path against the CVXPY path", description='Time per stance of every fast path beside the CVXPY path (or, with --peers, beside DAQP, CasADi, quadprog, OSQP, Clarabel and QOCO), in one run.',
+                       epilog='Example: forcealloc bench --peers --out bench-out')
+    p.add_argument("--samples", type=_number(1, integer=True), default=1000,
+                   help="stances in the random sequence (1000)")
+    p.add_argument("--repeats", type=_number(1, integer=True), default=15,
+                   help="timed calls of the fast path (15)")
     p.add_argument("--methods", nargs="*", help="methods to time (default: all with a fast path)")
-    p.add_argument("--out", default="benchmarks/results", help="where to write the tables")
+    p.add_argument("--out", default="bench-out",
+                   help="folder for the tables (default bench-out; benchmarks/results refreshes "
+                        "the committed ones)")
     p.add_argument("--peers", action="store_true",
                    help="time lp/qp/socp from raw arrays beside DAQP, CasADi, quadprog, OSQP, "
                         "Clarabel, QOCO (the [bench] extra), m = 4…32, B = 10…10000")
     p.set_defaults(func=_cmd_bench)
-    p = sub.add_parser("methods", help="list the registered force-distribution methods")
+    p = sub.add_parser("methods", help="list the registered force-distribution methods", description='The registered force-distribution methods (name, kind, backend, default solver, friction model, reference).',
+                       epilog='Example: forcealloc methods --markdown')
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.set_defaults(func=_cmd_methods)
-    p = sub.add_parser("solve-demo", help="solve one four-foot stance with every method")
+    p = sub.add_parser("solve-demo", help="solve one four-foot stance with every method", description='Solve one level four-foot stance with every method, one line each.',
+                       epilog='Example: forcealloc solve-demo')
     p.set_defaults(func=_cmd_solve_demo)
     args = parser.parse_args(argv)
     if args.version:

@@ -67,8 +67,12 @@ def load_config(path: str | Path):
     p = Path(path)
     if not p.exists():
         raise ProblemError(f"sweep config {p} does not exist")
+    if not p.is_file():
+        raise ProblemError(f"sweep config {p} is not a file (give the study's .toml file)")
     try:
-        cfg = tomllib.loads(p.read_text())
+        cfg = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ProblemError(f"{p} is not a text (UTF-8) TOML file") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{p} is not valid TOML: {exc}") from exc
     name = cfg.get("study")
@@ -78,6 +82,9 @@ def load_config(path: str | Path):
     if not isinstance(grid, dict) or not grid:
         raise ProblemError(f"{p}: a [grid] table of parameter lists is required")
     options = cfg.get("options", {})
+    if not isinstance(options, dict):
+        raise ProblemError(f"{p}: options must be a table ([options] key = value), got "
+                           f"{type(options).__name__}")
     return STUDIES[name], grid, options
 
 

@@ -16,6 +16,8 @@ def _run(*args, timeout=300):
 
 @pytest.mark.parametrize("args,status,words", [
     (["compare", "--case", "Z"], 2, "case must be one of"),
+    (["compare", "--out", "/nonexistent-dir/x.csv", "--methods", "pseudo_inverse"], 2,
+     "does not exist"),
     (["compare", "--methods", "bogus"], 2, "unknown method 'bogus'"),
     (["reproduce", "--only", "nomatch"], 2, "matches no reproduction"),
     (["sweep", "/nonexistent/study.toml"], 2, "does not exist"),
@@ -29,11 +31,15 @@ def test_failures_are_one_line_with_an_exit_status(args, status, words, tmp_path
     assert "Traceback" not in proc.stderr
 
 
-def test_an_os_error_of_a_run_is_one_line_with_status_1(tmp_path):
+def test_output_paths_are_checked_before_work_and_os_errors_are_status_1(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     proc = _run("reproduce", "--only", "Chen Fig. 5", "--quick", "--no-progress",
                 "--out", str(blocker / "sub"))
+    assert proc.returncode == 2 and "is a file, not a folder" in proc.stderr, proc.stderr
+    # an OS error the checks cannot foresee (/proc refuses new folders): one line, status 1
+    proc = _run("reproduce", "--only", "Chen Fig. 5", "--quick", "--no-progress",
+                "--out", "/proc/forcealloc-test")
     assert proc.returncode == 1, proc.stderr
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("forcealloc: error: ") and "Traceback" not in proc.stderr
@@ -45,3 +51,39 @@ def test_methods_markdown_needs_no_tabulate():
     lines = proc.stdout.strip().splitlines()
     assert lines[0].startswith("| name | kind |") and lines[1].startswith("|---|")
     assert any("| socp_cone |" in line for line in lines)
+
+
+@pytest.mark.parametrize("args,words", [
+    (["compare", "--speed", "nan"], "not a finite number"),
+    (["compare", "--duty-factor", "5"], "must be <= 1"),
+    (["compare", "--samples", "-5"], "must be >= 2"),
+    (["compare", "--samples", "0"], "must be >= 2"),
+    (["bench", "--samples", "0"], "must be >= 1"),
+])
+def test_numbers_are_checked_when_parsed(args, words):
+    proc = _run(*args)
+    assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("content,words", [
+    (b"\x00\x01\xff\xfe", "not"),
+    (b'study = "walkable_mu_crawl"\noptions = 5\n[grid]\ncase = ["I"]\n', "options must be a table"),
+])
+def test_bad_sweep_configs_are_one_line(tmp_path, content, words):
+    cfg = tmp_path / "study.toml"
+    cfg.write_bytes(content)
+    for target in (cfg, tmp_path):                     # the file, and a folder given instead
+        proc = _run("sweep", str(target), "--out", str(tmp_path / "r.parquet"))
+        assert proc.returncode == 2, proc.stderr
+        err = proc.stderr.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("forcealloc: error: ")
+    assert words in _run("sweep", str(cfg)).stderr
+
+
+def test_help_has_a_description_and_an_example_per_command():
+    top = _run("--help").stdout
+    assert "Example:" in top and "``" not in top
+    for cmd in ("reproduce", "compare", "sweep", "bench", "methods", "solve-demo"):
+        out = _run(cmd, "--help").stdout
+        assert "Example:" in out, cmd
+    assert "[grid]" in _run("sweep", "--help").stdout
