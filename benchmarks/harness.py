@@ -172,7 +172,9 @@ class Progress:
         if not self.enabled:
             return
         done = int(self.width * self.n / max(self.total, 1))
-        sys.stderr.write(f"\r[{'#' * done}{'.' * (self.width - done)}] {self.n}/{self.total} {label[:48]:<48}")
+        line = f"[{'#' * done}{'.' * (self.width - done)}] {self.n}/{self.total} {label[:48]:<48}"
+        if sys.stderr.isatty():
+            sys.stderr.write("\r" + line + ("\n" if self.n >= self.total else ""))
+        else:                                   # a log file: one line per step, not \r runs
+            sys.stderr.write(line.rstrip() + "\n")
         sys.stderr.flush()
-        if self.n >= self.total:
-            sys.stderr.write("\n")

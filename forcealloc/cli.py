@@ -192,7 +192,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.scheduler:
         from dask.distributed import Client
 
-        client = Client(args.scheduler)
+        client = Client(args.scheduler, timeout=10)      # unreachable: an OSError in 10 s
     try:
         table = fa.sweep(bind(fn, options), grid, client=client, progress=not args.no_progress,
                          out=args.out, resume=args.resume)
@@ -203,6 +203,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(table.to_string(index=False))
     failed = int((table["error"] != "").sum())
     print(f"\n{len(table)} points, {failed} with errors; results in {args.out}")
+    if failed:
+        print(f"forcealloc: {failed} of {len(table)} points failed (their errors are in the "
+              "table's 'error' column)", file=sys.stderr)
+        return 1
     return 0
 
 

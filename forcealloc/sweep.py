@@ -81,11 +81,13 @@ class _Bar:
         if self.enabled:
             w = 30
             k = int(w * self.done / max(self.total, 1))
-            sys.stderr.write(f"\rsweep [{'#' * k}{'.' * (w - k)}] {self.done}/{self.total} "
-                             f"{time.perf_counter() - self.t0:6.1f} s")
+            line = (f"sweep [{'#' * k}{'.' * (w - k)}] {self.done}/{self.total} "
+                    f"{time.perf_counter() - self.t0:6.1f} s")
+            if sys.stderr.isatty():
+                sys.stderr.write("\r" + line + ("\n" if self.done >= self.total else ""))
+            else:                               # a log file: one line per update
+                sys.stderr.write(line + "\n")
             sys.stderr.flush()
-            if self.done >= self.total:
-                sys.stderr.write("\n")
 
 
 def _parts_dir(out: Path) -> Path:

@@ -87,3 +87,14 @@ def test_help_has_a_description_and_an_example_per_command():
         out = _run(cmd, "--help").stdout
         assert "Example:" in out, cmd
     assert "[grid]" in _run("sweep", "--help").stdout
+
+
+def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path):
+    cfg = tmp_path / "study.toml"
+    cfg.write_text('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\n'
+                   'method = ["qp_pyramid", "bogus"]\n[options]\nsamples = 20\n')
+    proc = _run("sweep", str(cfg), "--out", str(tmp_path / "r.parquet"))
+    assert proc.returncode == 1, proc.stderr
+    assert "1 of 2 points failed" in proc.stderr
+    assert "\r" not in proc.stderr                     # stderr is a file here, not a terminal
+    assert sum(line.startswith("sweep [") for line in proc.stderr.splitlines()) >= 1
