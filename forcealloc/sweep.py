@@ -9,17 +9,26 @@ values, then what ``fn`` returned (a dict), then ``error`` (empty when it succee
   task whose worker dies is retried (``retries``), and a point that still fails is reported in
   its row — never dropped.  An exception raised *by fn* is not retried: it is the point's
   answer (``error`` = its type and message).
-* With ``out=`` every finished chunk is written at once (``<out>.parts/part-NNNNN.parquet``)
-  and the whole table is consolidated into ``out`` at the end; ``resume=True`` reads the parts
-  already written and evaluates only the points that are missing, so an interrupted sweep
-  loses nothing and recomputes nothing.
+* With ``out=`` every finished chunk is written at once, atomically (a temporary file, then a
+  rename), as ``<out>.parts/part-<first point>-<points>-<digest>.parquet`` — named by the grid
+  points it holds, so no part ever overwrites another — and the whole table is consolidated
+  into ``out`` at the end; ``resume=True`` reads the parts already written and evaluates only
+  the points that are missing: an interrupted or killed sweep loses nothing and recomputes
+  nothing, and a damaged part (zero bytes, truncated, unreadable, left half-written) is
+  deleted and its points computed again.
+* Results of mixed types: a result column that is not a number (or missing) at every point
+  is stored as text everywhere (``str`` of each value), so any mix consolidates.
+* A chunk whose worker dies after every retry is retried point by point, so only the point
+  that kills its worker is reported as failed, not its chunk-mates.
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -95,13 +104,69 @@ def _parts_dir(out: Path) -> Path:
 
 
 def _read_parts(out: Path):
+    """The rows of the parts already written; damaged parts and temporary leftovers are
+    deleted (their points are computed again)."""
     import pandas as pd
 
     d = _parts_dir(out)
-    files = sorted(d.glob("part-*.parquet")) if d.exists() else []
-    if not files:
-        return pd.DataFrame(), 0
-    return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True), len(files)
+    if not d.exists():
+        return pd.DataFrame()
+    for tmp in d.glob("*.tmp"):
+        tmp.unlink()
+    frames = []
+    for f in sorted(d.glob("part-*.parquet")):
+        try:
+            frames.append(pd.read_parquet(f))
+        except Exception:  # noqa: BLE001 - any unreadable part is recomputed
+            f.unlink()
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _part_name(indices: list[int]) -> str:
+    """``part-<first>-<count>-<digest>.parquet``: unique for the set of grid points held."""
+    digest = hashlib.sha1(",".join(map(str, sorted(indices))).encode()).hexdigest()[:10]
+    return f"part-{min(indices):07d}-{len(indices):05d}-{digest}.parquet"
+
+
+def _textual(df, names: list[str]):
+    """Result columns that are not numbers (or missing) everywhere become text everywhere."""
+    import pandas as pd
+
+    for c in df.columns:
+        if c in names or c == "error":
+            continue
+        col = df[c]
+        if col.dtype == object:
+            numeric = col.map(lambda v: v is None or (isinstance(v, (int, float, np_number()))
+                                                      and not isinstance(v, bool)))
+            if not numeric.all():
+                df[c] = col.map(lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v))
+                                else str(v))
+            else:
+                df[c] = pd.to_numeric(col)
+    return df
+
+
+def np_number():
+    import numpy as np
+
+    return np.number
+
+
+def _write_part(parts: Path, batch: list[tuple[int, dict]]) -> None:
+    """One finished chunk, atomically: a temporary file renamed into place."""
+    import pandas as pd
+
+    name = _part_name([i for i, _ in batch])
+    rows = [{k: (str(v) if isinstance(v, (dict, list, tuple)) else v) for k, v in r.items()}
+            for _, r in batch]
+    df = pd.DataFrame(rows)
+    for c in df.columns:                       # one type per column within a part
+        if df[c].dtype == object and df[c].map(type).nunique() > 1:
+            df[c] = df[c].map(lambda v: "" if v is None else str(v))
+    tmp = parts / (name + ".tmp")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, parts / name)
 
 
 def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]], client=None,
@@ -147,13 +212,12 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     names = list(grid)
     out_path = Path(out) if out is not None else None
     done_rows = pd.DataFrame()
-    n_parts = 0
     if out_path is not None:
         parts = _parts_dir(out_path)
         if resume:
-            done_rows, n_parts = _read_parts(out_path)
+            done_rows = _read_parts(out_path)
         elif parts.exists():
-            for f in parts.glob("part-*.parquet"):
+            for f in itertools.chain(parts.glob("part-*.parquet"), parts.glob("*.tmp")):
                 f.unlink()
         parts.mkdir(parents=True, exist_ok=True)
     done_keys = set()
@@ -165,13 +229,10 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     results: dict[int, dict] = {}
 
     def record(batch: list[tuple[int, dict]]):
-        nonlocal n_parts
         for i, row in batch:
             results[i] = row
         if out_path is not None and batch:
-            pd.DataFrame([r for _, r in batch]).to_parquet(
-                _parts_dir(out_path) / f"part-{n_parts:05d}.parquet", index=False)
-            n_parts += 1
+            _write_part(_parts_dir(out_path), batch)
         bar.update(len(batch))
 
     if client is None:
@@ -189,8 +250,11 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     cols = names + [c for c in table.columns if c not in names and c not in ("error", "seconds")] + ["error", "seconds"]
     table = table[[c for c in cols if c in table.columns]]
     table["error"] = table["error"].fillna("")
+    table = _textual(table, names)
     if out_path is not None:
-        table.to_parquet(out_path, index=False)
+        tmp = out_path.with_name(out_path.name + ".tmp")
+        table.to_parquet(tmp, index=False)
+        os.replace(tmp, out_path)
     return table
 
 
@@ -221,6 +285,11 @@ def record_distributed(client, fn, todo, chunk, retries, record):
             rows = fut.result()
             record(list(zip([i for i, _ in b], rows)))
         except Exception as exc:  # worker died after every retry, or the task could not run
+            if len(b) > 1:        # point by point: only the point that kills its worker fails
+                for single in ([x] for x in b):
+                    submit(single)
+                    ac.add(list(pending)[-1])
+                continue
             msg = f"worker failure after {retries} retries: {type(exc).__name__}: {exc}"
             record([(i, {**p, "error": msg, "seconds": math.nan}) for i, p in b])
         nxt = next(it, None)

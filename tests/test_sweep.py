@@ -88,7 +88,7 @@ def test_resume_recomputes_nothing_already_written(tmp_path):
     grid = {"x": list(range(6)), "log": [str(log)]}
     with pytest.raises(Interrupt):
         fa.sweep(interrupted_at, {**grid, "stop": [3]}, progress=False, out=out)
-    written = fa.sweep.__globals__["_read_parts"](out)[0]
+    written = fa.sweep.__globals__["_read_parts"](out)
     assert sorted(written.x) == [0, 1, 2]                       # partial results are on disk
     calls_before = log.read_text().split()
     df = fa.sweep(counted, grid, progress=False, out=out, resume=True)
@@ -125,3 +125,93 @@ def test_bad_grid_and_config(tmp_path):
     bad.write_text('study = "nope"\n[grid]\nx = [1]\n')
     with pytest.raises(fa.ProblemError, match="study must be one of"):
         load_config(bad)
+
+
+def mixed(x):
+    return {"value": "text" if x == 1 else x * 0.5, "count": x}
+
+
+def test_damaged_parts_are_recomputed_and_nothing_else(tmp_path):
+    log = tmp_path / "calls.log"
+    out = tmp_path / "res.parquet"
+    grid = {"x": list(range(8)), "log": [str(log)]}
+    clean = fa.sweep(counted, grid, progress=False, out=out, chunk=2)
+    parts = sorted((tmp_path / "res.parquet.parts").glob("part-*.parquet"))
+    assert len(parts) == 4 and len({p.name for p in parts}) == 4
+    held = [pd.read_parquet(p).x.tolist() for p in parts]
+    parts[0].write_bytes(b"")                                    # zero bytes
+    parts[1].write_bytes(parts[1].read_bytes()[: len(parts[1].read_bytes()) // 2])  # truncated
+    (parts[0].parent / "part-junk.parquet.tmp").write_bytes(b"half-written")
+    before = len(log.read_text().split())
+    df = fa.sweep(counted, grid, progress=False, out=out, resume=True, chunk=2)
+    again = sorted(map(int, log.read_text().split()[before:]))
+    assert again == sorted(held[0] + held[1])                    # exactly the damaged points
+    pd.testing.assert_frame_equal(df.drop(columns="seconds"), clean.drop(columns="seconds"))
+    assert not list(parts[0].parent.glob("*.tmp"))
+
+
+def test_results_of_mixed_types_consolidate_as_text(tmp_path):
+    out = tmp_path / "mixed.parquet"
+    df = fa.sweep(mixed, {"x": [0, 1, 2, 3]}, progress=False, out=out, chunk=1)
+    assert df.value.tolist() == ["0.0", "text", "1.0", "1.5"]   # one rule: text everywhere
+    assert df["count"].tolist() == [0, 1, 2, 3]
+    again = fa.sweep(mixed, {"x": [0, 1, 2, 3]}, progress=False, out=out, resume=True)
+    pd.testing.assert_frame_equal(again.drop(columns="seconds"), df.drop(columns="seconds"))
+
+
+@pytest.mark.parametrize("after_parts", [3, 25])
+def test_a_killed_sweep_resumes_to_the_clean_table(tmp_path, after_parts):
+    """SIGKILL in the middle of a sweep (parts being written), a damaged part on top: the
+    resumed table equals a clean run's."""
+    import signal
+    import time
+
+    log = tmp_path / "calls.log"
+    out = tmp_path / "killed.parquet"
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path.parent)!r}); "
+            "import forcealloc as fa; from test_sweep_helpers import slow_counted; "
+            f"fa.sweep(slow_counted, {{'x': list(range(60)), 'log': [{str(log)!r}]}}, "
+            f"progress=False, out={str(out)!r}, chunk=1)")
+    helpers = tmp_path.parent / "test_sweep_helpers.py"
+    helpers.write_text("import json, time\n\ndef slow_counted(x, log):\n    time.sleep(0.03)\n"
+                       "    with open(log, 'a') as fh:\n        fh.write(json.dumps(x) + '\\n')\n"
+                       "    return {'square': x * x}\n")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    parts_dir = tmp_path / "killed.parquet.parts"
+    t0 = time.time()
+    while len(list(parts_dir.glob("part-*.parquet"))) < after_parts and time.time() - t0 < 120:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)                  # in the middle of writing parts
+    proc.wait()
+    parts = sorted(parts_dir.glob("part-*.parquet"))
+    assert after_parts <= len(parts) < 60
+    parts[-1].write_bytes(parts[-1].read_bytes()[:7])     # and one part damaged on top
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("test_sweep_helpers", helpers)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["test_sweep_helpers"] = mod
+    spec.loader.exec_module(mod)
+    df = fa.sweep(mod.slow_counted, {"x": list(range(60)), "log": [str(log)]}, progress=False,
+                  out=out, resume=True, chunk=1)
+    assert df.x.tolist() == list(range(60)) and df.square.tolist() == [x * x for x in range(60)]
+    assert (df.error == "").all()
+    assert pd.read_parquet(out).x.tolist() == list(range(60))
+
+
+def kills_its_worker(x):
+    import os
+
+    if x == 4:
+        os._exit(1)                      # the worker process dies, as a segfault would
+    return {"double": 2 * x}
+
+
+def test_only_the_point_that_kills_its_worker_fails(client):
+    df = fa.sweep(kills_its_worker, {"x": list(range(6))}, client=client, progress=False,
+                  chunk=3, retries=0)
+    assert df.x.tolist() == list(range(6))
+    bad = df.error != ""
+    assert bad.tolist() == [x == 4 for x in range(6)]             # chunk-mates 3 and 5 succeed
+    assert "worker failure" in df.error[4]
+    assert df.double[~bad].tolist() == [0, 2, 4, 6, 10]
