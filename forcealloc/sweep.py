@@ -130,27 +130,22 @@ def _part_name(indices: list[int]) -> str:
 
 def _textual(df, names: list[str]):
     """Result columns that are not numbers (or missing) everywhere become text everywhere."""
+    import numpy as np
     import pandas as pd
 
+    def is_number(v) -> bool:
+        return v is None or (isinstance(v, (int, float, np.number)) and not isinstance(v, bool))
+
     for c in df.columns:
-        if c in names or c == "error":
+        if c in names or c == "error" or df[c].dtype != object:
             continue
         col = df[c]
-        if col.dtype == object:
-            numeric = col.map(lambda v: v is None or (isinstance(v, (int, float, np_number()))
-                                                      and not isinstance(v, bool)))
-            if not numeric.all():
-                df[c] = col.map(lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v))
-                                else str(v))
-            else:
-                df[c] = pd.to_numeric(col)
+        if col.map(is_number).all():
+            df[c] = pd.to_numeric(col)
+        else:
+            df[c] = col.map(lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v))
+                            else str(v))
     return df
-
-
-def np_number():
-    import numpy as np
-
-    return np.number
 
 
 def _write_part(parts: Path, batch: list[tuple[int, dict]]) -> None:
