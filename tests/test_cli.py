@@ -98,3 +98,51 @@ def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path)
     assert "1 of 2 points failed" in proc.stderr
     assert "\r" not in proc.stderr                     # stderr is a file here, not a terminal
     assert sum(line.startswith("sweep [") for line in proc.stderr.splitlines()) >= 1
+
+
+@pytest.mark.parametrize("content,words", [
+    ('study = "nope"\n[grid]\nx = [1]\n', "study must be one of"),
+    ('study = "walkable_mu_crawl"\n', "[grid] table"),
+    ('study = "walkable_mu_crawl"\n[grid\n', "not valid TOML"),
+])
+def test_config_errors_are_usage_errors(tmp_path, content, words):
+    cfg = tmp_path / "study.toml"
+    cfg.write_text(content)
+    proc = _run("sweep", str(cfg), "--out", str(tmp_path / "r.parquet"))
+    assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_compare_out_naming_a_folder_fails_before_work(tmp_path):
+    proc = _run("compare", "--out", str(tmp_path), "--methods", "pseudo_inverse")
+    assert proc.returncode == 2 and "is a folder" in proc.stderr
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path):
+    cfg = tmp_path / "study.toml"
+    cfg.write_text('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\nmethod = ["qp_pyramid"]\n')
+    proc = _run("sweep", str(cfg), "--scheduler", "tcp://127.0.0.1:9", "--out",
+                str(tmp_path / "r.parquet"), timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("forcealloc: error: ")
+    assert "Traceback" not in proc.stderr
+
+
+def test_ctrl_c_is_one_line_and_status_130(tmp_path):
+    import signal
+    import time
+
+    cfg = tmp_path / "study.toml"
+    cfg.write_text('study = "walkable_mu_crawl"\n[grid]\ncase = ["I", "II", "fig5"]\n'
+                   'method = ["compact_dual_lp", "jung_baek_opt", "socp_cone"]\n')
+    proc = subprocess.Popen([sys.executable, "-m", "forcealloc.cli", "sweep", str(cfg), "--out",
+                             str(tmp_path / "r.parquet"), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parts = tmp_path / "r.parquet.parts"
+    t0 = time.time()
+    while not parts.exists() and time.time() - t0 < 120:   # the sweep has started
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["forcealloc: interrupted"]
