@@ -15,7 +15,10 @@ values, then what ``fn`` returned (a dict), then ``error`` (empty when it succee
   into ``out`` at the end; ``resume=True`` reads the parts already written and evaluates only
   the points that are missing: an interrupted or killed sweep loses nothing and recomputes
   nothing, and a damaged part (zero bytes, truncated, unreadable, left half-written) is
-  deleted and its points computed again.
+  deleted and its points computed again.  ``manifest.json`` in the parts folder records the
+  grid of the latest run (parameters, number of points, a digest of the points); the parts
+  themselves are matched to grid points by their values, so a resume with a changed grid
+  keeps what still belongs to it.
 * Results of mixed types: a result column that is not a number (or missing) at every point
   is stored as text everywhere (``str`` of each value), so any mix consolidates.
 * A chunk whose worker dies after every retry is retried point by point, so only the point
@@ -122,6 +125,13 @@ def _read_parts(out: Path):
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
+def _manifest(grid, points) -> dict:
+    """What the parts of a sweep belong to: the grid's parameters, its points and a digest."""
+    keys = [_key(p) for p in points]
+    return {"parameters": list(grid), "points": len(points),
+            "digest": hashlib.sha1("\n".join(keys).encode()).hexdigest()}
+
+
 def _part_name(indices: list[int]) -> str:
     """``part-<first>-<count>-<digest>.parquet``: unique for the set of grid points held."""
     digest = hashlib.sha1(",".join(map(str, sorted(indices))).encode()).hexdigest()[:10]
@@ -209,12 +219,16 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     done_rows = pd.DataFrame()
     if out_path is not None:
         parts = _parts_dir(out_path)
+        manifest = _manifest(grid, points)
         if resume:
             done_rows = _read_parts(out_path)
         elif parts.exists():
             for f in itertools.chain(parts.glob("part-*.parquet"), parts.glob("*.tmp")):
                 f.unlink()
         parts.mkdir(parents=True, exist_ok=True)
+        tmp = parts / "manifest.json.tmp"
+        tmp.write_text(json.dumps(manifest, indent=1))
+        os.replace(tmp, parts / "manifest.json")
     done_keys = set()
     if len(done_rows):
         done_keys = {_key({k: r[k] for k in names}) for r in done_rows.to_dict("records")}
@@ -253,6 +267,11 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     return table
 
 
+def _failed(batch, retries, exc) -> list[tuple[int, dict]]:
+    msg = f"worker failure after {retries} retries: {type(exc).__name__}: {exc}"
+    return [(i, {**p, "error": msg, "seconds": math.nan}) for i, p in batch]
+
+
 def record_distributed(client, fn, todo, chunk, retries, record):
     """Submit ``todo`` in chunks with bounded in-flight tasks; report worker failures as rows."""
     from dask.distributed import as_completed
@@ -280,13 +299,16 @@ def record_distributed(client, fn, todo, chunk, retries, record):
             rows = fut.result()
             record(list(zip([i for i, _ in b], rows)))
         except Exception as exc:  # worker died after every retry, or the task could not run
-            if len(b) > 1:        # point by point: only the point that kills its worker fails
+            if len(b) == 1:
+                record(_failed(b, retries, exc))
+            else:                 # point by point, one at a time: only the killing point fails
                 for single in ([x] for x in b):
-                    submit(single)
-                    ac.add(list(pending)[-1])
-                continue
-            msg = f"worker failure after {retries} retries: {type(exc).__name__}: {exc}"
-            record([(i, {**p, "error": msg, "seconds": math.nan}) for i, p in b])
+                    f1 = client.submit(_evaluate_chunk, fn, [single[0][1]], retries=retries,
+                                       pure=False)
+                    try:
+                        record(list(zip([single[0][0]], f1.result())))
+                    except Exception as exc1:  # noqa: BLE001 - this point kills its worker
+                        record(_failed(single, retries, exc1))
         nxt = next(it, None)
         if nxt is not None:
             submit(nxt)

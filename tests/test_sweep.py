@@ -215,3 +215,11 @@ def test_only_the_point_that_kills_its_worker_fails(client):
     assert bad.tolist() == [x == 4 for x in range(6)]             # chunk-mates 3 and 5 succeed
     assert "worker failure" in df.error[4]
     assert df.double[~bad].tolist() == [0, 2, 4, 6, 10]
+
+
+def test_the_manifest_records_the_grid(tmp_path):
+    out = tmp_path / "r.parquet"
+    log = tmp_path / "calls.log"
+    fa.sweep(counted, {"x": [1, 2], "log": [str(log)]}, progress=False, out=out)
+    manifest = json.loads((tmp_path / "r.parquet.parts" / "manifest.json").read_text())
+    assert manifest["parameters"] == ["x", "log"] and manifest["points"] == 2
