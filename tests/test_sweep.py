@@ -159,7 +159,7 @@ def test_results_of_mixed_types_consolidate_as_text(tmp_path):
     pd.testing.assert_frame_equal(again.drop(columns="seconds"), df.drop(columns="seconds"))
 
 
-@pytest.mark.parametrize("after_parts", [3, 25])
+@pytest.mark.parametrize("after_parts", [3, 17, 41])
 def test_a_killed_sweep_resumes_to_the_clean_table(tmp_path, after_parts):
     """SIGKILL in the middle of a sweep (parts being written), a damaged part on top: the
     resumed table equals a clean run's."""
@@ -192,11 +192,12 @@ def test_a_killed_sweep_resumes_to_the_clean_table(tmp_path, after_parts):
     mod = importlib.util.module_from_spec(spec)
     sys.modules["test_sweep_helpers"] = mod
     spec.loader.exec_module(mod)
-    df = fa.sweep(mod.slow_counted, {"x": list(range(60)), "log": [str(log)]}, progress=False,
-                  out=out, resume=True, chunk=1)
-    assert df.x.tolist() == list(range(60)) and df.square.tolist() == [x * x for x in range(60)]
-    assert (df.error == "").all()
-    assert pd.read_parquet(out).x.tolist() == list(range(60))
+    grid = {"x": list(range(60)), "log": [str(log)]}
+    df = fa.sweep(mod.slow_counted, grid, progress=False, out=out, resume=True, chunk=1)
+    clean = fa.sweep(mod.slow_counted, grid, progress=False, out=tmp_path / "clean.parquet")
+    pd.testing.assert_frame_equal(df.drop(columns="seconds"), clean.drop(columns="seconds"))
+    pd.testing.assert_frame_equal(pd.read_parquet(out).drop(columns="seconds"),
+                                  clean.drop(columns="seconds"))
 
 
 def kills_its_worker(x):
