@@ -186,20 +186,25 @@ def _gtz(V, contact, e, n_pair, z, m, out):
                 out[3 * m, l] += er * z[r, l]
 
 
+@njit(inline="always", **_JIT)
+def _add_wrench(out, l, px, py, pz, fx, fy, fz):
+    """out[:, l] += (f, p × f): the wrench of force f at point p."""
+    out[0, l] += fx
+    out[1, l] += fy
+    out[2, l] += fz
+    out[3, l] += py * fz - pz * fy
+    out[4, l] += pz * fx - px * fz
+    out[5, l] += px * fy - py * fx
+
+
 @njit(**_JIT)
 def _ax(pos, x, m, out):
     """out = A g = (Σ gᵢ, Σ pᵢ × gᵢ)."""
     out[:] = 0.0
     for i in range(m):
         for l in range(LANES):
-            fx, fy, fz = x[3 * i, l], x[3 * i + 1, l], x[3 * i + 2, l]
-            px, py, pz = pos[i, 0, l], pos[i, 1, l], pos[i, 2, l]
-            out[0, l] += fx
-            out[1, l] += fy
-            out[2, l] += fz
-            out[3, l] += py * fz - pz * fy
-            out[4, l] += pz * fx - px * fz
-            out[5, l] += px * fy - py * fx
+            _add_wrench(out, l, pos[i, 0, l], pos[i, 1, l], pos[i, 2, l],
+                        x[3 * i, l], x[3 * i + 1, l], x[3 * i + 2, l])
 
 
 @njit(**_JIT)
@@ -532,12 +537,7 @@ def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos
                 u0 = x00 * c0 + x01 * c1 + x02 * c2
                 u1 = x01 * c0 + x11 * c1 + x12 * c2
                 u2 = x02 * c0 + x12 * c1 + x22 * c2
-                av[0, l] += u0
-                av[1, l] += u1
-                av[2, l] += u2
-                av[3, l] += py * u2 - pz * u1
-                av[4, l] += pz * u0 - px * u2
-                av[5, l] += px * u1 - py * u0
+                _add_wrench(av, l, px, py, pz, u0, u1, u2)
                 cu[i, 0, l], cu[i, 1, l], cu[i, 2, l] = u0, u1, u2
                 # β's share of the regularisation and of Pᵢ (see below)
                 pu0 = P[i, 0, 0, l] * u0 + P[i, 0, 1, l] * u1 + P[i, 0, 2, l] * u2
