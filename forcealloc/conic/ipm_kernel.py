@@ -310,6 +310,17 @@ def _normal_matrix(P, G, n_lin, n_soc, w, w0, w1, eta, reg, M):
 
 
 @njit(cache=True, fastmath=_FM)
+def _minus_gtv(Gt, v, rhs):
+    """rhs −= Gᵀ v (Gt = Gᵀ, k × n), each entry accumulated in row order."""
+    k, n = Gt.shape
+    for i in range(k):
+        acc = rhs[i]
+        for r in range(n):
+            acc -= Gt[i, r] * v[r]
+        rhs[i] = acc
+
+
+@njit(cache=True, fastmath=_FM)
 def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
                rhs, du, ds, dz, cu, tmp, tmp2):
     """The Newton direction for the complementarity right-hand side λ∘t (scaled):
@@ -321,10 +332,8 @@ def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
         tmp[r] = t[r] - wbz[r]
     _apply(tmp, tmp2, n_lin, n_soc, w, w0, w1, eta, True)
     for i in range(k):
-        acc = -rx[i]
-        for r in range(n):
-            acc -= Gt[i, r] * tmp2[r]
-        rhs[i] = acc
+        rhs[i] = -rx[i]
+    _minus_gtv(Gt, tmp2, rhs)
     _chol_solve(M, rhs, du, k)
     _wi_g(G, du, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)       # tmp2 = W⁻¹ G du
     for r in range(n):
@@ -337,9 +346,8 @@ def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
             acc = -rx[i]
             for j in range(k):
                 acc -= P[i, j] * du[j]
-            for r in range(n):
-                acc -= Gt[i, r] * tmp2[r]
             rhs[i] = acc
+        _minus_gtv(Gt, tmp2, rhs)
         _chol_solve(M, rhs, cu, k)
         _wi_g(G, cu, tmp, tmp2, n_lin, n_soc, w, w0, w1, eta)    # tmp2 = W⁻¹ G cu
         for i in range(k):
