@@ -158,17 +158,15 @@ def _textual(df, names: list[str]):
     return df
 
 
-def _write_part(parts: Path, batch: list[tuple[int, dict]]) -> None:
-    """One finished chunk, atomically: a temporary file renamed into place."""
+def _write_part(parts: Path, batch: list[tuple[int, dict]], names: list[str]) -> None:
+    """One finished chunk, atomically: a temporary file renamed into place (results of mixed
+    types as text, the rule of the consolidated table)."""
     import pandas as pd
 
     name = _part_name([i for i, _ in batch])
     rows = [{k: (str(v) if isinstance(v, (dict, list, tuple)) else v) for k, v in r.items()}
             for _, r in batch]
-    df = pd.DataFrame(rows)
-    for c in df.columns:                       # one type per column within a part
-        if df[c].dtype == object and df[c].map(type).nunique() > 1:
-            df[c] = df[c].map(lambda v: "" if v is None else str(v))
+    df = _textual(pd.DataFrame(rows), names)
     tmp = parts / (name + ".tmp")
     df.to_parquet(tmp, index=False)
     os.replace(tmp, parts / name)
@@ -241,7 +239,7 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
         for i, row in batch:
             results[i] = row
         if out_path is not None and batch:
-            _write_part(_parts_dir(out_path), batch)
+            _write_part(_parts_dir(out_path), batch, names)
         bar.update(len(batch))
 
     if client is None:
