@@ -208,42 +208,6 @@ def _all_optimal(cycle, method, solver, options) -> bool:
     return solve_cycle(cycle, method, solver, stop_on_failure=True, **options).ok
 
 
-def _fast_evaluator(cycle, spec, solver, options):
-    """μ ↦ is every sample optimal at ground friction μ, for a method whose cycle solve takes
-    the fast path with independent samples: the stances are grouped and packed once and each μ
-    only replaces the batches' μ (no re-validated stances, no re-grouping); what the fast path
-    hands back is solved by :func:`forcealloc.solve` at that μ — the statuses
-    :func:`solve_cycle` would give.  None where this does not apply (chained samples, the δ
-    blend, no fast path)."""
-    from . import batch as B
-    from .cycle import _as_cycle, _groups, _plan
-    from .solve import solve
-
-    stances, _, _, _, gc = _as_cycle(cycle)
-    plan = _plan(spec, gc, solver, "auto", "auto", False, True, options)
-    if not plan.use_fast or plan.use_delta or plan.use_prev:
-        return None
-    groups = _groups(stances, gc, spec.batch_by_contacts(plan.options))
-
-    def all_optimal(mu: float) -> bool:
-        for grp in groups:
-            g = grp.with_mu(mu)
-            res = spec.batch(g, plan.options)
-            st = np.asarray(res.status, dtype=object).copy()
-            opt = st == "optimal"
-            if opt.any():
-                st[opt & ~B.verify(g, res.forces, spec.friction, spec.enforces)] = B.FALLBACK
-            if np.any((st != "optimal") & (st != B.FALLBACK)):
-                return False
-            for r in np.flatnonzero(st == B.FALLBACK):
-                sol = solve(g.stances[r], method=spec.name, solver=plan.solver, **plan.options)
-                if sol.status != "optimal":
-                    return False
-        return True
-
-    return all_optimal
-
-
 def _takes_mu(spec) -> bool:
     return "friction" in spec.enforces and spec.friction != "none"
 
@@ -255,9 +219,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     For a method that takes μ: bisection on μ (every foot the same) between
     :data:`MU_FLOOR` and :data:`MU_CAP`, re-solving the whole cycle (continuity schemes
     included) at each step, to relative width ``rtol``; the reported value is the smallest
-    μ found to work (for a method whose cycle takes the fast path with independent samples,
-    each step is one batched solve of the packed samples with μ replaced, no stance rebuilt).
-    For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  ``solution``: the method's CycleSolution on this cycle, if already
+    μ found to work (on the fast path each step is one batched solve; an array batch is
+    re-solved with μ replaced, no stance built or packed again).  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  ``solution``: the method's CycleSolution on this cycle, if already
     computed (saves a solve for methods that ignore μ)."""
     spec = get_method(method)
     solver = _args.solver_name(solver, "walkable_mu")
@@ -269,8 +232,9 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     if not _takes_mu(spec):
         cs = solution if solution is not None else solve_cycle(cycle, method, solver, **options)
         return _required_mu(_CycleData(cs, True)) if cs.ok else math.inf
-    works = _fast_evaluator(cycle, spec, solver, options) or (
-        lambda mu: _all_optimal(_with_mu(cycle, mu), method, solver, options))
+    def works(mu: float) -> bool:
+        return _all_optimal(_with_mu(cycle, mu), method, solver, options)
+
     hi = min(_cycle_mu(cycle), MU_CAP)
     while not works(hi):
         if hi >= MU_CAP:

@@ -118,15 +118,10 @@ def test_objective_gap_has_the_sign_and_size_of_the_extra_effort():
 
 
 @pytest.mark.parametrize("method", ["lp_pyramid", "socp_cone", "chen_reduced_qp"])
-def test_walkable_mu_batched_steps_equal_the_generic_bisection(method, monkeypatch):
-    """The fast-path evaluator (packed once, μ replaced per step) and re-solving the cycle at
-    each μ give the same walkable μ, on stance lists and on array batches."""
-    from forcealloc import metrics as M
-
-    cycles = [fa.examples.random_sequence(20, seed=4, level=True),
-              fa.StanceBatch.from_arrays(**fa.examples.random_arrays(20, seed=5))]
-    fast = [fa.walkable_mu(c, method) for c in cycles]
-    monkeypatch.setattr(M, "_fast_evaluator", lambda *a: None)
-    slow = [fa.walkable_mu(c, method) for c in cycles]
-    assert fast == slow
-    assert all(0 < v < 10 for v in fast)
+def test_walkable_mu_of_an_array_batch_equals_that_of_its_stances(method):
+    """The bisection on an array batch (μ replaced in the packed arrays) and on the same
+    stances as objects (each re-validated at every μ) give the same walkable μ."""
+    for seed in (4, 5):
+        batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(20, seed=seed))
+        assert fa.walkable_mu(batch, method) == fa.walkable_mu(list(batch.stances), method)
+        assert 0 < fa.walkable_mu(batch, method) < 10
