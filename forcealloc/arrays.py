@@ -270,6 +270,11 @@ class ArrayStances(Sequence):
         data = dict(self._data, mu=np.full_like(self._data["mu"], mu))
         return ArrayStances(data, self._rows)
 
+    def torque_maps(self) -> np.ndarray | None:
+        """(len, m, k, 3) every contact's torque map T (limited or not), or None if none given."""
+        T = self._data["torque_map"]
+        return None if T is None else T[self._rows]
+
     def take(self, rows) -> "ArrayStances":
         """The stances at ``rows`` (positions in this sequence)."""
         return ArrayStances(self._data, self._rows[np.asarray(rows, dtype=int)], self._cache)

@@ -280,22 +280,26 @@ def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
 
 
 def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
-           enforces: Sequence[str], *, rtol: float = FEASIBILITY_RTOL) -> np.ndarray:
+           enforces: Sequence[str], *, rtol: float = FEASIBILITY_RTOL,
+           equilibrium: bool = True) -> np.ndarray:
     """(B,) True where (B, m, 3) free-contact forces pass :func:`forcealloc.solve`'s check: finite, the
-    equilibrium residual and the violations of ``enforces`` (friction model ``friction`` on
-    the free contacts) within ``rtol`` σ (default 1e-6, the truthfulness tolerance) — the
-    same formulas as :func:`forcealloc.solution.violations`."""
+    equilibrium residual (unless ``equilibrium=False``: a soft-equilibrium method) and the
+    violations of ``enforces`` (friction model ``friction`` on the free contacts) within
+    ``rtol`` σ (default 1e-6, the truthfulness tolerance) — the same formulas as
+    :func:`forcealloc.solution.violations`."""
     tol = rtol * batch.sigma
     ok = np.all(np.isfinite(F), axis=(1, 2))
     with np.errstate(invalid="ignore"):
-        ok &= residual(batch, F) <= tol
+        if equilibrium:
+            ok &= residual(batch, F) <= tol
         worst = np.full(batch.B, -np.inf)
         if not {"friction", "normal_min", "normal_max", "torque"} & set(enforces):
             return ok
         ft1, ft2, fn = local_forces(batch, F)
         if "friction" in enforces:
-            if friction == "pyramid":
-                v = np.maximum(np.abs(ft1), np.abs(ft2)) - batch.mu / math.sqrt(2.0) * fn
+            if friction in ("pyramid", "outer_pyramid"):
+                c = batch.mu / math.sqrt(2.0) if friction == "pyramid" else batch.mu
+                v = np.maximum(np.abs(ft1), np.abs(ft2)) - c * fn
             else:
                 v = np.hypot(ft1, ft2) - batch.mu * fn
             worst = np.maximum(worst, v.max(axis=1))

@@ -370,7 +370,7 @@ def _batchable(spec, solver, options, use_prev) -> str:
     """'' when the fast path can run, else why not."""
     if spec.batch is None:
         return f"method {spec.name!r} has no fast path"
-    if use_prev:
+    if use_prev and spec.batch_chain is None:
         return "'previous' continuity chains the samples (each needs the last one's forces)"
     if solver is not None and str(solver) != spec.batch_solver:
         return (f"solver={solver!r} was asked for; the fast path runs {spec.batch_solver!r} "
@@ -400,8 +400,9 @@ def _groups(stances: list[Stance], gc: GaitCycle | None, by_contacts: bool):
     return cache[key][0]
 
 
-def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
-    """Run the method's batch function over the stances (module docstring).
+def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None, chained=False):
+    """Run the method's batch function over the stances (module docstring); ``chained``: the
+    samples are chained, solved in order by ``spec.batch_chain`` in one call.
 
     Returns (forces (T, L, 3), status (T,) with FALLBACK where the reference path must
     solve, objective (T,), per-sample data for the lazy Solutions, wall time per sample)."""
@@ -418,12 +419,16 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
     contact_leg = np.argsort(~support, axis=1, kind="stable")
     # an objective that couples free and fixed forces: batch only identical contact sets then
     by_contacts = spec.batch_by_contacts(options)
-    for grp in _groups(stances, gc, by_contacts):
-        res = spec.batch(grp, options)
+    groups = _groups(stances, gc, by_contacts)
+    results = (spec.batch_chain(groups, support, contact_leg, options) if chained
+               else [spec.batch(grp, options) for grp in groups])
+    enforced, exact = spec.enforced(options), spec.equilibrium == "exact"
+    for grp, res in zip(groups, results):
         st = np.asarray(res.status, dtype=object).copy()
         opt = st == "optimal"
         if opt.any():
-            st[opt & ~B.verify(grp, res.forces, spec.friction, spec.enforces)] = B.FALLBACK
+            st[opt & ~B.verify(grp, res.forces, spec.friction, enforced,
+                               equilibrium=exact)] = B.FALLBACK
         idx = grp.index
         done = st != B.FALLBACK
         rows = idx[done]
@@ -442,7 +447,7 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None):
     return forces, status, objective, parts, wall
 
 
-def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
+def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list, options=None):
     """Fill ``items`` (Solutions of fallback samples already in place) with the fast samples'
     Solutions, built through :func:`forcealloc.solve.solution_from_raw` like any solve's."""
     from . import batch as B
@@ -466,7 +471,7 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list):
                             float(res.objective[r]), res.solver, math.nan,
                             res.message(r) if st[r] != "optimal" else "", ext)
             sol = solution_from_raw(stance, spec, raw, time.perf_counter(), strict=False,
-                          diagnose=diagnose)
+                                    diagnose=diagnose, options=options)
             items[k] = replace(sol, wall_time=wall, solve_time=wall)
     return tuple(items)
 
@@ -546,7 +551,8 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
     from .batch import FALLBACK
 
     spec = plan.spec
-    forces, status, objective, parts, fast_wall = _fast(stances, support, spec, plan.options, gc)
+    forces, status, objective, parts, fast_wall = _fast(stances, support, spec, plan.options, gc,
+                                                        chained=plan.use_prev)
     Tn = len(stances)
     run = _Run(forces, status, objective, np.full(Tn, np.nan), np.full(Tn, np.nan), None, Tn)
     for grp, res, _ in parts:
@@ -561,8 +567,12 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
         run.n = int(bad[0]) + 1 if bad.size else Tn
     for k in np.flatnonzero(todo[:run.n]):
         run.fallback.append(int(k))
-        sol = solve(stances[k], method=spec.name, solver=plan.solver, diagnose=plan.diagnose,
-                    **plan.options)
+        s = stances[k]
+        if plan.use_prev:             # chained: the previous sample's forces, as solved
+            s = s.replace(previous=(np.nan_to_num(run.forces[k - 1][np.flatnonzero(support[k])])
+                                    if k > 0 else None))
+        sol = solve(s, method=spec.name, solver=plan.solver, diagnose=plan.diagnose,
+                    **(plan.options if k > 0 or not plan.use_prev else spec.unchained(plan.options)))
         sol.extras["backend"] = "cvxpy"          # handed back by the fast path
         items[k] = sol
         run.record(k, sol, np.flatnonzero(support[k]))
@@ -570,7 +580,7 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
             run.n = int(k) + 1
             break
     run.items = functools.partial(_lazy_solutions, parts, spec, plan.diagnose, fast_wall,
-                                  items[:run.n])
+                                  items[:run.n], plan.options)
     return run
 
 

@@ -10,14 +10,18 @@ What inf and NaN mean — each one thing only:
 * **inf** — *no friction coefficient works*: a loaded foot pulls (f_n ≤ 0 with a load on
   it: ``required_mu``), or the method fails at some sample for every μ up to
   :data:`MU_CAP` (``walkable_mu``).
-* **NaN** — *not computed*: no sample was solved (nothing to measure), or the column was
-  not asked for (``walkable=False``).
+* **NaN** — *not computed*: no sample was solved (nothing to measure), the column was
+  not asked for (``walkable=False``), or it is not defined for the method (``walkable_mu``
+  of a soft-equilibrium method, which returns forces at every μ by tracking the load
+  instead of balancing it: its ``residual_max`` says how well).
 
 A foot carrying no more than the truthfulness tolerance (10⁻⁶ of the stance's force scale)
 is unloaded: its friction ratio is 0, not the ratio of two numerical zeros.  So
 ``required_mu`` and ``walkable_mu`` of one row cannot contradict each other: for a method
 that ignores μ they are equal when every sample is solved (and both inf when a foot pulls);
-for a method that takes μ both are ≤ the cycle's own μ when every sample is solved there.
+for a method that takes μ both are ≤ the cycle's own μ when every sample is solved there
+(≤ √2 μ for ``required_mu`` of a method with the outer pyramid, whose corners leave the
+cone; ``required_mu`` and ``violations`` are always measured on the exact cone).
 
 The definitions are in :data:`METRICS`; ``fa.metrics.describe()`` prints them as a table.
 """
@@ -72,6 +76,7 @@ class _CycleData:
         fn = cs.normal_forces[self.ok][cs.support[self.ok]]
         self.normals = [float(np.min(fn))] if fn.size else []
         self.violations = int(cs.violation_counts[self.ok].sum())
+        self.residuals = cs.residuals[self.ok]
 
 
 def _required_mu(d: _CycleData) -> float:
@@ -124,7 +129,12 @@ METRICS: tuple[Metric, ...] = (
            "smallest ground μ (every foot) at which the method is optimal at every sample: "
            f"bisection on μ in [{MU_FLOOR:g}, {MU_CAP:g}] for methods that take μ (a cycle "
            f"walkable at {MU_FLOOR:g} is reported as {MU_FLOOR:g}), = required_mu for methods "
-           "that ignore μ; inf: no μ up to the cap works; NaN: not computed", scope="compare"),
+           "that ignore μ; inf: no μ up to the cap works; NaN: not computed (or a soft-"
+           "equilibrium method, optimal at every μ)", scope="compare"),
+    Metric("residual_max", "N or N·m",
+           "largest equilibrium residual ‖A G + W‖∞ over solved samples: ≤ 1e-6 of the force "
+           "scale for exact-equilibrium methods, the wrench error of a soft-equilibrium one",
+           fn=lambda d: float(np.max(d.residuals)) if d.residuals.size else math.nan),
     Metric("min_normal", "N", "smallest normal force over solved samples and feet (< 0: a foot pulls)",
            fn=lambda d: float(min(d.normals)) if d.normals else math.nan),
     Metric("violations", "count",
@@ -154,7 +164,7 @@ METRICS: tuple[Metric, ...] = (
 )
 
 #: Identity columns of the comparison table, before the metrics.
-ID_COLUMNS = ("method", "kind", "friction_model", "backend", "fallback")
+ID_COLUMNS = ("method", "kind", "friction_model", "equilibrium", "backend", "fallback")
 
 
 def describe():
@@ -220,7 +230,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     :data:`MU_FLOOR` and :data:`MU_CAP`, re-solving the whole cycle (continuity schemes
     included) at each step, to relative width ``rtol``; the reported value is the smallest
     μ found to work (on the fast path each step is one batched solve; an array batch is
-    re-solved with μ replaced, no stance built or packed again).  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  ``solution``: the method's CycleSolution on this cycle, if already
+    re-solved with μ replaced, no stance built or packed again).  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
+    soft-equilibrium method (``MethodSpec.equilibrium``), which is optimal at every μ.  ``solution``: the method's CycleSolution on this cycle, if already
     computed (saves a solve for methods that ignore μ)."""
     spec = get_method(method)
     solver = _args.solver_name(solver, "walkable_mu")
@@ -229,6 +240,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
         raise ProblemError(f"walkable_mu: solution must be the CycleSolution of {spec.name!r} on this "
                            f"cycle (from fa.solve_cycle), or None; got {type(solution).__name__}")
     spec.check_options(options)
+    if spec.equilibrium == "soft":        # optimal at every μ: the question has no answer
+        return math.nan
     if not _takes_mu(spec):
         cs = solution if solution is not None else solve_cycle(cycle, method, solver, **options)
         return _required_mu(_CycleData(cs, True)) if cs.ok else math.inf
@@ -259,6 +272,12 @@ def _notes(spec, row, mu0: float) -> str:
     if spec.friction == "pyramid":
         notes.append("inscribed pyramid: mu/sqrt(2) per tangential axis, so up to sqrt(2) x the "
                      "friction of the exact cone")
+    elif spec.friction == "outer_pyramid":
+        notes.append("outer pyramid: mu per tangential axis, its corners need up to sqrt(2) mu "
+                     "on the exact cone (counted in violations)")
+    if spec.equilibrium == "soft":
+        notes.append("soft equilibrium: the load is tracked, not balanced (residual_max is the "
+                     "wrench error); walkable_mu is not defined")
     if not _takes_mu(spec):
         notes.append("ignores mu: walkable_mu = required_mu when every sample is solved")
     w = row.get("walkable_mu", math.nan)
@@ -276,7 +295,8 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
             rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False):
     """The comparison table: one row per method over one gait cycle.
 
-    Columns: ``method, kind, friction_model, backend, fallback``, every metric of
+    Columns: ``method, kind, friction_model, equilibrium`` (``exact`` or ``soft``), ``backend,
+    fallback``, every metric of
     :data:`METRICS` in order, and ``notes`` (why a row's numbers are what they are).  Units
     and definitions: :func:`describe`.
 
@@ -346,7 +366,7 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         timed = [solve_cycle(cycle, m, solver, **opts) for _ in range(repeats)]
         sols[m] = cs
         row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction,
-                               "backend": cs.backend, "fallback": len(cs.extras.get("fallback", ()))}
+                               "equilibrium": spec.equilibrium, "backend": cs.backend, "fallback": len(cs.extras.get("fallback", ()))}
         d = _CycleData(cs, periodic)
         for metric in METRICS:
             if metric.fn is not None:

@@ -52,7 +52,8 @@ class MethodSpec:
     reference:
         Paper and equation numbers.
     friction:
-        Friction model the method enforces (``"cone"``, ``"pyramid"``) or ``"none"``; an
+        Friction model the method enforces (``"cone"``, ``"pyramid"`` — inscribed, μ/√2 per
+        axis —, ``"outer_pyramid"`` — circumscribed, μ per axis) or ``"none"``; an
         ``optimal`` claim is checked against it.
     solve:
         ``solve(stance, solver, options) -> RawResult``.
@@ -87,6 +88,21 @@ class MethodSpec:
     batch_couples:
         Options that couple free and fixed forces (a full ``Q``, a ``p``): given, the fast path
         batches only stances with identical contact sets.
+    batch_chain:
+        Optional fast path of a cycle whose samples are chained (``previous``):
+        ``batch_chain(groups, support, contact_leg, options) -> [BatchResult, ...]`` solves the
+        samples of every group (:func:`forcealloc.batch.group`) in cycle order, each with the
+        previous sample's forces, in one call (e.g. CasADi ``mapaccum``); ``contact_leg[k, c]``
+        is the leg of contact c of sample k.
+    equilibrium:
+        ``"exact"`` (A G + W = 0 is a constraint, checked) or ``"soft"`` (the wrench error is
+        in the objective: an optimum need not balance the load; its residual is reported).
+    soft_options:
+        {option: families} — options that, when true, turn constraint families into penalties
+        (e.g. a barrier): an optimum is then not checked against those families.
+    codegen:
+        Optional ``codegen(contacts, directory, name, options) -> Path``: write C source of the
+        method for a fixed number of contacts (:func:`forcealloc.codegen`).
     summary:
         What it solves, in one line.
     confirm_infeasible:
@@ -122,16 +138,30 @@ class MethodSpec:
     previous: str = "never"
     chain_options: tuple[str, ...] = ()
     batch_couples: tuple[str, ...] = ()
+    batch_chain: Callable[..., Any] | None = None
+    equilibrium: str = "exact"
+    soft_options: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    codegen: Callable[..., Any] | None = None
 
     def __post_init__(self):
+        if self.equilibrium not in ("exact", "soft"):
+            raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
+                               f"got {self.equilibrium!r}")
         if self.previous not in ("never", "always", "chained"):
             raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "
                                f"'chained', got {self.previous!r}")
         missing = [o for o in self.chain_options + self.batch_couples + self.batch_options
-                   if o not in self.options]
+                   + tuple(self.soft_options) if o not in self.options]
         if missing:
             raise ProblemError(f"MethodSpec {self.name!r}: options {missing} are named in "
-                               "chain_options/batch_couples/batch_options but not in options")
+                               "chain_options/batch_couples/batch_options/soft_options but not "
+                               "in options")
+
+    def enforced(self, options: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+        """The constraint families an optimum satisfies with these options: ``enforces``
+        without the families a true ``soft_options`` option turns into penalties."""
+        soft = {f for k, fams in self.soft_options.items() if (options or {}).get(k) for f in fams}
+        return tuple(f for f in self.enforces if f not in soft)
 
     def uses_previous(self, options: Mapping[str, Any]) -> bool:
         """True when solving a cycle with these options chains each sample to the previous
@@ -260,7 +290,7 @@ def methods():
     """All registered methods as a pandas DataFrame.
 
     Columns: ``name, kind, backend, default_solver, solvers, friction, level_ground_only,
-    fast_path, reference, summary`` (``fast_path``: what ``solve_cycle``'s fast path runs).
+    equilibrium, fast_path, reference, summary`` (``fast_path``: what ``solve_cycle``'s fast path runs).
     """
     import pandas as pd
 
@@ -274,6 +304,7 @@ def methods():
             "solvers": ", ".join(s.solvers),
             "friction": s.friction,
             "level_ground_only": s.level_ground_only,
+            "equilibrium": s.equilibrium,
             "fast_path": s.batch_solver if s.batch is not None else "",
             "reference": s.reference,
             "summary": s.summary,

@@ -50,7 +50,7 @@ def violations(stance: Stance, forces: np.ndarray, *, friction: str = "cone",
     """Largest violation of each constraint family by (n, 3) forces (0 when satisfied).
 
     Keys: ``equilibrium`` (‖A G + W‖∞, N or N·m), ``friction`` (cone: ‖f_t‖ − μ f_n;
-    pyramid: |f_tk| − μ/√2 f_n; N), ``normal_min``/``normal_max`` (N), ``torque`` (N·m),
+    pyramid: |f_tk| − μ/√2 f_n; outer_pyramid: |f_tk| − μ f_n; N), ``normal_min``/``normal_max`` (N), ``torque`` (N·m),
     and ``count``: the number of (contact, family) pairs violated by more than 1e-9 of the
     stance's force scale.  ``friction="none"`` skips friction.  ``contacts`` restricts the
     per-contact checks (e.g. to the free contacts).
@@ -64,11 +64,12 @@ def violations(stance: Stance, forces: np.ndarray, *, friction: str = "cone",
     per: dict[str, np.ndarray] = {}
     if friction == "cone":
         per["friction"] = np.hypot(ft1, ft2) - mu * fn
-    elif friction == "pyramid":
-        c = mu / math.sqrt(2.0)
+    elif friction in ("pyramid", "outer_pyramid"):
+        c = mu / math.sqrt(2.0) if friction == "pyramid" else mu
         per["friction"] = np.maximum(np.abs(ft1), np.abs(ft2)) - c * fn
     elif friction != "none":
-        raise ValueError(f"friction must be 'cone', 'pyramid' or 'none', got {friction!r}")
+        raise ValueError("friction must be 'cone', 'pyramid', 'outer_pyramid' or 'none', got "
+                         f"{friction!r}")
     lo = np.array([c.fz_min for c in stance.contacts])
     hi = np.array([c.fz_max for c in stance.contacts])
     with np.errstate(invalid="ignore"):

@@ -166,17 +166,21 @@ def _join(message: str, note: str) -> str:
     return (message + "; " if message else "") + note if note else message
 
 
-def _check_optimal(stance: Stance, spec, forces: np.ndarray, extras: dict) -> tuple[str, str]:
+def _check_optimal(stance: Stance, spec, forces: np.ndarray, extras: dict,
+                   options=None) -> tuple[str, str]:
     """(status, note) of an ``optimal`` claim: the truthfulness check against the families the
-    method enforces (downgraded to ``inaccurate`` with the violations), and notes on what the
-    forces do physically to the families it does not enforce."""
+    method enforces with these options (downgraded to ``inaccurate`` with the violations), and
+    notes on what the forces do physically to the families it does not enforce (a
+    soft-equilibrium method's wrench error among them)."""
     status, message = "optimal", ""
     if not np.all(np.isfinite(forces)):
         return "inaccurate", "solver returned non-finite forces"
     viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
     extras["violations"] = viol
     tol = FEASIBILITY_RTOL * stance.scale()
-    checked = ("equilibrium",) + tuple(spec.enforces)
+    enforced = spec.enforced(options)
+    exact = spec.equilibrium == "exact"
+    checked = (("equilibrium",) if exact else ()) + tuple(enforced)
     bad = {k: v for k, v in viol.items() if k in checked and not v <= tol}
     if bad:
         status = "inaccurate"
@@ -187,11 +191,14 @@ def _check_optimal(stance: Stance, spec, forces: np.ndarray, extras: dict) -> tu
     # enforces: methods that ignore friction or f_n >= 0 say so here instead of hiding it
     phys = violations(stance, forces, friction="cone")
     extras["physical_violations"] = phys
-    ignored = {"friction", "normal_min", "normal_max", "torque"} - set(spec.enforces)
+    ignored = {"friction", "normal_min", "normal_max", "torque"} - set(enforced)
     if phys["count"] and any(phys[k] > 0 for k in ignored):
         notes = _physical_notes(stance, forces, ignored)
         if notes:
             message = _join(message, "this method does not enforce " + notes)
+    if not exact and not viol["equilibrium"] <= tol:
+        message = _join(message, f"soft equilibrium: the load is tracked, not balanced — wrench "
+                                 f"residual ‖A G + W‖∞ = {viol['equilibrium']:.4g}")
     return status, message
 
 
@@ -237,7 +244,7 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     forces = (np.full((stance.n, 3), np.nan) if raw.forces is None
               else np.asarray(raw.forces, dtype=float).reshape(stance.n, 3))
     if status == "optimal":
-        status, note = _check_optimal(stance, spec, forces, extras)
+        status, note = _check_optimal(stance, spec, forces, extras, options)
         message = _join(message, note)
     if not message:
         message = _explain(stance, spec, status, raw, extras, diagnose)

@@ -80,7 +80,10 @@ def test_only_typed_errors_and_truthful_optimal(method, s):
         assert np.all(np.isfinite(sol.forces))
         v = violations(s, sol.forces, friction=spec.friction, contacts=s.free)
         tol = 1e-6 * s.scale()
-        assert v["equilibrium"] <= tol
+        if spec.equilibrium == "exact":
+            assert v["equilibrium"] <= tol
+        elif v["equilibrium"] > tol:          # soft: tracked, and the message says by how much
+            assert "soft equilibrium" in sol.message and sol.residual == v["equilibrium"]
         for fam in spec.enforces:
             assert v[fam] <= tol, (fam, v)
     else:

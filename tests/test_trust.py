@@ -337,7 +337,8 @@ def test_compare_timing_protocol_and_columns():
     for _, row in df.iterrows():
         assert 0 < row.time_median <= row.time_p95 <= row.time_max
         assert 0 < row.wall_median <= row.wall_p95 <= row.wall_max
-    assert list(df.columns[:5]) == ["method", "kind", "friction_model", "backend", "fallback"]
+    assert list(df.columns[:6]) == ["method", "kind", "friction_model", "equilibrium", "backend",
+                                    "fallback"]
     assert df.attrs["units"]["min_normal"] == "N"
     assert set(fa.metrics.describe()["name"]) <= set(df.columns)
 
@@ -354,6 +355,13 @@ def test_required_and_walkable_mu_never_contradict(cycle):
         takes_mu = "friction" in spec.enforces and spec.friction != "none"
         if r.solved == 0:
             assert math.isnan(r.required_mu) and math.isnan(r.min_normal)   # NaN: not computed
+        assert r.equilibrium == spec.equilibrium
+        if spec.equilibrium == "soft":       # optimal at every μ: walkable μ is not defined
+            assert math.isnan(r.walkable_mu) and "soft equilibrium" in r.notes
+            # the outer pyramid's corners need up to √2 μ on the exact cone, no more
+            assert r.solved < r.samples or r.required_mu <= math.sqrt(2) * mu0 * (1 + 1e-6)
+            continue
+        assert r.residual_max <= 1e-6 * 1e3 or r.solved == 0
         if not takes_mu:
             if r.solved == r.samples:
                 assert r.walkable_mu == r.required_mu or (math.isinf(r.walkable_mu) and math.isinf(r.required_mu))
