@@ -108,7 +108,7 @@ def _pairs(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(plus, dtype=int), np.array(minus, dtype=int), np.array(rest, dtype=int)
 
 
-def build_contact(batch: StanceBatch, friction: str, objective: str, options):
+def build_contact(batch: StanceBatch, friction: str, objective: str, options, blocks=None):
     """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
     objective couples contacts (then :func:`build`).  The linear rows are reordered — ± pairs
     first (``n_pair``: the kernel treats each pair as one row vector), then the rest — and
@@ -133,6 +133,8 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options):
         perm = np.concatenate([perm[:nl], [-1], perm[nl:]])
         nl += 1
         P, q = np.zeros((1, m, 3, 3)), np.zeros((B, m, 3))
+    elif blocks is not None:                     # per-stance contact blocks (min_torque)
+        P, q = blocks, np.zeros((B, m, 3))
     else:
         Hf, qv = free_quadratic(batch, options)
         P = _contact_blocks(Hf, m)
@@ -146,7 +148,16 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options):
     return prob
 
 
-def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
+def _block_diag(blocks: np.ndarray) -> np.ndarray:
+    """(B, 3m, 3m) block-diagonal matrices of (B, m, 3, 3) contact blocks."""
+    B, m = blocks.shape[:2]
+    H = np.zeros((B, m, 3, m, 3))
+    for i in range(m):
+        H[:, i, :, i, :] = blocks[:, i]
+    return H.reshape(B, 3 * m, 3 * m)
+
+
+def build(batch: StanceBatch, friction: str, objective: str, options, blocks=None) -> dict:
     """The reduced cone QPs of the batch (module docstring) and what maps u back to forces:
     the constraint rows of :mod:`forcealloc.conic.build` (the builder every path shares), the
     equalities eliminated by its complete-QR null space."""
@@ -175,18 +186,25 @@ def build(batch: StanceBatch, friction: str, objective: str, options) -> dict:
         nl += 1
     else:
         Gu, hu = Gred, hred
-        Hf, qv = free_quadratic(batch, options)
+        if blocks is not None:
+            Hf, qv = _block_diag(blocks), np.zeros((B, 3 * batch.m))
+        else:
+            Hf, qv = free_quadratic(batch, options)
         P = np.swapaxes(Z, 1, 2) @ Hf @ Z
-        c = np.einsum("bik,bi->bk", Z, g0 @ Hf.T + qv)
+        Hg0 = np.einsum("bij,bj->bi", Hf, g0) if Hf.ndim == 3 else g0 @ Hf.T
+        c = np.einsum("bik,bi->bk", Z, Hg0 + qv)
     return {"prob": _ipm.BatchConeQP(P=P, c=c, G=Gu, h=hu, n_lin=nl, n_soc=q), "g0": g0, "Z": Z,
             "rank_ok": rank_ok, "k": k}
 
 
-def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
-    """Solve the batch; rows the IPM cannot certify come back as ``fallback``."""
+def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
+                blocks: np.ndarray | None = None) -> BatchResult:
+    """Solve the batch; rows the IPM cannot certify come back as ``fallback``.  ``blocks``:
+    (B, m, 3, 3) per-stance contact blocks of the objective ½ gᵀ blockdiag(blocks) g, in
+    place of the ``Q``/``p`` options (the objective is then the caller's to report)."""
     if 3 * batch.m <= 6:                                     # no freedom left: the reference path
         return BatchResult.empty(batch, SOLVER)
-    prob = build_contact(batch, friction, objective, options)
+    prob = build_contact(batch, friction, objective, options, blocks)
     if prob is None:
         return _solve_reduced(batch, friction, objective, options)
     B = batch.B
@@ -203,7 +221,7 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
         weak = np.flatnonzero(opt & _weakly_active(res, prob))
         if weak.size:
             ok_w, g_w = _polish_weak(batch.take(weak), friction, objective, options, res, weak,
-                                     prob.perm)
+                                     prob.perm, None if blocks is None else blocks[weak])
             polished[weak] = ok_w
             free_forces[weak[ok_w]] = g_w[ok_w] * batch.sigma[weak[ok_w], None, None]
             opt[weak[~ok_w]] = False                 # uncertified: the declarative path
@@ -212,14 +230,15 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options) -> B
     forces[opt] = free_forces[opt]
     if prob.margin:
         obj[opt] = res.t[opt] * batch.sigma[opt]
-    else:
+    elif blocks is None:
         obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
     iterations = res.iterations.copy()
     # what the structured IPM leaves open (mostly infeasible stances whose iterates break down
     # before the Farkas test holds) goes to the dense path first, the declarative one after
     rest = np.flatnonzero(~opt & ~inf & rank_ok)
     if rest.size:
-        sub = _solve_reduced(batch.take(rest), friction, objective, options)
+        sub = _solve_reduced(batch.take(rest), friction, objective, options,
+                             None if blocks is None else blocks[rest])
         status[rest], forces[rest], obj[rest] = sub.status, sub.forces, sub.objective
         polished[rest] = sub.extras["polished"]
         iterations[rest] += sub.extras["iterations"]
@@ -251,11 +270,11 @@ def _weakly_active(res, prob) -> np.ndarray:
     return weak
 
 
-def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows, perm):
+def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows, perm, blocks=None):
     """The active-set polish of :func:`forcealloc.conic.ipm._polish` for the stances ``rows``
     of a structured-IPM result, on their reduced problem (:func:`build`): (certified (b,),
     g (b, m, 3))."""
-    d = build(sub, friction, objective, options)
+    d = build(sub, friction, objective, options, blocks)
     g = res.g[rows].reshape(len(rows), -1)
     u = np.einsum("bik,bi->bk", d["Z"], g - d["g0"])
     prob = d["prob"]
@@ -271,12 +290,13 @@ def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows, perm
     return r.polished & d["rank_ok"], gp.reshape(len(rows), sub.m, 3)
 
 
-def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options) -> BatchResult:
+def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options,
+                   blocks=None) -> BatchResult:
     """The dense path (module docstring): a Q that couples contacts."""
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
-    d = build(batch, friction, objective, options)
+    d = build(batch, friction, objective, options, blocks)
     res = _ipm.solve_batch(d["prob"], polish=objective == "quad")   # LP optima need not be unique
     k = d["k"]
     u = res.u[:, :k]
@@ -293,7 +313,7 @@ def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options) -
     forces[opt] = free_forces[opt]
     if objective == "margin":
         obj[opt] = res.u[opt, k] * batch.sigma[opt]
-    else:
+    elif blocks is None:
         obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
     out.extras = {"iterations": res.iterations, "polished": res.polished}
     out.certified = f"Farkas certificate ({SOLVER}, reduced problem)"
