@@ -15,8 +15,11 @@ from . import (  # noqa: F401  (registration side effects, in the order of docs/
     socp_cone,
     chen_reduced_qp,
     analytical_equal_ratio,
+    balance_qp,
+    smooth_cone,
+    min_torque,
 )
 
 __all__ = ["pseudo_inverse", "jung_baek_target", "jung_baek_opt", "lp_pyramid",
            "compact_dual_lp", "qp_pyramid", "socp_cone", "chen_reduced_qp",
-           "analytical_equal_ratio"]
+           "analytical_equal_ratio", "balance_qp", "smooth_cone", "min_torque"]

@@ -25,9 +25,12 @@ def close(a, b, rel=1e-6):
 
 # --- registry-wide ----------------------------------------------------------------------
 def test_all_nine_methods_registered():
-    assert set(fa.method_names()) == {
-        "pseudo_inverse", "jung_baek_target", "jung_baek_opt", "lp_pyramid", "compact_dual_lp",
-        "qp_pyramid", "socp_cone", "chen_reduced_qp", "analytical_equal_ratio"}
+    classical = {"pseudo_inverse", "jung_baek_target", "jung_baek_opt", "lp_pyramid",
+                 "compact_dual_lp", "qp_pyramid", "socp_cone", "chen_reduced_qp",
+                 "analytical_equal_ratio"}
+    assert set(fa.method_names()) == classical | {"balance_qp", "smooth_cone", "min_torque"}
+    df = fa.methods().set_index("name")
+    assert set(df.index[df.backend == "casadi"]) == {"balance_qp", "smooth_cone", "min_torque"}
     df = fa.methods().set_index("name")
     assert df.loc["chen_reduced_qp", "kind"] == "reduced QP"
     assert df.loc["pseudo_inverse", "kind"] == "closed-form"
@@ -48,10 +51,16 @@ def test_level_ground_methods_need_three_feet(method):
         fa.solve(s, method=method)
 
 
-@pytest.mark.parametrize("method", sorted(set(fa.method_names())))
+EXACT = sorted(m for m in fa.method_names() if fa.get_method(m).equilibrium == "exact")
+
+
+@pytest.mark.parametrize("method", EXACT)
 @pytest.mark.parametrize("seed", range(6))
 def test_every_optimal_solution_is_in_equilibrium(method, seed):
     s = random_stance(seed, level=True, torque=False, mu=(0.6, 1.0))
+    if method == "min_torque":      # it minimises joint torques: every foot needs a torque map
+        s = s.replace(contacts=[c.replace(torque_map=0.3 * np.eye(3) + 0.05 * k)
+                                for k, c in enumerate(s.contacts)])
     sol = fa.solve(s, method=method)
     if sol.status == "optimal":
         assert sol.residual <= 1e-6 * s.scale(), sol.residual

@@ -1,0 +1,195 @@
+"""One stance, a batch, a chained cycle: the three calls of a CasADi formulation (:mod:`._casadi`).
+
+A :class:`CasadiMethod` holds a method's :class:`~._casadi.Statement`, its solvers and its
+option parser; every path packs the same parameters from a
+:class:`~forcealloc.batch.StanceBatch` (one stance is a batch of one), so the per-stance,
+batched and chained answers are the same problem's.
+"""
+
+from __future__ import annotations
+
+import time
+from types import SimpleNamespace
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from forcealloc.batch import FALLBACK, BatchResult, group
+from forcealloc.registry import RawResult
+
+from . import _casadi as K
+
+
+def _previous(batch) -> tuple[np.ndarray, np.ndarray]:
+    """((B, 3m) Stance.previous of the free contacts over σ, (B,) whether one is given); an
+    array batch has none (its stances are not made to look)."""
+    B, m = batch.B, batch.m
+    XP, has = np.zeros((B, 3 * m)), np.zeros(B, dtype=bool)
+    if getattr(batch.stances, "batch", None) is not None or type(batch.stances).__name__ == "ArrayStances":
+        return XP, has
+    for r, s in enumerate(batch.stances):
+        if s.previous is not None:
+            XP[r] = np.asarray(s.previous)[batch.free_index[r]].reshape(-1) / batch.sigma[r]
+            has[r] = True
+    return XP, has
+
+
+class CasadiMethod:
+    """The solve / batch / batch_chain functions of one CasADi method.
+
+    ``weights(options) -> dict`` parses the method's options into :func:`._casadi.pack`'s
+    weights; ``hessian(batch, options) -> (B, m, 3, 3)`` gives per-contact objective blocks
+    (``"torque"`` objectives); ``torque``: torque-limit rows are constraints."""
+
+    def __init__(self, name: str, statement: K.Statement, solvers: tuple[str, ...], default: str,
+                 weights: Callable[[Mapping[str, Any]], dict], *, torque: bool = True,
+                 hessian: Callable[..., np.ndarray] | None = None,
+                 statement_of: Callable[[Mapping[str, Any]], K.Statement] | None = None,
+                 batch_solver: str | None = None):
+        self.name, self.solvers, self.default = name, solvers, default
+        self.batch_solver = batch_solver or default
+        self._statement, self.weights, self.torque, self.hessian = statement, weights, torque, hessian
+        self._statement_of = statement_of
+
+    def statement(self, options) -> K.Statement:
+        """The statement these options select."""
+        return self._statement_of(options) if self._statement_of else self._statement
+
+    def _view(self, batch):
+        """The batch as :func:`._casadi.pack` reads it (without torque rows unless enforced)."""
+        if self.torque:
+            return batch
+        return SimpleNamespace(B=batch.B, m=batch.m, positions=batch.positions, frames=batch.frames,
+                               mu=batch.mu, fz_min=batch.fz_min, fz_max=batch.fz_max,
+                               load=batch.load, sigma=batch.sigma, torque_row=np.zeros(0, dtype=int),
+                               torque_map=np.zeros((batch.B, 0, 3)),
+                               tau_max=np.zeros((batch.B, 0)))
+
+    def _setup(self, batch, solver, options):
+        st = self.statement(options)
+        w = self.weights(options)
+        view = self._view(batch)
+        c, name = K.compiled(st, view.m, tuple(view.torque_row), solver, self.default,
+                             self.solvers, options.get("solver_options"))
+        H = self.hessian(batch, options) if self.hessian else None
+        return st, w, view, c, name, H
+
+    # ------------------------------------------------------------------ one stance
+
+    def solve(self, stance, solver, options, zero=None) -> RawResult:
+        """One stance through the solver itself; its return status is the status.  ``zero``:
+        (m,) free contacts whose force is fixed at 0 (every row of theirs free)."""
+        batch = group([stance])[0]
+        st, w, view, c, name, H = self._setup(batch, solver, options)
+        XP, has = _previous(batch)
+        w = dict(w, alpha=w.get("alpha", 0.0) if has[0] else 0.0)
+        P = K.pack(view, w, H)[:, 0]
+        active = None if zero is None else ~np.asarray(zero, dtype=bool)[None]
+        lbx, ubx, lbg, ubg = (a[:, 0] for a in K.bounds(view, st, active))
+        t0 = time.perf_counter()
+        x, status, word, lam_g, lam_x = K.solve_one(c, P, XP[0], lbx, ubx, lbg, ubg)
+        elapsed = time.perf_counter() - t0
+        sigma = batch.sigma[0]
+        forces = None
+        if status in ("optimal", "inaccurate") and np.all(np.isfinite(x)):
+            forces = stance.fixed_forces()
+            forces[batch.free_index[0]] = x.reshape(-1, 3) * sigma
+        obj = float(c.objective(x, P, XP[0])) * sigma ** 2 if forces is not None else float("nan")
+        msg = "" if status == "optimal" else f"{name} returned {word!r}"
+        return RawResult(forces, status, obj, name, elapsed, msg,
+                         extras={"solver_status": word, "lam_g": lam_g, "lam_x": lam_x})
+
+    # ------------------------------------------------------------------ a batch
+
+    def batch(self, batch, options) -> BatchResult:
+        """The batch in one ``Function.map`` call; rows whose KKT conditions do not hold at the
+        answer are handed to the per-stance path (``fallback``)."""
+        st, w, view, c, name, H = self._setup(batch, self.batch_solver, options)
+        B, m = batch.B, batch.m
+        XP, has = _previous(batch)
+        X = K.pack(view, w, H)
+        lay = K._layout(view.m, len(view.torque_row))
+        X[lay["alpha"][0]] = np.where(has, w.get("alpha", 0.0), 0.0)
+        lbx, ubx, lbg, ubg = K.bounds(view, st)
+        with K.quiet(c):
+            x, lam_g, lam_x = (np.asarray(a) for a in c.mapped(B)(X, XP.T, lbx, ubx, lbg, ubg))
+        ok = K.certify(c, x, X, XP.T, lam_g, lam_x, lbx, ubx, lbg, ubg)
+        out = BatchResult.empty(batch, name)
+        forces = x.T.reshape(B, m, 3) * batch.sigma[:, None, None]
+        out.forces[ok] = forces[ok]
+        out.status[ok] = "optimal"
+        obj = np.asarray(c.objective.map(B)(x, X, XP.T)).ravel() * batch.sigma ** 2
+        out.objective[ok] = obj[ok]
+        out.certified = f"{name} (KKT conditions checked)"
+        return out
+
+    # ------------------------------------------------------------------ C code
+
+    def codegen(self, contacts: int, directory, name: str | None, options, solver: str,
+                q=None):
+        """C source of the method for ``contacts`` free contacts (:func:`forcealloc.codegen`)."""
+        st = self.statement(options)
+        w = self.weights(options)
+        name = name or f"forcealloc_{self.name}_{contacts}"
+        f = K.codegen_function(st, contacts, w, name, solver, q)
+        return K.write_c(f, directory, name)
+
+    # ------------------------------------------------------------------ a chained cycle
+
+    def batch_chain(self, groups, support, contact_leg, options) -> list[BatchResult]:
+        """Every sample of a chained cycle in one ``Function.mapaccum`` call over slots = legs:
+        legs not free at a sample (swinging, or fixed — their force is in the load) are slots
+        fixed at zero; each sample's G_prev is the previous sample's leg forces (fixed ones
+        included, swinging legs zero), the first sample has none."""
+        Tn, L = support.shape
+        pos, frames = np.zeros((Tn, L, 3)), np.tile(np.eye(3), (Tn, L, 1, 1))
+        mu, lo, hi = np.ones((Tn, L)), np.zeros((Tn, L)), np.full((Tn, L), np.inf)
+        load, sigma = np.zeros((Tn, 6)), np.ones(Tn)
+        active = np.zeros((Tn, L), dtype=bool)
+        fixed = np.zeros((Tn, L, 3))
+        legs_of = []
+        for grp in groups:
+            idx = grp.index
+            legs = contact_leg[idx[:, None], grp.free_index]
+            legs_of.append(legs)
+            r = idx[:, None]
+            pos[r, legs], frames[r, legs], mu[r, legs] = grp.positions, grp.frames, grp.mu
+            lo[r, legs], hi[r, legs] = grp.fz_min, grp.fz_max
+            active[r, legs] = True
+            load[idx], sigma[idx] = grp.load, grp.sigma
+            if len(grp.fixed_rows):
+                k = idx[grp.fixed_rows]
+                fixed[k, contact_leg[k, grp.fixed_contacts]] = grp.fixed_values
+        padded = SimpleNamespace(B=Tn, m=L, positions=pos, frames=frames, mu=mu, fz_min=lo,
+                                 fz_max=hi, load=load, sigma=sigma, torque_row=np.zeros(0, dtype=int),
+                                 torque_map=np.zeros((Tn, 0, 3)), tau_max=np.zeros((Tn, 0)))
+        st = self.statement(options)
+        w = self.weights(options)
+        c, name = K.compiled(st, L, (), self.batch_solver, self.default, self.solvers,
+                             options.get("solver_options"))
+        X = K.pack(padded, w)
+        lay = K._layout(L, 0)
+        X[lay["alpha"][0], 0] = 0.0                       # the first sample has no G_prev
+        lbx, ubx, lbg, ubg = K.bounds(padded, st, active)
+        act = np.repeat(active, 3, axis=1).T.astype(float)
+        run = c.chained(Tn)
+        with K.quiet(c):
+            states, x, lam_g, lam_x = (np.asarray(a) for a in run(
+                np.zeros(3 * L), X, lbx, ubx, lbg, ubg, fixed.reshape(Tn, -1).T, act))
+        XP = np.zeros_like(x)
+        XP[:, 1:] = act[:, 1:] * states[:, :-1] / sigma[1:]
+        ok = K.certify(c, x, X, XP, lam_g, lam_x, lbx, ubx, lbg, ubg)
+        obj = np.asarray(c.objective.map(Tn)(x, X, XP)).ravel() * sigma ** 2
+        F = x.T.reshape(Tn, L, 3) * sigma[:, None, None]
+        out = []
+        for grp, legs in zip(groups, legs_of):
+            idx = grp.index
+            res = BatchResult(np.full((grp.B, grp.m, 3), np.nan), np.full(grp.B, FALLBACK, dtype=object),
+                              np.full(grp.B, np.nan), name)
+            good = ok[idx]
+            res.forces[good] = F[idx[:, None], legs][good]
+            res.status[good] = "optimal"
+            res.objective[good] = obj[idx][good]
+            res.certified = f"{name} (KKT conditions checked)"
+            out.append(res)
+        return out
