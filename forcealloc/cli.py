@@ -147,6 +147,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     df = solve_time.run(args.samples, args.repeats, args.methods, progress=True)
     for f in solve_time.write(df, args.out):
         print("wrote", f)
+    if not args.methods:
+        from forcealloc.benchmarks import casadi_methods
+
+        print("time per stance of the CasADi methods, batched vs per stance:")
+        df = casadi_methods.run(repeats=min(args.repeats, 5))
+        for f in casadi_methods.write(df, args.out):
+            print("wrote", f)
     return 0
 
 

@@ -65,9 +65,12 @@ DEFAULT_OPTIONS = {
               "error_on_fail": False},
     "sqpmethod": {"qpsol": "qrqp", "print_header": False, "print_iteration": False,
                   "print_status": False, "print_time": False, "error_on_fail": False,
+                  # capped: on an infeasible stance qrqp's default 1000 iterations per
+                  # subproblem made one map call 10-30 ms per stance; converging stances
+                  # take < 10 SQP iterations (measured on 1000 random ones)
                   "qpsol_options": {"print_iter": False, "print_header": False,
-                                    "print_info": False, "error_on_fail": False},
-                  "tol_pr": 1e-12, "tol_du": 1e-12, "max_iter": 100},
+                                    "print_info": False, "error_on_fail": False, "max_iter": 50},
+                  "tol_pr": 1e-12, "tol_du": 1e-12, "max_iter": 25},
 }
 
 

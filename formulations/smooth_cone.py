@@ -48,6 +48,7 @@ import math
 
 import numpy as np
 
+from forcealloc.batch import FALLBACK
 from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, register
 
@@ -96,42 +97,92 @@ def solve(stance, solver, options):
 
 def batch(stance_batch, options):
     """A batch in one CasADi ``Function.map`` call: ``sqpmethod`` (qrqp) on two threads — 30×
-    faster than IPOPT on these 12-variable problems, the same KKT point (checked per row;
-    rows that fail go to the per-stance IPOPT path)."""
-    return METHOD.batch(stance_batch, options)
+    faster than IPOPT on these 12-variable problems, the same KKT point (checked per row).
+    A row without a KKT point is stated again in its cone form (:func:`confirm`): proved
+    infeasible there, it is reported so; otherwise it goes to the per-stance IPOPT path."""
+    res = METHOD.batch(stance_batch, options)
+    rest = np.flatnonzero(res.status == FALLBACK)
+    if rest.size and not options.get("barrier"):
+        rest = rest[~_relaxation_infeasible(stance_batch.take(rest), weights(options)["epsilon"])]
+        res.status[np.setdiff1d(np.flatnonzero(res.status == FALLBACK), rest)] = "infeasible"
+    for r in rest:
+        if confirm(stance_batch.stances[r], options) == "infeasible":
+            res.status[r] = "infeasible"
+    res.certified = ("a Farkas certificate of the exact cone with f_n ≥ √ε/μ (forcealloc-ipm), or "
+                     "the cone form's infeasibility certificate (CVXPY, Clarabel)")
+    return res
+
+
+def _relaxation_infeasible(sub, epsilon: float) -> np.ndarray:
+    """(b,) proved infeasible through a relaxation: the smooth cone lies inside the exact cone
+    and demands f_n ≥ √ε/μ, so the exact-cone problem with those lower bounds contains it; the
+    structured IPM's Farkas certificates of that SOCP (one batched call) prove the rows
+    infeasible for the smooth cone too."""
+    import dataclasses
+
+    from . import _fast
+
+    lifted = dataclasses.replace(sub, fz_min=np.maximum(sub.fz_min, math.sqrt(epsilon) / sub.mu),
+                                 lo=np.ones(sub.m, dtype=bool))
+    return _fast.solve_batch(lifted, "cone", "quad", {}).status == "infeasible"
+
+
+_FEAS: dict = {}
+
+
+def _feasibility(m: int, lo: tuple, hi: tuple, torque_row: tuple, smooth: bool):
+    """The cached DPP feasibility problem of the cone form for one structure (free contacts,
+    finite bounds, torque rows): (problem, parameters)."""
+    key = (m, lo, hi, torque_row, smooth)
+    if key not in _FEAS:
+        import cvxpy as cp
+
+        F = cp.Variable((m, 3))
+        A, b = cp.Parameter((6, 3 * m)), cp.Parameter(6)
+        T1, T2, MuN, N = (cp.Parameter((m, 3)) for _ in range(4))
+        root = cp.Parameter(nonneg=True)
+        lo_v, hi_v = cp.Parameter(m), cp.Parameter(m)
+        K = len(torque_row)
+        Tq, tau = cp.Parameter((max(K, 1), 3)), cp.Parameter(max(K, 1))
+        cons = [A @ cp.reshape(F, (3 * m,), order="C") == b]
+        fn = cp.sum(cp.multiply(N, F), axis=1)
+        if smooth:
+            t1 = cp.sum(cp.multiply(T1, F), axis=1)
+            t2 = cp.sum(cp.multiply(T2, F), axis=1)
+            mfn = cp.sum(cp.multiply(MuN, F), axis=1)
+            cons.append(cp.SOC(mfn, cp.vstack([t1, t2, root * np.ones(m)]), axis=0))
+        cons += [fn[i] >= lo_v[i] for i in range(m) if lo[i]]
+        cons += [fn[i] <= hi_v[i] for i in range(m) if hi[i]]
+        cons += [cp.abs(Tq[k] @ F[c]) <= tau[k] for k, c in enumerate(torque_row)]
+        _FEAS[key] = (cp.Problem(cp.Minimize(0), cons),
+                      dict(A=A, b=b, T1=T1, T2=T2, MuN=MuN, N=N, root=root, lo=lo_v, hi=hi_v,
+                           Tq=Tq, tau=tau))
+    return _FEAS[key]
 
 
 def confirm(stance, options) -> str:
     """A second statement of the feasible set, in CVXPY with Clarabel: the smooth cone is the
     second-order cone ‖(t1·f, t2·f, √ε)‖ ≤ μ n·f (no friction constraint with ``barrier``),
-    with equilibrium, normal bounds and torque limits."""
+    with equilibrium, normal bounds and torque limits (one cached DPP problem per shape)."""
     import cvxpy as cp
 
+    from forcealloc.batch import group
+
     w = weights(options)
-    free = stance.free
-    sigma = stance.scale()
-    m = len(free)
-    F = cp.Variable((m, 3))
-    A = stance.grasp_matrix()
-    cols = np.concatenate([np.arange(3 * i, 3 * i + 3) for i in free])
-    cons = [A[:, cols] @ cp.reshape(F, (3 * m,), order="C") == -stance.reduced_load() / sigma]
-    root = math.sqrt(w["epsilon"]) / sigma
-    for j, i in enumerate(free):
-        c = stance.contacts[i]
-        R = c.frame
-        fn = R[:, 2] @ F[j]
-        if not options.get("barrier"):
-            cons.append(cp.SOC(c.mu * fn, cp.hstack([R[:, 0] @ F[j], R[:, 1] @ F[j], root])))
-        if math.isfinite(c.fz_min):
-            cons.append(fn >= c.fz_min / sigma)
-        if math.isfinite(c.fz_max):
-            cons.append(fn <= c.fz_max / sigma)
-        if c.torque_map is not None and c.tau_max is not None:
-            lim = np.asarray(c.tau_max, dtype=float) * np.ones(len(c.torque_map))
-            fin = np.isfinite(lim)
-            if fin.any():
-                cons.append(cp.abs(c.torque_map[fin] @ F[j]) <= lim[fin] / sigma)
-    prob = cp.Problem(cp.Minimize(0), cons)
+    b = group([stance])[0]
+    sigma, m, K = b.sigma[0], b.m, len(b.torque_row)
+    prob, par = _feasibility(m, tuple(b.lo), tuple(b.hi), tuple(int(r) for r in b.torque_row),
+                             not options.get("barrier"))
+    R = b.frames[0]
+    par["A"].value = b.grasp()[0]
+    par["b"].value = -b.load[0] / sigma
+    par["T1"].value, par["T2"].value, par["N"].value = R[:, :, 0], R[:, :, 1], R[:, :, 2]
+    par["MuN"].value = b.mu[0][:, None] * R[:, :, 2]
+    par["root"].value = math.sqrt(w["epsilon"]) / sigma
+    par["lo"].value = np.where(b.lo, b.fz_min[0], 0.0) / sigma
+    par["hi"].value = np.where(b.hi, b.fz_max[0], 0.0) / sigma
+    par["Tq"].value = b.torque_map[0] if K else np.zeros((1, 3))
+    par["tau"].value = b.tau_max[0] / sigma if K else np.ones(1)
     try:
         prob.solve(solver="CLARABEL")
     except cp.SolverError:
@@ -139,7 +190,6 @@ def confirm(stance, options) -> str:
     if prob.status == cp.INFEASIBLE:
         return "infeasible"
     return "feasible" if prob.status == cp.OPTIMAL else "unknown"
-
 
 def codegen(contacts, directory, name, options):
     """C source for ``contacts`` free contacts (:func:`forcealloc.codegen`), solved by

@@ -421,3 +421,14 @@ def test_codegen_refuses_methods_without_a_casadi_solver(tmp_path):
         fa.codegen("balance_qp", contacts=4, directory=tmp_path, name="9 bad")
     with pytest.raises(fa.ProblemError, match="no option"):
         fa.codegen("balance_qp", contacts=4, directory=tmp_path, wrong=1)
+
+
+def test_smooth_cone_batch_proves_infeasibility_without_the_per_stance_path():
+    # at Chen's μ = 0.05 the smooth cone asks 100 N of every foot: no sample is feasible
+    c = fa.examples.chen_crawl("II", samples=20)
+    fast = fa.solve_cycle(c, "smooth_cone")
+    assert fast.backend == "fast" and not fast.extras["fallback"]
+    assert np.all(fast.status == "infeasible")
+    assert "Farkas" in fast.solutions[3].extras["certified"]
+    ref = fa.solve_cycle(c, "smooth_cone", backend="cvxpy")
+    assert np.all(ref.status == "infeasible")
