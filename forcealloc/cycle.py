@@ -32,7 +32,8 @@ Backends (``backend=``)
     contacts, no convergence, unboundedness) are solved on the reference path, so no status
     is guessed.  Needs a method with a fast path, no ``solver=`` (the fast path is its own
     solver), only options it honours, and no ``"previous"`` continuity (which chains the
-    samples).
+    samples) unless the method solves a chained cycle itself (``MethodSpec.batch_chain``:
+    every sample in order, in one call, e.g. CasADi ``mapaccum``).
 ``"auto"`` (default) — ``"fast"`` when those conditions hold, else ``"cvxpy"``;
     ``CycleSolution.backend`` says what ran.
 

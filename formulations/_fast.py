@@ -1,4 +1,5 @@
-r"""Fast path of ``lp_pyramid``, ``qp_pyramid`` and ``socp_cone``: a whole batch at once.
+r"""Fast path of ``lp_pyramid``, ``qp_pyramid``, ``socp_cone`` (and ``min_torque``'s blocks):
+a whole batch at once.
 
 The declarative CVXPY statement in :mod:`._cvxpy` stays the single source of truth; this
 module writes *the same problem* — same variables g = G/σ over the free contacts, same
