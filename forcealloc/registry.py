@@ -46,7 +46,7 @@ class MethodSpec:
     name:
         Registry name (docs/conventions.md, "Methods").
     kind:
-        ``"LP"``, ``"QP"``, ``"SOCP"``, ``"reduced QP"`` or ``"closed-form"``.
+        ``"LP"``, ``"QP"``, ``"SOCP"``, ``"NLP"``, ``"reduced QP"`` or ``"closed-form"``.
     backend:
         ``"cvxpy"``, ``"casadi"`` or ``"numpy"``.
     reference:

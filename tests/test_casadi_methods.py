@@ -432,3 +432,24 @@ def test_smooth_cone_batch_proves_infeasibility_without_the_per_stance_path():
     assert "Farkas" in fast.solutions[3].extras["certified"]
     ref = fa.solve_cycle(c, "smooth_cone", backend="cvxpy")
     assert np.all(ref.status == "infeasible")
+
+
+def test_a_batch_answer_off_its_kkt_point_is_not_certified():
+    from forcealloc.formulations import _casadi as K
+    from forcealloc.formulations import balance_qp
+
+    b = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(6, feet=4, seed=2))
+    M = balance_qp.METHOD
+    st, w, view, c, name, H = M._setup(b, "QPOASES", {})
+    X = K.pack(view, w)
+    XP = np.zeros((3 * b.m, b.B))
+    lbx, ubx, lbg, ubg = K.bounds(view, st)
+    with K.quiet(c):
+        x, lg, lx = (np.asarray(a) for a in c.mapped(b.B)(X, XP, lbx, ubx, lbg, ubg))
+    assert K.certify(c, x, X, XP, lg, lx, lbx, ubx, lbg, ubg).all()
+    moved = x.copy()
+    moved[2, 1] += 1e-3                                  # a normal force off its optimum
+    flipped = lg.copy()
+    flipped[0] = 1.0                                     # a multiplier on an inactive row
+    assert list(K.certify(c, moved, X, XP, lg, lx, lbx, ubx, lbg, ubg)) == [True, False] + [True] * 4
+    assert not K.certify(c, x, X, XP, flipped, lx, lbx, ubx, lbg, ubg).any()
