@@ -310,15 +310,16 @@ class Compiled:
         lam_g = ca.SX.sym("lam_g", self.n_g)
         lam_x = ca.SX.sym("lam_x", 3 * m)
         lag_grad = ca.gradient(f + ca.dot(lam_g, g), x) + lam_x
-        self.kkt = ca.Function("kkt", [x, P, xp, lam_g, lam_x], [lag_grad, g])
-        self.objective = ca.Function("objective", [x, P, xp], [f])
+        cse = {"cse": True}                   # common subexpressions: A appears in every row
+        self.kkt = ca.Function("kkt", [x, P, xp, lam_g, lam_x], [lag_grad, g], cse)
+        self.objective = ca.Function("objective", [x, P, xp], [f], cse)
         if kind == "conic":
             Hs, gs = ca.hessian(f, x)
             A = ca.jacobian(g, x)
             g0 = ca.substitute(gs, x, ca.DM.zeros(3 * m))
             A0 = ca.substitute(A, x, ca.DM.zeros(3 * m))
             H0 = ca.substitute(Hs, x, ca.DM.zeros(3 * m))
-            self.data = ca.Function("data", [P, xp], [H0, g0, A0])
+            self.data = ca.Function("data", [P, xp], [H0, g0, A0], cse)
             with quiet(self):                 # qpOASES prints its banner when made
                 self.solver = ca.conic("qp", plug, {"h": H0.sparsity(), "a": A0.sparsity()}, opts)
         else:
@@ -327,7 +328,8 @@ class Compiled:
         self._maps: dict[tuple, Any] = {}
 
     def _wrapped(self):
-        """MX function (P, x_prev, lbx, ubx, lbg, ubg) → (x, λ_g, λ_x)."""
+        """MX function (P, x_prev, lbx, ubx, lbg, ubg) → (x, λ_g, λ_x, ∇ₓL, g(x), f(x)): the
+        solve and what its KKT check and objective need, in one call."""
         m3 = 3 * self.m
         P = ca.MX.sym("P", self.kkt.size1_in(1))
         xp = ca.MX.sym("xp", m3)
@@ -341,7 +343,10 @@ class Compiled:
             r = self.solver(x0=ca.DM.zeros(m3), p=ca.vertcat(P, xp), lbx=lbx, ubx=ubx,
                             lbg=lbg, ubg=ubg)
             lam = r["lam_g"]
-        return ca.Function("one", [P, xp, lbx, ubx, lbg, ubg], [r["x"], lam, r["lam_x"]])
+        stat, rows = self.kkt(r["x"], P, xp, lam, r["lam_x"])
+        obj = self.objective(r["x"], P, xp)
+        return ca.Function("one", [P, xp, lbx, ubx, lbg, ubg],
+                           [r["x"], lam, r["lam_x"], stat, rows, obj])
 
     def mapped(self, B: int):
         """The solver over B stances in one call (``Function.map``, two threads)."""
@@ -352,8 +357,8 @@ class Compiled:
 
     def chained(self, B: int):
         """B stances in order (``Function.mapaccum``), the state the last one's leg forces in
-        newtons: (G_0, P, lbx, ubx, lbg, ubg, G_fixed, active) → (G_k, x_k, λ_g, λ_x), with
-        x_prev = active · G_{k−1} / σ_k and G_k = σ_k x_k + G_fixed,k."""
+        newtons: (G_0, P, lbx, ubx, lbg, ubg, G_fixed, active) → (G_k, then the outputs of
+        :meth:`_wrapped`), with x_prev = active · G_{k−1} / σ_k and G_k = σ_k x_k + G_fixed,k."""
         key = ("chain", B)
         if key not in self._maps:
             one = self._wrapped()
@@ -365,9 +370,9 @@ class Compiled:
             lbg, ubg = ca.MX.sym("lbg", self.n_g), ca.MX.sym("ubg", self.n_g)
             xfix, act = ca.MX.sym("xfix", m3), ca.MX.sym("act", m3)
             sigma = P[s_sigma]
-            x, lam, lam_x = one(P, act * state / sigma, lbx, ubx, lbg, ubg)
+            out = one(P, act * state / sigma, lbx, ubx, lbg, ubg)
             step = ca.Function("step", [state, P, lbx, ubx, lbg, ubg, xfix, act],
-                               [sigma * x + xfix, x, lam, lam_x])
+                               [sigma * out[0] + xfix, *out])
             self._maps[key] = step.mapaccum("chain", B)
         return self._maps[key]
 
@@ -484,13 +489,13 @@ def solve_one(c: Compiled, P: np.ndarray, xp: np.ndarray, lbx, ubx, lbg, ubg):
             np.asarray(r["lam_x"]).ravel())
 
 
-def certify(c: Compiled, X, P, XP, LG, LX, lbx, ubx, lbg, ubg) -> np.ndarray:
-    """(B,) the KKT conditions hold at the batch answers (arrays (·, B))."""
-    B = X.shape[1]
-    stat, rows = c.kkt.map(B)(X, P, XP, LG, LX)
-    stat, rows = np.asarray(stat), np.asarray(rows)
+def certify(stat, rows, X, LG, LX, lbx, ubx, lbg, ubg) -> np.ndarray:
+    """(B,) the KKT conditions hold at the batch answers X with multipliers LG, LX, given the
+    stationarity residuals ``stat`` and row values ``rows`` there (arrays (·, B), as the
+    mapped functions return them)."""
     scale = np.maximum(1.0, np.abs(X).max(axis=0))
-    return (kkt_ok(stat, LG, rows, lbg, ubg, scale) & kkt_ok(np.zeros((1, B)), LX, X, lbx, ubx, scale))
+    return (kkt_ok(stat, LG, rows, lbg, ubg, scale)
+            & kkt_ok(np.zeros((1, X.shape[1])), LX, X, lbx, ubx, scale))
 
 
 from forcealloc.registry import register_caches  # noqa: E402  (the core asks, never imports us)

@@ -112,13 +112,14 @@ class CasadiMethod:
         X[lay["alpha"][0]] = np.where(has, w.get("alpha", 0.0), 0.0)
         lbx, ubx, lbg, ubg = K.bounds(view, st)
         with K.quiet(c):
-            x, lam_g, lam_x = (np.asarray(a) for a in c.mapped(B)(X, XP.T, lbx, ubx, lbg, ubg))
-        ok = K.certify(c, x, X, XP.T, lam_g, lam_x, lbx, ubx, lbg, ubg)
+            x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in
+                                                c.mapped(B)(X, XP.T, lbx, ubx, lbg, ubg))
+        ok = K.certify(stat, rows, x, lam_g, lam_x, lbx, ubx, lbg, ubg)
         out = BatchResult.empty(batch, name)
         forces = x.T.reshape(B, m, 3) * batch.sigma[:, None, None]
         out.forces[ok] = forces[ok]
         out.status[ok] = "optimal"
-        obj = np.asarray(c.objective.map(B)(x, X, XP.T)).ravel() * batch.sigma ** 2
+        obj = obj.ravel() * batch.sigma ** 2
         out.objective[ok] = obj[ok]
         out.certified = f"{name} (KKT conditions checked)"
         return out
@@ -174,12 +175,10 @@ class CasadiMethod:
         act = np.repeat(active, 3, axis=1).T.astype(float)
         run = c.chained(Tn)
         with K.quiet(c):
-            states, x, lam_g, lam_x = (np.asarray(a) for a in run(
+            states, x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in run(
                 np.zeros(3 * L), X, lbx, ubx, lbg, ubg, fixed.reshape(Tn, -1).T, act))
-        XP = np.zeros_like(x)
-        XP[:, 1:] = act[:, 1:] * states[:, :-1] / sigma[1:]
-        ok = K.certify(c, x, X, XP, lam_g, lam_x, lbx, ubx, lbg, ubg)
-        obj = np.asarray(c.objective.map(Tn)(x, X, XP)).ravel() * sigma ** 2
+        ok = K.certify(stat, rows, x, lam_g, lam_x, lbx, ubx, lbg, ubg)
+        obj = obj.ravel() * sigma ** 2
         F = x.T.reshape(Tn, L, 3) * sigma[:, None, None]
         out = []
         for grp, legs in zip(groups, legs_of):

@@ -445,11 +445,17 @@ def test_a_batch_answer_off_its_kkt_point_is_not_certified():
     XP = np.zeros((3 * b.m, b.B))
     lbx, ubx, lbg, ubg = K.bounds(view, st)
     with K.quiet(c):
-        x, lg, lx = (np.asarray(a) for a in c.mapped(b.B)(X, XP, lbx, ubx, lbg, ubg))
-    assert K.certify(c, x, X, XP, lg, lx, lbx, ubx, lbg, ubg).all()
+        x, lg, lx, stat, rows, _ = (np.asarray(a) for a in c.mapped(b.B)(X, XP, lbx, ubx, lbg, ubg))
+    assert K.certify(stat, rows, x, lg, lx, lbx, ubx, lbg, ubg).all()
+
+    def check(x, lg):                      # the KKT residuals at another point, recomputed
+        st2, rows2 = (np.asarray(a) for a in c.kkt.map(b.B)(x, X, XP, lg, lx))
+        return K.certify(st2, rows2, x, lg, lx, lbx, ubx, lbg, ubg)
+
+    assert check(x, lg).all()
     moved = x.copy()
     moved[2, 1] += 1e-3                                  # a normal force off its optimum
     flipped = lg.copy()
     flipped[0] = 1.0                                     # a multiplier on an inactive row
-    assert list(K.certify(c, moved, X, XP, lg, lx, lbx, ubx, lbg, ubg)) == [True, False] + [True] * 4
-    assert not K.certify(c, x, X, XP, flipped, lx, lbx, ubx, lbg, ubg).any()
+    assert list(check(moved, lg)) == [True, False] + [True] * 4
+    assert not check(x, flipped).any()
