@@ -116,6 +116,7 @@ def codegen(contacts, directory, name, options):
     CasADi's ``qrqp``."""
     return METHOD.codegen(contacts, directory, name, options, "QRQP")
 
+
 SPEC = register(MethodSpec(
     name=NAME, kind="QP", backend="casadi",
     reference="Focchi et al. 2017 eqs. (5)-(6); MIT Cheetah BalanceController",

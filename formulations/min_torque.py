@@ -181,6 +181,7 @@ def codegen(contacts, directory, name, options):
     squared-cone NLP by CasADi's ``sqpmethod`` over ``qrqp``, torque maps as an input."""
     return METHOD.codegen(contacts, directory, name, options, "SQPMETHOD", q=_q(options, 3))
 
+
 SPEC = register(MethodSpec(
     name=NAME, kind="SOCP", backend="casadi",
     reference="Chen et al. 2000 eq. (16) with eqs. (1)-(4)",

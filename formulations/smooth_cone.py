@@ -191,10 +191,12 @@ def confirm(stance, options) -> str:
         return "infeasible"
     return "feasible" if prob.status == cp.OPTIMAL else "unknown"
 
+
 def codegen(contacts, directory, name, options):
     """C source for ``contacts`` free contacts (:func:`forcealloc.codegen`), solved by
     CasADi's ``sqpmethod`` over ``qrqp``."""
     return METHOD.codegen(contacts, directory, name, options, "SQPMETHOD")
+
 
 SPEC = register(MethodSpec(
     name=NAME, kind="NLP", backend="casadi",
