@@ -46,10 +46,15 @@ def chen_crawl(case: str = "I", samples: int = 200, *, mu: float | None = None,
 
 def jung_baek_wave(speed: float = 1.6, duty_factor: float = 2 / 3, stroke: float | None = None,
                    samples: int = 240, *, mu: float = 1.0, reaction: str = "momentum",
-                   swing_height: float = 0.1) -> GaitCycle:
-    """Jung & Baek's wave gait (defaults: Fig. 12's v = 1.6 m/s, β = 2/3; stroke 0.82 × pitch)."""
-    return wave(jung_baek_hexapod(), mu=mu, speed=speed, duty_factor=duty_factor, stroke=stroke,
-                samples=samples, reaction=reaction, swing_height=swing_height,
+                   swing_height: float = 0.02, weight: str = "total", tangential: str = "driving",
+                   **robot) -> GaitCycle:
+    """Jung & Baek's wave gait (defaults: Fig. 12's v = 1.6 m/s, β = 2/3; stroke 0.82 × pitch;
+    the hexapod of ``fa.robots.jung_baek_hexapod(**robot)`` — hips on Table 1's hexagon,
+    body height 1.0 m —, swing height 0.02 m, the exact momentum load, tangential forces along
+    the pantographs' driving direction)."""
+    return wave(jung_baek_hexapod(**robot), mu=mu, speed=speed, duty_factor=duty_factor,
+                stroke=stroke, samples=samples, reaction=reaction, swing_height=swing_height,
+                weight=weight, tangential=tangential,
                 name=f"jung_baek_wave_v{speed:g}_b{duty_factor:.3g}")
 
 

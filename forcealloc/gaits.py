@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .errors import ProblemError
-from .linalg import horizontal_min_norm
+from .linalg import driving_min_norm, horizontal_min_norm
 from .robots.base import as_robot
 from .stance import Stance, Wrench
 from .trajectory import swing
@@ -346,17 +346,23 @@ def wave_phases(duty_factor: float, n_side: int = 3) -> np.ndarray:
 
 
 def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | None = None,
-         samples: int = 240, swing_height: float = 0.1, reaction: str = "momentum",
-         tangential: str = "min-norm", name: str = "wave") -> GaitCycle:
+         samples: int = 240, swing_height: float = 0.02, reaction: str = "momentum",
+         weight: str = "total", tangential: str = "driving", name: str = "wave") -> GaitCycle:
     """Jung & Baek's wave gait for a six-legged robot at constant body speed ``speed`` [m/s].
 
     Each foot travels ``stroke`` (default 0.82 × body pitch, Fig. 7's optimum) backwards in
     the body frame while supporting, for β T, so T = stroke / (β v); it is in transfer for
-    (1 − β) T.  Loads come from the legs' dynamics (``robot.loads``, ``reaction`` as there);
-    the supporting legs' tangential demands — the minimum-norm split of the horizontal load
-    (F_x, F_y, M_z) — are recorded in ``Stance.tangential``.
+    (1 − β) T, lifted by ``swing_height`` (default 0.02 m: the paper gives none, see
+    ``forcealloc.robots.jung_baek.SWING_HEIGHT``).  Loads come from the legs' dynamics
+    (``robot.loads``, ``reaction`` and ``weight`` as there); the supporting legs' tangential
+    demands are recorded in ``Stance.tangential``: ``"driving"`` (default) — along the
+    pantographs' driving direction x only, the minimum-norm f_x balancing (F_x, M_z), as
+    eq. (10)'s |f_x| has it; ``"min-norm"`` — the minimum-norm (f_x, f_y) balancing
+    (F_x, F_y, M_z).
     """
     robot = as_robot(robot, dynamics=True)
+    if tangential not in ("driving", "min-norm"):
+        raise ProblemError(f"tangential must be 'driving' or 'min-norm', got {tangential!r}")
     if not 0.5 <= duty_factor < 1:
         raise ProblemError(f"a statically stable wave gait needs 1/2 <= duty_factor < 1, got {duty_factor}")
     if not speed > 0:
@@ -382,17 +388,16 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
                  direction=(1.0, 0.0, 0.0), stride_world=stroke + speed * swing_time,
                  swing_height=swing_height)
     support, p, v, a, events = schedule(times=times, **sched)
-    loads, states = robot.loads(p, v, a, support, reaction=reaction)
+    loads, states = robot.loads(p, v, a, support, reaction=reaction, weight=weight)
+    split = horizontal_min_norm if tangential == "min-norm" else driving_min_norm
     stances = []
     for k, t in enumerate(times):
         legs = list(np.flatnonzero(support[k]))
         s = robot.stance(p[k], mu, loads[k], legs, time=float(t))
-        if tangential == "min-norm":
-            s = s.replace(tangential=horizontal_min_norm(s.positions, s.wrench))
-        stances.append(s)
+        stances.append(s.replace(tangential=split(s.positions, s.wrench)))
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=tuple(stances),
                      events=events, duty_factor=duty_factor, blend=None, name=name,
                      extras={"speed": speed, "stroke": stroke, "leg_states": states,
                              "actuator_forces": states["Q"], "reaction": reaction,
-                             "schedule": sched})
+                             "weight": weight, "tangential": tangential, "schedule": sched})

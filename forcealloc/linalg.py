@@ -117,3 +117,15 @@ def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray) -> np.ndarray
     W = np.asarray(wrench, dtype=float)
     rhs = -np.array([W[0], W[1], W[5]])
     return (np.linalg.pinv(horizontal_matrix(positions)) @ rhs).reshape(-1, 2)
+
+
+def driving_min_norm(positions: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """(n, 2) tangential forces along the body x axis only (f_y = 0): the minimum-norm f_x
+    balancing (F_x, M_z) of the load — a pantograph that drives along x (Jung & Baek eq. 10's
+    |f_x|).  F_y is left to the load: it is zero when every leg moves in a vertical x–z plane."""
+    P = np.asarray(positions, dtype=float).reshape(-1, 3)
+    W = np.asarray(wrench, dtype=float)
+    H = np.vstack([np.ones(len(P)), -P[:, 1]])
+    out = np.zeros((len(P), 2))
+    out[:, 0] = np.linalg.pinv(H) @ -np.array([W[0], W[5]])
+    return out

@@ -25,7 +25,7 @@ __all__ = ["walkable_mu_wave", "walkable_mu_crawl", "STUDIES", "load_config"]
 
 def walkable_mu_wave(speed: float, duty_factor: float, method: str, stroke: float | None = None,
                      alpha: float | None = None, samples: int = 120, rtol: float = 1e-2,
-                     swing_height: float = 0.1, epsilon: float | None = None) -> dict[str, Any]:
+                     swing_height: float = 0.02, epsilon: float | None = None) -> dict[str, Any]:
     """Walkable and required μ of ``method`` over Jung–Baek's wave gait at one grid point."""
     import forcealloc as fa
 

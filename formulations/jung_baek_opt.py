@@ -21,8 +21,14 @@ and Δf solves the QP
 where f⁻ are the previous sample's normal forces (``Stance.previous[:, 2]``).  The first
 term of (8) smooths the forces, the second pulls each foot's friction force μ f_z towards
 its driving force.  Units: ε is in **newtons per sample** (the largest change of a normal
-force from one sample to the next); the paper's "ε = 0.3–0.5" is quoted without units and
-sample time, so it is not reused as a number.  ``epsilon=None`` (default) drops (12).
+force from one sample to the next), or — ``epsilon_weight`` — a fraction of the stance's
+weight |F_z| per sample, a unit a reader can judge (ε = 0.3 W: a foot's normal force may
+change by 30 % of the robot's weight between samples).  The paper's "ε = 0.3–0.5" is quoted
+without units and sample time; read as a fraction of the weight it is the
+``epsilon_weight`` of the sensitivity study, not a default.  ``epsilon=None`` (default)
+drops (12).  ε acts as a switch: below the largest normal-force jump the cycle needs (a
+lift-off or touch-down hands a foot's load to the others within one sample) every μ fails;
+above it the bound is inactive and the answer is the one without ε.
 
 Deviations: (10) uses the tangential magnitude ‖f_t‖ (the paper's |f_x|; its legs drive
 along x only) so that "no slip" is the exact Coulomb cone.  Without ``Stance.previous``
@@ -32,8 +38,8 @@ here it is a convex QP (CVXPY, Clarabel by default), DPP-compiled once per shape
 in load-scaled units.  When (10)–(12) cannot all hold the stance is ``infeasible`` — the
 method never reports a slipping distribution as optimal.  ``objective`` = Φ of (8) [N²].
 
-Options: ``alpha``, ``normalize`` (as ``jung_baek_target``), ``epsilon`` [N/sample],
-``solver_options``.
+Options: ``alpha``, ``normalize`` (as ``jung_baek_target``), ``epsilon`` [N/sample] or
+``epsilon_weight`` [fraction of |F_z| per sample], ``solver_options``.
 """
 
 from __future__ import annotations
@@ -100,9 +106,28 @@ def _get(key):
     return _PROBLEMS.get(key)
 
 
-def parse_epsilon(options):
-    """The ``epsilon`` option of eq. (12): newtons per sample ≥ 0, or None (no bound)."""
+def parse_epsilon(options, stance=None):
+    """The continuity bound of eq. (12) in newtons per sample ≥ 0, or None (no bound): the
+    ``epsilon`` option [N/sample], or ``epsilon_weight`` × the stance's weight |F_z| (a
+    fraction of the load per sample; the two are exclusive)."""
     eps = options.get("epsilon", None)
+    frac = options.get("epsilon_weight", None)
+    if frac is not None:
+        if eps is not None:
+            raise ProblemError("give epsilon [N per sample] or epsilon_weight [fraction of the weight "
+                               "per sample], not both")
+        if isinstance(frac, bool):
+            raise ProblemError(f"epsilon_weight must be a number >= 0 or None, got {frac!r}")
+        try:
+            frac = float(frac)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"epsilon_weight must be a number >= 0 or None, got {frac!r}") from exc
+        if math.isnan(frac) or frac < 0:
+            raise ProblemError(f"epsilon_weight (fraction of the weight per sample) must be >= 0, "
+                               f"got {frac}")
+        if math.isinf(frac):
+            return None
+        return frac * (abs(float(stance.load.force[2])) if stance is not None else 1.0)
     if eps is None:
         return None
     if isinstance(eps, bool):
@@ -119,7 +144,7 @@ def parse_epsilon(options):
 def _data(stance, options):
     """Everything (8)–(12) needs for this stance, in σ-scaled units (a dict), or the
     infeasible RawResult of unbalanced prescribed tangential forces."""
-    eps = parse_epsilon(options)
+    eps = parse_epsilon(options, stance)
     ft, source, A, w, fplus, p, F_act = target_normals(stance, options)
     bad = horizontal_check(stance, ft, source)
     if bad is not None:
@@ -217,8 +242,11 @@ SPEC = register(MethodSpec(
     options={"alpha": "weight of the actuator forces in the target (default 0.5)",
              "normalize": "scale F_act to the norm of A⁺w (default True)",
              "epsilon": "continuity bound (12) in N per sample (default None: none)",
+             "epsilon_weight": "continuity bound (12) as a fraction of the weight |F_z| per "
+                               "sample (default None: none)",
              "solver_options": "dict of solver options"},
     level_ground_only=True, min_contacts=3, enforces=("friction", "normal_min", "normal_max"),
-    confirm_infeasible=confirm_infeasible, previous="always", chain_options=("epsilon",),
+    confirm_infeasible=confirm_infeasible, previous="always",
+    chain_options=("epsilon", "epsilon_weight"),
     summary="Δf in null(A) minimising (8) with no-slip (10), bounds (11), continuity (12)",
 ))

@@ -272,11 +272,12 @@ def test_wave_tangential_demands_balance_the_horizontal_load(wave_2ms):
         np.testing.assert_allclose(ft.sum(axis=0), -s.load.force[:2], atol=1e-9)
 
 
-def test_actuator_reading_of_the_load():
-    w = fa.examples.jung_baek_wave(speed=1.0, duty_factor=2 / 3, samples=60, reaction="actuator")
-    assert w.extras["reaction"] == "actuator"
+def test_actuator_hip_reading_of_the_load():
+    w = fa.examples.jung_baek_wave(speed=1.0, duty_factor=2 / 3, samples=60, reaction="actuator_hip")
+    assert w.extras["reaction"] == "actuator_hip"
     # hand-derived, sample by sample: body and leg weights (each leg's at its hip) plus, for a
-    # transfer leg, −Q_x along x at A = hip + (x_A, 0, 0)
+    # transfer leg, −Q_x along x at A = hip + (x_A, 0, 0) (the eq. 2 reading "actuator", at the
+    # feet with −Q_y, is checked in tests/test_jung_baek_model.py)
     robot = fa.robots.jung_baek_hexapod()
     g = np.array([0.0, 0.0, -9.81])
     Q = w.extras["actuator_forces"]

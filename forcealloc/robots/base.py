@@ -56,8 +56,9 @@ class LegDynamicsRobot(Robot, Protocol):
     pitch: float
 
     def loads(self, feet: np.ndarray, feet_v: np.ndarray, feet_a: np.ndarray, support: np.ndarray,
-              reaction: str = "momentum") -> tuple[list, dict]:
-        """(one Wrench per sample, the leg states) for (T, L, 3) foot kinematics."""
+              reaction: str = "momentum", weight: str = "total") -> tuple[list, dict]:
+        """(one Wrench per sample, the leg states) for (T, L, 3) foot kinematics; ``reaction``
+        and ``weight`` name how the legs act on the body (see the hexapod's ``loads``)."""
         ...
 
 

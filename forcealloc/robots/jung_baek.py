@@ -43,11 +43,22 @@ its linear and angular momentum plus its weight, by D'Alembert
 
 for every leg, supporting or in transfer.  This is Newton–Euler for the whole robot (body +
 legs), exact whatever the internal forces; the actuator forces alone omit the guides'
-and pivots' constraint forces.  ``reaction="actuator"`` is the paper's reading ("the driving force of the leg on the
-transfer phase ... is transmitted to the body"): each leg's weight acts at its hip and each
-transfer leg adds the reaction −Q_x of its x actuator, along x at A (hip height); the legs'
-vertical inertia, the guides' constraint forces and the supporting legs' inertia are
-neglected.  It is kept to show how much the choice matters, not as the physics.
+and pivots' constraint forces.  ``reaction="actuator"`` is the reading of the paper's eq. (2)
+("forces of legs on the transfer phase are the reaction ones against actuator"; its moment
+sums run over Σ r_j × f_j of the transfer legs): each transfer leg acts on the body with the
+reactions of its two actuators, f_j = (−Q_x, 0, −Q_y) — Q_y includes the leg's weight and
+vertical inertia —, applied at its foot r_j; a supporting leg's weight acts at its hip (or
+not at all with ``weight="body"``: W the body's weight alone, as eq. 2 writes it); the
+guides' constraint forces and the supporting legs' inertia are neglected.
+``reaction="actuator_hip"`` is the reading this project used first (−Q_x along x at the
+slider A, at hip height, no vertical part, every leg's weight at its hip).  Both are kept to
+show how much the reading matters, not as the physics.
+
+Under the literal actuator reading the net x-load of the two swinging legs at 1.6 m/s,
+β = 2/3 reaches 0.62–0.65 of the weight at the peak samples: the supporting feet must then
+carry a tangential force of that fraction of the normal load they share, so no method can be
+walkable below μ ≈ 0.62 (Σ|f_t| ≥ |F_x| and Σ f_n = W give max |f_t|/f_n ≥ |F_x|/W) — the
+paper's 0.537 / 0.561 cannot hold under it; its transfer force must have been smaller.
 """
 
 from __future__ import annotations
@@ -60,13 +71,21 @@ import numpy as np
 from ..errors import ProblemError
 from ..stance import Contact, Stance, Wrench
 
-__all__ = ["PantographLeg", "JungBaekHexapod", "jung_baek_hexapod"]
+__all__ = ["PantographLeg", "JungBaekHexapod", "jung_baek_hexapod", "LAYOUTS", "REACTIONS",
+           "BODY_HEIGHT", "SWING_HEIGHT"]
 
 G = 9.81
 #: Table 1: (length m, mass kg, I_yy kg m²) of links 1..4.
 TABLE1 = ((0.7, 0.84, 0.035), (1.0, 1.2, 0.101), (0.2, 0.24, 0.001), (0.56, 0.672, 0.018))
 BODY_MASS = 53.0
 BODY_PITCH = 0.94
+#: How the legs act on the body (:meth:`JungBaekHexapod.loads`).
+REACTIONS = ("momentum", "actuator", "actuator_hip")
+#: Default swing height [m]: the paper gives none (its Fig. 6 plans only the x input, a 5th-order
+#: polynomial); 0.02 m clears flat ground and keeps the vertical swing inertia — which the
+#: paper's x-actuator analysis does not consider — small.  At 0.1 m the exact load of the worst
+#: sample carries a 59 N·m roll moment and needs a pulling foot (the sensitivity study).
+SWING_HEIGHT = 0.02
 
 
 @dataclass(frozen=True)
@@ -168,27 +187,58 @@ class PantographLeg:
         return self._functions[2]
 
 
+#: Hip layouts: the hexagon Table 1's "Body Radius (0.94)" describes, and the rectangles the
+#: project used before (kept for the sensitivity study).
+LAYOUTS = ("hexagon", "rectangle")
+#: Body height [m] (feet below the hips): not in the paper; 1.0 m puts the pantograph of Table 1
+#: mid-range (the knee triangle B–K–F closes for every stroke up to the pitch and ±0.1 m of
+#: swing), with the lower link (1.0 m) nearly vertical at mid-stroke.
+BODY_HEIGHT = 1.0
+
+
 class JungBaekHexapod:
     """Jung & Baek's hexapod: 53 kg body, six Table-1 pantograph legs, body pitch 0.94 m.
 
     Leg numbering (Fig. 3 is not in the text; chosen here): 1 left-front, 2 left-middle,
-    3 left-rear, 4 right-front, 5 right-middle, 6 right-rear, x forward.  Hips at
-    x = +0.94, 0, −0.94 and y = ±``half_width``, at the body's height; feet below the hips at
-    z = −``height``.  ``half_width`` = 0.35 m and ``height`` = 1.2 m are not given by the paper
-    and are chosen so that the pantograph works mid-range.
+    3 left-rear, 4 right-front, 5 right-middle, 6 right-rear, x forward.
+
+    Geometry (each choice with its reason):
+
+    * ``layout="hexagon"`` (default): Table 1 gives "Body Radius (0.94)"; six hips on a regular
+      hexagon of radius R = ``pitch`` = 0.94 m, two vertices on the y axis (the middle legs at
+      (0, ±R)) and four at (±R cos 30°, ±R sin 30°) — the hexagon's side equals its radius, so
+      neighbouring hips are the stated 0.94 m pitch apart.
+    * ``layout="rectangle"``: hips at x = +pitch, 0, −pitch and y = ±``half_width`` (0.35 m by
+      default, an earlier invented value; ±0.94 m is the other reading the sensitivity study
+      uses).
+    * ``height`` (default :data:`BODY_HEIGHT` = 1.0 m): feet below the hips at z = −height, hips
+      at the body's height (the CoM).  The paper gives no body height.
+
+    Every leg moves in its own vertical x–z plane (the pantograph drives along x only).
     """
 
     leg_names = tuple(f"leg {i}" for i in range(1, 7))
 
     def __init__(self, body_mass: float = BODY_MASS, pitch: float = BODY_PITCH,
-                 half_width: float = 0.35, height: float = 1.2):
+                 layout: str = "hexagon", half_width: float = 0.35, height: float = BODY_HEIGHT):
+        if layout not in LAYOUTS:
+            raise ProblemError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+        for name, v in (("body_mass", body_mass), ("pitch", pitch), ("half_width", half_width),
+                        ("height", height)):
+            if not (np.isfinite(v) and v > 0):
+                raise ProblemError(f"{name} must be a finite number > 0, got {v!r}")
         self.body_mass = float(body_mass)
         self.pitch = float(pitch)
+        self.layout = layout
         self.half_width = float(half_width)
         self.height = float(height)
         self.leg = PantographLeg()
-        xs = [pitch, 0.0, -pitch]
-        self.hips = np.array([(x, half_width, 0.0) for x in xs] + [(x, -half_width, 0.0) for x in xs])
+        if layout == "hexagon":
+            c, s_ = pitch * np.cos(np.pi / 6), pitch * np.sin(np.pi / 6)
+            left = [(c, s_), (0.0, pitch), (-c, s_)]
+        else:
+            left = [(pitch, half_width), (0.0, half_width), (-pitch, half_width)]
+        self.hips = np.array([(x, y, 0.0) for x, y in left] + [(x, -y, 0.0) for x, y in left])
         self.nominal_feet = self.hips + np.array([0.0, 0.0, -height])
 
     @property
@@ -197,8 +247,10 @@ class JungBaekHexapod:
         return self.body_mass + 6 * self.leg.mass
 
     def __repr__(self) -> str:
-        return (f"JungBaekHexapod(body={self.body_mass} kg, pitch={self.pitch} m, legs 6 × "
-                f"{self.leg.mass:.3f} kg)")
+        shape = ("hexagon" if self.layout == "hexagon"
+                 else f"rectangle ±{self.half_width:g} m")
+        return (f"JungBaekHexapod(body={self.body_mass} kg, pitch={self.pitch} m, hips on a "
+                f"{shape}, height {self.height:g} m, legs 6 × {self.leg.mass:.3f} kg)")
 
     def contact(self, leg: int, position, mu: float) -> Contact:
         """Level contact; torque map = the static actuator forces (Q_x, Q_y) = (5 f_x, −4 f_z)
@@ -223,10 +275,23 @@ class JungBaekHexapod:
         out["q"] = q.reshape(k, 6, 2)
         return out
 
-    def loads(self, feet, feet_v, feet_a, support, reaction: str = "momentum"):
-        """Per-sample load on the body (list of Wrench) and the states used (vectorised)."""
-        if reaction not in ("momentum", "actuator"):
-            raise ProblemError(f"reaction must be 'momentum' or 'actuator', got {reaction!r}")
+    def loads(self, feet, feet_v, feet_a, support, reaction: str = "momentum",
+              weight: str = "total"):
+        """Per-sample load on the body (list of Wrench) and the states used (vectorised).
+
+        ``reaction`` — how the legs act on the body (module docstring): ``"momentum"`` (every
+        leg's momentum rate and weight, exact), ``"actuator"`` (the paper's eq. 2 reading: each
+        transfer leg acts through its actuators' reactions (−Q_x, 0, −Q_y) at its foot r_j, as
+        the paper's moment sums Σ r_j × f_j have it), ``"actuator_hip"`` (the reading this
+        project used first: −Q_x along x at the slider A, no vertical part, all legs' weights at
+        the hips).  ``weight`` (the actuator readings): ``"total"`` — the supporting legs'
+        weights at their hips are in W; ``"body"`` — W is the body's weight alone, as eq. (2)
+        writes it."""
+        if reaction not in REACTIONS:
+            raise ProblemError(f"reaction must be one of {', '.join(map(repr, REACTIONS))}, got "
+                               f"{reaction!r}")
+        if weight not in ("total", "body"):
+            raise ProblemError(f"weight must be 'total' or 'body', got {weight!r}")
         st = self.leg_states(feet, feet_v, feet_a)
         k = feet.shape[0]
         gvec = np.array([0.0, 0.0, -G])
@@ -244,12 +309,26 @@ class JungBaekHexapod:
             # a link turning by +θ in the x–z plane (from x towards z) turns about −y: its spin
             # is L = −I θ̇ ŷ, and the body carries −dL/dt = +I θ̈ ŷ
             M[:, 1] += (self.leg.inertias[None, None, :] * st["thdd"]).sum(axis=(1, 2))
+        elif reaction == "actuator":
+            # eq. (2): a transfer leg acts through the reactions of its actuators, at its foot;
+            # a supporting leg's weight (when counted) acts at its hip
+            transfer = ~np.asarray(support, dtype=bool)                        # (k, 6)
+            if weight == "total":
+                w = np.where(transfer[..., None], 0.0, self.leg.mass * gvec)   # (k, 6, 3)
+                F += w.sum(axis=1)
+                M += np.cross(np.broadcast_to(self.hips, w.shape), w).sum(axis=1)
+            fa = np.zeros((k, 6, 3))
+            fa[..., 0] = np.where(transfer, -st["Q"][..., 0], 0.0)
+            fa[..., 2] = np.where(transfer, -st["Q"][..., 1], 0.0)
+            F += fa.sum(axis=1)
+            M += np.cross(np.asarray(feet, dtype=float), fa).sum(axis=1)
         else:
-            # the paper's reading: each leg's weight at its hip, and for a transfer leg the
+            # the first reading: each leg's weight at its hip, and for a transfer leg the
             # reaction −Q_x of its x actuator, along x at A (at the hip's height)
-            w = self.leg.mass * gvec
-            F += 6 * w
-            M += np.cross(self.hips, w).sum(axis=0)
+            if weight == "total":
+                w = self.leg.mass * gvec
+                F += 6 * w
+                M += np.cross(self.hips, w).sum(axis=0)
             transfer = ~np.asarray(support, dtype=bool)                        # (k, 6)
             A = self.hips[None] + xz(np.stack([st["q"][..., 0], np.zeros((k, 6))], axis=-1))
             fa = np.zeros((k, 6, 3))
