@@ -1,14 +1,16 @@
 """``forcealloc reproduce``: the two papers' figures, regenerated, the paper's value beside ours.
 
 Each reproduction writes its figure (PNG) and data (CSV) and returns :class:`Verdict` rows —
-paper value, ours, and a one-line verdict (``matches`` / ``deviates`` / ``cannot match``,
-with the reason).  Nothing here is tuned to a paper's number: every model choice is fixed
-in the robot and gait modules, before any comparison, and documented there; where a result
-depends on a choice the paper does not make (the swing height), a sensitivity table shows
-how much.
+paper value, ours, and a one-line verdict (``matches`` / ``partial match`` / ``deviates`` /
+``cannot match``, with the reason).  Nothing here is tuned to a paper's number: every model
+choice is fixed in the robot and gait modules, before any comparison, and documented there;
+where a result depends on a choice the paper does not make (swing height, hip layout, body
+height, stroke, the load reading, the tangential split, ε, the target's rescaling), the
+Jung–Baek sensitivity study changes one at a time and shows how much.
 
-Chen et al. (2000): Figs. 5, 6, 7, 8, 9.  Jung & Baek (2000): Figs. 6, 7, 8, 9, 10, 11, 12.
-Plus the cross-method table: all methods on both robots' cycles.
+Chen et al. (2000): Figs. 5, 6, 7, 8, 9.  Jung & Baek (2000): Figs. 6, 7, 8, 9, 10, 11, 12,
+the walkable-μ floor of the actuator readings and the sensitivity study.  Plus the
+cross-method table: all methods on both robots' cycles.
 """
 
 from __future__ import annotations
@@ -205,15 +207,21 @@ def jb_fig7_8(out, quick, files):
     df = pd.DataFrame(rows)
     write_table(df, out, "jung_baek_fig7_fig8_stroke")
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    pitch = fa.robots.jung_baek_hexapod().pitch
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
     for v, g in df[df.beta == 0.5].groupby("speed"):
-        axes[0].plot(g.stroke, g.mu.replace(np.inf, np.nan), "o-", label=f"v = {v} m/s")
+        fin = np.isfinite(g.mu)
+        if fin.any():                    # a speed with no finite μ has no line (and no entry)
+            axes[0].plot(g.stroke / pitch, g.mu.where(fin), "o-", label=f"v = {v} m/s")
+        else:
+            axes[0].plot([], [], " ", label=f"v = {v} m/s: no finite μ")
+    axes[0].axvline(0.82, color="k", ls=":", lw=1, label="paper's optimum, 0.82 (0.77 m)")
     axes[0].set_title("Fig. 7: β = 1/2 (pseudo-inverse)")
     for b, g in df[df.speed == 1.0].groupby("beta"):
-        axes[1].plot(g.stroke, g.mu.replace(np.inf, np.nan), "o-", label=f"β = {b:.3g}")
+        axes[1].plot(g.stroke / pitch, g.mu.replace(np.inf, np.nan), "o-", label=f"β = {b:.3g}")
     axes[1].set_title("Fig. 8: v = 1.0 m/s")
     for ax in axes:
-        ax.set_xlabel("stroke [m]")
+        ax.set_xlabel("stroke / body pitch (0.94 m)")
         ax.set_ylabel("minimum friction coefficient")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
@@ -226,10 +234,15 @@ def jb_fig7_8(out, quick, files):
         best = finite.loc[finite.mu.idxmin()]
         ratio = best.stroke / 0.94
         interior = finite.mu.idxmin() not in (finite.index[0], finite.index[-1])
+        ok = interior and abs(ratio - 0.82) < 0.15
         verdicts.append(Verdict("Jung–Baek Fig. 7", f"optimal stroke / pitch at v = {max(speeds)} m/s, β = 1/2",
                                 "≈ 0.82 (0.77 m), convex curve", f"{ratio:.2f} ({best.stroke:.2f} m)",
-                                "matches" if interior and abs(ratio - 0.82) < 0.15 else "deviates",
-                                "" if interior else "no interior minimum on the stroke grid"))
+                                "matches" if ok else "deviates",
+                                "" if ok else
+                                (f"convex, with its optimum at stroke/pitch {ratio:.2f}: where it lies "
+                                 "depends on the body height and hip layout the paper does not give "
+                                 "(the sensitivity table's stroke and geometry rows)" if interior
+                                 else "no interior minimum on the stroke grid")))
     else:
         slow = half[half.speed == min(speeds)]
         fin = slow[np.isfinite(slow.mu)]
@@ -251,19 +264,40 @@ def jb_fig7_8(out, quick, files):
     return verdicts
 
 
+#: ε of eq. (12) in the reproductions: the paper's "ε = 0.3" read as a fraction of the weight
+#: per sample (its upper 0.5 is in the sensitivity study); the ε sweep shows 0.3 is above the
+#: switch — the largest normal-force step the cycle needs — so the cycle stays feasible.
+JB_EPSILON_WEIGHT = 0.3
+JB_PAPER_MU = {"pseudo_inverse": 0.763, "jung_baek_target": 0.537, "jung_baek_opt": 0.561}
+JB_METHODS = (("pseudo_inverse", {}), ("jung_baek_target", {"alpha": 0.5}),
+              ("jung_baek_opt", {"alpha": 0.5, "epsilon_weight": JB_EPSILON_WEIGHT}))
+
+
+def _bars(ax, x, values, width, label, cap):
+    """Bars of walkable μ: finite values as they are; inf drawn to ``cap`` hatched and marked
+    "inf" (no μ ≤ 10 works); NaN marked "n/a" (not computed)."""
+    finite = [v if np.isfinite(v) else 0.0 for v in values]
+    bars = ax.bar(x, finite, width, label=label)
+    for xi, v, b in zip(x, values, bars):
+        if v == math.inf:
+            ax.bar(xi, cap, width, fill=False, hatch="//", edgecolor=b.get_facecolor())
+            ax.text(xi, cap, "inf", ha="center", va="bottom", fontsize=8)
+        elif not np.isfinite(v):
+            ax.text(xi, 0.02, "n/a", ha="center", va="bottom", fontsize=8)
+        else:
+            ax.text(xi, v, f"{v:.3g}", ha="center", va="bottom", fontsize=7)
+
+
 def jb_fig9_12(out, quick, files):
-    """Jung–Baek Figs. 9 and 12: friction over the cycle and walkable μ of the three methods."""
+    """Jung–Baek Figs. 9 and 12: friction over the cycle and walkable μ of the three methods,
+    on the default model (Table 1's hexagon, body height 1.0 m, swing 0.02 m, the exact load,
+    tangential forces along the driving direction)."""
     import pandas as pd
 
     n = 60 if quick else 240
-    w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n)
-    mass = fa.robots.jung_baek_hexapod().total_mass
-    eps = 0.4 * mass * 9.81 / 4          # ε = 0.4 (mid of the paper's 0.3–0.5) of a foot's mean load
-    res = {}
     rtol = 1e-3 if not quick else 1e-2
-    for m, opts in (("pseudo_inverse", {}), ("jung_baek_target", {"alpha": 0.5}),
-                    ("jung_baek_opt", {"alpha": 0.5, "epsilon": eps})):
-        res[m] = fa.walkable_mu(w, m, rtol=rtol, **opts)
+    w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n)
+    res = {m: fa.walkable_mu(w, m, rtol=rtol, **opts) for m, opts in JB_METHODS}
     extra = {"jung_baek_opt, no ε": fa.walkable_mu(w, "jung_baek_opt", rtol=rtol, alpha=0.5),
              "socp_cone": fa.walkable_mu(w, "socp_cone", rtol=rtol)}
     pi = fa.solve_cycle(w, "pseudo_inverse")
@@ -271,48 +305,173 @@ def jb_fig9_12(out, quick, files):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.2))
     for cs, name in ((pi, "pseudo-inverse"), (tv, "target vector, α = 0.5")):
-        ax.plot(w.times / w.period, np.clip(np.nanmax(cs.friction_ratio, axis=1), 0, 3), label=name)
+        ax.plot(w.times / w.period, np.nanmax(cs.friction_ratio, axis=1), label=name)
+    ax.axhline(JB_PAPER_MU["pseudo_inverse"], color="C0", ls=":", lw=1,
+               label="paper's walkable μ, pseudo-inverse (0.763)")
+    ax.axhline(JB_PAPER_MU["jung_baek_target"], color="C1", ls=":", lw=1,
+               label="paper's walkable μ, target (0.537)")
     ax.set_xlabel("t / T")
-    ax.set_ylabel("max |f_t|/f_z (clipped at 3)")
+    ax.set_ylabel("max |f_t| / f_z over the feet")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=7)
     ax.set_title("Jung–Baek Fig. 9: v = 1.6 m/s, β = 2/3")
     _save(fig, out, "jung_baek_fig9", files)
-    paper = {"pseudo_inverse": 0.763, "jung_baek_target": 0.537, "jung_baek_opt": 0.561}
-    tab = pd.DataFrame([{"method": m, "paper_mu": paper[m], "our_walkable_mu": res[m]} for m in paper]
+    tab = pd.DataFrame([{"method": m, "paper_mu": JB_PAPER_MU[m], "our_walkable_mu": res[m]}
+                        for m in JB_PAPER_MU]
                        + [{"method": m, "paper_mu": math.nan, "our_walkable_mu": v} for m, v in extra.items()])
-    # sensitivity to the swing height, which the paper does not give
-    sens = []
-    for h in (0.02, 0.05, 0.1):
-        ws = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n, swing_height=h)
-        for m, opts in (("pseudo_inverse", {}), ("jung_baek_target", {"alpha": 0.5})):
-            sens.append({"swing_height": h, "method": m,
-                         "walkable_mu": fa.walkable_mu(ws, m, **opts)})
     write_table(tab, out, "jung_baek_fig12_walkable")
-    write_table(pd.DataFrame(sens), out, "jung_baek_fig12_swing_height_sensitivity")
-    fig, ax = plt.subplots(figsize=(5, 3.2))
+    fig, ax = plt.subplots(figsize=(6, 3.4))
     x = np.arange(3)
-    ax.bar(x - 0.2, [paper[m] for m in paper], 0.4, label="paper")
-    ax.bar(x + 0.2, [min(res[m], 3.0) if np.isfinite(res[m]) else 3.0 for m in paper], 0.4, label="ours (inf → 3)")
-    ax.set_xticks(x, ["pseudo-inv.", "target", "optimised"])
+    ours = [res[m] for m in JB_PAPER_MU]
+    cap = 1.1 * max([v for v in ours + list(JB_PAPER_MU.values()) if np.isfinite(v)])
+    _bars(ax, x - 0.2, list(JB_PAPER_MU.values()), 0.4, "paper", cap)
+    _bars(ax, x + 0.2, ours, 0.4, "ours (default model)", cap)
+    ax.set_xticks(x, ["pseudo-inverse", "target vector", f"optimised (ε = {JB_EPSILON_WEIGHT} W)"])
     ax.set_ylabel("walkable μ")
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.set_title("Jung–Baek Fig. 12: v = 1.6 m/s, β = 2/3, α = 0.5")
     _save(fig, out, "jung_baek_fig12", files)
-    order_ok = res["pseudo_inverse"] > max(res["jung_baek_target"], res["jung_baek_opt"])
-    close = all(np.isfinite(res[m]) and abs(res[m] - paper[m]) <= 0.1 * paper[m] for m in paper)
-    reason = ("with the legs' full momentum rates in the load, pseudo-inverse and target vector need "
-              "pulling feet (inf) at some samples; the paper gives no swing height, body height or leg "
-              "width and the result depends strongly on them (sensitivity table, swing height "
-              "0.02/0.05/0.1 m); ε read as 0.4 × a foot's mean load per sample, which the load "
-              "transfer at lift-off exceeds (nan); without ε the optimisation walks at "
-              f"{_fmt(extra['jung_baek_opt, no ε'], 3)}, socp_cone at {_fmt(extra['socp_cone'], 3)}")
-    v = [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{paper[m]}", _fmt(res[m], 3),
-                 "matches" if close else "deviates", "" if close else reason) for m in paper]
-    v.append(Verdict("Jung–Baek Fig. 12", "ordering pseudo-inverse > optimised, target", "0.763 > 0.561 > 0.537",
-                     " > ".join(_fmt(res[m], 3) for m in ("pseudo_inverse", "jung_baek_opt", "jung_baek_target")),
-                     "matches" if order_ok else "deviates", "" if order_ok else reason))
+    close = {m: np.isfinite(res[m]) and abs(res[m] - JB_PAPER_MU[m]) <= 0.1 * JB_PAPER_MU[m]
+             for m in JB_PAPER_MU}
+    reason = ("tangential forces along the pantographs' driving direction (eq. 10's |f_x|): M_z "
+              "is balanced by f_x alone, which raises every method's need; the sensitivity table "
+              "gives the min-norm lateral split (closer to the paper) and the other open "
+              "choices; optimisation without ε "
+              f"{_fmt(extra['jung_baek_opt, no ε'], 3)}, socp_cone {_fmt(extra['socp_cone'], 3)}")
+    v = [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),
+                 "matches" if close[m] else "deviates", "" if close[m] else reason) for m in JB_PAPER_MU]
+    order = sorted(JB_PAPER_MU, key=lambda m: -res[m] if np.isfinite(res[m]) else -math.inf)
+    paper_order = ["pseudo_inverse", "jung_baek_opt", "jung_baek_target"]
+    verdict = ("matches" if order == paper_order else
+               "partial match" if order[0] == "pseudo_inverse" else "deviates")
+    v.append(Verdict("Jung–Baek Fig. 12", "ordering pseudo-inverse > optimised > target",
+                     "0.763 > 0.561 > 0.537",
+                     " > ".join(f"{m.replace('jung_baek_', '')} {_fmt(res[m], 3)}" for m in order),
+                     verdict, "" if verdict == "matches" else
+                     "the pseudo-inverse needs the most friction, as in the paper; the optimised "
+                     "and target-vector results are in the other order (the target vector pulls "
+                     "normal forces towards the driving forces without the no-slip bound (10))"))
     return v
+
+
+def jb_bound(out, quick, files):
+    """The walkable-μ floor of the literal actuator reading: Σ|f_t| ≥ |F_x| and Σ f_n = |F_z|
+    give max_i |f_t,i| / f_n,i ≥ |F_x| / |F_z| at every sample (the mediant inequality)."""
+    n = 60 if quick else 240
+    rows = []
+    for reaction in ("momentum", "actuator", "actuator_hip"):
+        w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n, reaction=reaction)
+        W = np.array([s.wrench for s in w.stances])
+        rows.append((reaction, float(np.max(np.abs(W[:, 0]) / np.abs(W[:, 2])))))
+    b = dict(rows)
+    return [Verdict("Jung–Baek Fig. 12", "walkable-μ floor max |F_x|/|F_z| (no method walks below it)",
+                    "0.537 (target), 0.561 (optimised)",
+                    ", ".join(f"{r} {_fmt(v, 3)}" for r, v in rows),
+                    "cannot match" if min(b["actuator"], b["actuator_hip"]) > 0.561 else "matches",
+                    "some foot needs |f_t|/f_n ≥ |F_x|/|F_z| (mediant inequality on Σ f_t = −F_x, "
+                    "Σ f_n = −F_z); under the literal actuator readings the two swinging legs' "
+                    f"x-load reaches {_fmt(b['actuator_hip'], 2)}–{_fmt(b['actuator'], 2)} of the "
+                    "weight, above the paper's 0.537 / 0.561: its transfer force must have been "
+                    f"smaller; the exact momentum load's floor is {_fmt(b['momentum'], 2)}")]
+
+
+#: The sensitivity study: (parameter, value, jung_baek_wave keywords, methods' extra options).
+JB_SENSITIVITY = (
+    ("default", "—", {}, {}),
+    ("swing height [m]", 0.0, {"swing_height": 0.0}, {}),
+    ("swing height [m]", 0.05, {"swing_height": 0.05}, {}),
+    ("swing height [m]", 0.1, {"swing_height": 0.1}, {}),
+    ("hips", "rectangle ±0.35", {"layout": "rectangle", "half_width": 0.35}, {}),
+    ("hips", "rectangle ±0.94", {"layout": "rectangle", "half_width": 0.94}, {}),
+    ("body height [m]", 1.2, {"height": 1.2}, {}),
+    ("stroke [m] (β = 2/3)", 0.6, {"stroke": 0.6}, {}),
+    ("stroke [m] (β = 2/3)", 0.7, {"stroke": 0.7}, {}),
+    ("stroke [m] (β = 2/3)", 0.85, {"stroke": 0.85}, {}),
+    ("stroke [m] (β = 2/3)", 0.94, {"stroke": 0.94}, {}),
+    ("load reading", "actuator", {"reaction": "actuator"}, {}),
+    ("load reading", "actuator_hip", {"reaction": "actuator_hip"}, {}),
+    ("W (actuator reading)", "body only", {"reaction": "actuator", "weight": "body"}, {}),
+    ("tangential", "min-norm lateral", {"tangential": "min-norm"}, {}),
+    ("ε [W per sample]", 0.2, {}, {"jung_baek_opt": {"epsilon_weight": 0.2}}),
+    ("ε [W per sample]", 0.5, {}, {"jung_baek_opt": {"epsilon_weight": 0.5}}),
+    ("target rescaled to ‖A⁺w‖", "no", {}, {"jung_baek_target": {"normalize": False},
+                                            "jung_baek_opt": {"normalize": False}}),
+)
+
+
+def jb_sensitivity(out, quick, files):
+    """How walkable μ at 1.6 m/s, β = 2/3 depends on what the paper leaves open (one row per
+    setting, every other setting at its default), and the ε switch."""
+    import pandas as pd
+
+    n, rtol = (48, 2e-2) if quick else (96, 2e-2)
+    rows = []
+    for param, value, kw, extra in JB_SENSITIVITY:
+        w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n, **kw)
+        row = {"parameter": param, "value": value}
+        for m, opts in JB_METHODS:
+            row[m] = fa.walkable_mu(w, m, rtol=rtol, **{**opts, **extra.get(m, {})})
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    write_table(df, out, "jung_baek_sensitivity")
+    w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n)
+    eps = (0.05, 0.1, 0.2, 0.3, 0.5) if not quick else (0.1, 0.3)
+    sweep = pd.DataFrame([{"epsilon_weight": e, "walkable_mu": fa.walkable_mu(
+        w, "jung_baek_opt", rtol=rtol, alpha=0.5, epsilon_weight=e)} for e in eps])
+    none = fa.walkable_mu(w, "jung_baek_opt", rtol=rtol, alpha=0.5)
+    write_table(sweep, out, "jung_baek_epsilon_switch")
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [3, 1.3]})
+    labels = [f"{p}: {v}" for p, v in zip(df.parameter, df.value)]
+    y = np.arange(len(df))
+    cap = 1.1 * np.nanmax(np.where(np.isfinite(df[[m for m, _ in JB_METHODS]].values),
+                                   df[[m for m, _ in JB_METHODS]].values, np.nan))
+    floor = 0.1
+    for k, (m, _) in enumerate(JB_METHODS):
+        vals = df[m].values
+        yk = y + 0.27 * (k - 1)
+        axes[0].barh(yk, np.where(np.isfinite(vals), vals, 0.0) - floor, 0.27, left=floor,
+                     label=m, color=f"C{k}")
+        for yi, v in zip(yk, vals):
+            if v == math.inf:                      # no μ ≤ 10 works: a hatched bar to the edge
+                axes[0].barh(yi, cap - floor, 0.27, left=floor, fill=False, hatch="//",
+                             edgecolor=f"C{k}")
+                axes[0].text(cap, yi, " inf", va="center", fontsize=6)
+            elif not np.isfinite(v):
+                axes[0].text(floor, yi, " n/a", va="center", fontsize=6)
+    for m, c in zip(JB_PAPER_MU, ("C0", "C1", "C2")):
+        axes[0].axvline(JB_PAPER_MU[m], color=c, ls=":", lw=1)
+    axes[0].set_yticks(y, labels, fontsize=7)
+    axes[0].invert_yaxis()
+    axes[0].set_xscale("log")
+    axes[0].set_xlim(floor, cap)
+    axes[0].set_xlabel("walkable μ, log scale (dotted: the paper's; hatched: inf)")
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[0].set_title("Jung–Baek sensitivity, v = 1.6 m/s, β = 2/3 (inf: no μ ≤ 10 works)")
+    fin = sweep[np.isfinite(sweep.walkable_mu)]
+    axes[1].plot(sweep.epsilon_weight, np.where(np.isfinite(sweep.walkable_mu), sweep.walkable_mu,
+                                                np.nan), "o-", label="with ε")
+    top = 1.2 * max([v for v in list(sweep.walkable_mu) + [none] if np.isfinite(v)] or [1.0])
+    bad = ~np.isfinite(sweep.walkable_mu)
+    if bad.any():
+        axes[1].plot(sweep.epsilon_weight[bad], np.full(int(bad.sum()), top), "x", color="C3",
+                     label="inf: every μ fails")
+    axes[1].set_ylim(0, 1.1 * top)
+    if np.isfinite(none):
+        axes[1].axhline(none, color="k", ls="--", lw=1, label="without ε")
+    axes[1].set_xlabel("ε [fraction of the weight per sample]")
+    axes[1].set_ylabel("walkable μ (jung_baek_opt)")
+    axes[1].legend(fontsize=7)
+    axes[1].set_title("ε acts as a switch")
+    fig.tight_layout()
+    _save(fig, out, "jung_baek_sensitivity", files)
+    switch = float(fin.epsilon_weight.min()) if len(fin) else math.nan
+    return [Verdict("Jung–Baek sensitivity", "walkable μ vs what the paper leaves open",
+                    "—", f"{len(df)} settings; ε switch between "
+                         f"{_fmt(float(sweep.epsilon_weight[sweep.epsilon_weight < switch].max()), 2) if np.isfinite(switch) and (sweep.epsilon_weight < switch).any() else '—'}"
+                         f" and {_fmt(switch, 2)} W", "table",
+                    "jung_baek_sensitivity.md: swing height, hip layout, body height, stroke, load "
+                    "reading, W, tangential split, ε and the target's rescaling, one at a time")]
 
 
 def jb_fig10_11(out, quick, files):
@@ -385,10 +544,10 @@ def cross_method(out, quick, files):
               ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_c))]
     import pandas as pd
 
-    eps = 0.4 * fa.robots.jung_baek_hexapod().total_mass * 9.81 / 4
     frames = []
     for name, c in cycles:
-        opts = {"jung_baek_target": {"alpha": 0.5}, "jung_baek_opt": {"alpha": 0.5, "epsilon": eps}}
+        opts = {"jung_baek_target": {"alpha": 0.5},
+                "jung_baek_opt": {"alpha": 0.5, "epsilon_weight": JB_EPSILON_WEIGHT}}
         # one timed repeat (after the untimed warm-up): the table's times are per-stance
         # medians over the cycle's samples, and three repeats of the CVXPY-path methods cost
         # a sixth of the whole reproduction
@@ -415,6 +574,8 @@ REPRODUCTIONS: list[tuple[str, Callable]] = [
     ("Jung–Baek Fig. 6", jb_fig6),
     ("Jung–Baek Figs. 7–8", jb_fig7_8),
     ("Jung–Baek Figs. 9, 12", jb_fig9_12),
+    ("Jung–Baek walkable-μ floor", jb_bound),
+    ("Jung–Baek sensitivity", jb_sensitivity),
     ("Jung–Baek Figs. 10–11", jb_fig10_11),
     ("cross-method table", cross_method),
 ]
