@@ -106,39 +106,34 @@ def _get(key):
     return _PROBLEMS.get(key)
 
 
+def _nonneg(value, name: str, unit: str):
+    """A number ≥ 0 (inf allowed, meaning no bound → None) for option ``name``."""
+    if isinstance(value, bool):
+        raise ProblemError(f"{name} must be a number ({unit}) >= 0 or None, got {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"{name} must be a number ({unit}) >= 0 or None, got {value!r}") from exc
+    if math.isnan(value) or value < 0:
+        raise ProblemError(f"{name} ({unit}, eq. 12) must be >= 0, got {value}")
+    return None if math.isinf(value) else value
+
+
 def parse_epsilon(options, stance=None):
     """The continuity bound of eq. (12) in newtons per sample ≥ 0, or None (no bound): the
     ``epsilon`` option [N/sample], or ``epsilon_weight`` × the stance's weight |F_z| (a
     fraction of the load per sample; the two are exclusive)."""
     eps = options.get("epsilon", None)
     frac = options.get("epsilon_weight", None)
+    if frac is not None and eps is not None:
+        raise ProblemError("give epsilon [N per sample] or epsilon_weight [fraction of the weight "
+                           "per sample], not both")
     if frac is not None:
-        if eps is not None:
-            raise ProblemError("give epsilon [N per sample] or epsilon_weight [fraction of the weight "
-                               "per sample], not both")
-        if isinstance(frac, bool):
-            raise ProblemError(f"epsilon_weight must be a number >= 0 or None, got {frac!r}")
-        try:
-            frac = float(frac)
-        except (TypeError, ValueError) as exc:
-            raise ProblemError(f"epsilon_weight must be a number >= 0 or None, got {frac!r}") from exc
-        if math.isnan(frac) or frac < 0:
-            raise ProblemError(f"epsilon_weight (fraction of the weight per sample) must be >= 0, "
-                               f"got {frac}")
-        if math.isinf(frac):
+        frac = _nonneg(frac, "epsilon_weight", "fraction of the weight per sample")
+        if frac is None:
             return None
         return frac * (abs(float(stance.load.force[2])) if stance is not None else 1.0)
-    if eps is None:
-        return None
-    if isinstance(eps, bool):
-        raise ProblemError(f"epsilon must be a number of newtons >= 0 or None, got {eps!r}")
-    try:
-        eps = float(eps)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"epsilon must be a number of newtons >= 0 or None, got {eps!r}") from exc
-    if math.isnan(eps) or eps < 0:
-        raise ProblemError(f"epsilon (N per sample, eq. 12) must be >= 0, got {eps}")
-    return None if math.isinf(eps) else eps
+    return None if eps is None else _nonneg(eps, "epsilon", "newtons per sample")
 
 
 def _data(stance, options):
