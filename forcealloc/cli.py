@@ -231,6 +231,21 @@ with study.toml:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``forcealloc`` console script with ``argv`` (default: sys.argv); the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        import forcealloc as fa
+
+        print(fa.__version__)
+        return 0
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    return _run(args, owns_process=argv is None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``forcealloc`` command's argument parser (the CLI reference is generated from it)."""
     parser = argparse.ArgumentParser(
         prog="forcealloc",
         description="Optimal foot-force distribution for legged robots: reproduce the papers, "
@@ -289,16 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("solve-demo", help="solve one four-foot stance with every method", description='Solve one level four-foot stance with every method, one line each.',
                        epilog='Example: forcealloc solve-demo')
     p.set_defaults(func=_cmd_solve_demo)
-    args = parser.parse_args(argv)
-    if args.version:
-        import forcealloc as fa
-
-        print(fa.__version__)
-        return 0
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    return _run(args, owns_process=argv is None)
+    return parser
 
 
 def _run(args: argparse.Namespace, owns_process: bool = False) -> int:
