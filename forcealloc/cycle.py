@@ -14,7 +14,8 @@ Continuity schemes (``continuity=``)
     own solution without the options that chain samples (``MethodSpec.chain_options``).
 ``"auto"`` (default) — ``"delta"`` when the cycle asks for it (``GaitCycle.blend``), plus
     ``"previous"`` when the method uses it with these options (``MethodSpec.uses_previous``).
-``"none"`` — every sample on its own.
+``"none"``
+    Every sample on its own.
 
 Every sample is returned with its own status — nothing is dropped; forces of swinging legs
 are NaN.
@@ -642,6 +643,15 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     stop_on_failure:
         Stop at the first sample that is not ``optimal`` (feasibility searches); the result
         then covers the samples up to and including it, and ``extras["stopped_at"]`` says where.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> cs = fa.solve_cycle(fa.examples.chen_crawl("II", samples=20), "socp_cone")
+    >>> cs.forces.shape, cs.backend, bool(cs.ok)     # (samples, legs, 3), one batched call
+    ((20, 4, 3), 'fast', True)
+    >>> round(cs.required_mu, 4)
+    0.05
     """
     from .registry import get_method
 

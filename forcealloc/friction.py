@@ -407,6 +407,16 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
     FrictionRequirement
         ``.mu`` (``float(result)`` too), ``.forces``, ``.status``, ``.bracket``
         (module docstring).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> feet = [(-0.3, 0.2, -0.243), (0.3, 0.2, -0.243), (-0.3, -0.2, -0.243), (0.3, -0.2, -0.243)]
+    >>> stance = fa.Stance(contacts=[fa.Contact(p, mu=0.5) for p in feet],
+    ...                    load=fa.Wrench(force=(10, 0, -250)))
+    >>> req = fa.required_friction(stance)
+    >>> req.status, round(req.mu, 6)     # 10 N of push over 250 N of weight
+    ('optimal', 0.04)
     """
     _check_args(stance, cone, rtol, max_iter)
     rtol = float(rtol)

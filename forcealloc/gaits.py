@@ -357,7 +357,7 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
     (``robot.loads``, ``reaction`` and ``weight`` as there); the supporting legs' tangential
     demands are recorded in ``Stance.tangential``: ``"driving"`` (default) — along the
     pantographs' driving direction x only, the minimum-norm f_x balancing (F_x, M_z), as
-    eq. (10)'s |f_x| has it; ``"min-norm"`` — the minimum-norm (f_x, f_y) balancing
+    eq. (10)'s ``|f_x|`` has it; ``"min-norm"`` — the minimum-norm (f_x, f_y) balancing
     (F_x, F_y, M_z).
     """
     robot = as_robot(robot, dynamics=True)

@@ -323,6 +323,16 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         Timed repeats per method (≥ 1).
     return_solutions:
         Also return {method: CycleSolution}.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> table = fa.compare(fa.examples.chen_crawl("II", samples=20),
+    ...                    methods=["socp_cone", "qp_pyramid"], walkable=False, repeats=1)
+    >>> table[["method", "solved", "required_mu"]]      # the inscribed pyramid needs more μ
+          method  solved  required_mu
+    0   socp_cone      20         0.05
+    1  qp_pyramid       0          NaN
     """
     import pandas as pd
 

@@ -61,6 +61,23 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
     -------
     Solution
         Never None.  A failed solve has a non-``optimal`` status and a message saying why.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> feet = [(-0.3, 0.2, -0.243), (0.3, 0.2, -0.243), (-0.3, -0.2, -0.243), (0.3, -0.2, -0.243)]
+    >>> stance = fa.Stance(contacts=[fa.Contact(p, mu=0.5) for p in feet],
+    ...                    load=fa.Wrench(force=(10, 0, -250)))
+    >>> sol = fa.solve(stance, method="socp_cone")
+    >>> sol.status
+    'optimal'
+    >>> sol.forces.round(1) + 0.0    # the push shared equally, more load on the front feet
+    array([[-2.5,  0. , 60.5],
+           [-2.5,  0. , 64.5],
+           [-2.5,  0. , 60.5],
+           [-2.5,  0. , 64.5]])
+    >>> round(sol.required_mu, 4), sol.residual < 1e-9
+    (0.0413, True)
     """
     t0 = time.perf_counter()
     _check_stance(stance)

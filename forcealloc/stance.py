@@ -145,7 +145,7 @@ class Contact(_Frozen):
         Optional (k, 3) matrix T_i mapping the contact force (body frame) to the leg's k joint
         torques, τ_i = T_i f_i (for Chen's legs T_i = J_iᵀ R_i, eq. 31).
     tau_max:
-        Joint torque limits |τ_i| ≤ tau_max (scalar or (k,), entries > 0, inf = no limit);
+        Joint torque limits ``|τ_i| ≤ tau_max`` (scalar or (k,), entries > 0, inf = no limit);
         needs ``torque_map``.  ``None`` with a torque map means torques are reported only.
     name:
         Free-form label ("LF", "leg 3", a URDF frame name, ...).
@@ -314,6 +314,17 @@ class Stance(_Frozen):
         (n, 2) prescribed tangential forces (f_t1, f_t2) per contact (Jung–Baek family).
     time:
         Optional sample time [s] (set by gaits).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> feet = [(-0.3, 0.2, -0.243), (0.3, 0.2, -0.243), (-0.3, -0.2, -0.243), (0.3, -0.2, -0.243)]
+    >>> stance = fa.Stance(contacts=[fa.Contact(p, mu=0.5) for p in feet],
+    ...                    load=fa.Wrench(force=(10, 0, -250)))
+    >>> stance.n, stance.free, stance.grasp_matrix().shape
+    (4, [0, 1, 2, 3], (6, 12))
+    >>> stance.with_mu(0.05).mu
+    array([0.05, 0.05, 0.05, 0.05])
     """
 
     contacts: tuple[Contact, ...]

@@ -258,7 +258,15 @@ def from_urdf(urdf_path: str | Path, feet: Sequence[str], *, srdf: str | Path | 
 
 
 def load(name: str) -> UrdfRobot:
-    """``"go1"`` or ``"solo12"`` from example-robot-data, with the SRDF standing configuration."""
+    """``"go1"`` or ``"solo12"`` from example-robot-data, with the SRDF standing configuration.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> go1 = fa.robots.load("go1")
+    >>> go1.leg_names, round(go1.mass, 2)        # the feet frames, the URDF's total mass [kg]
+    (('FL_foot', 'FR_foot', 'RL_foot', 'RR_foot'), 13.1)
+    """
     if name not in KNOWN_ROBOTS:
         raise ProblemError(f"unknown robot {name!r}; known: {', '.join(KNOWN_ROBOTS)} (or use from_urdf)")
     urdf, srdf, feet = KNOWN_ROBOTS[name]
