@@ -612,7 +612,7 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
               "Paper values beside ours, with a one-line verdict each.  " +
               ("Quick run (coarse samples and sweeps)." if quick else "Full run."), "",
               markdown(df), "", "## Figures", ""]
-    report += [f"- `{p.name}`" for p in files if p.suffix == ".png"]
+    report += [f"![{p.stem}]({p.name})\n" for p in files if p.suffix == ".png"]
     report += ["", "## Environment", ""] + [f"- {k}: {v}" for k, v in env.items()]
     path = out / "REPORT.md"
     path.write_text("\n".join(report) + "\n")

@@ -1,0 +1,144 @@
+"""Sphinx configuration of the forcealloc documentation (``pip install -e ".[docs]"``, then
+``sphinx-build -W -b html docs docs/_build/html``).
+
+Every page that describes code is generated from the code at build time (``_generate``): a
+page per method from its module's docstring, the registry and metric tables from
+``fa.methods()`` and ``fa.metrics.METRICS``, the CLI reference from its argparse parser, the
+API reference by autodoc; the notebooks are executed into the site; the reproduction report
+and the benchmark tables are the committed ones in ``benchmarks/results``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+import shutil
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+project = "forcealloc"
+author = "the forcealloc developers"
+extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax", "myst_nb",
+              "sphinxarg.ext"]
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
+html_theme = "alabaster"
+html_title = "forcealloc"
+autodoc_typehints = "none"
+autodoc_member_order = "bysource"
+napoleon_numpy_docstring = True
+napoleon_google_docstring = False
+napoleon_use_ivar = True           # "Attributes" as fields: properties are documented once
+myst_enable_extensions = ["dollarmath"]
+myst_heading_anchors = 3
+nb_execution_mode = "auto"          # the notebooks are committed without outputs: run them
+nb_execution_timeout = 600
+nb_execution_raise_on_error = True
+nb_execution_show_tb = True
+suppress_warnings = ["myst.header"]  # the included benchmark reports start at their own level
+
+
+def rst_safe(doc: str) -> str:
+    """A plain-text docstring as reStructuredText: every indented block after a blank line is
+    a literal block (its paragraph ends in ``::``), and ``|`` outside them is literal (not a
+    substitution)."""
+    lines = inspect.cleandoc(doc).splitlines()
+    out: list[str] = []
+    in_block = False
+    for i, line in enumerate(lines):
+        blank = not line.strip()
+        indented = line.startswith(" ") and not blank
+        prev_blank = i == 0 or not lines[i - 1].strip()
+        if indented and prev_blank and not in_block:
+            # a new indented block: make its paragraph introduce a literal block
+            j = len(out) - 1
+            while j >= 0 and not out[j].strip():
+                j -= 1
+            para = out[j] if j >= 0 else ""
+            bullet = re.match(r"\s*([*-]|\d+\.)\s", para or "")
+            if j >= 0 and not para.rstrip().endswith("::") and not bullet:
+                out[j] = para.rstrip()[:-1] + "::" if para.rstrip().endswith(":") else para + " ::"
+            in_block = True
+        elif not indented and not blank:
+            in_block = False
+        if not in_block and not blank:
+            if re.fullmatch(r"([=\-~^])\1{2,}", line.strip()) and out and out[-1].strip():
+                line = line.strip()[0] * max(len(line.strip()), len(out[-1].rstrip()))
+            else:
+                line = line.replace("|", r"\|")
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _table(rows, header) -> str:
+    """A list-table directive."""
+    lines = [".. list-table::", "   :header-rows: 1", ""]
+    for row in [header] + rows:
+        lines.append("   * - " + str(row[0]).replace("|", r"\|"))
+        lines += ["     - " + (str(c).replace("|", r"\|") or " ") for c in row[1:]]
+    return "\n".join(lines) + "\n"
+
+
+MODULE_PAGES = {  # module → page title (pages of the robots, gaits and harness)
+    "forcealloc.robots.chen": "Chen's quadruped",
+    "forcealloc.robots.jung_baek": "Jung & Baek's hexapod",
+    "forcealloc.robots.urdf": "Robots from URDF",
+    "forcealloc.gaits": "Gaits",
+    "forcealloc.cycle": "Whole cycles",
+    "forcealloc.sweep": "Sweeps on Dask",
+    "forcealloc.codegen": "Generated C code",
+}
+
+
+def _generate() -> None:
+    import forcealloc as fa
+
+    gen = HERE / "_generated"
+    if gen.exists():
+        shutil.rmtree(gen)
+    (gen / "methods").mkdir(parents=True)
+    (gen / "modules").mkdir()
+    df = fa.methods()
+    names = list(df.name)
+    for name in names:
+        mod = importlib.import_module(f"forcealloc.formulations.{name}")
+        spec = fa.get_method(name)
+        facts = _table([["kind", spec.kind], ["backend", spec.backend],
+                        ["solvers", ", ".join(spec.solvers) or "closed form"],
+                        ["default solver", spec.default_solver or "—"],
+                        ["fast path", spec.batch_solver if spec.batch else "no"],
+                        ["friction model", spec.friction], ["equilibrium", spec.equilibrium],
+                        ["options", "; ".join(f"{k}: {v}" for k, v in spec.options.items()) or "—"],
+                        ["reference", spec.reference]], ["", name])
+        title = f"``{name}``"
+        (gen / "methods" / f"{name}.rst").write_text(
+            f"{title}\n{'=' * len(title)}\n\n{facts}\n{rst_safe(mod.__doc__)}")
+    rows = [[f":doc:`{r.name} </_generated/methods/{r.name}>`", r.kind, r.backend, r.friction, r.equilibrium,
+             r.fast_path or "—", r.summary] for r in df.itertuples()]
+    (gen / "registry.rst").write_text(_table(rows, ["name", "kind", "backend", "friction",
+                                                    "equilibrium", "fast path", "what it solves"]))
+    mt = [[m.name, m.unit, m.definition, m.scope] for m in fa.metrics.METRICS]
+    (gen / "metrics_table.rst").write_text(_table(mt, ["metric", "unit", "definition", "scope"]))
+    for mod, title in MODULE_PAGES.items():
+        doc = importlib.import_module(mod).__doc__ or ""
+        (gen / "modules" / f"{mod}.rst").write_text(
+            f"{title}\n{'=' * len(title)}\n\n{rst_safe(doc)}")
+    nb = gen / "notebooks"
+    nb.mkdir()
+    for f in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        shutil.copy(f, nb / f.name)
+    rep = ROOT / "benchmarks" / "results" / "reproduce"
+    (gen / "reproduce").mkdir()
+    for f in [rep / "REPORT.md", *sorted(rep.glob("*.png"))]:
+        shutil.copy(f, gen / "reproduce" / f.name)
+    for f in ("SOLVE_TIME.md", "PEERS.md", "CASADI.md"):
+        shutil.copy(ROOT / "benchmarks" / "results" / f, gen / f)
+    shutil.copy(ROOT / "CHANGELOG.md", gen / "CHANGELOG.md")
+
+
+_generate()
