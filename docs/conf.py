@@ -6,6 +6,12 @@ page per method from its module's docstring, the registry and metric tables from
 ``fa.methods()`` and ``fa.metrics.METRICS``, the CLI reference from its argparse parser, the
 API reference by autodoc; the notebooks are executed into the site; the reproduction report
 and the benchmark tables are the committed ones in ``benchmarks/results``.
+
+Why Sphinx rather than MkDocs: the code's docstrings are numpy-style reStructuredText with
+literal math blocks, which autodoc + napoleon read as they are (mkdocstrings wants Markdown or
+Google style); sphinx-argparse renders the CLI from its parser; MyST-NB executes the
+notebooks; and it is what the ecosystem's own references (CVXPY, Pinocchio, CasADi, NumPy)
+are built with, so their intersphinx-style layout is familiar to our readers.
 """
 
 from __future__ import annotations
