@@ -126,10 +126,10 @@ def _generate() -> None:
             f"{title}\n{'=' * len(title)}\n\n{facts}\n{rst_safe(mod.__doc__)}")
     rows = [[f":doc:`{r.name} </_generated/methods/{r.name}>`", r.kind, r.backend, r.friction, r.equilibrium,
              r.fast_path or "—", r.summary] for r in df.itertuples()]
-    (gen / "registry.rst").write_text(_table(rows, ["name", "kind", "backend", "friction",
+    (gen / "registry.inc").write_text(_table(rows, ["name", "kind", "backend", "friction",
                                                     "equilibrium", "fast path", "what it solves"]))
     mt = [[m.name, m.unit, m.definition, m.scope] for m in fa.metrics.METRICS]
-    (gen / "metrics_table.rst").write_text(_table(mt, ["metric", "unit", "definition", "scope"]))
+    (gen / "metrics_table.inc").write_text(_table(mt, ["metric", "unit", "definition", "scope"]))
     for mod, title in MODULE_PAGES.items():
         doc = importlib.import_module(mod).__doc__ or ""
         (gen / "modules" / f"{mod}.rst").write_text(
@@ -145,6 +145,38 @@ def _generate() -> None:
     for f in ("SOLVE_TIME.md", "PEERS.md", "CASADI.md"):
         shutil.copy(ROOT / "benchmarks" / "results" / f, gen / f)
     shutil.copy(ROOT / "CHANGELOG.md", gen / "CHANGELOG.md")
+    _api_pages(gen)
+
+
+#: The public sub-namespaces of ``forcealloc`` documented name by name (their ``__all__``).
+API_MODULES = ("forcealloc.robots", "forcealloc.gaits", "forcealloc.examples",
+               "forcealloc.metrics", "forcealloc.batch")
+
+
+def _api_pages(gen: Path) -> None:
+    """``api_modules.inc``: every name of each public sub-namespace's ``__all__``, by autodoc
+    (names the top-level namespace re-exports are documented there and skipped here)."""
+    import forcealloc as fa
+
+    top = set(fa.__all__)
+    lines = []
+    for mod_name in API_MODULES:
+        mod = importlib.import_module(mod_name)
+        lines += [f"``{mod_name}``", "-" * (len(mod_name) + 4), ""]
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            if name in top and getattr(fa, name, None) is obj:
+                lines.append(f"* ``{mod_name}.{name}``: see :py:obj:`forcealloc.{name}`")
+                continue
+            if not (inspect.isclass(obj) or callable(obj)):      # a constant: no docstring
+                lines.append(f"* ``{mod_name}.{name}`` — a ``{type(obj).__name__}`` constant "
+                             "(see the module's source)")
+                continue
+            kind = "autoclass" if inspect.isclass(obj) else "autofunction"
+            opts = ["   :members:"] if kind == "autoclass" else []
+            lines += ["", f".. {kind}:: {mod_name}.{name}", *opts, ""]
+        lines.append("")
+    (gen / "api_modules.inc").write_text("\n".join(lines) + "\n")
 
 
 _generate()
