@@ -111,6 +111,22 @@ class CycleSolution:
     def __len__(self) -> int:
         return len(self.status)
 
+    def __repr__(self) -> str:
+        from ._display import status_counts
+
+        return (f"CycleSolution({self.method}: {len(self)} samples — {status_counts(self.status)}; "
+                f"backend {self.backend}, continuity {self.continuity}, required_mu "
+                f"{self.required_mu:.4g})")
+
+    def _repr_html_(self) -> str:
+        from ._display import html_table, status_counts
+
+        return html_table(f"CycleSolution: {self.method}", [
+            ("samples", len(self)), ("statuses", status_counts(self.status)),
+            ("legs", ", ".join(self.legs)), ("backend", self.backend),
+            ("continuity", self.continuity), ("required μ", f"{self.required_mu:.4g}"),
+            ("fallback samples", len(self.extras.get("fallback", ())))])
+
     def __getstate__(self):
         # a fast-path result builds its Solutions lazily from batch data that need not pickle:
         # a copy carries the Solutions themselves

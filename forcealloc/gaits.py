@@ -90,6 +90,23 @@ class GaitCycle:
     extras: dict[str, Any] = field(default_factory=dict, repr=False)
     name: str = ""
 
+
+    def __repr__(self) -> str:
+        feet = sorted({int(n) for n in self.support.sum(axis=1)})
+        span = f"{feet[0]}–{feet[-1]}" if len(feet) > 1 else f"{feet[0]}"
+        return (f"GaitCycle({self.name!r}: {len(self.times)} samples over T = {self.period:.4g} s, "
+                f"legs {', '.join(self.legs)}, {span} feet down, duty factor "
+                f"{self.duty_factor:.3g}, blend {self.blend!r})")
+
+    def _repr_html_(self) -> str:
+        from ._display import html_table
+
+        feet = np.bincount(self.support.sum(axis=1))
+        return html_table(f"GaitCycle {self.name}", [
+            ("samples", len(self.times)), ("period", f"{self.period:.4g} s"),
+            ("legs", ", ".join(self.legs)), ("duty factor", f"{self.duty_factor:.3g}"),
+            ("feet down", ", ".join(f"{n}: {c} samples" for n, c in enumerate(feet) if c)),
+            ("blend", self.blend), ("events", len(self.events))])
     def __len__(self) -> int:
         return len(self.stances)
 

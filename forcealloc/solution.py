@@ -176,6 +176,19 @@ class Solution(_Frozen):
             raise AttributeError("violations needs the solution's stance")
         return violations(self.stance, self.forces, friction=friction)
 
+    def __repr__(self) -> str:
+        return (f"Solution({self.method} [{self.solver}]: {self.status}, objective "
+                f"{self.objective:.6g}, required_mu {self.required_mu:.4g}, residual "
+                f"{self.residual:.2e}, {self.forces.shape[0]} contacts)")
+
+    def _repr_html_(self) -> str:
+        from ._display import html_table
+
+        return html_table(f"Solution: {self.method} [{self.solver}]", [
+            ("status", self.status), ("objective", f"{self.objective:.6g}"),
+            ("required μ", f"{self.required_mu:.4g}"), ("residual", f"{self.residual:.2e}"),
+            ("forces [N]", self.forces.round(3).tolist()), ("message", self.message or "—")])
+
     def summary(self) -> str:
         """One line: method, status, objective, required μ, residual, time."""
         return (f"{self.method} [{self.solver}]: {self.status}, objective={self.objective:.6g}, "

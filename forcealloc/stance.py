@@ -556,3 +556,12 @@ class Stance(_Frozen):
     def __repr__(self) -> str:
         return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "
                 f"level={self.is_level})")
+
+    def _repr_html_(self) -> str:
+        from ._display import html_table
+
+        return html_table("Stance", [
+            ("contacts", ", ".join(self.names)), ("μ", ", ".join(f"{m:.3g}" for m in self.mu)),
+            ("load F [N]", list(self.load.force)), ("load M [N·m]", list(self.load.moment)),
+            ("fixed", sorted(self.fixed) if self.fixed else "—"), ("level", self.is_level),
+            ("time", "—" if self.time is None else f"{self.time:.4g} s")])
