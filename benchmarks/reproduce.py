@@ -556,14 +556,15 @@ def cross_method(out, quick, files):
         frames.append(df)
     tab = pd.concat(frames, ignore_index=True)
     write_table(tab, out, "cross_method")
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 3.4))
-    for ax, (name, g) in zip(axes, tab.groupby("cycle", sort=False)):
-        vals = g.walkable_mu.replace(np.inf, np.nan)
-        ax.barh(g.method, vals.fillna(0))
-        ax.set_title(f"walkable μ — {name}")
-        ax.grid(alpha=0.3, axis="x")
-    _save(fig, out, "cross_method_walkable_mu", files)
+    _plt()
+    for name, g in tab.groupby("cycle", sort=False):
+        g = g.reset_index(drop=True)
+        g.attrs["units"] = frames[0].attrs.get("units", {})
+        fig = fa.plot.plot_compare(g, metrics=("walkable_mu", "required_mu", "residual_max",
+                                               "time_median"))
+        fig.suptitle(f"all methods — {name}", y=1.02)
+        slug = "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
+        _save(fig, out, f"cross_method_{slug}", files)
     return [Verdict("cross-method", "all methods on both robots and Go1", "—", f"{len(tab)} rows", "table",
                     "cross_method.md")]
 

@@ -28,7 +28,7 @@ from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
 from .codegen import codegen
-from . import examples, gaits, robots  # noqa: E402
+from . import examples, gaits, plot, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
 
@@ -39,7 +39,7 @@ __all__ = [
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
-    "codegen",
+    "codegen", "plot",
 ]
 
 

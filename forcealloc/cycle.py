@@ -111,6 +111,12 @@ class CycleSolution:
     def __len__(self) -> int:
         return len(self.status)
 
+    def plot(self, **kw):
+        """Normal forces and friction ratios over the cycle (:func:`forcealloc.plot.plot_cycle`)."""
+        from .plot import plot_cycle
+
+        return plot_cycle(self, **kw)
+
     def __repr__(self) -> str:
         from ._display import status_counts
 

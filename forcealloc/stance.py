@@ -557,6 +557,12 @@ class Stance(_Frozen):
         return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "
                 f"level={self.is_level})")
 
+    def plot(self, forces=None, **kw):
+        """Feet, support polygon, CoM and force arrows (:func:`forcealloc.plot.plot_stance`)."""
+        from .plot import plot_stance
+
+        return plot_stance(self, forces, **kw)
+
     def _repr_html_(self) -> str:
         from ._display import html_table
 

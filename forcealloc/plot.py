@@ -1,0 +1,211 @@
+"""Figures of cycles, comparison tables and stances (matplotlib, imported on first use).
+
+* :func:`plot_cycle` (``CycleSolution.plot()``): each leg's normal force over the cycle with
+  its support phases shaded, and each leg's friction ratio against the ground's μ.
+* :func:`plot_compare` (``fa.plot.plot_compare(table)``): one small panel per metric of a
+  :func:`forcealloc.compare` table; a log axis where the values span more than two decades;
+  inf drawn as a hatched bar to the panel's edge marked "no μ works" (or "inf"), NaN marked
+  "not computed" — never a zero bar.
+* :func:`plot_stance` (``Stance.plot()``): the feet, the support polygon, the CoM's
+  projection (the origin) and, given forces, their arrows; top view or 3-D.
+
+Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when given one).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import ProblemError
+
+__all__ = ["plot_cycle", "plot_compare", "plot_stance"]
+
+#: What an infinite value of a column means, for its panel's label.
+INF_LABEL = {"walkable_mu": "no μ ≤ 10 works", "required_mu": "a loaded foot pulls"}
+
+
+def _plt():
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_cycle(cs, *, mu: float | None = None, axes=None):
+    """Normal force per leg over the cycle (support phases shaded) and friction ratio per leg
+    (the ground's μ dashed: ``mu``, default the cycle's largest μ)."""
+    from .cycle import CycleSolution
+
+    if not isinstance(cs, CycleSolution):
+        raise ProblemError(f"plot_cycle takes a CycleSolution (from fa.solve_cycle), got "
+                           f"{type(cs).__name__}")
+    plt = _plt()
+    if axes is None:
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    else:
+        fig = axes[0].figure
+    t = np.asarray(cs.times, dtype=float)
+    fn = cs.normal_forces
+    ratio = cs.friction_ratio
+    for j, leg in enumerate(cs.legs):
+        line, = axes[0].plot(t, fn[:, j], label=leg)
+        axes[1].plot(t, np.where(np.isfinite(ratio[:, j]), ratio[:, j], np.nan), color=line.get_color())
+        down = cs.support[:, j]
+        if down.any() and not down.all():
+            axes[0].fill_between(t, 0, 1, where=down, transform=axes[0].get_xaxis_transform(),
+                                 color=line.get_color(), alpha=0.06, lw=0)
+    if mu is None:
+        try:
+            mu = float(np.nanmax(cs.stance_arrays.mu))
+        except (AttributeError, ValueError):  # pragma: no cover - no stance data
+            mu = math.nan
+    if math.isfinite(mu):
+        axes[1].axhline(mu, color="k", ls="--", lw=1, label=f"ground μ = {mu:.3g}")
+    bad = cs.status != "optimal"
+    if bad.any():
+        for ax in axes:
+            ax.plot(t[bad], np.zeros(int(bad.sum())), "x", color="C3", ms=4,
+                    label="not optimal" if ax is axes[0] else None)
+    axes[0].set_ylabel("normal force f_n [N]")
+    axes[1].set_ylabel("|f_t| / f_n")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"{cs.method}: {len(cs)} samples (shaded: the leg supports)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    return fig
+
+
+def _span_decades(v: np.ndarray) -> float:
+    pos = v[np.isfinite(v) & (v > 0)]
+    return math.log10(pos.max() / pos.min()) if pos.size > 1 else 0.0
+
+
+def plot_compare(table, metrics: Sequence[str] = ("walkable_mu", "required_mu", "max_jump",
+                                                   "residual_max", "time_median"), *, axes=None):
+    """One horizontal-bar panel per metric of a comparison table (module docstring)."""
+    import pandas as pd
+
+    if not isinstance(table, pd.DataFrame) or "method" not in table:
+        raise ProblemError("plot_compare takes the DataFrame of fa.compare(...)")
+    missing = [m for m in metrics if m not in table]
+    if missing:
+        raise ProblemError(f"plot_compare: the table has no column(s) {missing}; it has "
+                           f"{', '.join(map(str, table.columns))}")
+    plt = _plt()
+    if axes is None:
+        fig, axes = plt.subplots(1, len(metrics), figsize=(3.3 * len(metrics), 0.32 * len(table) + 1.6),
+                                 sharey=True)
+    else:
+        fig = np.atleast_1d(axes)[0].figure
+    axes = np.atleast_1d(axes)
+    units = table.attrs.get("units", {})
+    y = np.arange(len(table))
+    for ax, m in zip(axes, metrics):
+        v = np.asarray(table[m], dtype=float)
+        fin = np.isfinite(v)
+        log = _span_decades(v) > 2
+        top = v[fin].max() if fin.any() else 1.0
+        lo = v[fin & (v > 0)].min() / 2 if log and (fin & (v > 0)).any() else 0.0
+        edge = top * (3 if log else 1.15) if top > 0 else 1.0
+        ax.barh(y[fin], v[fin] - lo, left=lo, color="C0")
+        for yi, x in zip(y, v):
+            if x == math.inf:
+                ax.barh(yi, edge - lo, left=lo, fill=False, hatch="//", edgecolor="C3")
+                ax.text(edge, yi, " " + INF_LABEL.get(m, "inf"), va="center", fontsize=7, color="C3",
+                        clip_on=False)
+            elif not math.isfinite(x):
+                ax.text(lo if log else 0.0, yi, " not computed", va="center", fontsize=7,
+                        color="0.4")
+            elif log and x <= 0:                   # a zero has no place on a log axis: say it
+                ax.text(lo, yi, " 0", va="center", fontsize=7)
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlim(lo if log else 0.0, edge)
+        unit = units.get(m, "")
+        ax.set_title(m + (f" [{unit}]" if unit and unit not in ("–", "count") else ""), fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
+    axes[0].set_yticks(y, list(table["method"]), fontsize=8)
+    axes[0].invert_yaxis()
+    fig.tight_layout()
+    return fig
+
+
+def plot_stance(stance, forces: Any = None, *, view: str = "top", ax=None, scale: float | None = None):
+    """Feet, support polygon, the CoM's projection and force arrows (``forces`` (n, 3), e.g. a
+    Solution's); ``view`` ``"top"`` (x–y) or ``"3d"``."""
+    from .stance import Stance
+
+    if not isinstance(stance, Stance):
+        raise ProblemError(f"plot_stance takes an fa.Stance, got {type(stance).__name__}")
+    if view not in ("top", "3d"):
+        raise ProblemError(f"plot_stance: view must be 'top' or '3d', got {view!r}")
+    plt = _plt()
+    P = stance.positions
+    F = None if forces is None else np.asarray(getattr(forces, "forces", forces), dtype=float)
+    if F is not None and F.shape != P.shape:
+        raise ProblemError(f"plot_stance: forces must be ({stance.n}, 3), got {F.shape}")
+    span = float(np.ptp(P[:, :2], axis=0).max()) or 1.0
+    if scale is None and F is not None and np.isfinite(F).any():
+        # the arrows drawn: horizontal ones in the top view, whole forces in 3-D
+        shown = F[:, :2] if view == "top" else F
+        scale = 0.4 * span / max(float(np.nanmax(np.linalg.norm(shown, axis=1))), 1e-12)
+    hull = _hull(P[:, :2])
+    if view == "top":
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(4.5, 4.5))
+        fig = ax.figure
+        ax.fill(hull[:, 0], hull[:, 1], alpha=0.15, label="support polygon")
+        ax.plot(P[:, 0], P[:, 1], "o", color="C0", label="feet")
+        for i, name in enumerate(stance.names):
+            ax.annotate(name, P[i, :2], textcoords="offset points", xytext=(4, 4), fontsize=7)
+        ax.plot([0], [0], "+", color="k", ms=10, label="CoM (projection)")
+        if F is not None:
+            ax.quiver(P[:, 0], P[:, 1], F[:, 0] * scale, F[:, 1] * scale, angles="xy",
+                      scale_units="xy", scale=1, color="C3", width=0.006, label="f_x, f_y")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    else:
+        if ax is None:
+            fig = plt.figure(figsize=(5, 4.5))
+            ax = fig.add_subplot(projection="3d")
+        fig = ax.figure
+        ring = np.vstack([hull, hull[:1]])
+        z = float(P[:, 2].mean())
+        ax.plot(ring[:, 0], ring[:, 1], np.full(len(ring), z), color="C0", alpha=0.5)
+        ax.scatter(P[:, 0], P[:, 1], P[:, 2], color="C0", label="feet")
+        ax.scatter([0], [0], [0], color="k", marker="+", s=80, label="CoM")
+        if F is not None:
+            ax.quiver(P[:, 0], P[:, 1], P[:, 2], F[:, 0] * scale, F[:, 1] * scale, F[:, 2] * scale,
+                      color="C3", label="forces")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def _hull(P: np.ndarray) -> np.ndarray:
+    """Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain; 1–2 points as
+    they are)."""
+    pts = sorted(map(tuple, np.asarray(P, dtype=float)))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])

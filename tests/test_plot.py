@@ -1,0 +1,67 @@
+"""forcealloc.plot: the figures draw what the data say — inf as a marked 'no μ works' bar,
+NaN as 'not computed', log axes where values span decades — on the Agg backend."""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+import forcealloc as fa  # noqa: E402
+
+
+def _texts(fig):
+    return [t.get_text() for ax in fig.axes for t in ax.texts]
+
+
+def test_plot_compare_marks_inf_and_nan_and_uses_log_axes():
+    table = pd.DataFrame({"method": ["a", "b", "c", "d"],
+                          "walkable_mu": [0.05, math.inf, math.nan, 15.7],
+                          "time_median": [1e-6, 1e-3, 2e-5, 3e-4]})
+    fig = fa.plot.plot_compare(table, metrics=("walkable_mu", "time_median"))
+    texts = _texts(fig)
+    assert any("no μ" in t for t in texts) and any("not computed" in t for t in texts)
+    ax_w, ax_t = fig.axes
+    assert ax_w.get_xscale() == "log" and ax_t.get_xscale() == "log"     # 2+ decades each
+    zero = fa.plot.plot_compare(table.assign(walkable_mu=[0.0, 1e-5, 1.0, 2.0]),
+                                metrics=("walkable_mu",))
+    assert " 0" in _texts(zero)                                      # not an invisible bar
+    small = fa.plot.plot_compare(table.assign(walkable_mu=[0.5, 0.6, 0.7, 0.8]),
+                                 metrics=("walkable_mu",))
+    assert small.axes[0].get_xscale() == "linear" and not _texts(small)
+    with pytest.raises(fa.ProblemError, match="no column"):
+        fa.plot.plot_compare(table, metrics=("effort",))
+
+
+def test_cycle_and_stance_plots():
+    c = fa.examples.chen_crawl("II", samples=20)
+    cs = fa.solve_cycle(c, "socp_cone")
+    fig = cs.plot()
+    top, bottom = fig.axes
+    assert len(top.get_lines()) >= len(c.legs)
+    mu_line = [ln for ln in bottom.get_lines() if ln.get_linestyle() == "--"]
+    assert mu_line and mu_line[0].get_ydata()[0] == pytest.approx(0.05)
+    s = c.stances[3]
+    sol = fa.solve(s, "socp_cone")
+    f2 = s.plot(sol)
+    assert f2.axes[0].get_xlabel() == "x [m]" and len(f2.axes[0].collections) >= 1
+    f3 = s.plot(sol.forces, view="3d")
+    assert f3.axes[0].name == "3d"
+    with pytest.raises(fa.ProblemError, match="view"):
+        s.plot(view="side")
+    with pytest.raises(fa.ProblemError, match="forces"):
+        s.plot(np.zeros((2, 3)))
+
+
+def test_support_polygon_is_the_convex_hull():
+    from forcealloc.plot import _hull
+
+    P = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]])
+    H = _hull(P)
+    assert len(H) == 4 and not any(np.allclose(h, [0.5, 0.5]) for h in H)
