@@ -444,32 +444,41 @@ def _flush_c_stdout() -> None:
 
 @contextlib.contextmanager
 def quiet(c: "Compiled"):
-    """Silence the C library's standard output during a call of ``c``'s solver: qpOASES, as
-    built into the casadi wheels, prints its licence banner whenever it makes a new instance
-    (when its conic is made), whatever ``printLevel`` says."""
+    """Silence the standard output during a call of ``c``'s solver: qpOASES, as built into the
+    casadi wheels, prints its licence banner whenever it makes a new instance (its conic, each
+    thread of a map), whatever ``printLevel`` says.  CasADi sends its plugins' printing to
+    Python's ``sys.stdout`` (so a notebook shows it) and C code may write to file descriptor 1:
+    both are pointed at /dev/null for the call."""
     if c.plug != "qpoases":
         yield
         return
+    import io
     import os
     import sys
 
     try:
-        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else 1
+        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else None
     except (AttributeError, ValueError, OSError):   # no real stdout (some embedders)
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
+        fd = None
     try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            try:
-                yield
-            finally:
-                _flush_c_stdout()            # what the library buffered goes to /dev/null too
-                os.dup2(saved, fd)
-    finally:
-        os.close(saved)
+        sys.stdout.flush()
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - a closed stream
+        pass
+    with contextlib.redirect_stdout(io.StringIO()):
+        if fd is None:
+            yield
+            return
+        saved = os.dup(fd)
+        try:
+            with open(os.devnull, "w") as null:
+                os.dup2(null.fileno(), fd)
+                try:
+                    yield
+                finally:
+                    _flush_c_stdout()        # what the library buffered goes to /dev/null too
+                    os.dup2(saved, fd)
+        finally:
+            os.close(saved)
 
 
 def solve_one(c: Compiled, P: np.ndarray, xp: np.ndarray, lbx, ubx, lbg, ubg):

@@ -173,8 +173,8 @@ class CasadiMethod:
         X[lay["alpha"][0], 0] = 0.0                       # the first sample has no G_prev
         lbx, ubx, lbg, ubg = K.bounds(padded, st, active)
         act = np.repeat(active, 3, axis=1).T.astype(float)
-        run = c.chained(Tn)
         with K.quiet(c):
+            run = c.chained(Tn)
             states, x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in run(
                 np.zeros(3 * L), X, lbx, ubx, lbg, ubg, fixed.reshape(Tn, -1).T, act))
         ok = K.certify(stat, rows, x, lam_g, lam_x, lbx, ubx, lbg, ubg)

@@ -14,7 +14,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 
 def test_notebooks_are_indexed():
     readme = (NOTEBOOKS[0].parent / "README.md").read_text()
-    assert len(NOTEBOOKS) >= 4
+    assert len(NOTEBOOKS) >= 5
     for nb in NOTEBOOKS:
         assert nb.name in readme, f"{nb.name} is not listed in notebooks/README.md"
 
@@ -28,6 +28,10 @@ def test_notebook_executes(path, tmp_path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
+    # an investigation shows what it found: at least one inline figure
+    figures = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+               if "image/png" in o.get("data", {})]
+    assert figures, f"{path.name} draws no figure"
     # and they only use the public API
     src = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
     assert "forcealloc.formulations" not in src and "from forcealloc." not in src
