@@ -117,13 +117,17 @@ def chen_cases(out, quick, files):
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
         _legs_plot(axes[0], c.times, cs.forces[..., 2], c.legs, "f_z [N]")
         _legs_plot(axes[1], c.times, cs.friction_ratio, c.legs, "|f_t| / f_z")
+        if case == "II":                        # the paper's band beside ours
+            axes[1].axhspan(0.0427, 0.05, color="0.5", alpha=0.2, label="paper's band 0.0427–0.05")
+            axes[1].legend(fontsize=7)
         fig.suptitle(f"Chen Fig. {fig_f}: foot forces, case {case} (chen_reduced_qp, δ blend)")
         _save(fig, out, f"chen_fig{fig_f}", files)
         tq = _chen_torques(c, cs)
         fig, ax = plt.subplots(figsize=(6, 3.2))
         _legs_plot(ax, c.times, tq, ["τ1", "τ2", "τ3"], "leg 2 joint torque [N·m]")
-        ax.axhline(40, color="r", lw=0.6, ls="--")
+        ax.axhline(40, color="r", lw=0.6, ls="--", label="±40 N·m (the paper's limit)")
         ax.axhline(-40, color="r", lw=0.6, ls="--")
+        ax.legend(fontsize=7)
         ax.set_title(f"Chen Fig. {fig_t}: joint torques of leg 2, case {case}")
         _save(fig, out, f"chen_fig{fig_t}", files)
         r = cs.friction_ratio
@@ -167,10 +171,12 @@ def jb_fig6(out, quick, files):
     peak = float(np.max(np.abs(Q[:, leg][~w.support[:, leg]])))
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    ax.plot(w.times / w.period, np.where(w.support[:, leg], np.nan, Q[:, leg]), label="transfer")
-    ax.plot(w.times / w.period, np.where(w.support[:, leg], Q[:, leg], np.nan), label="support", alpha=0.6)
+    ax.plot(w.times / w.period, np.where(w.support[:, leg], np.nan, np.abs(Q[:, leg])), label="transfer")
+    ax.plot(w.times / w.period, np.where(w.support[:, leg], np.abs(Q[:, leg]), np.nan), label="support",
+            alpha=0.6)
+    ax.axhline(500, color="k", ls=":", lw=1, label="paper's peak ≈ 500 N")
     ax.set_xlabel("t / T")
-    ax.set_ylabel("x-actuator force of leg 2 [N]")
+    ax.set_ylabel("|x-actuator force| of leg 2 [N]")
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Jung–Baek Fig. 6: x actuator, v = 2.0 m/s, β = 1/2")
@@ -338,7 +344,14 @@ def jb_fig9_12(out, quick, files):
               "gives the min-norm lateral split (closer to the paper) and the other open "
               "choices; optimisation without ε "
               f"{_fmt(extra['jung_baek_opt, no ε'], 3)}, socp_cone {_fmt(extra['socp_cone'], 3)}")
-    v = [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),
+    peak_pi = float(np.nanmax(pi.friction_ratio))
+    peak_tv = float(np.nanmax(tv.friction_ratio))
+    lower = peak_tv < peak_pi * (1 - 1e-3)
+    fig9 = Verdict("Jung–Baek Fig. 9", "peak friction need over the cycle: target vs pseudo-inverse",
+                   "the target vector lowers it", f"{_fmt(peak_tv, 3)} vs {_fmt(peak_pi, 3)}",
+                   "matches" if lower else "deviates",
+                   "" if lower else "the worst sample is one the target vector cannot relieve")
+    v = [fig9] + [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),
                  "matches" if close[m] else "deviates", "" if close[m] else reason) for m in JB_PAPER_MU]
     order = sorted(JB_PAPER_MU, key=lambda m: -res[m] if np.isfinite(res[m]) else -math.inf)
     paper_order = ["pseudo_inverse", "jung_baek_opt", "jung_baek_target"]
@@ -512,7 +525,8 @@ def jb_fig10_11(out, quick, files):
     verdicts = []
     for v, g in df10.groupby("speed"):
         best = g.loc[g.mu.idxmin()]
-        helps = best.mu < g[g.alpha == 0].mu.iloc[0]
+        base = g[g.alpha == 0].mu.iloc[0]
+        helps = best.mu < base * (1 - 1e-3)            # a gain of 0.1 %, not round-off
         good = helps and 0.15 <= best.alpha <= 0.55
         if good:
             why = ""
@@ -526,9 +540,10 @@ def jb_fig10_11(out, quick, files):
                                 f"α = {best.alpha:.2g} (μ {_fmt(best.mu, 3)} vs {_fmt(g[g.alpha == 0].mu.iloc[0], 3)} at α = 0)",
                                 "matches" if good else "deviates", why))
     gain = (df11.pseudo_inverse - df11["target_alpha_0.5"]).values
+    gain = np.where(np.abs(gain) < 1e-6, 0.0, gain)      # round-off is no gain
     good = bool(np.all(np.isfinite(gain)) and np.all(np.diff(gain) < 0))
     verdicts.append(Verdict("Jung–Baek Fig. 11", "gain of the target vector for β = 1/2, 2/3, 3/4 (v = 1.0)",
-                            "larger for smaller β", ", ".join(_fmt(g, 3) for g in gain),
+                            "larger for smaller β", ", ".join(f"{g:.3f}" for g in gain),
                             "matches" if good else "deviates",
                             "" if good else "at β = 1/2 three feet support and the vertical subsystem has no "
                             "null space, so the target vector cannot change the normal forces (gain 0); the "
@@ -555,7 +570,13 @@ def cross_method(out, quick, files):
         df.insert(0, "cycle", name)
         frames.append(df)
     tab = pd.concat(frames, ignore_index=True)
-    write_table(tab, out, "cross_method")
+    shown = tab.copy()                  # for people: times in µs, the unit in each header
+    for col in [c for c in shown.columns if c.startswith(("time_", "wall_"))]:
+        shown[f"{col} [µs]"] = 1e6 * shown.pop(col)
+    units = frames[0].attrs.get("units", {})
+    shown = shown.rename(columns={c: f"{c} [{u}]" for c, u in units.items()
+                                  if c in shown.columns and u not in ("–", "count", "s")})
+    write_table(shown, out, "cross_method")
     _plt()
     for name, g in tab.groupby("cycle", sort=False):
         g = g.reset_index(drop=True)
@@ -580,6 +601,27 @@ REPRODUCTIONS: list[tuple[str, Callable]] = [
     ("Jung–Baek Figs. 10–11", jb_fig10_11),
     ("cross-method table", cross_method),
 ]
+
+
+#: What ``--quick`` changes, stated in its REPORT.md.
+QUICK_NOTE = ("Quick run: coarse samples (Chen 40, Jung–Baek 48–60 per cycle instead of 200–240), "
+              "coarse sweeps (5 strokes, speeds 1.0 and 1.6 m/s only — Fig. 7's verdict is then at "
+              "1.6 m/s, not 2.0 —, 5 values of α, 2 of ε), walkable μ to 1–2 % instead of 0.1 %.")
+
+
+def _reasons_once(df):
+    """The verdict table with each distinct reason replaced by its number in a list below
+    (a reason shared by several rows is written once)."""
+    reasons: list[str] = []
+    col = []
+    for r in df.reason:
+        if not r:
+            col.append("")
+            continue
+        if r not in reasons:
+            reasons.append(r)
+        col.append(f"({reasons.index(r) + 1})")
+    return df.assign(reason=col), reasons
 
 
 def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progress: bool = True,
@@ -609,10 +651,14 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
     df = pd.DataFrame([asdict(v) for v in verdicts])
     files += write_table(df, out, "verdicts")
     env = environment()
+    shown, reasons = _reasons_once(df)
     report = ["# forcealloc reproduction report", "",
               "Paper values beside ours, with a one-line verdict each.  " +
-              ("Quick run (coarse samples and sweeps)." if quick else "Full run."), "",
-              markdown(df), "", "## Figures", ""]
+              (QUICK_NOTE if quick else "Full run."), "",
+              markdown(shown), ""]
+    if reasons:
+        report += ["## Reasons", ""] + [f"{k}. {r}" for k, r in enumerate(reasons, 1)] + [""]
+    report += ["## Figures", ""]
     report += [f"![{p.stem}]({p.name})\n" for p in files if p.suffix == ".png"]
     report += ["", "## Environment", ""] + [f"- {k}: {v}" for k, v in env.items()]
     path = out / "REPORT.md"
