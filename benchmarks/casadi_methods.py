@@ -59,12 +59,14 @@ def run(repeats: int = 5, progress: bool = True):
     """The long-form table: one row per sequence and method."""
     import pandas as pd
 
+    from forcealloc._progress import Progress
+
     rows = []
     fa.clear_caches()
-    for seq, make in sequences():
+    seqs = list(sequences())
+    bar = Progress(len(seqs) * len(METHODS), "bench casadi", progress)
+    for seq, make in seqs:
         for m in METHODS:
-            if progress:
-                print(f"  {seq:17s} {m:12s}", end="", flush=True)
             t0 = time.perf_counter()
             cyc = make()
             first = fa.solve_cycle(cyc, m)
@@ -91,10 +93,10 @@ def run(repeats: int = 5, progress: bool = True):
                          "statuses_agree": bool(np.all(ref.status == fast.status)),
                          "max_rel_error": err, "fallback": len(fast.extras.get("fallback", [])),
                          "statuses": _counts(fast.status)})
-            if progress:
-                r = rows[-1]
-                print(f" batched {r['median_us']:8.1f} us  per stance {r['per_stance_us']:9.1f} us"
-                      f"  x{r['ratio']:6.1f}  ({r['statuses']})")
+            r = rows[-1]
+            bar.step(f"{seq} {m}: batched {r['median_us']:.1f} us, per stance "
+                     f"{r['per_stance_us']:.1f} us, x{r['ratio']:.1f} ({r['statuses']})")
+    bar.close()
     return pd.DataFrame(rows)
 
 

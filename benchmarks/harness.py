@@ -160,21 +160,4 @@ def write_report(long, out: str | Path, name: str = "harness") -> list[Path]:
     return files
 
 
-class Progress:
-    """A one-line text progress bar on stderr (no dependency)."""
-
-    def __init__(self, total: int, enabled: bool = True, width: int = 28):
-        self.total, self.n, self.enabled, self.width = total, 0, enabled, width
-
-    def step(self, label: str) -> None:
-        """Advance the bar by one, showing ``label``."""
-        self.n += 1
-        if not self.enabled:
-            return
-        done = int(self.width * self.n / max(self.total, 1))
-        line = f"[{'#' * done}{'.' * (self.width - done)}] {self.n}/{self.total} {label[:48]:<48}"
-        if sys.stderr.isatty():
-            sys.stderr.write("\r" + line + ("\n" if self.n >= self.total else ""))
-        else:                                   # a log file: one line per step, not \r runs
-            sys.stderr.write(line.rstrip() + "\n")
-        sys.stderr.flush()
+from forcealloc._progress import Progress  # noqa: E402,F401  (the one progress display)

@@ -365,17 +365,18 @@ def run(*, feet=(4, 6, 8, 16, 32), batches=(10, 100, 1000, 10000), B: int = 1000
     peers = available()
     todo = [(p, m, B, peers) for p in PROBLEMS for m in sorted(set(feet) | {4, 8})]
     todo += [(p, 4, b, peers) for p in PROBLEMS for b in batches if b != B]
+    from forcealloc._progress import Progress
+
+    bar = Progress(len(todo), "bench peers", progress)
     for p, m, b, pe in todo:
-        if progress:
-            print(f"  {p:11s} m={m:3d} B={b:6d}", end="", flush=True)
         if m > 8:                   # the slow peers do not scale: the best of each kind only
             pe = {k: v for k, v in pe.items() if k in ("DAQP loop", "QOCO (workspace)", "Clarabel (workspace)")}
         if b > 1000:
             pe = {k: v for k, v in pe.items() if k in ("DAQP loop", "QOCO (workspace)")}
         r = measure(p, m, b, repeats=repeats, peers=pe)
         rows += r
-        if progress:
-            print("  " + "  ".join(f"{x['solver']}: {x['raw_us']:.1f}" for x in r))
+        bar.step(f"{p} m={m} B={b}: " + ", ".join(f"{x['solver']} {x['raw_us']:.1f}" for x in r))
+    bar.close()
     return pd.DataFrame(rows)
 
 

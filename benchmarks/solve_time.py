@@ -81,12 +81,14 @@ def run(samples: int = 1000, repeats: int = 15, methods=None, progress: bool = T
     """The long-form result table (one row per sequence, method and backend)."""
     import pandas as pd
 
+    from forcealloc._progress import Progress
+
     rows = []
-    for seq, cyc in sequences(samples):
+    seqs = list(sequences(samples))
+    bar = Progress(len(seqs) * len(methods or METHODS), "bench", progress)
+    for seq, cyc in seqs:
         N = len(cyc)
         for m in methods or METHODS:
-            if progress:
-                print(f"  {seq:15s} {m:24s}", end="", flush=True)
             with _no_gc():
                 ref = fa.solve_cycle(cyc, m, backend="cvxpy")
             cv = np.asarray(ref.wall_time, dtype=float)
@@ -109,9 +111,9 @@ def run(samples: int = 1000, repeats: int = 15, methods=None, progress: bool = T
                          "p95_us": 1e6 * np.percentile(times, 95),
                          "ratio": float(np.median(cv) / np.median(times)), "statuses_agree": same,
                          "max_rel_error": err, "fallback": len(fast.extras.get("fallback", []))})
-            if progress:
-                print(f" cvxpy {1e6 * np.median(cv):8.1f} us  fast {1e6 * np.median(times):8.1f} us"
-                      f"  x{np.median(cv) / np.median(times):6.1f}")
+            bar.step(f"{seq} {m}: cvxpy {1e6 * np.median(cv):.1f} us, fast "
+                     f"{1e6 * np.median(times):.1f} us, x{np.median(cv) / np.median(times):.1f}")
+    bar.close()
     return pd.DataFrame(rows)
 
 

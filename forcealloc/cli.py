@@ -179,7 +179,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         cycle = fa.examples.jung_baek_wave(args.speed, args.duty_factor,
                                            samples=args.samples if args.samples is not None else 240)
     methods = args.methods or None
-    df = fa.compare(cycle, methods=methods, walkable=not args.no_walkable)
+    df = fa.compare(cycle, methods=methods, walkable=not args.no_walkable,
+                    progress=not args.no_progress)
     with pd.option_context("display.width", 250, "display.max_columns", 30):
         print(df.to_string(index=False))
     if args.out:
@@ -271,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=_number(2, integer=True), default=None,
                    help="samples per cycle (≥ 2; default per robot)")
     p.add_argument("--methods", nargs="*", help="registry names (default: all applicable)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-walkable", action="store_true", help="skip the walkable-μ bisection")
     p.add_argument("--out", default=None, help="also write the table as CSV")
     p.set_defaults(func=_cmd_compare)

@@ -292,7 +292,8 @@ def _notes(spec, row, mu0: float) -> str:
 
 def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None = None,
             method_options: Mapping[str, Mapping[str, Any]] | None = None, walkable: bool = True,
-            rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False):
+            rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False,
+            progress: bool = False):
     """The comparison table: one row per method over one gait cycle.
 
     Columns: ``method, kind, friction_model, equilibrium`` (``exact`` or ``soft``), ``backend,
@@ -323,6 +324,8 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         Timed repeats per method (≥ 1).
     return_solutions:
         Also return {method: CycleSolution}.
+    progress:
+        Show progress over the methods on stderr (a bar in a terminal, lines in a log).
 
     Examples
     --------
@@ -364,8 +367,13 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         raise ProblemError(f"compare: method_options for methods not compared: {sorted(unknown)}")
     periodic = isinstance(cycle, GaitCycle)
     mu0 = _cycle_mu(cycle) if stances else math.nan
+    progress = _args.boolean(progress, "progress", "compare")
+    from ._progress import Progress
+
+    bar = Progress(len(methods), "compare", progress)
     rows, sols, efforts, skipped = [], {}, {}, {}
     for m in methods:
+        bar.step(m)
         spec = get_method(m)
         opts = dict(method_options.get(m, {}))
         try:
@@ -386,6 +394,7 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         row.update(_timing(timed))
         efforts[m] = effort_per_sample(cs)
         rows.append(row)
+    bar.close()
     if efforts:
         E = np.array([efforts[r["method"]] for r in rows])
         with warnings.catch_warnings():   # samples no method solved are all-NaN columns

@@ -32,11 +32,11 @@ import itertools
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from ._progress import Progress
 from .errors import ProblemError
 
 __all__ = ["sweep", "grid_points"]
@@ -82,24 +82,6 @@ def _evaluate(fn: Callable, point: dict) -> dict:
 
 def _evaluate_chunk(fn: Callable, points: list[dict]) -> list[dict]:
     return [_evaluate(fn, p) for p in points]
-
-
-class _Bar:
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.done, self.enabled, self.t0 = total, 0, enabled, time.perf_counter()
-
-    def update(self, n: int) -> None:
-        self.done += n
-        if self.enabled:
-            w = 30
-            k = int(w * self.done / max(self.total, 1))
-            line = (f"sweep [{'#' * k}{'.' * (w - k)}] {self.done}/{self.total} "
-                    f"{time.perf_counter() - self.t0:6.1f} s")
-            if sys.stderr.isatty():
-                sys.stderr.write("\r" + line + ("\n" if self.done >= self.total else ""))
-            else:                               # a log file: one line per update
-                sys.stderr.write(line + "\n")
-            sys.stderr.flush()
 
 
 def _parts_dir(out: Path) -> Path:
@@ -231,8 +213,8 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     if len(done_rows):
         done_keys = {_key({k: r[k] for k in names}) for r in done_rows.to_dict("records")}
     todo = [(i, p) for i, p in enumerate(points) if _key(p) not in done_keys]
-    bar = _Bar(len(points), progress)
-    bar.update(len(points) - len(todo))
+    bar = Progress(len(points), "sweep", progress)
+    bar.step("already stored", len(points) - len(todo))
     results: dict[int, dict] = {}
 
     def record(batch: list[tuple[int, dict]]):
@@ -240,7 +222,7 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
             results[i] = row
         if out_path is not None and batch:
             _write_part(_parts_dir(out_path), batch, names)
-        bar.update(len(batch))
+        bar.step("", len(batch))
 
     if client is None:
         step = chunk or 1
@@ -249,6 +231,7 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
             record([(i, _evaluate(fn, p)) for i, p in batch])
     else:
         record_distributed(client, fn, todo, chunk, retries, record)
+    bar.close()
     rows = done_rows.to_dict("records") if len(done_rows) else []
     by_key = {_key({k: r[k] for k in names}): r for r in rows}
     for i, r in results.items():

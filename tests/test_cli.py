@@ -97,7 +97,7 @@ def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path)
     assert proc.returncode == 1, proc.stderr
     assert "1 of 2 points failed" in proc.stderr
     assert "\r" not in proc.stderr                     # stderr is a file here, not a terminal
-    assert sum(line.startswith("sweep [") for line in proc.stderr.splitlines()) >= 1
+    assert sum(line.startswith("sweep ") and "/2 " in line for line in proc.stderr.splitlines()) >= 1
 
 
 @pytest.mark.parametrize("content,words", [
