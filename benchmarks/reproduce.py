@@ -511,6 +511,7 @@ def jb_fig10_11(out, quick, files):
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
     for v, g in df10.groupby("speed"):
         axes[0].plot(g.alpha, g.mu.replace(np.inf, np.nan), "o-", label=f"v = {v} m/s")
+    axes[0].axvspan(0.2, 0.5, color="0.5", alpha=0.15, label="paper's best α, 0.2–0.5")
     axes[0].set_xlabel("α")
     axes[0].set_title("Fig. 10: β = 3/4")
     axes[1].plot(df11.beta, df11.pseudo_inverse.replace(np.inf, np.nan), "o-", label="without (pseudo-inverse)")
@@ -639,7 +640,7 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
                               f"the names are: {names}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    bar = Progress(len(todo), enabled=progress)
+    bar = Progress(len(todo), "reproduce", enabled=progress)
     files: list[Path] = []
     verdicts: list[Verdict] = []
     for name, fn in todo:
@@ -648,6 +649,7 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
             verdicts.extend(fn(out, quick, files))
         except fa.ForceAllocError as exc:   # a reproduction that cannot run says so
             verdicts.append(Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}"))
+    bar.close()
     df = pd.DataFrame([asdict(v) for v in verdicts])
     files += write_table(df, out, "verdicts")
     env = environment()
