@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import forcealloc as fa
+from forcealloc._display import status_counts
 
 from .harness import environment, markdown, write_table
 from .solve_time import _no_gc
@@ -48,11 +49,6 @@ def sequences():
     yield "jung_baek_wave", lambda: fa.examples.jung_baek_wave(samples=240)
     arrays = fa.examples.random_arrays(1000, feet=4, seed=0)
     yield "random4", lambda: fa.StanceBatch.from_arrays(**arrays)
-
-
-def _counts(status) -> str:
-    u, c = np.unique(np.asarray(status, dtype=str), return_counts=True)
-    return ", ".join(f"{k} {v}" for k, v in zip(u, c))
 
 
 def run(repeats: int = 5, progress: bool = True):
@@ -92,7 +88,7 @@ def run(repeats: int = 5, progress: bool = True):
                          "ratio": float(np.median(cv) * 1e6 / np.median(t)),
                          "statuses_agree": bool(np.all(ref.status == fast.status)),
                          "max_rel_error": err, "fallback": len(fast.extras.get("fallback", [])),
-                         "statuses": _counts(fast.status)})
+                         "statuses": status_counts(fast.status)})
             r = rows[-1]
             bar.step(f"{seq} {m}: batched {r['median_us']:.1f} us, per stance "
                      f"{r['per_stance_us']:.1f} us, x{r['ratio']:.1f} ({r['statuses']})")

@@ -21,8 +21,7 @@ import numpy as np
 
 import forcealloc as fa
 
-__all__ = ["builtin_cycles", "run", "summarize", "environment", "write_table", "write_report",
-           "Progress"]
+__all__ = ["builtin_cycles", "run", "summarize", "environment", "write_table", "write_report"]
 
 
 def builtin_cycles(quick: bool = False) -> Iterator[tuple[str, fa.GaitCycle]]:
@@ -160,4 +159,3 @@ def write_report(long, out: str | Path, name: str = "harness") -> list[Path]:
     return files
 
 
-from forcealloc._progress import Progress  # noqa: E402,F401  (the one progress display)

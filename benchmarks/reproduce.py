@@ -24,7 +24,9 @@ import numpy as np
 
 import forcealloc as fa
 
-from .harness import Progress, environment, markdown, write_table
+from forcealloc._progress import Progress
+
+from .harness import environment, markdown, write_table
 
 __all__ = ["Verdict", "reproduce", "REPRODUCTIONS"]
 

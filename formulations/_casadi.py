@@ -105,7 +105,8 @@ def _layout(m: int, K: int) -> dict[str, tuple[int, int]]:
 
 def pack(batch, weights: Mapping[str, Any], H: np.ndarray | None = None) -> np.ndarray:
     """(n_P, B) parameter columns of a :class:`~forcealloc.batch.StanceBatch` (module docstring);
-    ``weights``: S (6,), alpha, eps, epsilon [N²], barrier_mu, barrier_delta [N] as the
+    ``weights``: S (6,), alpha (scalar or (B,): 0 where a stance has no G_prev), eps,
+    epsilon [N²], barrier_mu, barrier_delta [N] as the
     method needs them; ``H``: (B, m, 3, 3) per-contact Hessian blocks (``"torque"``)."""
     B, m = batch.B, batch.m
     K = len(batch.torque_row)
@@ -124,7 +125,7 @@ def pack(batch, weights: Mapping[str, Any], H: np.ndarray | None = None) -> np.n
         put("H", H)
     put("w", batch.load / sigma[:, None])
     put("S", np.broadcast_to(np.asarray(weights.get("S", np.ones(6)), dtype=float), (B, 6)))
-    put("alpha", np.full(B, float(weights.get("alpha", 0.0))))
+    put("alpha", np.broadcast_to(np.asarray(weights.get("alpha", 0.0), dtype=float), (B,)))
     put("eps", np.full(B, float(weights.get("eps", 0.0))))
     put("eps_s", float(weights.get("epsilon", 0.0)) / sigma ** 2)
     put("sigma", sigma)
@@ -413,7 +414,7 @@ def kkt_ok(stationarity: np.ndarray, lam: np.ndarray, val: np.ndarray, lb: np.nd
 NLP_STATUS = {"Solve_Succeeded": "optimal", "Infeasible_Problem_Detected": "infeasible",
               "Solved_To_Acceptable_Level": "inaccurate", "Maximum_Iterations_Exceeded": "inaccurate",
               "Restoration_Failed": "inaccurate", "Search_Direction_Becomes_Too_Small": "inaccurate",
-              "Diverging_Iterates": "unbounded", "Solve_Succeeded ": "optimal",
+              "Diverging_Iterates": "unbounded",
               "SOLVER_RET_SUCCESS": "optimal", "SOLVER_RET_INFEASIBLE": "infeasible",
               "SOLVER_RET_LIMITED": "inaccurate"}
 

@@ -23,15 +23,25 @@ from . import _casadi as K
 def _previous(batch) -> tuple[np.ndarray, np.ndarray]:
     """((B, 3m) Stance.previous of the free contacts over σ, (B,) whether one is given); an
     array batch has none (its stances are not made to look)."""
+    from forcealloc.arrays import ArrayStances
+
     B, m = batch.B, batch.m
     XP, has = np.zeros((B, 3 * m)), np.zeros(B, dtype=bool)
-    if getattr(batch.stances, "batch", None) is not None or type(batch.stances).__name__ == "ArrayStances":
+    if isinstance(batch.stances, ArrayStances):
         return XP, has
     for r, s in enumerate(batch.stances):
         if s.previous is not None:
             XP[r] = np.asarray(s.previous)[batch.free_index[r]].reshape(-1) / batch.sigma[r]
             has[r] = True
     return XP, has
+
+
+def _without_torque(B, m, positions, frames, mu, fz_min, fz_max, load, sigma):
+    """What :func:`._casadi.pack` and :func:`._casadi.bounds` read of a batch, with no torque
+    rows (a method that does not enforce them, or a cycle padded to one slot per leg)."""
+    return SimpleNamespace(B=B, m=m, positions=positions, frames=frames, mu=mu, fz_min=fz_min,
+                           fz_max=fz_max, load=load, sigma=sigma, torque_row=np.zeros(0, dtype=int),
+                           torque_map=np.zeros((B, 0, 3)), tau_max=np.zeros((B, 0)))
 
 
 class CasadiMethod:
@@ -59,11 +69,8 @@ class CasadiMethod:
         """The batch as :func:`._casadi.pack` reads it (without torque rows unless enforced)."""
         if self.torque:
             return batch
-        return SimpleNamespace(B=batch.B, m=batch.m, positions=batch.positions, frames=batch.frames,
-                               mu=batch.mu, fz_min=batch.fz_min, fz_max=batch.fz_max,
-                               load=batch.load, sigma=batch.sigma, torque_row=np.zeros(0, dtype=int),
-                               torque_map=np.zeros((batch.B, 0, 3)),
-                               tau_max=np.zeros((batch.B, 0)))
+        return _without_torque(batch.B, batch.m, batch.positions, batch.frames, batch.mu,
+                               batch.fz_min, batch.fz_max, batch.load, batch.sigma)
 
     def _setup(self, batch, solver, options):
         st = self.statement(options)
@@ -107,9 +114,7 @@ class CasadiMethod:
         st, w, view, c, name, H = self._setup(batch, self.batch_solver, options)
         B, m = batch.B, batch.m
         XP, has = _previous(batch)
-        X = K.pack(view, w, H)
-        lay = K._layout(view.m, len(view.torque_row))
-        X[lay["alpha"][0]] = np.where(has, w.get("alpha", 0.0), 0.0)
+        X = K.pack(view, dict(w, alpha=np.where(has, w.get("alpha", 0.0), 0.0)), H)
         lbx, ubx, lbg, ubg = K.bounds(view, st)
         with K.quiet(c):
             x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in
@@ -161,16 +166,14 @@ class CasadiMethod:
             if len(grp.fixed_rows):
                 k = idx[grp.fixed_rows]
                 fixed[k, contact_leg[k, grp.fixed_contacts]] = grp.fixed_values
-        padded = SimpleNamespace(B=Tn, m=L, positions=pos, frames=frames, mu=mu, fz_min=lo,
-                                 fz_max=hi, load=load, sigma=sigma, torque_row=np.zeros(0, dtype=int),
-                                 torque_map=np.zeros((Tn, 0, 3)), tau_max=np.zeros((Tn, 0)))
+        padded = _without_torque(Tn, L, pos, frames, mu, lo, hi, load, sigma)
         st = self.statement(options)
         w = self.weights(options)
         c, name = K.compiled(st, L, (), self.batch_solver, self.default, self.solvers,
                              options.get("solver_options"))
-        X = K.pack(padded, w)
-        lay = K._layout(L, 0)
-        X[lay["alpha"][0], 0] = 0.0                       # the first sample has no G_prev
+        alpha = np.full(Tn, float(w.get("alpha", 0.0)))
+        alpha[0] = 0.0                                    # the first sample has no G_prev
+        X = K.pack(padded, dict(w, alpha=alpha))
         lbx, ubx, lbg, ubg = K.bounds(padded, st, active)
         act = np.repeat(active, 3, axis=1).T.astype(float)
         with K.quiet(c):

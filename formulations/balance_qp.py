@@ -50,7 +50,7 @@ import numpy as np
 
 from forcealloc.batch import BatchResult
 from forcealloc.errors import ProblemError
-from forcealloc.registry import MethodSpec, RawResult, register
+from forcealloc.registry import MethodSpec, register
 
 from . import _casadi as K
 from ._casadi_method import CasadiMethod
@@ -132,4 +132,4 @@ SPEC = register(MethodSpec(
     summary="min ‖AG + W‖²_S + α‖G − G_prev‖² + ε‖G‖² in the outer pyramid (soft equilibrium)",
 ))
 
-__all__ = ["solve", "batch", "batch_chain", "SPEC", "weights", "RawResult"]
+__all__ = ["solve", "batch", "batch_chain", "SPEC", "weights"]

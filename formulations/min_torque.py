@@ -102,10 +102,13 @@ def blocks(batch, options, normalise: bool = True) -> np.ndarray:
     else:
         H = np.array([[T.T @ qs[T.shape[0]] @ T for T in row] for row in maps])
     H = H.reshape(batch.B, batch.m, 3, 3)
-    if normalise:
-        top = np.linalg.norm(H, ord=2, axis=(2, 3)).max(axis=1)
-        H = H / np.where(top > 0, top, 1.0)[:, None, None, None]
-    return H
+    return normalised(H) if normalise else H
+
+
+def normalised(H: np.ndarray) -> np.ndarray:
+    """(B, m, 3, 3) blocks over each stance's largest block norm (the same minimiser)."""
+    top = np.linalg.norm(H, ord=2, axis=(2, 3)).max(axis=1)
+    return H / np.where(top > 0, top, 1.0)[:, None, None, None]
 
 
 def torque_objective(H: np.ndarray, free_forces: np.ndarray) -> np.ndarray:
@@ -168,9 +171,7 @@ def batch(stance_batch, options):
     """The batch on the structured IPM (cone form, per-stance contact blocks); the stances it
     hands back (an ill-conditioned TᵀqT, an uncertified polish) go to the per-stance path."""
     H = blocks(stance_batch, options, normalise=False)
-    top = np.linalg.norm(H, ord=2, axis=(2, 3)).max(axis=1)
-    res = _fast.solve_batch(stance_batch, "cone", "quad", {},
-                            blocks=H / np.where(top > 0, top, 1.0)[:, None, None, None])
+    res = _fast.solve_batch(stance_batch, "cone", "quad", {}, blocks=normalised(H))
     ok = res.status == "optimal"
     res.objective[ok] = torque_objective(H, res.forces)[ok]
     return res
