@@ -466,6 +466,15 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None, ch
         status[idx] = st
         objective[rows] = res.objective[done]
         parts.append((grp, res, st))
+    if chained:
+        # a sample handed back breaks the chain: the ones after it were solved with forces
+        # the reference path may not give it, so they are handed back too (solved in order)
+        cut = np.flatnonzero(status == B.FALLBACK)
+        if cut.size:
+            late = np.arange(Tn) >= cut[0]
+            status[late], forces[late], objective[late] = B.FALLBACK, np.nan, np.nan
+            for grp, _res, st in parts:
+                st[late[grp.index]] = B.FALLBACK
     n_fast = int(np.sum(status != B.FALLBACK))
     wall = (time.perf_counter() - t0) / max(1, n_fast)
     return forces, status, objective, parts, wall
@@ -593,10 +602,8 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
         run.fallback.append(int(k))
         s = stances[k]
         if plan.use_prev:             # chained: the previous sample's forces, as solved
-            s = s.replace(previous=(np.nan_to_num(run.forces[k - 1][np.flatnonzero(support[k])])
-                                    if k > 0 else None))
-        sol = solve(s, method=spec.name, solver=plan.solver, diagnose=plan.diagnose,
-                    **(plan.options if k > 0 or not plan.use_prev else spec.unchained(plan.options)))
+            s = s.replace(previous=_chain_previous(plan, run, k, s, support))
+        sol = solve(s, method=spec.name, solver=plan.solver, diagnose=plan.diagnose, **plan.options)
         sol.extras["backend"] = "cvxpy"          # handed back by the fast path
         items[k] = sol
         run.record(k, sol, np.flatnonzero(support[k]))
@@ -608,6 +615,22 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
     return run
 
 
+def _chain_previous(plan: _Plan, run: _Run, k: int, s: Stance, support) -> np.ndarray:
+    """The forces sample k of a chained cycle reads as ``Stance.previous``: the last sample's,
+    or — when that one failed — the one before it (zeros where there is none, or for a leg
+    that was not in contact); the first sample gets its own answer without the continuity
+    options (zeros when that fails): a chain starts at rest on its own optimum.  The one
+    rule of both backends (a method's ``batch_chain`` follows it too)."""
+    if k == 0:
+        spec = plan.spec
+        first = solve(s, method=spec.name, solver=plan.solver, diagnose=False,
+                      **spec.unchained(plan.options))
+        return np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
+    j = k - 1 if run.status[k - 1] == "optimal" else k - 2
+    legs = np.flatnonzero(support[k])
+    return np.nan_to_num(run.forces[j][legs]) if j >= 0 else np.zeros((len(legs), 3))
+
+
 def _solve_sequential(plan: _Plan, stances, support) -> _Run:
     """Every sample through :func:`forcealloc.solve`, in order, each getting the previous
     sample's forces as ``Stance.previous`` when the samples are chained."""
@@ -615,27 +638,13 @@ def _solve_sequential(plan: _Plan, stances, support) -> _Run:
     Tn, L = support.shape
     run = _Run.empty(Tn, L)
     items = []
-    prev_leg_forces = None
     for k, s in enumerate(stances):
-        contact_legs = list(np.flatnonzero(support[k]))
         if plan.use_prev:
-            if prev_leg_forces is None:
-                first = solve(s, method=spec.name, solver=plan.solver, diagnose=False,
-                              **spec.unchained(options))
-                prev = np.nan_to_num(first.forces) if first.status == "optimal" else np.zeros((s.n, 3))
-            else:
-                prev = np.nan_to_num(prev_leg_forces[contact_legs])
-            s = s.replace(previous=prev)
+            s = s.replace(previous=_chain_previous(plan, run, k, s, support))
         sol = solve(s, method=spec.name, solver=plan.solver, diagnose=plan.diagnose, **options)
         items.append(sol)
-        run.record(k, sol, contact_legs)
+        run.record(k, sol, np.flatnonzero(support[k]))
         run.n = k + 1
-        if plan.use_prev:
-            prev_leg_forces = np.zeros((L, 3))
-            if sol.status == "optimal":
-                prev_leg_forces[contact_legs] = sol.forces
-            elif k > 0:
-                prev_leg_forces = np.nan_to_num(run.forces[k - 1])
         if plan.stop_on_failure and sol.status != "optimal":
             break
     run.items = tuple(items)

@@ -30,7 +30,7 @@ from forcealloc.stance import Stance
 
 __all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble",
            "horizontal_check", "unbalanced_message", "pseudo_inverse_normals", "pinv_batch",
-           "parse_alpha", "parse_normalize", "target_normals"]
+           "parse_alpha", "parse_normalize", "target_normals", "batch_target_normals"]
 
 
 def horizontal_min_norm(stance: Stance) -> np.ndarray:
@@ -133,6 +133,22 @@ def pinv_batch(batch):
     Ap = batch_pinv(A)
     fz = (Ap @ w[..., None])[..., 0]
     return ft, source, A, w, Ap, fz, batch_horizontal_residual(batch, ft)
+
+
+def batch_target_normals(batch, options):
+    """:func:`target_normals` over a level StanceBatch: (ft, source, A, w, f_z, p, F_act,
+    horizontal residual), eqs. (5)-(6) for every stance at once."""
+    alpha = parse_alpha(options)
+    ft, source, A, w, Ap, fz_pi, hres = pinv_batch(batch)
+    F_act = np.hypot(ft[..., 0], ft[..., 1])
+    if parse_normalize(options):
+        na = np.linalg.norm(F_act, axis=1)
+        scale = np.where(na > 0, np.linalg.norm(fz_pi, axis=1) / np.where(na > 0, na, 1.0), 1.0)
+        F_act = F_act * scale[:, None]
+    p = alpha * F_act + (1.0 - alpha) * fz_pi
+    proj = np.eye(batch.m) - Ap @ A
+    fz = fz_pi + (proj @ p[..., None])[..., 0]
+    return ft, source, A, w, fz, p, F_act, hres
 
 
 # --- the same decompositions over a StanceBatch (fast path) -------------------------------

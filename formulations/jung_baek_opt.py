@@ -230,6 +230,139 @@ def confirm_infeasible(stance, options):
     return decide(data, tol=FEASIBILITY_RTOL).status
 
 
+# --- fast path: the compiled active-set solver of :mod:`._jb_kernel` --------------------------
+SOLVER = "forcealloc-active-set"
+#: KKT tolerance of the compiled solver, in the scaled units of :class:`_Problem` (x = Δf/σ).
+KKT_TOL = 1e-9
+
+
+def _previous_normals(grp):
+    """(B, m) each stance's own f⁻ (``Stance.previous[:, 2]`` of its free contacts; NaN where
+    it has none, i.e. f⁻ = f⁺)."""
+    from forcealloc.arrays import ArrayStances
+
+    out = np.full((grp.B, grp.m), np.nan)
+    if isinstance(grp.stances, ArrayStances):           # array batches carry no previous
+        return out
+    for r, s in enumerate(grp.stances):
+        if s.previous is not None:
+            out[r] = np.asarray(s.previous)[grp.free_index[r], 2]
+    return out
+
+
+def _weights(grp, options):
+    """The per-stance data of (8)–(12) over a group, as :func:`_data` computes it per stance."""
+    eps = parse_epsilon(options)
+    ft, source, A, _w, fplus, p, F_act, hres = _level.batch_target_normals(grp, options)
+    mu, sigma = grp.mu, grp.sigma
+    ftn = np.hypot(ft[..., 0], ft[..., 1])
+    k = 1.0 / np.hypot(1.0, mu.max(axis=1))
+    if eps is None:
+        eps_n = np.full(grp.B, np.inf)
+    elif options.get("epsilon_weight") is not None:     # a fraction of the stance's |F_z|:
+        Wz = grp.load[:, 2].copy()                       # W̃ = W + A_fixed G_fixed → W_z
+        np.subtract.at(Wz, grp.fixed_rows, grp.fixed_values[:, 2])
+        eps_n = eps * np.abs(Wz)
+    else:
+        eps_n = np.full(grp.B, eps)
+    s = sigma[:, None]
+    return dict(
+        ft=ft, source=source, A=A, fplus=fplus, p=p, F_act=F_act, mu=mu, ftn=ftn,
+        balanced=hres <= 1e-9 * sigma, w1=k, w2=k[:, None] * mu,
+        c2=k[:, None] * (mu * fplus - ftn) / s, slip=(fplus - ftn / mu) / s,
+        lo=np.where(grp.lo, (grp.fz_min - fplus) / s, -np.inf),
+        hi=np.where(grp.hi, (grp.fz_max - fplus) / s, np.inf), eps=eps_n / sigma)
+
+
+def _run(parts, Tn, L, options, chained):
+    """Solve the samples with :func:`._jb_kernel.chain` (in cycle order when ``chained``):
+    ``parts`` = [(group, rows (B,) sample of each stance, legs (B, m) leg of each free
+    contact, leg of each fixed contact or None)] over Tn samples of L legs; one BatchResult per group, or None when a group is
+    for the reference path (not level, too few feet)."""
+    from forcealloc.batch import FALLBACK, BatchResult
+
+    from . import _jb_kernel as K
+
+    free = np.zeros((Tn, L), dtype=bool)
+    per_leg = {n: np.zeros((Tn, L)) for n in ("fplus", "w2", "c2", "slip", "Ax", "Ay")}
+    lo, hi = np.full((Tn, L), -np.inf), np.full((Tn, L), np.inf)
+    fixed_fz, prev0 = np.full((Tn, L), np.nan), np.full((Tn, L), np.nan)
+    w1, eps, sigma = np.ones(Tn), np.full(Tn, np.inf), np.ones(Tn)
+    balanced = np.ones(Tn, dtype=bool)
+    data = []
+    for grp, idx, legs, fixed_legs in parts:
+        r = idx[:, None]
+        if not grp.level or grp.m < SPEC.min_contacts:   # the reference path raises / decides
+            return None
+        d = _weights(grp, options)
+        data.append((grp, idx, legs, d))
+        free[r, legs] = True
+        for n in ("fplus", "w2", "c2", "slip"):
+            per_leg[n][r, legs] = d[n]
+        per_leg["Ax"][r, legs], per_leg["Ay"][r, legs] = d["A"][:, 1], d["A"][:, 2]
+        lo[r, legs], hi[r, legs] = d["lo"], d["hi"]
+        prev0[r, legs] = _previous_normals(grp)
+        w1[idx], eps[idx], sigma[idx], balanced[idx] = d["w1"], d["eps"], grp.sigma, d["balanced"]
+        if fixed_legs is not None and len(grp.fixed_rows):   # handed on as f⁻ in a chain
+            fixed_fz[idx[grp.fixed_rows], fixed_legs] = grp.fixed_values[:, 2]
+    fz, prev = np.full((Tn, L), np.nan), np.full((Tn, L), np.nan)
+    status = np.zeros(Tn, dtype=np.int64)
+    K.chain(free, per_leg["fplus"], fixed_fz, w1, per_leg["w2"], per_leg["c2"], per_leg["slip"],
+            lo, hi, eps, sigma, per_leg["Ax"], per_leg["Ay"], balanced, prev0, chained, KKT_TOL,
+            fz, prev, status)
+    names = {K.OPTIMAL: "optimal", K.INFEASIBLE: "infeasible", K.UNKNOWN: FALLBACK}
+    out = []
+    for grp, idx, legs, d in data:
+        r = idx[:, None]
+        res = BatchResult.empty(grp, SOLVER)
+        res.status[:] = [names[int(c)] for c in status[idx]]
+        ok = res.status == "optimal"
+        fz_g, fprev = fz[r, legs], prev[r, legs]
+        forces = _level.batch_assemble(grp, d["ft"], fz_g)
+        res.forces[ok] = forces[ok]
+        with np.errstate(over="ignore", invalid="ignore"):
+            phi = np.sum((fz_g - fprev) ** 2, axis=1) + np.sum((d["mu"] * fz_g - d["ftn"]) ** 2, axis=1)
+        res.objective[ok] = phi[ok]
+        hres_bad = ~d["balanced"]
+        source = d["source"]
+        res.message = (lambda row, bad=hres_bad, src=source: _level.unbalanced_message(src, math.nan)
+                       if bad[row] else _infeasible_message(options))
+        res.certified = (f"{SOLVER} (an empty box of (10)-(12), a Farkas certificate of the "
+                         "interior-point method, or unbalanced tangential forces)")
+        res.extras = {"tangential": np.full(grp.B, source, dtype=object), "target_solution": d["fplus"],
+                      "target": d["p"], "F_act": d["F_act"], "delta_f": fz_g - d["fplus"]}
+        out.append(res)
+    return out
+
+
+def _infeasible_message(options):
+    eps = options.get("epsilon", options.get("epsilon_weight"))
+    return ("no normal forces satisfy no-slip (10), the bounds (11)"
+            + (" and the continuity bound (12) — loosen epsilon" if eps is not None else ""))
+
+
+def batch(stance_batch, options):
+    """Fast path, samples solved on their own (``continuity="none"``): each with its stance's
+    f⁻ (or f⁺), compiled (:mod:`._jb_kernel`); a stance's free contacts are its "legs"."""
+    from forcealloc.batch import BatchResult
+
+    g = stance_batch
+    rows, legs = np.arange(g.B), np.tile(np.arange(g.m), (g.B, 1))
+    res = _run([(g, rows, legs, None)], g.B, g.m, options, chained=False)
+    return BatchResult.empty(g, SOLVER) if res is None else res[0]
+
+
+def batch_chain(groups, support, contact_leg, options):
+    """Fast path of a chained cycle: every sample in cycle order in one compiled call, each
+    with the previous sample's normal forces as f⁻ (:mod:`._jb_kernel`)."""
+    from forcealloc.batch import BatchResult
+
+    parts = [(g, g.index, contact_leg[g.index[:, None], g.free_index],
+              contact_leg[g.index[g.fixed_rows], g.fixed_contacts]) for g in groups]
+    res = _run(parts, *support.shape, options, chained=True)
+    return [BatchResult.empty(g, SOLVER) for g in groups] if res is None else res
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="QP", backend="cvxpy",
     reference="Jung & Baek 2000 eqs. (7)-(12)", friction="cone", solve=solve,
@@ -242,6 +375,8 @@ SPEC = register(MethodSpec(
              "solver_options": "dict of solver options"},
     level_ground_only=True, min_contacts=3, enforces=("friction", "normal_min", "normal_max"),
     confirm_infeasible=confirm_infeasible, previous="always",
+    batch=batch, batch_chain=batch_chain, batch_solver=SOLVER,
+    batch_options=("alpha", "normalize", "epsilon", "epsilon_weight"),
     chain_options=("epsilon", "epsilon_weight"),
     summary="Δf in null(A) minimising (8) with no-slip (10), bounds (11), continuity (12)",
 ))

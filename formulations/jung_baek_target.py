@@ -34,8 +34,7 @@ import numpy as np
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _level
-from ._level import (horizontal_check, parse_alpha, parse_normalize, pinv_batch, target_normals,
-                     unbalanced_message)
+from ._level import batch_target_normals, horizontal_check, target_normals, unbalanced_message
 
 NAME = "jung_baek_target"
 
@@ -58,20 +57,11 @@ def batch(stance_batch, options):
     from forcealloc.batch import BatchResult
 
     b = stance_batch
-    alpha = parse_alpha(options)
     res = BatchResult.empty(b, "closed-form")
     if not b.level or b.m < SPEC.min_contacts:
         return res                                     # the reference path raises / decides
     status, forces, obj = res.status, res.forces, res.objective
-    ft, source, A, w, Ap, fz_pi, hres = pinv_batch(b)
-    F_act = np.hypot(ft[..., 0], ft[..., 1])
-    if parse_normalize(options):
-        na = np.linalg.norm(F_act, axis=1)
-        scale = np.where(na > 0, np.linalg.norm(fz_pi, axis=1) / np.where(na > 0, na, 1.0), 1.0)
-        F_act = F_act * scale[:, None]
-    p = alpha * F_act + (1.0 - alpha) * fz_pi
-    proj = np.eye(b.m) - Ap @ A
-    fz = fz_pi + (proj @ p[..., None])[..., 0]
+    ft, source, A, w, fz, p, F_act, hres = batch_target_normals(b, options)
     bad = hres > 1e-9 * b.sigma
     status[:] = np.where(bad, "infeasible", "optimal")
     forces[~bad] = _level.batch_assemble(b, ft, fz)[~bad]
