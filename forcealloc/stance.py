@@ -551,6 +551,13 @@ class Stance(_Frozen):
         new = object.__new__(Stance)
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in _MU_CACHED})
         object.__setattr__(new, "contacts", contacts)
+        packed = self.__dict__.get("_batch_data")
+        if packed is not None:       # the packed arrays with only their μ slice replaced
+            key, ids, (flat, fixed, K) = packed
+            m = key[0]
+            flat = flat.copy()
+            flat[12 * m:13 * m] = mus[list(ids[1])]          # after positions (3m), frames (9m)
+            new.__dict__["_batch_data"] = (key, ids, (flat, fixed, K))
         return new
 
     def __repr__(self) -> str:
