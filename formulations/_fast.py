@@ -231,6 +231,8 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
     forces[opt] = free_forces[opt]
     if prob.margin:
         obj[opt] = res.t[opt] * batch.sigma[opt]
+        dual = np.full(B, np.nan)        # cᵀu of the LP dual at the multipliers z: zᵀ(s + e t)
+        dual[opt] = np.sum(res.z * (res.s + prob.e * res.t[:, None]), axis=1)[opt] * batch.sigma[opt]
     elif blocks is None:
         obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
     iterations = res.iterations.copy()
@@ -243,9 +245,13 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
         status[rest], forces[rest], obj[rest] = sub.status, sub.forces, sub.objective
         polished[rest] = sub.extras["polished"]
         iterations[rest] += sub.extras["iterations"]
+        if prob.margin:
+            dual[rest] = sub.extras["dual_objective"]
     dense = np.zeros(B, dtype=bool)
     dense[rest] = True
     out.extras = {"iterations": iterations, "polished": polished, "dense_path": dense}
+    if prob.margin:
+        out.extras["dual_objective"] = dual
     out.certified = f"Farkas certificate ({SOLVER})"
     return out
 
@@ -312,10 +318,15 @@ def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options,
     status[opt] = "optimal"
     status[inf] = "infeasible"
     forces[opt] = free_forces[opt]
+    out.extras = {"iterations": res.iterations, "polished": res.polished}
     if objective == "margin":
         obj[opt] = res.u[opt, k] * batch.sigma[opt]
+        # cᵀu of the LP dual at the multipliers z: zᵀ(s + e t), e the margin's column
+        e_t = d["prob"].G[:, :, k] * res.u[:, k, None]
+        dual = np.full(B, np.nan)
+        dual[opt] = np.sum(res.z * (res.s + e_t), axis=1)[opt] * batch.sigma[opt]
+        out.extras["dual_objective"] = dual
     elif blocks is None:
         obj[opt] = batch_physical_quadratic(batch, free_forces, options)[opt]
-    out.extras = {"iterations": res.iterations, "polished": res.polished}
     out.certified = f"Farkas certificate ({SOLVER}, reduced problem)"
     return out

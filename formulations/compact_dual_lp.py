@@ -39,6 +39,16 @@ structure; here (D) is a declarative CVXPY LP (HiGHS by default).  Their elimina
 pivots by the problem's structure; here complete pivoting (same solution set).  The objective
 is the pyramid margin of ``lp_pyramid`` (docs/conventions.md), not their general linear cost.
 
+Fast path (``solve_cycle``): a primal–dual interior-point method treats (P) and (D) alike —
+its iterates are a primal point (G, s) *and* the dual u of every inequality row, converging
+together along the central path — so one run of the structured IPM of ``lp_pyramid``'s fast
+path (:mod:`._fast`, the equalities kept and reduced in every Newton step rather than
+eliminated beforehand) solves the compact dual and its primal at once, for the whole batch.
+``extras["dual_objective"]`` is cᵀu at its multipliers (= s* to the IPM's gap).  Where the
+optimum is not unique, the IPM returns the centre of the optimal face, not the vertex a
+simplex method on (D) returns: the margin is the same, the forces may differ (the same
+holds between any two LP solvers).
+
 ``Solution.extras["sizes"]`` gives (variables, equality rows, inequality rows) of the full
 primal, the reduced primal and the compact dual; ``extras["dual_objective"]`` = cᵀu* [N].
 Options: ``solver_options``.
@@ -57,6 +67,7 @@ from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
 
 from . import _cvxpy as C
+from . import _fast
 
 NAME = "compact_dual_lp"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
@@ -144,10 +155,23 @@ def solve(stance, solver, options):
                      extras["solver_time"], extras=extras, message=f"dual LP status {status}")
 
 
+def batch(stance_batch, options):
+    """Fast path: (P) and (D) of every stance at once by the primal–dual interior-point method
+    of ``lp_pyramid``'s fast path (module docstring, "Fast path")."""
+    out = _fast.solve_batch(stance_batch, "pyramid", "margin", options)
+    if stance_batch.B:                                   # one structure: the same sizes for all
+        s0 = stance_batch.stances[0]
+        _, _, rr, sizes = reduced_primal(s0, s0.scale())
+        out.extras["sizes"] = np.array([sizes] * stance_batch.B, dtype=object)
+        out.extras["rank"] = np.full(stance_batch.B, rr.rank)
+    return out
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="LP", backend="cvxpy",
     reference="Cheng & Orin 1990 (compact-dual LP); Chen et al. 2000 eqs. (20)-(24)",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,
     options={"solver_options": "dict of solver options"},
+    batch=batch, batch_solver=_fast.SOLVER, batch_options=(),
     summary="lp_pyramid's LP, equalities eliminated (G = G0 + N x), solved as its compact dual",
 ))

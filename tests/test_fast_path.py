@@ -18,9 +18,19 @@ from forcealloc.conic import ipm as _ipm
 
 from conftest import random_stance
 
-FAST = ["pseudo_inverse", "jung_baek_target", "analytical_equal_ratio", "chen_reduced_qp",
-        "lp_pyramid", "qp_pyramid", "socp_cone"]
-CONVEX = ["lp_pyramid", "qp_pyramid", "socp_cone"]
+FAST = ["pseudo_inverse", "jung_baek_target", "jung_baek_opt", "analytical_equal_ratio",
+        "chen_reduced_qp", "lp_pyramid", "compact_dual_lp", "qp_pyramid", "socp_cone"]
+#: Options of the declarative reference: jung_baek_opt chains every sample to the last one, so
+#: Clarabel's default accuracy (~1e-8 of the forces per sample) adds up along a cycle to ~1e-5;
+#: the fast path's answers are KKT points to 1e-9 — compared with a reference as tight.
+TIGHT = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "tol_ktratio": 1e-10}
+REF = {"jung_baek_opt": {"solver_options": TIGHT}}
+
+
+def _reference(c, method, **kw):
+    """The declarative path's answer (tight where a chain needs it, :data:`REF`)."""
+    return fa.solve_cycle(c, method, backend="cvxpy", **kw, **REF.get(method, {}))
+CONVEX = ["lp_pyramid", "compact_dual_lp", "qp_pyramid", "socp_cone"]
 
 
 def _agree(ref: fa.CycleSolution, fast: fa.CycleSolution, method: str):
@@ -29,11 +39,14 @@ def _agree(ref: fa.CycleSolution, fast: fa.CycleSolution, method: str):
     if not ok.any():
         return
     scale = np.nanmax(np.abs(ref.forces[ok]))
-    if method == "lp_pyramid":        # LP optima need not be unique: equal optimum, feasible forces
+    if fa.registry.get_method(method).kind == "LP":   # optima need not be unique: equal optimum
         # the margin agrees to 1e-8 of each stance's force scale (the IPM meets ~2e-10; an IPM
         # tolerance loosened to 1e-6 gives ~1e-5)
         sigma = np.array([s.stance.scale() for s in ref.solutions])[ok]
         assert np.all(np.abs(fast.objective[ok] - ref.objective[ok]) <= 1e-8 * sigma)
+        if method == "compact_dual_lp":   # strong duality at the IPM's multipliers: cᵀu = s*
+            dual = np.array([s.extras.get("dual_objective", np.nan) for s in fast.solutions])[ok]
+            assert np.all(np.abs(dual - fast.objective[ok]) <= 1e-8 * sigma)
     else:
         np.testing.assert_allclose(fast.forces[ok], ref.forces[ok], rtol=0, atol=1e-6 * scale)
         np.testing.assert_allclose(fast.objective[ok], ref.objective[ok], rtol=1e-6,
@@ -81,7 +94,7 @@ def test_chen_crawl_agrees(method, case):
 @pytest.mark.parametrize("method", FAST)
 def test_jung_baek_wave_agrees(method):
     c = fa.examples.jung_baek_wave(samples=48)
-    ref = fa.solve_cycle(c, method, backend="cvxpy")
+    ref = _reference(c, method)
     fast = fa.solve_cycle(c, method)
     _agree(ref, fast, method)
 
@@ -122,16 +135,21 @@ def test_stop_on_failure_on_the_fast_path():
     assert list(fast.status) == list(ref.status)
 
 
-def test_auto_falls_back_to_cvxpy_and_says_why():
+def test_auto_falls_back_to_cvxpy_and_says_why(monkeypatch):
+    import dataclasses
+
     c = fa.examples.chen_crawl("II", samples=20)
-    cs = fa.solve_cycle(c, "jung_baek_opt")
+    # every built-in method has a fast path: a plug-in method without one
+    spec = dataclasses.replace(fa.registry.get_method("lp_pyramid"), name="lp_no_fast", batch=None)
+    monkeypatch.setitem(fa.registry._REGISTRY, "lp_no_fast", spec)
+    cs = fa.solve_cycle(c, "lp_no_fast")
     assert cs.backend == "cvxpy" and "no fast path" in cs.extras["fast_path_skipped"]
     cs = fa.solve_cycle(c, "socp_cone", w_c=0.5)
     assert cs.backend == "cvxpy" and "previous" in cs.extras["fast_path_skipped"]
     cs = fa.solve_cycle(c, "socp_cone", solver="SCS")
     assert cs.backend == "cvxpy" and "solver" in cs.extras["fast_path_skipped"]
     with pytest.raises(fa.NotApplicable, match="no fast path"):
-        fa.solve_cycle(c, "compact_dual_lp", backend="fast")
+        fa.solve_cycle(c, "lp_no_fast", backend="fast")
     with pytest.raises(fa.NotApplicable, match="option"):
         fa.solve_cycle(c, "lp_pyramid", backend="fast", solver_options={"time_limit": 1.0})
     with pytest.raises(fa.ProblemError, match="backend"):
@@ -375,7 +393,7 @@ def test_random_gait_cycles_agree(method, seed):
     """Random crawls (with and without Chen's δ blend, low μ so that some samples are
     infeasible): every method with a fast path agrees with its declarative path."""
     c = _random_crawl(seed)
-    ref = fa.solve_cycle(c, method, backend="cvxpy")
+    ref = _reference(c, method)
     fast = fa.solve_cycle(c, method, backend="fast")
     _agree(ref, fast, method)
     if fa.registry.get_method(method).friction != "none":   # the case the test is about
@@ -501,3 +519,20 @@ def test_chen_reduced_qp_with_four_free_feet_fast_equals_declarative(cycle, clos
     four = [k for k, s in enumerate(fast.solutions) if s.stance is not None and len(s.stance.free) == 4]
     assert four and all(fast.solutions[k].extras["backend"] == "fast" for k in four
                         if k not in fast.extras["fallback"])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_with_mu_keeps_a_packing_equal_to_a_fresh_one(seed):
+    """Stance.with_mu hands the packed arrays on with only μ replaced (walkable-μ searches
+    pack each stance once): equal to packing the new stance from scratch."""
+    import dataclasses
+
+    s = random_stance(seed, fixed=bool(seed % 2), torque=True, bounds=True)
+    s._batch_data                                       # packed once
+    mus = np.linspace(0.2, 0.9, s.n)
+    t = s.with_mu(mus)
+    fresh = fa.Stance(**{f.name: getattr(t, f.name) for f in dataclasses.fields(fa.Stance)})
+    (k1, i1, (f1, x1, K1)), (k2, i2, (f2, x2, K2)) = t._batch_data, fresh._batch_data
+    assert (k1, i1, K1) == (k2, i2, K2)
+    np.testing.assert_array_equal(f1, f2)
+    assert [(c, tuple(v)) for c, v in x1] == [(c, tuple(v)) for c, v in x2]
