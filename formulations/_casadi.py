@@ -398,11 +398,13 @@ KKT_TOL = 1e-6
 
 def kkt_ok(stationarity: np.ndarray, lam: np.ndarray, val: np.ndarray, lb: np.ndarray,
            ub: np.ndarray, scale: np.ndarray, tol: float = KKT_TOL) -> np.ndarray:
-    """(B,) the KKT conditions hold: ‖∇ₓL‖∞ ≤ tol·scale, and every multiplier has the sign of
-    an active bound and vanishes with its slack (|λ|·slack ≤ tol·scale², CasADi's convention:
-    λ > 0 at an upper bound, λ < 0 at a lower one).  Arrays are (·, B)."""
+    """(B,) the KKT conditions hold: the point is feasible (lb − tol·scale ≤ val ≤ ub +
+    tol·scale), ‖∇ₓL‖∞ ≤ tol·scale, and every multiplier has the sign of an active bound and
+    vanishes with its slack (|λ|·slack ≤ tol·scale², CasADi's convention: λ > 0 at an upper
+    bound, λ < 0 at a lower one).  Arrays are (·, B)."""
     with np.errstate(invalid="ignore"):
         ok = np.all(np.abs(stationarity) <= tol * scale, axis=0)
+        ok &= np.all(~(val < lb - tol * scale) & ~(val > ub + tol * scale), axis=0)
         up = np.where(lam > 0, lam * np.where(np.isfinite(ub), ub - val, np.inf), 0.0)
         lo = np.where(lam < 0, -lam * np.where(np.isfinite(lb), val - lb, np.inf), 0.0)
         ok &= np.all(np.nan_to_num(np.maximum(up, lo), nan=np.inf) <= tol * scale ** 2, axis=0)

@@ -434,6 +434,18 @@ def test_smooth_cone_batch_proves_infeasibility_without_the_per_stance_path():
     assert np.all(ref.status == "infeasible")
 
 
+def test_kkt_check_rejects_a_point_outside_its_bounds():
+    """A solver may stop 'successfully' at a point that violates its rows (sqpmethod on an
+    infeasible smooth cone returned a negative normal force): zero multipliers and zero
+    stationarity must not certify it."""
+    from forcealloc.formulations import _casadi as K
+
+    val = np.array([[0.5, -0.2], [1.0, 1.0]])          # (rows, B): sample 1 breaks row 0's lb
+    lb, ub = np.zeros((2, 2)), np.full((2, 2), np.inf)
+    ok = K.kkt_ok(np.zeros((3, 2)), np.zeros((2, 2)), val, lb, ub, np.ones(2))
+    assert list(ok) == [True, False]
+
+
 def test_a_batch_answer_off_its_kkt_point_is_not_certified():
     from forcealloc.formulations import _casadi as K
     from forcealloc.formulations import balance_qp
