@@ -336,11 +336,15 @@ def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndar
     return stances, times, tuple(f"c{i}" for i in range(n)), support, None
 
 
-def _delta_fixed(cycle: GaitCycle, method: str, solver, options) -> dict[int, tuple[int, np.ndarray]]:
-    """{sample: (leg, imposed force)} of Chen's δ(t) blend for the cycle (see module doc)."""
+def _delta_fixed(cycle: GaitCycle, method: str, solver, options,
+                 fast: bool = False) -> dict[int, tuple[int, np.ndarray]]:
+    """{sample: (leg, imposed force)} of Chen's δ(t) blend for the cycle (see module doc).
+    ``fast``: the blend targets are solved together by the method's fast path (one batched
+    call, same statuses and forces to its tolerance), else one by one by :func:`solve`."""
     T = cycle.period
     lifts = sorted((e.time, e.leg) for e in cycle.events if e.kind == "lift-off")
     out: dict[int, tuple[int, np.ndarray]] = {}
+    windows = []
     for e in cycle.events:
         if e.kind != "touch-down":
             continue
@@ -349,10 +353,17 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options) -> dict[int, tu
         t_k, k = min(later)
         mask = np.ones(len(cycle.legs), dtype=bool)
         mask[k] = False
-        target = cycle.stance_at(t_k, mask)
-        sol = solve(target, method=method, solver=solver, diagnose=False, **options)
+        windows.append((t_j, j, t_k, mask, cycle.stance_at(t_k, mask)))
+    targets = [w[4] for w in windows]
+    if fast and targets:
+        cs = solve_cycle(targets, method, solver, continuity="none", **options)
+        status, forces = cs.status, [cs.forces[i, :t.n] for i, t in enumerate(targets)]
+    else:
+        sols = [solve(t, method=method, solver=solver, diagnose=False, **options) for t in targets]
+        status, forces = [s.status for s in sols], [s.forces for s in sols]
+    for (t_j, j, t_k, mask, _), st, F in zip(windows, status, forces):
         legs = list(np.flatnonzero(mask))
-        f_target = sol.forces[legs.index(j)] if sol.status == "optimal" else np.full(3, np.nan)
+        f_target = F[legs.index(j)] if st == "optimal" else np.full(3, np.nan)
         for s_idx, t in enumerate(cycle.times):
             # the window [t_j, t_k), also when it wraps past the end of the cycle
             for shift in (0.0, T):
@@ -363,12 +374,12 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options) -> dict[int, tu
     return out
 
 
-def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options):
+def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options, fast: bool = False):
     """Chen's δ blend applied to the cycle's stances: ({sample: (leg, force)}, stances with the
     blended leg fixed).  Cached on the cycle per (method, solver, options) when the options
     are plain values, so re-solving a cycle does not re-solve the blend targets."""
     try:
-        key = (spec.name, solver, tuple(sorted((k, v) for k, v in options.items())))
+        key = (spec.name, solver, fast, tuple(sorted((k, v) for k, v in options.items())))
         hash(key)
     except TypeError:
         key = None
@@ -376,7 +387,11 @@ def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options):
     if key is not None and key in cache:
         return cache[key]
     # the blend targets are single stances with no previous sample: no continuity terms
-    fixed = _delta_fixed(gc, spec.name, solver, spec.unchained(options))
+    # batched only where the optimum is unique: an LP's blend target is a vertex for the
+    # declarative solver and the centre of the optimal face for the IPM, and the blend (so
+    # the cycle) would then depend on the backend
+    fixed = _delta_fixed(gc, spec.name, solver, spec.unchained(options),
+                         fast=fast and spec.batch is not None and spec.kind != "LP")
     out = []
     for k, s in enumerate(stances):
         if k in fixed:
@@ -691,7 +706,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
                  options)
     fixed: dict = {}
     if plan.use_delta:
-        fixed, stances = _blended(gc, stances, plan.spec, plan.solver, plan.options)
+        fixed, stances = _blended(gc, stances, plan.spec, plan.solver, plan.options, plan.use_fast)
     run = _solve_fast(plan, stances, support, gc) if plan.use_fast else \
         _solve_sequential(plan, stances, support)
     n, Tn = run.n, len(stances)
