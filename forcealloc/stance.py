@@ -241,6 +241,16 @@ class Contact(_Frozen):
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def at(self, position) -> "Contact":
+        """A copy at ``position`` (only the position is validated again: the rest is known
+        good, and the cached frame — which depends on the normal alone — stays valid).  Robot
+        models make their gait's contacts this way from one validated contact per leg."""
+        new = object.__new__(Contact)
+        new.__dict__.update(self.__dict__)
+        what = f"Contact {self.name!r}" if self.name else "Contact"
+        object.__setattr__(new, "position", _vector(position, "position", 3, what=what))
+        return new
+
     def with_mu(self, mu: float) -> "Contact":
         """A copy with friction coefficient ``mu`` (only μ is validated again: the rest is
         known good, and its cached frame stays valid)."""

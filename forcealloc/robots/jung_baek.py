@@ -255,8 +255,14 @@ class JungBaekHexapod:
     def contact(self, leg: int, position, mu: float) -> Contact:
         """Level contact; torque map = the static actuator forces (Q_x, Q_y) = (5 f_x, −4 f_z)
         that balance a ground reaction through the pantograph (no limits: Table 1 gives none)."""
-        T = np.array([[self.leg.ratio_x, 0.0, 0.0], [0.0, 0.0, -self.leg.ratio_y]])
-        return Contact(position, mu=mu, torque_map=T, name=self.leg_names[leg])
+        key = (leg, float(mu))
+        cache = self.__dict__.setdefault("_contacts", {})
+        if key not in cache:          # one validated contact per leg and μ, moved per sample
+            if len(cache) > 64:
+                cache.clear()
+            T = np.array([[self.leg.ratio_x, 0.0, 0.0], [0.0, 0.0, -self.leg.ratio_y]])
+            cache[key] = Contact(position, mu=mu, torque_map=T, name=self.leg_names[leg])
+        return cache[key].at(position)
 
     def leg_states(self, feet, feet_v, feet_a):
         """Pantograph evaluation for every leg and sample: feet (k, 6, 3) body frame → dict of
