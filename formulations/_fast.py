@@ -13,8 +13,13 @@ for a :class:`~forcealloc.batch.StanceBatch` of B stances as stacked arrays:
 * objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
   :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise t ≥ 0.
 
-Two solvers, one statement:
+Three solvers, one statement:
 
+* :mod:`forcealloc.conic.active_set` for the pyramid QP (every row linear, Q_ff block
+  diagonal): the dual active-set method of Goldfarb & Idnani (1983), compiled, after a closed
+  form of the equality-constrained minimiser (a 6 × 6 system) that is the optimum whenever no
+  row is active; its answers are KKT-checked and exact to round-off, and the stances it does
+  not certify (infeasible, degenerate) go to the interior-point method below.
 * :mod:`forcealloc.conic.contact_ipm` (whenever Q_ff is block diagonal over the contacts —
   the default Q = I and every per-contact weighting): the forces stay the variables, every
   Newton step is a 6 × 6 Schur complement, O(m) per iteration (Boyd & Wegbreit 2007).
@@ -42,6 +47,7 @@ import numpy as np
 
 from forcealloc.batch import BatchResult, StanceBatch
 
+from forcealloc.conic import active_set as _aset
 from forcealloc.conic import contact_ipm as _cipm
 from forcealloc.conic import ipm as _ipm
 from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
@@ -51,6 +57,8 @@ SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
 #: Stopping tolerances of the structured IPM (module docstring).
 TOL_QUAD, TOL_MARGIN = 1e-11, 1e-10
+#: KKT tolerance of the active-set answers (scaled units; they are exact to round-off).
+TOL_ACTIVE_SET = 1e-9
 #: Its static regularisation δᵢ = reg · max(1, diag Dᵢ): small where P ≻ 0 (the refinement
 #: contracts by δ/(λmin(Dᵢ) + δ), λmin ≥ 1), larger for the LP (P = 0, λmin(Dᵢ) → 0; below
 #: 1e-11 up to a tenth of random LPs stall before the tolerance — measured, see the tests).
@@ -208,6 +216,42 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
     prob = build_contact(batch, friction, objective, options, blocks)
     if prob is None:
         return _solve_reduced(batch, friction, objective, options)
+    if not prob.margin and prob.n_soc == 0:
+        return _solve_active_set(batch, prob, friction, objective, options, blocks)
+    return _solve_ipm(batch, prob, friction, objective, options, blocks)
+
+
+def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:
+    """QPs with linear rows only (the pyramid): the compiled dual active-set method of
+    :mod:`forcealloc.conic.active_set` (KKT-checked answers); what it does not certify —
+    infeasible or degenerate stances — goes to the interior-point method (:func:`_solve_ipm`)."""
+    g, _y, _z, st, steps = _aset.solve(prob, tol=TOL_ACTIVE_SET)
+    done = (st == _aset.OPTIMAL) & spans_equilibrium(batch.positions)
+    B = batch.B
+    out = BatchResult.empty(batch, SOLVER)
+    free_forces = g * batch.sigma[:, None, None]
+    out.status[done] = "optimal"
+    out.forces[done] = free_forces[done]
+    if blocks is None:
+        out.objective[done] = batch_physical_quadratic(batch, free_forces, options)[done]
+    extras = {"iterations": steps.copy(), "polished": np.zeros(B, dtype=bool),
+              "dense_path": np.zeros(B, dtype=bool), "active_set": done.copy()}
+    out.certified = f"Farkas certificate ({SOLVER})"
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        sub_batch = batch.take(rest)
+        sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options,
+                                                  None if blocks is None else blocks[rest]),
+                         friction, objective, options, None if blocks is None else blocks[rest])
+        out.status[rest], out.forces[rest], out.objective[rest] = sub.status, sub.forces, sub.objective
+        for k in ("iterations", "polished", "dense_path"):
+            extras[k][rest] = sub.extras[k]
+    out.extras = extras
+    return out
+
+
+def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:
+    """The structured interior-point method (module docstring) on the batch's problems."""
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
