@@ -38,6 +38,14 @@ here it is a convex QP (CVXPY, Clarabel by default), DPP-compiled once per shape
 in load-scaled units.  When (10)–(12) cannot all hold the stance is ``infeasible`` — the
 method never reports a slipping distribution as optimal.  ``objective`` = Φ of (8) [N²].
 
+Fast path (``solve_cycle``): every inequality of (10)–(12) bounds one Δfᵢ and (8) is
+separable, so the QP is ½xᵀDx + gᵀx, A x = 0, l ≤ x ≤ u with D diagonal — solved exactly by
+a compiled primal–dual active-set method hot-started from the previous sample's active set,
+with an interior-point method for the infeasibility proof (:mod:`._jb_kernel`); a chained
+cycle is one call, in cycle order.  Its answers are KKT points to 1e-9 (scaled), what the
+declarative path reaches only with tightened solver tolerances (Clarabel's defaults leave
+~1e-8 of the forces per sample, which the chain adds up to ~1e-5 over a cycle).
+
 Options: ``alpha``, ``normalize`` (as ``jung_baek_target``), ``epsilon`` [N/sample] or
 ``epsilon_weight`` [fraction of |F_z| per sample], ``solver_options``.
 """

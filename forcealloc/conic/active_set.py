@@ -112,7 +112,7 @@ def _slack(k, m, pos, V, contact, n_pair, n_eq, b, h, x):
 @njit(inline="always", **_JIT)
 def _givens(a, b):
     """(c, s, r) with [c s; −s c] [a; b] = [r; 0]."""
-    r = math.hypot(a, b)
+    r = math.sqrt(a * a + b * b)          # the data are σ-scaled: no overflow
     if r == 0.0:
         return 1.0, 0.0, 0.0
     return a / r, b / r, r
