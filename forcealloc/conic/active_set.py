@@ -175,17 +175,13 @@ def _kkt(m, P, q, pos, b, V, h, contact, n_pair, n_eq, x, y, z, tol):
 
 
 @njit(**_JIT)
-def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
-    """Goldfarb–Idnani for one stance (module docstring): returns (status, steps); x the
-    forces, y the equality multipliers, z those of the inequality rows."""
+def _start(m, P, q, J, x):
+    """J = L⁻ᵀ block by block (Pᵢ = LᵢLᵢᵀ) and the unconstrained minimiser x = −P⁻¹q = −JJᵀq;
+    False when a block is not positive definite."""
     n = 3 * m
-    n_eq = 6
-    n_ineq = V.shape[0]
-    n_con = n_eq + n_ineq
-    # J = L⁻ᵀ per block (P block diagonal): L the Cholesky factor of Pᵢ
-    J = np.zeros((n, n))
+    J[:, :] = 0.0
+    L = np.zeros((3, 3))
     for i in range(m):
-        L = np.zeros((3, 3))
         for a in range(3):
             for bb in range(a + 1):
                 acc = P[i, a, bb]
@@ -193,21 +189,16 @@ def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
                     acc -= L[a, k] * L[bb, k]
                 if a == bb:
                     if not acc > 0.0:
-                        return UNKNOWN, 0
+                        return False
                     L[a, a] = math.sqrt(acc)
                 else:
                     L[a, bb] = acc / L[bb, bb]
-        Li = np.zeros((3, 3))                    # L⁻¹ by forward substitution
-        for col in range(3):
+        for col in range(3):                     # L⁻¹ by forward substitution, stored as L⁻ᵀ
             for a in range(3):
                 acc = 1.0 if a == col else 0.0
                 for k in range(a):
-                    acc -= L[a, k] * Li[k, col]
-                Li[a, col] = acc / L[a, a]
-        for a in range(3):
-            for bb in range(3):
-                J[3 * i + a, 3 * i + bb] = Li[bb, a]          # J = L⁻ᵀ
-    # x = −P⁻¹ q = −J Jᵀ q
+                    acc -= L[a, k] * J[3 * i + col, 3 * i + k]
+                J[3 * i + col, 3 * i + a] = acc / L[a, a]
     tmp = np.empty(n)
     for j in range(n):
         acc = 0.0
@@ -219,44 +210,145 @@ def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
         for j in range(n):
             acc += J[r, j] * tmp[j]
         x[r] = -acc
-    R = np.zeros((n, n))
+    return True
+
+
+@njit(**_JIT)
+def _next_row(m, pos, V, contact, n_pair, n_eq, b, h, x, nq, active, flip, viol_tol):
+    """The row to add next: an equality not yet in (its sign flipped so that it is violated),
+    else the most violated inequality (slack per unit normal), −1 when every row holds."""
+    if nq < n_eq:
+        sp = _slack(nq, m, pos, V, contact, n_pair, n_eq, b, h, x)
+        flip[nq] = -1.0 if sp > 0.0 else 1.0
+        return nq
+    p, worst = -1, -viol_tol
+    for k in range(n_eq, n_eq + V.shape[0]):
+        if active[k]:
+            continue
+        s = _slack(k, m, pos, V, contact, n_pair, n_eq, b, h, x)
+        if s < worst:
+            r = k - n_eq
+            r = r - n_pair if n_pair <= r < 2 * n_pair else r
+            nrm = math.sqrt(V[r, 0] ** 2 + V[r, 1] ** 2 + V[r, 2] ** 2)
+            s_n = s / nrm if nrm > 0.0 else s
+            if s_n < worst:
+                worst, p = s_n, k
+    return p
+
+
+@njit(**_JIT)
+def _directions(J, R, cp, nq, d, zdir, rdir):
+    """d = Jᵀcₚ, the primal step z = J₂d₂ and the dual step r = R⁻¹d₁; returns ‖z‖∞."""
+    n = J.shape[0]
+    for j in range(n):
+        acc = 0.0
+        for r in range(n):
+            acc += J[r, j] * cp[r]
+        d[j] = acc
+    zn = 0.0
+    for r in range(n):
+        acc = 0.0
+        for j in range(nq, n):
+            acc += J[r, j] * d[j]
+        zdir[r] = acc
+        zn = max(zn, abs(acc))
+    for j in range(nq - 1, -1, -1):
+        acc = d[j]
+        for k in range(j + 1, nq):
+            acc -= R[j, k] * rdir[k]
+        rdir[j] = acc / R[j, j]
+    return zn
+
+
+@njit(**_JIT)
+def _add(J, R, d, nq) -> bool:
+    """Row p enters: Givens rotations zero d[nq+1:] (rotating J's columns alike) and d[:nq+1]
+    becomes R's new column; False when the row depends on the active ones."""
+    n = J.shape[0]
+    for j in range(n - 1, nq, -1):
+        cg, sg, rr = _givens(d[j - 1], d[j])
+        d[j - 1], d[j] = rr, 0.0
+        if sg != 0.0 or cg != 1.0:                    # (c = −1 flips a column's sign)
+            _rotate_cols(J, j - 1, cg, sg)
+    if abs(d[nq]) <= 1e-14:
+        return False
+    for j in range(nq + 1):
+        R[j, nq] = d[j]
+    return True
+
+
+@njit(**_JIT)
+def _drop(J, R, act, u, active, l, nq):
+    """Active row l leaves: its column of R goes, Givens rotations restore the triangle
+    (rotating J's columns alike)."""
+    n = J.shape[0]
+    active[act[l]] = False
+    for j in range(l, nq - 1):
+        act[j] = act[j + 1]
+        u[j] = u[j + 1]
+        for r in range(n):
+            R[r, j] = R[r, j + 1]
+    for r in range(n):
+        R[r, nq - 1] = 0.0
+    for j in range(l, nq - 1):
+        cg, sg, rr = _givens(R[j, j], R[j + 1, j])
+        if sg == 0.0 and cg == 1.0:
+            continue
+        for k in range(j, nq - 1):
+            a1, a2 = R[j, k], R[j + 1, k]
+            R[j, k] = cg * a1 + sg * a2
+            R[j + 1, k] = -sg * a1 + cg * a2
+        _rotate_cols(J, j, cg, sg)
+
+
+@njit(**_JIT)
+def _step_lengths(cp, zdir, zn, rdir, u, act, nq, n_eq, sp):
+    """(t1, l, t2): the largest dual step keeping the active inequalities' multipliers ≥ 0
+    (row l limits it) and the primal step that makes row p hold."""
+    t1, l = math.inf, -1
+    for j in range(nq):
+        if act[j] >= n_eq and rdir[j] > 0.0:
+            t = u[j] / rdir[j]
+            if t < t1:
+                t1, l = t, j
+    t2 = math.inf
+    if zn > 1e-12:
+        zc = 0.0
+        for r in range(cp.shape[0]):
+            zc += zdir[r] * cp[r]
+        if zc > 0.0:
+            t2 = -sp / zc
+    return t1, l, t2
+
+
+@njit(**_JIT)
+def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
+    """Goldfarb–Idnani for one stance (module docstring), in the named steps above: returns
+    (status, steps); x the forces, y the equality multipliers, z those of the inequality
+    rows."""
+    n = 3 * m
+    n_eq = 6
+    n_con = n_eq + V.shape[0]
+    J, R = np.zeros((n, n)), np.zeros((n, n))
+    if not _start(m, P, q, J, x):
+        return UNKNOWN, 0
     act = np.empty(n, dtype=np.int64)
     flip = np.ones(n_con)
     u = np.zeros(n + 1)
     active = np.zeros(n_con, dtype=np.bool_)
     cp, d, zdir, rdir = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    nq = 0
-    steps = 0
+    nq = steps = 0
     scale = 1.0
     for k in range(6):
         scale = max(scale, abs(b[k]))
     for r in range(V.shape[0]):
         scale = max(scale, abs(h[r]))
-    viol_tol = 1e-13 * scale
     while True:
-        # the next row: an equality not yet in, else the most violated inequality
-        p = -1
-        if nq < n_eq and not active[nq] and nq < n:
-            p = nq
-            sp = _slack(p, m, pos, V, contact, n_pair, n_eq, b, h, x)
-            flip[p] = -1.0 if sp > 0.0 else 1.0
-        else:
-            worst = -viol_tol
-            for k in range(n_eq, n_con):
-                if active[k]:
-                    continue
-                s = _slack(k, m, pos, V, contact, n_pair, n_eq, b, h, x)
-                if s < worst:
-                    r = k - n_eq
-                    r = r - n_pair if n_pair <= r < 2 * n_pair else r
-                    nrm = math.sqrt(V[r, 0] ** 2 + V[r, 1] ** 2 + V[r, 2] ** 2)
-                    s_n = s / nrm if nrm > 0.0 else s
-                    if s_n < worst:
-                        worst, p = s_n, k
-            if p < 0:
-                break                                         # every row holds: optimal
+        p = _next_row(m, pos, V, contact, n_pair, n_eq, b, h, x, nq, active, flip, 1e-13 * scale)
+        if p < 0:
+            break                                         # every row holds: optimal
         u_p = 0.0
-        while True:                                           # add row p (dropping others)
+        while True:                                       # add row p (dropping others)
             steps += 1
             if steps > max_steps:
                 return UNKNOWN, steps
@@ -264,36 +356,8 @@ def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
             for j in range(n):
                 cp[j] *= flip[p]
             sp = flip[p] * _slack(p, m, pos, V, contact, n_pair, n_eq, b, h, x)
-            for j in range(n):                                # d = Jᵀ c_p
-                acc = 0.0
-                for r in range(n):
-                    acc += J[r, j] * cp[r]
-                d[j] = acc
-            zn = 0.0
-            for r in range(n):                                # z = J₂ d₂
-                acc = 0.0
-                for j in range(nq, n):
-                    acc += J[r, j] * d[j]
-                zdir[r] = acc
-                zn = max(zn, abs(acc))
-            for j in range(nq - 1, -1, -1):                   # r = R⁻¹ d₁
-                acc = d[j]
-                for k in range(j + 1, nq):
-                    acc -= R[j, k] * rdir[k]
-                rdir[j] = acc / R[j, j]
-            t1, l = math.inf, -1
-            for j in range(nq):
-                if act[j] >= n_eq and rdir[j] > 0.0:
-                    t = u[j] / rdir[j]
-                    if t < t1:
-                        t1, l = t, j
-            t2 = math.inf
-            if zn > 1e-12:
-                zc = 0.0
-                for r in range(n):
-                    zc += zdir[r] * cp[r]
-                if zc > 0.0:
-                    t2 = -sp / zc
+            zn = _directions(J, R, cp, nq, d, zdir, rdir)
+            t1, l, t2 = _step_lengths(cp, zdir, zn, rdir, u, act, nq, n_eq, sp)
             if t1 == math.inf and t2 == math.inf:
                 return INFEASIBLE, steps
             t = min(t1, t2)
@@ -303,45 +367,18 @@ def _solve_one(m, P, q, pos, b, V, h, contact, n_pair, tol, max_steps, x, y, z):
             for j in range(nq):
                 u[j] -= t * rdir[j]
             u_p += t
-            if t2 <= t1:                                      # full step: p enters
-                for j in range(n - 1, nq, -1):                # zero d[nq+1:], rotating J
-                    cg, sg, rr = _givens(d[j - 1], d[j])
-                    d[j - 1], d[j] = rr, 0.0
-                    if sg != 0.0 or cg != 1.0:           # (c = −1 flips a column's sign)
-                        _rotate_cols(J, j - 1, cg, sg)
-                if abs(d[nq]) <= 1e-14:                       # dependent row (degenerate)
-                    return UNKNOWN, steps
-                for j in range(nq + 1):
-                    R[j, nq] = d[j]
-                act[nq] = p
-                u[nq] = u_p
+            if t2 <= t1:                                  # full step: p enters
+                if not _add(J, R, d, nq):
+                    return UNKNOWN, steps                 # dependent row (degenerate)
+                act[nq], u[nq] = p, u_p
                 active[p] = True
                 nq += 1
                 break
-            # partial step: row act[l] leaves, R is restored, row p is tried again
-            active[act[l]] = False
-            for j in range(l, nq - 1):
-                act[j] = act[j + 1]
-                u[j] = u[j + 1]
-                for r in range(n):
-                    R[r, j] = R[r, j + 1]
-            for r in range(n):
-                R[r, nq - 1] = 0.0
+            _drop(J, R, act, u, active, l, nq)            # partial step: act[l] leaves
             nq -= 1
-            for j in range(l, nq):
-                cg, sg, rr = _givens(R[j, j], R[j + 1, j])
-                if sg == 0.0 and cg == 1.0:
-                    continue
-                for k in range(j, nq):
-                    a1, a2 = R[j, k], R[j + 1, k]
-                    R[j, k] = cg * a1 + sg * a2
-                    R[j + 1, k] = -sg * a1 + cg * a2
-                _rotate_cols(J, j, cg, sg)
     # multipliers in the caller's conventions: A g = b with y (P g + q + Aᵀy + Vᵀz = 0), z ≥ 0
-    for k in range(6):
-        y[k] = 0.0
-    for k in range(n_ineq):
-        z[k] = 0.0
+    y[:] = 0.0
+    z[:] = 0.0
     for j in range(nq):
         k = act[j]
         if k < n_eq:
