@@ -93,9 +93,10 @@ def test_box_qp_equals_clarabel_and_infeasibility_is_decided_alike(seed, kind):
         assert _feasible(A, lo, hi) == "infeasible"
         return
     status, xr = _clarabel(D, g, A, lo, hi)
+    # near-collinear feet can leave Clarabel inaccurate; the KKT check below holds either way
     assert status in ("optimal", "optimal_inaccurate")
-    if status == "optimal":      # (near-collinear feet can leave Clarabel inaccurate: the KKT
-        np.testing.assert_allclose(x, xr, atol=1e-6 * max(1.0, np.abs(xr).max()))  # check stays)
+    if status == "optimal":
+        np.testing.assert_allclose(x, xr, atol=1e-6 * max(1.0, np.abs(xr).max()))
     # KKT, recomputed here: ν = D x + g + Aᵀλ with λ fitted on the free coordinates
     free = (x > lo + 1e-9) & (x < hi - 1e-9)
     assert np.abs(A @ x).max() <= 1e-9 and np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
