@@ -28,6 +28,7 @@ from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
 from .codegen import codegen
+from .sensitivity import NotDifferentiable, Sensitivity, sensitivity
 from . import examples, gaits, plot, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -39,7 +40,7 @@ __all__ = [
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
-    "codegen", "plot",
+    "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable",
 ]
 
 

@@ -103,6 +103,11 @@ class MethodSpec:
     codegen:
         Optional ``codegen(contacts, directory, name, options) -> Path``: write C source of the
         method for a fixed number of contacts (:func:`forcealloc.codegen`).
+    differentiable:
+        ``"quadratic"`` (the optimum of ½GᵀQG + pᵀG over the shared constraint families with
+        this method's friction model) or ``"margin"`` (the friction-margin LP): then
+        :func:`forcealloc.sensitivity` differentiates its optimum through the KKT system of
+        that statement; ``""`` when it cannot yet.
     summary:
         What it solves, in one line.
     confirm_infeasible:
@@ -142,11 +147,15 @@ class MethodSpec:
     equilibrium: str = "exact"
     soft_options: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     codegen: Callable[..., Any] | None = None
+    differentiable: str = ""
 
     def __post_init__(self):
         if self.equilibrium not in ("exact", "soft"):
             raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
                                f"got {self.equilibrium!r}")
+        if self.differentiable not in ("", "quadratic", "margin"):
+            raise ProblemError(f"MethodSpec {self.name!r}: differentiable must be '', 'quadratic' "
+                               f"or 'margin', got {self.differentiable!r}")
         if self.previous not in ("never", "always", "chained"):
             raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "
                                f"'chained', got {self.previous!r}")

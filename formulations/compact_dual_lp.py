@@ -168,6 +168,7 @@ def batch(stance_batch, options):
 
 
 SPEC = register(MethodSpec(
+    differentiable="margin",
     name=NAME, kind="LP", backend="cvxpy",
     reference="Cheng & Orin 1990 (compact-dual LP); Chen et al. 2000 eqs. (20)-(24)",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,

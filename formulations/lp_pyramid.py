@@ -52,6 +52,7 @@ def batch(stance_batch, options):
 
 
 SPEC = register(MethodSpec(
+    differentiable="margin",
     name=NAME, kind="LP", backend="cvxpy",
     reference="Klein & Kittivatcharapong 1990",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,

@@ -44,6 +44,7 @@ def batch(stance_batch, options):
 
 
 SPEC = register(MethodSpec(
+    differentiable="quadratic",
     name=NAME, kind="QP", backend="cvxpy",
     reference="Nahon & Angeles 1992; Chen et al. 2000 eqs. (5), (16)-(19)",
     friction="pyramid", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,

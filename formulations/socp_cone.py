@@ -48,6 +48,7 @@ def batch(stance_batch, options):
 
 
 SPEC = register(MethodSpec(
+    differentiable="quadratic",
     name=NAME, kind="SOCP", backend="cvxpy",
     reference="Lobo et al. 1998; Boyd & Wegbreit 2007; objective Chen et al. 2000 eq. (16)",
     friction="cone", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,

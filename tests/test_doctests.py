@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 MODULES = ["forcealloc.solve", "forcealloc.friction", "forcealloc.stance", "forcealloc.cycle",
-           "forcealloc.metrics", "forcealloc.robots.urdf"]
+           "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity"]
 
 
 @pytest.mark.parametrize("name", MODULES)

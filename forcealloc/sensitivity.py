@@ -1,0 +1,334 @@
+r"""How the optimal forces change with the stance: implicit differentiation of the KKT system.
+
+For a method whose answer is the optimum of the shared convex statement (docs/conventions.md:
+equilibrium, a friction model, normal bounds, torque limits; the objective ½GᵀQG + pᵀG, or the
+friction margin of the LP) — ``MethodSpec.differentiable`` says which — the optimum G*(θ) is a
+function of the stance's parameters θ: the load W (6), the contact positions (n, 3), the
+friction coefficients μ (n) and the normal bounds fz_min, fz_max (n).  At an optimum where
+
+* the active constraints are linearly independent (LICQ),
+* every active inequality has a positive multiplier (strict complementarity), and
+* the Hessian of the Lagrangian is positive definite on the tangent space of the active
+  constraints (second-order sufficiency),
+
+the active set stays the same near θ and the KKT conditions of the active set
+
+    ∇_G L(G, ν; θ) = 0,   g_act(G; θ) = 0,      L = f(G; θ) + νᵀ g_act(G; θ)
+
+define G*(θ), ν*(θ) implicitly; differentiating them gives one linear solve,
+
+    [ ∇²_GG L   J_actᵀ ] [ ∂G/∂θ ]      [ ∂²L/∂G∂θ ]
+    [ J_act     0      ] [ ∂ν/∂θ ]  = − [ ∂g_act/∂θ ],
+
+(the implicit-function theorem for nonlinear programs: A. V. Fiacco, *Introduction to
+Sensitivity and Stability Analysis in Nonlinear Programming*, 1983, Thm. 3.2.2), and the
+optimal value's gradient is ∂L/∂θ at (G*, ν*) (the envelope theorem).  The statement is written
+once in CasADi symbols over G and θ, so every derivative in the system is exact (automatic
+differentiation), and the exact friction cone's active rows ‖(t₁·f, t₂·f)‖ − μ n·f = 0 bring
+their curvature into ∇²L.
+
+Where the conditions fail the derivative does not exist (the active set changes at θ: a
+one-sided derivative would be a guess) and :func:`sensitivity` raises
+:class:`NotDifferentiable` saying which row: a weakly active row (slack and multiplier both
+≈ 0), active rows that depend on each other, a foot at the apex of its cone (f = 0, where the
+cone is not smooth).  For the LP the optimum need not be unique; the derivative of the optimal
+margin always exists where the multipliers are unique, the forces' only where the optimum is
+a non-degenerate vertex — otherwise ``Sensitivity.forces_derivatives`` is None and says why.
+
+Multipliers are recovered from the optimum itself (least squares on the active rows'
+stationarity, its residual checked), so any solver's answer can be differentiated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import ForceAllocError, NotApplicable, ProblemError
+
+__all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS"]
+
+#: Parameters one can differentiate with respect to, and their shapes (n contacts).
+PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max")
+
+
+class NotDifferentiable(ForceAllocError):
+    """The optimum is not differentiable at this stance: its active set changes here."""
+
+
+@dataclass
+class Sensitivity:
+    """Derivatives of a method's optimum at one stance (:func:`sensitivity`).
+
+    ``derivatives[name]`` has shape ``forces.shape + parameter.shape``: ∂G_ij/∂θ_… (zero rows
+    for fixed contacts, whose forces are imposed); ``value_gradient[name]`` is the optimal
+    value's gradient (the objective of the Solution: ½GᵀQG + pᵀG, or the LP's margin [N]).
+    ``active`` lists the active inequality rows (family, contact name, multiplier)."""
+
+    method: str
+    forces: np.ndarray
+    objective: float
+    derivatives: dict[str, np.ndarray] | None
+    value_gradient: dict[str, np.ndarray]
+    active: list[tuple[str, str, float]] = field(default_factory=list)
+    note: str = ""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if self.derivatives is None:
+            raise NotDifferentiable(self.note)
+        return self.derivatives[name]
+
+    def __repr__(self) -> str:
+        what = "forces and value" if self.derivatives is not None else "value only"
+        return (f"Sensitivity({self.method}, {what}, wrt {sorted(self.value_gradient)}, "
+                f"{len(self.active)} active rows)")
+
+
+def _wrt(wrt) -> tuple[str, ...]:
+    if isinstance(wrt, str):
+        wrt = (wrt,)
+    wrt = tuple(wrt)
+    bad = [w for w in wrt if w not in PARAMETERS]
+    if bad or not wrt:
+        raise ProblemError(f"sensitivity: wrt must name some of {', '.join(PARAMETERS)}; got "
+                           f"{bad or wrt!r}")
+    return wrt
+
+
+class _Statement:
+    """The shared statement at one stance in CasADi symbols: x = (G_free[, s]) and the
+    parameters θ = (W, P, μ, fz_min, fz_max); every constraint as g(x; θ) ≤ 0 or = 0."""
+
+    def __init__(self, stance, friction: str, objective: str, enforces, options):
+        import casadi as ca
+
+        self.ca = ca
+        n, free = stance.n, list(stance.free)
+        m = len(free)
+        self.n, self.free, self.m = n, free, m
+        self.margin = objective == "margin"
+        W, P = ca.SX.sym("W", 6), ca.SX.sym("P", n, 3)
+        mu, lo, hi = ca.SX.sym("mu", n), ca.SX.sym("lo", n), ca.SX.sym("hi", n)
+        self.theta = {"load": W, "positions": P, "mu": mu, "fz_min": lo, "fz_max": hi}
+        G = ca.SX.sym("G", 3 * m)
+        s = ca.SX.sym("s") if self.margin else None
+        x = ca.vertcat(G, s) if self.margin else G
+        self.x = x
+        F = stance.fixed_forces()
+        forces = []                                         # every contact's force (symbolic)
+        k = 0
+        for i in range(n):
+            if i in free:
+                forces.append(G[3 * k:3 * k + 3])
+                k += 1
+            else:
+                forces.append(ca.DM(F[i]))
+        tot_f = sum(forces[1:], forces[0]) + W[:3]
+        tot_m = W[3:]
+        for i in range(n):
+            tot_m = tot_m + ca.cross(P[i, :].T, forces[i])
+        eq = [tot_f, tot_m]
+        rows, kinds = [], []                                # g ≤ 0, with (family, contact)
+        R = stance.frames
+        sq2 = math.sqrt(2.0)
+        for k, i in enumerate(free):
+            c = stance.contacts[i]
+            f = forces[i]
+            t1, t2, nn = (ca.DM(R[i][:, a]) for a in range(3))
+            fn, ft1, ft2 = ca.dot(nn, f), ca.dot(t1, f), ca.dot(t2, f)
+            if "friction" in enforces and friction in ("pyramid", "outer_pyramid"):
+                cf = mu[i] / sq2 if friction == "pyramid" else mu[i]
+                for v in (ft1 - cf * fn, -ft1 - cf * fn, ft2 - cf * fn, -ft2 - cf * fn):
+                    rows.append(v + s if self.margin else v)
+                    kinds.append(("friction", c.name or f"c{i}", "linear"))
+            elif "friction" in enforces and friction == "cone":
+                rows.append(ca.sqrt(ft1 ** 2 + ft2 ** 2) - mu[i] * fn)
+                kinds.append(("friction", c.name or f"c{i}", "cone"))
+            if "normal_min" in enforces and math.isfinite(c.fz_min):
+                rows.append(lo[i] - fn)
+                kinds.append(("normal_min", c.name or f"c{i}", "linear"))
+            if "normal_max" in enforces and math.isfinite(c.fz_max):
+                rows.append(fn - hi[i])
+                kinds.append(("normal_max", c.name or f"c{i}", "linear"))
+            if "torque" in enforces and c.torque_map is not None and c.tau_max is not None:
+                for j in range(c.torque_map.shape[0]):
+                    if math.isfinite(c.tau_max[j]):
+                        tau = ca.dot(ca.DM(c.torque_map[j]), f)
+                        for v in (tau - c.tau_max[j], -tau - c.tau_max[j]):
+                            rows.append(v)
+                            kinds.append(("torque", c.name or f"c{i}", "linear"))
+        if self.margin:
+            rows.append(-s)
+            kinds.append(("margin", "", "linear"))
+            self.f = -s
+        else:
+            from .objective import quadratic_objective
+
+            Q, p, _ = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p")})
+            Gall = ca.vertcat(*forces)
+            self.f = 0.5 * ca.dot(Gall, ca.mtimes(ca.DM(Q), Gall)) + ca.dot(ca.DM(p), Gall)
+        self.eq = ca.vertcat(*eq)
+        self.rows = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+        self.kinds = kinds
+
+    def values(self, stance):
+        """θ at the stance, in the order of ``self.theta``."""
+        c = stance.contacts
+        return {"load": stance.wrench, "positions": stance.positions,
+                "mu": stance.mu, "fz_min": np.array([x.fz_min if math.isfinite(x.fz_min) else 0.0 for x in c]),
+                "fz_max": np.array([x.fz_max if math.isfinite(x.fz_max) else 0.0 for x in c])}
+
+
+def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
+                solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
+                **options: Any) -> Sensitivity:
+    """Derivatives of ``method``'s optimal forces (and optimal value) at ``stance`` with
+    respect to ``wrt`` (module docstring).
+
+    Parameters
+    ----------
+    stance:
+        A :class:`~forcealloc.Stance`.
+    method:
+        A method whose ``MethodSpec.differentiable`` is ``"quadratic"`` or ``"margin"``.
+    wrt:
+        Some of :data:`PARAMETERS`.
+    solution:
+        The method's :class:`~forcealloc.Solution` at this stance, if already solved.
+    act_tol, strict_tol:
+        A row is active when its slack is below ``act_tol`` σ; an active row's multiplier
+        must exceed ``strict_tol`` (scaled) — else :class:`NotDifferentiable`.
+    **options:
+        The method's options (``Q``, ``p``).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> s = fa.examples.chen_crawl("II", samples=4).stances[1]      # three legs, μ = 0.05
+    >>> d = fa.sensitivity(s, "socp_cone", wrt="load")
+    >>> d["load"].shape                       # forces (n, 3) × load (6,)
+    (3, 3, 6)
+    >>> d.active                              # leg 4 on its cone: the curvature is in d
+    [('friction', 'leg 4', 3.39...)]
+    >>> round(float(d["load"][0, 2, 2]), 4)   # ∂f_z of leg 1 / ∂F_z: it takes 37.5 % of the weight
+    -0.375
+    """
+    from .registry import get_method
+    from .solve import solve
+
+    spec = get_method(method)
+    kind = getattr(spec, "differentiable", "")
+    if not kind:
+        from .registry import methods
+
+        ok = [r.name for r in methods().itertuples() if getattr(get_method(r.name), "differentiable", "")]
+        raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
+                            f"{', '.join(ok)}")
+    wrt = _wrt(wrt)
+    unknown = set(options) - {"Q", "p"}
+    if unknown:
+        raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated (Q and "
+                           "p are)")
+    sol = solution if solution is not None else solve(stance, method, **options)
+    if sol.status != "optimal":
+        raise NotDifferentiable(f"sensitivity: {spec.name} is {sol.status} at this stance: there is "
+                                "no optimum to differentiate")
+    st = _Statement(stance, spec.friction, kind, spec.enforced(options), options)
+    return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
+
+
+def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
+    ca = st.ca
+    sigma = stance.scale()
+    names = list(st.theta)
+    theta = ca.vertcat(*[ca.reshape(st.theta[k].T, -1, 1) if k == "positions" else st.theta[k]
+                         for k in names])
+    vals = st.values(stance)
+    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in names])
+    G0 = np.asarray(sol.forces)[st.free].reshape(-1)
+    x0 = np.concatenate([G0, [sol.objective]]) if st.margin else G0
+    rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
+    eq_f = ca.Function("eq", [st.x, theta], [st.eq, ca.jacobian(st.eq, st.x)])
+    gr_f = ca.Function("grad", [st.x, theta], [ca.gradient(st.f, st.x)])
+    rv, Jr = (np.asarray(a) for a in rows_f(x0, th0))
+    ev, Je = (np.asarray(a) for a in eq_f(x0, th0))
+    rv = rv.reshape(-1)
+    grad = np.asarray(gr_f(x0, th0)).reshape(-1)
+    if np.abs(ev).max(initial=0.0) > 1e-6 * sigma:
+        raise NotDifferentiable("sensitivity: the answer does not balance the load to 1e-6 σ")
+    active = np.flatnonzero(rv >= -act_tol * sigma)
+    for j in active:                                      # the apex of a cone is not smooth
+        fam, who, shape = st.kinds[j]
+        if shape == "cone":
+            i = stance.names.index(who) if who in stance.names else None
+            f = np.asarray(sol.forces)[i] if i is not None else None
+            if f is not None and np.linalg.norm(f) <= act_tol * sigma:
+                raise NotDifferentiable(f"sensitivity: contact {who!r} is at the apex of its "
+                                        "friction cone (f = 0), where the cone is not smooth")
+    J = np.vstack([Je, Jr[active]]) if active.size else Je
+    # multipliers from stationarity ∇f + Jᵀν = 0 (least squares), checked
+    nu, *_ = np.linalg.lstsq(J.T, -grad, rcond=None)
+    res = np.abs(J.T @ nu + grad).max(initial=0.0)
+    scale = max(1.0, np.abs(grad).max(initial=0.0))
+    if res > 1e-6 * scale:
+        raise NotDifferentiable(f"sensitivity: the answer is not a KKT point with its active rows "
+                                f"(stationarity residual {res:.3g}); solve more accurately")
+    sv = np.linalg.svd(J, compute_uv=False)
+    if sv.size and sv[-1] <= 1e-10 * max(sv[0], 1e-300) and J.shape[0] <= J.shape[1]:
+        raise NotDifferentiable("sensitivity: the active rows depend on each other (LICQ fails): "
+                                "their multipliers, and the derivative, are not unique")
+    if J.shape[0] > J.shape[1]:
+        raise NotDifferentiable("sensitivity: more active rows than unknowns (a degenerate vertex): "
+                                "the multipliers are not unique")
+    n_eq = Je.shape[0]
+    mult = nu[n_eq:]
+    weak = [j for j, v in zip(active, mult) if v <= strict_tol * scale]
+    if weak:
+        fam, who, _ = st.kinds[weak[0]]
+        raise NotDifferentiable(f"sensitivity: the {fam} row of {who or 'the margin'} is weakly "
+                                "active (slack and multiplier both ~0): the active set changes here "
+                                "and only one-sided derivatives exist")
+    # the KKT system of the active set and its θ-derivatives (exact, CasADi)
+    nu_s = ca.SX.sym("nu", J.shape[0])
+    g_act = ca.vertcat(st.eq, st.rows[list(active)]) if active.size else st.eq
+    L = st.f + ca.dot(nu_s, g_act)
+    gx = ca.gradient(L, st.x)
+    kkt = ca.Function("kkt", [st.x, theta, nu_s],
+                      [ca.hessian(L, st.x)[0], ca.jacobian(gx, theta), ca.jacobian(g_act, theta),
+                       ca.gradient(L, theta)])
+    H, Lxt, Gt, Lt = (np.asarray(a) for a in kkt(x0, th0, nu))
+    nx = len(x0)
+    K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
+    rhs = -np.vstack([Lxt, Gt])
+    # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
+    value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
+    derivs = None
+    note = ""
+    svk = np.linalg.svd(K, compute_uv=False)
+    if svk[-1] <= 1e-12 * svk[0]:
+        note = ("the optimum is not unique here (the KKT matrix of the active set is singular): only "
+                "the optimal value is differentiable")
+        if not st.margin:
+            raise NotDifferentiable("sensitivity: " + note)
+    else:
+        dx = np.linalg.solve(K, rhs)[:nx]
+        derivs = {}
+    offsets = np.cumsum([0] + [int(np.prod(np.shape(vals[k]))) for k in names])
+    out_val: dict[str, np.ndarray] = {}
+    n = stance.n
+    for a, k in enumerate(names):
+        if k not in wrt:
+            continue
+        sl = slice(offsets[a], offsets[a + 1])
+        shape = np.shape(vals[k])
+        out_val[k] = value_grad[sl].reshape(shape)
+        if derivs is not None:
+            D = np.zeros((n, 3) + shape)
+            D[st.free] = dx[:3 * st.m, sl].reshape((st.m, 3) + shape)
+            derivs[k] = D
+    act_list = [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
+    return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
+                       derivatives=derivs, value_gradient=out_val, active=act_list, note=note)

@@ -1,0 +1,165 @@
+"""fa.sensitivity against independent truths.
+
+* central finite differences of the method's own answer (``fa.solve`` on perturbed stances,
+  polished solutions) — on hypothesis-generated stances, with friction, bounds and cones
+  active or not;
+* a hand-derived case: the minimum-norm forces of a level stance with no active row are
+  G = −A⁺W, so ∂G/∂W = −A⁺ exactly;
+* the envelope theorem: the optimal value's gradient against finite differences of the value;
+* refusals that say why: no optimum, a weakly active row, a method without derivatives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import forcealloc as fa
+
+from conftest import random_stance
+
+#: The QP's declarative reference, tight (Clarabel's defaults leave ~1e-8 of the forces, which
+#: central differences with h = 1e-5 would amplify to 1e-3).
+TIGHT = {"qp_pyramid": {"solver_options": {"tol_gap_abs": 1e-13, "tol_gap_rel": 1e-13,
+                                           "tol_feas": 1e-13}}}
+
+
+def _perturbed(s, name, idx, h):
+    if name == "load":
+        v = s.wrench.copy()
+        v[idx] += h
+        return s.replace(load=fa.Wrench(force=v[:3], moment=v[3:]))
+    cs = list(s.contacts)
+    i = idx[0] if isinstance(idx, tuple) else idx
+    c = cs[i]
+    if name == "positions":
+        p = c.position.copy()
+        p[idx[1]] += h
+        cs[i] = c.replace(position=p)
+    elif name == "mu":
+        cs[i] = c.replace(mu=c.mu + h)
+    else:
+        cs[i] = c.replace(**{name: getattr(c, name) + h})
+    return s.replace(contacts=tuple(cs))
+
+
+def _fd(s, method, name, shape, h=1e-5, value=False):
+    out = np.zeros(shape if value else (s.n, 3) + shape)
+    for idx in np.ndindex(*shape):
+        key = idx if len(idx) > 1 else idx[0]
+        a, b = (fa.solve(_perturbed(s, name, key, sgn * h), method, **TIGHT.get(method, {}))
+                for sgn in (1, -1))
+        assert a.status == b.status == "optimal", "the perturbation left the feasible set"
+        d = (a.objective - b.objective) if value else (a.forces - b.forces)
+        out[idx if value else (slice(None), slice(None)) + idx] = d / (2 * h)
+    return out
+
+
+def _agree(ana, num, scale):
+    """Relative error ≤ 1e-5 of the derivative's size (FD noise ~1e-9 of the force scale)."""
+    assert np.abs(ana - num).max() <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31 - 1), method=st.sampled_from(["qp_pyramid", "socp_cone"]),
+       low_mu=st.booleans())
+def test_derivatives_equal_central_differences(seed, method, low_mu):
+    rng = np.random.default_rng(seed)
+    s = random_stance(seed, n=int(rng.integers(3, 6)), bounds=True, torque=bool(rng.integers(2)),
+                      mu=(0.2, 0.35) if low_mu else (0.5, 1.0))
+    try:
+        d = fa.sensitivity(s, method)
+    except fa.NotDifferentiable:
+        return          # infeasible, or an active set that changes here: nothing to compare
+    scale = np.abs(d.forces).max()
+    for name in ("load", "positions", "mu", "fz_min", "fz_max"):
+        _agree(d[name], _fd(s, method, name, d[name].shape[2:]), scale / max(1.0, np.abs(s.positions).max()))
+
+
+def test_active_friction_is_differentiated_too():
+    """Low μ: friction rows (pyramid) and cones (exact) active — their curvature and μ's role
+    in them are in the derivative."""
+    hit = {"qp_pyramid": 0, "socp_cone": 0}
+    for seed in range(2, 12):
+        s = random_stance(seed, n=4, bounds=True, mu=(0.2, 0.3))
+        for method in hit:
+            try:
+                d = fa.sensitivity(s, method, wrt=("load", "mu"))
+            except fa.NotDifferentiable:
+                continue
+            if not any(fam == "friction" for fam, _, _ in d.active):
+                continue
+            hit[method] += 1
+            scale = np.abs(d.forces).max()
+            _agree(d["mu"], _fd(s, method, "mu", (s.n,)), scale)
+            _agree(d["load"], _fd(s, method, "load", (6,)), scale)
+    assert min(hit.values()) >= 2, hit
+
+
+def test_minimum_norm_forces_have_the_pseudo_inverse_as_derivative():
+    s = fa.Stance(contacts=[fa.Contact(p, mu=1.0) for p in
+                            [(0.3, 0.2, -0.25), (-0.3, 0.2, -0.25), (-0.3, -0.2, -0.25), (0.3, -0.2, -0.25)]],
+                  load=fa.Wrench(force=(3, -2, -200), moment=(1, -1, 0.5)))
+    d = fa.sensitivity(s, "qp_pyramid", wrt="load")
+    assert d.active == []
+    np.testing.assert_allclose(d["load"].reshape(12, 6), -np.linalg.pinv(s.grasp_matrix()), atol=1e-12)
+    # the value ½‖G‖² has gradient Gᵀ ∂G/∂W
+    np.testing.assert_allclose(d.value_gradient["load"], d.forces.reshape(-1) @ d["load"].reshape(12, 6),
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["qp_pyramid", "socp_cone", "lp_pyramid"])
+def test_value_gradient_is_the_envelope_theorem(method):
+    for seed in range(3, 12):
+        s = random_stance(seed, n=4, bounds=True, mu=(0.25, 0.5))
+        try:
+            d = fa.sensitivity(s, method, wrt=("load", "mu"))
+        except fa.NotDifferentiable:
+            continue
+        for name in ("load", "mu"):
+            num = _fd(s, method, name, d.value_gradient[name].shape, value=True)
+            assert np.abs(d.value_gradient[name] - num).max() <= 1e-5 * max(1.0, np.abs(num).max())
+        return
+    pytest.fail("no differentiable stance among the seeds")
+
+
+def test_the_lp_gives_its_value_and_says_when_its_forces_have_no_derivative():
+    found = {"value_only": 0, "both": 0}
+    for seed in range(0, 14):
+        s = random_stance(seed, n=4, bounds=True, mu=(0.3, 0.6))
+        try:
+            d = fa.sensitivity(s, "lp_pyramid", wrt="load")
+        except fa.NotDifferentiable as e:
+            assert "not unique" in str(e) or "infeasible" in str(e) or "weakly" in str(e)
+            continue
+        if d.derivatives is None:
+            found["value_only"] += 1
+            assert "not unique" in d.note
+            with pytest.raises(fa.NotDifferentiable, match="not unique"):
+                d["load"]
+        else:
+            found["both"] += 1
+    assert sum(found.values()) >= 2
+
+
+def test_refusals_say_why():
+    s = random_stance(3, n=4)
+    with pytest.raises(fa.NotApplicable, match="available for"):
+        fa.sensitivity(s, "jung_baek_target")
+    with pytest.raises(fa.ProblemError, match="wrt"):
+        fa.sensitivity(s, "qp_pyramid", wrt="stiffness")
+    with pytest.raises(fa.ProblemError, match="not differentiated"):
+        fa.sensitivity(s, "qp_pyramid", w_c=0.3)
+    low = s.with_mu(0.01)
+    with pytest.raises(fa.NotDifferentiable, match="infeasible"):
+        fa.sensitivity(low, "socp_cone")
+    # a row made weakly active: a normal bound exactly at the optimum's normal force
+    sol = fa.solve(s, "qp_pyramid")
+    i = int(np.argmin(s.local_forces(sol.forces)[:, 2]))
+    fn = s.local_forces(sol.forces)[i, 2]
+    cs = list(s.contacts)
+    cs[i] = cs[i].replace(fz_min=fn)
+    with pytest.raises(fa.NotDifferentiable, match="weakly active"):
+        fa.sensitivity(s.replace(contacts=tuple(cs)), "qp_pyramid")
