@@ -13,13 +13,16 @@ for a :class:`~forcealloc.batch.StanceBatch` of B stances as stacked arrays:
 * objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
   :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise t ≥ 0.
 
-Three solvers, one statement:
+Four solvers, one statement:
 
 * :mod:`forcealloc.conic.active_set` for the pyramid QP (every row linear, Q_ff block
   diagonal): the dual active-set method of Goldfarb & Idnani (1983), compiled, after a closed
   form of the equality-constrained minimiser (a 6 × 6 system) that is the optimum whenever no
   row is active; its answers are KKT-checked and exact to round-off, and the stances it does
   not certify (infeasible, degenerate) go to the interior-point method below.
+* :mod:`forcealloc.conic.simplex` for the margin LP of up to five free feet: Cheng & Orin's
+  compact dual by a compiled revised simplex method (the equalities eliminated per stance by
+  a Householder QR), answers certified by LP duality; it returns a vertex, as HiGHS does.
 * :mod:`forcealloc.conic.contact_ipm` (whenever Q_ff is block diagonal over the contacts —
   the default Q = I and every per-contact weighting): the forces stay the variables, every
   Newton step is a 6 × 6 Schur complement, O(m) per iteration (Boyd & Wegbreit 2007).
@@ -48,6 +51,7 @@ import numpy as np
 from forcealloc.batch import BatchResult, StanceBatch
 
 from forcealloc.conic import active_set as _aset
+from forcealloc.conic import simplex as _simplex
 from forcealloc.conic import contact_ipm as _cipm
 from forcealloc.conic import ipm as _ipm
 from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
@@ -59,6 +63,10 @@ SQRT2 = math.sqrt(2.0)
 TOL_QUAD, TOL_MARGIN = 1e-11, 1e-10
 #: KKT tolerance of the active-set answers (scaled units; they are exact to round-off).
 TOL_ACTIVE_SET = 1e-9
+#: Duality-gap tolerance of the simplex answers (scaled units), and the most free feet it
+#: takes: its pivots grow quickly with the rows (4 feet 13, 6 feet 45, 8 feet 78 — measured);
+#: the interior-point method is the faster one from 6 feet.
+TOL_SIMPLEX, SIMPLEX_MAX_FEET = 1e-9, 5
 #: Its static regularisation δᵢ = reg · max(1, diag Dᵢ): small where P ≻ 0 (the refinement
 #: contracts by δ/(λmin(Dᵢ) + δ), λmin ≥ 1), larger for the LP (P = 0, λmin(Dᵢ) → 0; below
 #: 1e-11 up to a tenth of random LPs stall before the tolerance — measured, see the tests).
@@ -218,7 +226,42 @@ def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
         return _solve_reduced(batch, friction, objective, options)
     if not prob.margin and prob.n_soc == 0:
         return _solve_active_set(batch, prob, friction, objective, options, blocks)
+    if prob.margin and prob.n_soc == 0 and batch.m <= SIMPLEX_MAX_FEET:
+        return _solve_simplex(batch, prob, friction, objective, options)
     return _solve_ipm(batch, prob, friction, objective, options, blocks)
+
+
+def _solve_simplex(batch: StanceBatch, prob, friction, objective, options) -> BatchResult:
+    """The margin LP of a few feet: Cheng & Orin's compact dual by the compiled revised simplex
+    method of :mod:`forcealloc.conic.simplex` (optimal and infeasible answers certified by LP
+    duality / a Farkas ray); what it leaves open goes to the interior-point method."""
+    g, t, z, st, pivots = _simplex.solve(prob, tol=TOL_SIMPLEX)
+    spans = spans_equilibrium(batch.positions)
+    opt = (st == _simplex.OPTIMAL) & spans
+    inf = (st == _simplex.INFEASIBLE) & spans
+    B = batch.B
+    out = BatchResult.empty(batch, SOLVER)
+    out.status[opt], out.status[inf] = "optimal", "infeasible"
+    out.forces[opt] = (g * batch.sigma[:, None, None])[opt]
+    out.objective[opt] = (t * batch.sigma)[opt]
+    # cᵀu of the compact dual at its solution z: Σ z_r (h_r − V_r·g) (= the margin)
+    gc = np.where(prob.contact[None, :, None] >= 0, g[:, np.maximum(prob.contact, 0)], 0.0)
+    dual = np.full(B, np.nan)
+    dual[opt] = (np.sum(z * (prob.h - np.sum(prob.V * gc, axis=2)), axis=1) * batch.sigma)[opt]
+    extras = {"iterations": pivots.copy(), "polished": np.zeros(B, dtype=bool),
+              "dense_path": np.zeros(B, dtype=bool), "dual_objective": dual,
+              "simplex": opt | inf}
+    out.certified = f"Farkas certificate ({SOLVER})"
+    rest = np.flatnonzero(~(opt | inf))
+    if rest.size:
+        sub_batch = batch.take(rest)
+        sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options),
+                         friction, objective, options, None)
+        out.status[rest], out.forces[rest], out.objective[rest] = sub.status, sub.forces, sub.objective
+        for k in ("iterations", "polished", "dense_path", "dual_objective"):
+            extras[k][rest] = sub.extras[k]
+    out.extras = extras
+    return out
 
 
 def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:

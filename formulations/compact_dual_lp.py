@@ -39,15 +39,17 @@ structure; here (D) is a declarative CVXPY LP (HiGHS by default).  Their elimina
 pivots by the problem's structure; here complete pivoting (same solution set).  The objective
 is the pyramid margin of ``lp_pyramid`` (docs/conventions.md), not their general linear cost.
 
-Fast path (``solve_cycle``): a primal–dual interior-point method treats (P) and (D) alike —
-its iterates are a primal point (G, s) *and* the dual u of every inequality row, converging
-together along the central path — so one run of the structured IPM of ``lp_pyramid``'s fast
-path (:mod:`._fast`, the equalities kept and reduced in every Newton step rather than
-eliminated beforehand) solves the compact dual and its primal at once, for the whole batch.
-``extras["dual_objective"]`` is cᵀu at its multipliers (= s* to the IPM's gap).  Where the
-optimum is not unique, the IPM returns the centre of the optimal face, not the vertex a
-simplex method on (D) returns: the margin is the same, the forces may differ (the same
-holds between any two LP solvers).
+Fast path (``solve_cycle``): for up to five free feet, Cheng & Orin's own method — (D) by a
+revised simplex method, compiled, the basis (dim y × dim y, 7 × 7 for four feet) kept as its
+inverse (:mod:`forcealloc.conic.simplex`; the equalities eliminated per stance by a
+Householder QR, an orthonormal Z in place of their structural pivots — the same solution set);
+y are its simplex multipliers, and optimal answers are certified by LP duality (primal and
+dual feasible, zero gap), infeasible ones by the ray along which (D) is unbounded.  From six
+feet a primal–dual interior-point method (the structured IPM of ``lp_pyramid``'s fast path,
+:mod:`._fast`) solves (P) and (D) together — its iterates carry the dual u of every row;
+it returns the centre of the optimal face where the optimum is not unique, the simplex a
+vertex: the margin is the same.  ``extras["dual_objective"]`` is cᵀu at the multipliers
+(= s* to the gap).
 
 ``Solution.extras["sizes"]`` gives (variables, equality rows, inequality rows) of the full
 primal, the reduced primal and the compact dual; ``extras["dual_objective"]`` = cᵀu* [N].
