@@ -28,7 +28,8 @@ from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
 from .codegen import codegen
-from .sensitivity import NotDifferentiable, Sensitivity, sensitivity
+from .sensitivity import (NotDifferentiable, RequiredMuGradient, Sensitivity, required_mu_gradient,
+                          sensitivity)
 from . import examples, gaits, plot, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -40,7 +41,8 @@ __all__ = [
     "ForceAllocError", "ProblemError", "MethodNotFound", "NotApplicable", "SolverError",
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
-    "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable",
+    "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable", "required_mu_gradient",
+    "RequiredMuGradient",
 ]
 
 

@@ -43,13 +43,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .errors import ForceAllocError, NotApplicable, ProblemError
 
-__all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS"]
+__all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
+           "required_mu_gradient", "RequiredMuGradient"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts).
 PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max")
@@ -332,3 +333,109 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     act_list = [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
     return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
                        derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
+
+
+# --- a cycle's required friction: the arg-max rule ----------------------------------------
+
+def _ratio_gradient(stance, forces, i):
+    """(ratio r = ‖f_t‖/f_n of contact i, ∂r/∂f_i (3,) in the body frame)."""
+    R = stance.frames[i]
+    loc = R.T @ forces[i]
+    ft = math.hypot(loc[0], loc[1])
+    fn = loc[2]
+    if ft == 0.0:
+        raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no tangential "
+                                "force: its friction ratio ‖f_t‖/f_n is not differentiable there")
+    dloc = np.array([loc[0] / (ft * fn), loc[1] / (ft * fn), -ft / fn ** 2])
+    return ft / fn, R @ dloc
+
+
+@dataclass
+class RequiredMuGradient:
+    """∂(required μ)/∂θ of a solved cycle (:func:`required_mu_gradient`): the cycle's largest
+    friction ratio sits at ``sample``, contact ``contact``; ``stance`` gradients are with
+    respect to that sample's parameters (θ of :data:`PARAMETERS`), ``gait`` ones (if asked) with
+    respect to the gait's parameters."""
+
+    method: str
+    required_mu: float
+    sample: int
+    contact: str
+    stance: dict[str, np.ndarray]
+    gait: dict[str, float] = field(default_factory=dict)
+    runner_up: float = math.nan
+
+
+def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
+                         solution=None, gait=None, gait_params: Mapping[str, float] | None = None,
+                         step: float = 1e-6, tie_rtol: float = 1e-9, **options) -> RequiredMuGradient:
+    """Gradient of a cycle's required μ (its largest friction ratio ‖f_t‖/f_n over samples and
+    loaded feet) by the arg-max rule: where one (sample, foot) attains the maximum, the
+    maximum moves with that ratio, ∂μ_req/∂θ = ∂r/∂f · ∂f/∂θ of that sample
+    (:func:`sensitivity`).  Where several attain it (within ``tie_rtol``) the maximum is
+    differentiable only along parameters that move them alike: the stance gradients are then
+    not defined (``stance`` is empty), and a gait parameter's derivative is reported when the
+    tied ratios' derivatives agree (symmetric legs of a wave gait do) — else
+    :class:`NotDifferentiable`.
+
+    ``gait`` (a callable ``gait(**params) -> GaitCycle``) with ``gait_params`` (the point)
+    gives the derivative with respect to each gait parameter by the chain rule through the
+    active sample(s): their load and positions are differentiated by central differences of the
+    gait generator (``step`` relative; the generators are smooth, closed-form functions of
+    their parameters — no solver inside), then contracted with the stance gradients.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> stances = fa.examples.random_sequence(20, seed=1)
+    >>> g = fa.required_mu_gradient(stances, "socp_cone", wrt="load")
+    >>> g.stance["load"].shape, g.required_mu > g.runner_up
+    ((6,), True)
+    """
+    from .cycle import solve_cycle
+
+    wrt = _wrt(wrt)
+    if gait is not None:
+        wrt = tuple(sorted(set(wrt) | {"load", "positions"}, key=PARAMETERS.index))
+    cs = solution if solution is not None else solve_cycle(cycle, method, **options)
+    r = cs.friction_ratio
+    if not np.any(np.isfinite(r)):
+        raise NotDifferentiable("required_mu_gradient: no sample of the cycle is solved")
+    flat = np.where(np.isfinite(r), r, -np.inf)
+    top = float(flat.max())
+    tied = np.argwhere(flat >= top - tie_rtol * max(1.0, abs(top)))
+    rest = np.where(flat >= top - tie_rtol * max(1.0, abs(top)), -np.inf, flat)
+    stances = cycle.stances if hasattr(cycle, "stances") else list(cycle)
+    terms = []
+    for k, leg in tied:
+        st = stances[k]
+        i = list(np.flatnonzero(cs.support[k])).index(leg)
+        sens = sensitivity(st, method, wrt=wrt, solution=cs.solutions[k], **options)
+        _, dr = _ratio_gradient(st, sens.forces, i)
+        terms.append((int(k), st, {name: np.tensordot(dr, sens[name][i], axes=(0, 0)) for name in wrt}))
+    k0, st0, grads0 = terms[0]
+    if len(terms) > 1 and gait is None:
+        raise NotDifferentiable(f"required_mu_gradient: the largest friction ratio {top:.6g} is attained "
+                                f"at {len(terms)} (sample, foot) pairs: it has no gradient with respect "
+                                "to one sample's parameters (give gait= for the gait's)")
+    out = RequiredMuGradient(method=cs.method, required_mu=top, sample=k0,
+                             contact=st0.names[list(np.flatnonzero(cs.support[k0])).index(tied[0][1])],
+                             stance=grads0 if len(terms) == 1 else {}, runner_up=float(rest.max()))
+    if gait is not None:
+        params = dict(gait_params or {})
+        cache: dict = {}
+        for name, value in params.items():
+            h = step * max(1.0, abs(float(value)))
+            plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
+            vals = []
+            for k, _, grads in terms:
+                dW = (plus.stances[k].wrench - minus.stances[k].wrench) / (2 * h)
+                dP = (plus.stances[k].positions - minus.stances[k].positions) / (2 * h)
+                vals.append(float(grads["load"] @ dW + np.sum(grads["positions"] * dP)))
+            if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
+                raise NotDifferentiable(f"required_mu_gradient: {len(terms)} (sample, foot) pairs tie at "
+                                        f"the largest ratio {top:.6g} and move differently with {name!r}: "
+                                        "only one-sided derivatives exist")
+            cache[name] = vals[0]
+        out.gait = cache
+    return out

@@ -163,3 +163,48 @@ def test_refusals_say_why():
     cs[i] = cs[i].replace(fz_min=fn)
     with pytest.raises(fa.NotDifferentiable, match="weakly active"):
         fa.sensitivity(s.replace(contacts=tuple(cs)), "qp_pyramid")
+
+
+def _wave(**p):
+    return fa.examples.jung_baek_wave(samples=36, **p)
+
+
+@pytest.mark.parametrize("method", ["socp_cone", "qp_pyramid"])
+def test_required_mu_gradient_by_the_argmax_rule_equals_finite_differences(method):
+    """The arg-max rule through the active sample against central differences of the whole
+    pipeline (gait → cycle → solve → largest friction ratio), for gait parameters."""
+    params = {"speed": 1.6, "stroke": 0.7, "height": 1.0, "swing_height": 0.03}
+    g = fa.required_mu_gradient(_wave(**params), method, gait=_wave, gait_params=params)
+    assert set(g.gait) == set(params) and g.runner_up < g.required_mu
+    for name, v in params.items():
+        h = 1e-4 * v
+        up, dn = (fa.solve_cycle(_wave(**{**params, name: v + s * h}), method).required_mu
+                  for s in (1, -1))
+        fd = (up - dn) / (2 * h)
+        assert abs(g.gait[name] - fd) <= 1e-4 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
+
+
+def test_required_mu_gradient_wrt_the_active_samples_stance():
+    stances = fa.examples.random_sequence(30, seed=2, mu=(0.6, 1.0))
+    g = fa.required_mu_gradient(stances, "socp_cone", wrt=("load", "mu"))
+    k = g.sample
+    for name, n in (("load", 6), ("mu", stances[k].n)):
+        num = np.zeros(n)
+        for j in range(n):
+            vals = []
+            for s in (1, -1):
+                st2 = stances[:k] + [_perturbed(stances[k], name, j, s * 1e-4)] + stances[k + 1:]
+                vals.append(fa.solve_cycle(st2, "socp_cone", continuity="none").required_mu)
+            num[j] = (vals[0] - vals[1]) / 2e-4
+        np.testing.assert_allclose(g.stance[name], num, atol=1e-5 * max(1.0, np.abs(num).max()))
+
+
+def test_a_tie_at_the_maximum_is_said_and_symmetric_ties_still_have_gait_derivatives():
+    """The wave gait's mirrored legs tie at the largest ratio: no gradient with respect to one
+    sample's parameters, but the gait parameters move the tied ratios alike."""
+    c = _wave(speed=1.6)
+    with pytest.raises(fa.NotDifferentiable, match="pairs"):
+        fa.required_mu_gradient(c, "socp_cone")
+    params = {"speed": 1.6}
+    g = fa.required_mu_gradient(c, "socp_cone", gait=_wave, gait_params=params)
+    assert g.stance == {} and "speed" in g.gait
