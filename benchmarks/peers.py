@@ -316,6 +316,24 @@ def _timed(fn, repeats):
     return np.array(times), out
 
 
+def _ipm_path_row(arrays, problem, repeats) -> dict:
+    """Our LP on its interior-point path alone (the compact-dual simplex switched off): the
+    path whose cost per stance is linear in m, for the scaling comparison."""
+    from forcealloc.formulations import _fast
+
+    keep = _fast.SIMPLEX_MAX_FEET
+    _fast.SIMPLEX_MAX_FEET = 0
+    try:
+        _ours(arrays, problem)
+        t_raw, _ = _timed(lambda: _ours(arrays, problem), repeats)
+    finally:
+        _fast.SIMPLEX_MAX_FEET = keep
+    B = len(arrays["load"])
+    return {"solver": "forcealloc (IPM path)", "raw_us": 1e6 * np.median(t_raw) / B,
+            "packed_us": np.nan, "max_force_diff": np.nan, "statuses_agree": True,
+            "fresh_over_repeated": np.nan, "fallback": 0}
+
+
 def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed: int = 0) -> list:
     """Rows of the long-form table for one (problem, m, B)."""
     arrays = fa.examples.random_arrays(B, feet=m, seed=seed)
@@ -335,6 +353,8 @@ def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed:
              "packed_us": 1e6 * np.median(t_packed) / B, "max_force_diff": 0.0,
              "statuses_agree": True, "fresh_over_repeated": float(fresh_t[0] / np.median(t_raw)),
              "fallback": len(ref.extras.get("fallback", []))}]
+    if problem == "lp_pyramid":
+        rows.append({**base, **_ipm_path_row(arrays, problem, repeats)})
     for name, (fn, probs) in (peers if peers is not None else available()).items():
         if problem not in probs:
             continue
@@ -421,6 +441,12 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
         if (p, 4, B) in ours.index and (p, 16, B) in ours.index:
             r = ours.loc[(p, 16, B), "raw_us"] / ours.loc[(p, 4, B), "raw_us"]
             lines.append(f"- {p}: 16 feet / 4 feet = {r:.2f} ({'meets' if r <= 5 else 'misses'} ≤ 5)")
+            ipm = df[(df.problem == p) & (df.B == B) & (df.solver == "forcealloc (IPM path)")]
+            i4, i16 = ipm[ipm.m == 4].raw_us, ipm[ipm.m == 16].raw_us
+            if len(i4) and len(i16):
+                lines.append(f"  - its interior-point path alone (up to five feet the compact-dual "
+                             f"simplex answers, ×{float(i4.iloc[0]) / ours.loc[(p, 4, B), 'raw_us']:.1f} "
+                             f"faster at 4 feet): 16 feet / 4 feet = {float(i16.iloc[0]) / float(i4.iloc[0]):.2f}")
     fr = ours.reset_index()
     fr = fr[fr.B == B]
     lines.append(f"- fresh sequence / repeated: at most {fr.fresh_over_repeated.max():.2f} "

@@ -16,8 +16,10 @@ untimed warm-up call (which packs the stances and, for a GaitCycle, caches the g
 a plain list is packed again by every call).
 Both paths are timed with the garbage collector off, as :mod:`timeit` does.
 ``ratio`` = CVXPY median / fast median, both measured here, now.  Each row also records
-whether the two paths agree (statuses; forces to 1e-6 of the largest force, or the LP's
-optimum), how many samples the fast path handed to the reference path, and the machine.
+whether the two paths agree (statuses; forces to 1e-6 of the largest force, or the LPs'
+optimum — ``jung_baek_opt`` chains every sample to the last, so its CVXPY reference, at
+Clarabel's default accuracy, drifts from the KKT-exact fast path by ≈ 1e-5 over a cycle), how
+many samples the fast path handed to the reference path, and the machine.
 
 Targets (issue "fast path"; never asserted in tests): ≥ 30× for lp_pyramid, qp_pyramid,
 socp_cone on the 1000-stance sequence; closed forms ≤ 5 µs per stance on a GaitCycle,
@@ -38,8 +40,8 @@ import forcealloc as fa
 
 from .harness import environment, markdown, write_table
 
-METHODS = ["pseudo_inverse", "jung_baek_target", "analytical_equal_ratio", "chen_reduced_qp",
-           "lp_pyramid", "qp_pyramid", "socp_cone"]
+METHODS = ["pseudo_inverse", "jung_baek_target", "jung_baek_opt", "analytical_equal_ratio",
+           "chen_reduced_qp", "lp_pyramid", "compact_dual_lp", "qp_pyramid", "socp_cone"]
 
 
 def sequences(samples: int = 1000):
@@ -70,7 +72,7 @@ def _agreement(ref, fast, method):
     if not ok.any():
         return same, 0.0
     scale = float(np.nanmax(np.abs(ref.forces[ok])))
-    if method == "lp_pyramid":
+    if fa.get_method(method).kind == "LP":          # optima need not be unique: the margin
         err = float(np.max(np.abs(ref.objective[ok] - fast.objective[ok]))) / scale
     else:
         err = float(np.nanmax(np.abs(ref.forces[ok] - fast.forces[ok]))) / scale
