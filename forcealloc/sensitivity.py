@@ -52,8 +52,10 @@ from .errors import ForceAllocError, NotApplicable, ProblemError
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
            "required_mu_gradient", "RequiredMuGradient"]
 
-#: Parameters one can differentiate with respect to, and their shapes (n contacts).
-PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max")
+#: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
+#: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — and prescribed tangential forces
+#: (n, 2), ``Stance.tangential``, which the level-ground closed forms read (zero elsewhere).
+PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max", "tangential")
 
 
 class NotDifferentiable(ForceAllocError):
@@ -111,9 +113,9 @@ class _Statement:
         m = len(free)
         self.n, self.free, self.m = n, free, m
         self.margin = objective == "margin"
-        W, P = ca.SX.sym("W", 6), ca.SX.sym("P", n, 3)
-        mu, lo, hi = ca.SX.sym("mu", n), ca.SX.sym("lo", n), ca.SX.sym("hi", n)
-        self.theta = {"load": W, "positions": P, "mu": mu, "fz_min": lo, "fz_max": hi}
+        self.theta, self.theta_vec = _symbols(n)
+        W, P, mu = self.theta["load"], self.theta["positions"], self.theta["mu"]
+        lo, hi = self.theta["fz_min"], self.theta["fz_max"]
         G = ca.SX.sym("G", 3 * m)
         s = ca.SX.sym("s") if self.margin else None
         x = ca.vertcat(G, s) if self.margin else G
@@ -175,13 +177,6 @@ class _Statement:
         self.rows = ca.vertcat(*rows) if rows else ca.SX(0, 1)
         self.kinds = kinds
 
-    def values(self, stance):
-        """θ at the stance, in the order of ``self.theta``."""
-        c = stance.contacts
-        return {"load": stance.wrench, "positions": stance.positions,
-                "mu": stance.mu, "fz_min": np.array([x.fz_min if math.isfinite(x.fz_min) else 0.0 for x in c]),
-                "fz_max": np.array([x.fz_max if math.isfinite(x.fz_max) else 0.0 for x in c])}
-
 
 def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
                 solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
@@ -229,26 +224,86 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
                             f"{', '.join(ok)}")
     wrt = _wrt(wrt)
-    unknown = set(options) - {"Q", "p"}
+    allowed = {"Q", "p"} if kind != "closed_form" else set(spec.options) - {"solver_options"}
+    unknown = set(options) - allowed
     if unknown:
-        raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated (Q and "
-                           "p are)")
+        raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated "
+                           f"({', '.join(sorted(allowed)) or 'none'} are)")
     sol = solution if solution is not None else solve(stance, method, **options)
     if sol.status != "optimal":
         raise NotDifferentiable(f"sensitivity: {spec.name} is {sol.status} at this stance: there is "
                                 "no optimum to differentiate")
+    if kind == "closed_form":
+        return _differentiate_formula(stance, spec, sol, wrt, options)
     st = _Statement(stance, spec.friction, kind, spec.enforced(options), options)
     return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
+
+
+def _symbols(n: int):
+    """The parameter symbols θ and their vector (positions row-major)."""
+    import casadi as ca
+
+    theta = {"load": ca.SX.sym("W", 6), "positions": ca.SX.sym("P", n, 3),
+             "mu": ca.SX.sym("mu", n), "fz_min": ca.SX.sym("lo", n), "fz_max": ca.SX.sym("hi", n),
+             "tangential": ca.SX.sym("T", n, 2)}
+    vec = ca.vertcat(*[ca.reshape(theta[k].T, -1, 1) if k in ("positions", "tangential")
+                       else theta[k] for k in PARAMETERS])
+    return theta, vec
+
+
+def _values(stance) -> dict[str, np.ndarray]:
+    c = stance.contacts
+    return {"load": stance.wrench, "positions": stance.positions, "mu": stance.mu,
+            "fz_min": np.array([x.fz_min if math.isfinite(x.fz_min) else 0.0 for x in c]),
+            "fz_max": np.array([x.fz_max if math.isfinite(x.fz_max) else 0.0 for x in c]),
+            "tangential": (np.zeros((stance.n, 2)) if stance.tangential is None
+                           else np.asarray(stance.tangential, dtype=float))}
+
+
+def _split(stance, flat_rows: np.ndarray, lead: tuple, wrt) -> dict[str, np.ndarray]:
+    """Columns of a Jacobian over θ (:func:`_symbols` order) → {name: lead + θ.shape}."""
+    vals = _values(stance)
+    out, o = {}, 0
+    for k in PARAMETERS:
+        shape = np.shape(vals[k])
+        size = int(np.prod(shape))
+        if k in wrt:
+            out[k] = flat_rows[..., o:o + size].reshape(lead + shape)
+        o += size
+    return out
+
+
+def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
+    """A closed form's derivatives: the method's own formula in symbols (``spec.symbolic``),
+    checked to give the method's answer at θ, differentiated exactly."""
+    import casadi as ca
+
+    theta, vec = _symbols(stance.n)
+    forces, objective = spec.symbolic(stance, theta, options)
+    vals = _values(stance)
+    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
+    f = ca.Function("closed_form", [vec], [forces, ca.jacobian(forces, vec), objective,
+                                           ca.gradient(objective, vec)])
+    F0, J, _, g = (np.asarray(a) for a in f(th0))
+    scale = max(1.0, float(np.abs(sol.forces).max()))
+    if np.abs(F0.reshape(-1) - np.asarray(sol.forces).reshape(-1)).max() > 1e-7 * scale:
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s symbolic form does not reproduce its "
+                                "answer here (rank-deficient contact geometry?)")
+    if not np.all(np.isfinite(J)):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s formula is not differentiable here "
+                                "(a foot with no tangential force, collinear feet)")
+    n = stance.n
+    return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
+                       derivatives=_split(stance, J, (n, 3), wrt),
+                       value_gradient=_split(stance, g.reshape(-1), (), wrt))
 
 
 def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
     ca = st.ca
     sigma = stance.scale()
-    names = list(st.theta)
-    theta = ca.vertcat(*[ca.reshape(st.theta[k].T, -1, 1) if k == "positions" else st.theta[k]
-                         for k in names])
-    vals = st.values(stance)
-    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in names])
+    theta = st.theta_vec
+    vals = _values(stance)
+    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
     G0 = np.asarray(sol.forces)[st.free].reshape(-1)
     x0 = np.concatenate([G0, [sol.objective]]) if st.margin else G0
     rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
@@ -317,19 +372,11 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     else:
         dx = np.linalg.solve(K, rhs)[:nx]
         derivs = {}
-    offsets = np.cumsum([0] + [int(np.prod(np.shape(vals[k]))) for k in names])
-    out_val: dict[str, np.ndarray] = {}
-    n = stance.n
-    for a, k in enumerate(names):
-        if k not in wrt:
-            continue
-        sl = slice(offsets[a], offsets[a + 1])
-        shape = np.shape(vals[k])
-        out_val[k] = value_grad[sl].reshape(shape)
-        if derivs is not None:
-            D = np.zeros((n, 3) + shape)
-            D[st.free] = dx[:3 * st.m, sl].reshape((st.m, 3) + shape)
-            derivs[k] = D
+    out_val = _split(stance, value_grad, (), wrt)
+    if derivs is not None:
+        D = np.zeros((stance.n, 3, dx.shape[1]))
+        D[st.free] = dx[:3 * st.m].reshape(st.m, 3, -1)
+        derivs = _split(stance, D, (stance.n, 3), wrt)
     act_list = [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
     return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
                        derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
@@ -364,11 +411,13 @@ class RequiredMuGradient:
     stance: dict[str, np.ndarray]
     gait: dict[str, float] = field(default_factory=dict)
     runner_up: float = math.nan
+    gait_terms: list[dict[str, float]] = field(default_factory=list)
 
 
 def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
                          solution=None, gait=None, gait_params: Mapping[str, float] | None = None,
-                         step: float = 1e-6, tie_rtol: float = 1e-9, **options) -> RequiredMuGradient:
+                         step: float = 1e-6, tie_rtol: float = 1e-9, on_tie: str = "raise",
+                         **options) -> RequiredMuGradient:
     """Gradient of a cycle's required μ (its largest friction ratio ‖f_t‖/f_n over samples and
     loaded feet) by the arg-max rule: where one (sample, foot) attains the maximum, the
     maximum moves with that ratio, ∂μ_req/∂θ = ∂r/∂f · ∂f/∂θ of that sample
@@ -383,6 +432,10 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
     active sample(s): their load and positions are differentiated by central differences of the
     gait generator (``step`` relative; the generators are smooth, closed-form functions of
     their parameters — no solver inside), then contracted with the stance gradients.
+    ``on_tie="subgradient"``: where tied ratios move differently (a kink of the maximum, where
+    minimax optima usually sit) ``gait`` is instead the minimum-norm element of the convex
+    hull of their gradients (Clarke's subdifferential: its negative is the steepest descent
+    direction, zero at a stationary kink) and ``gait_terms`` lists each tied ratio's.
 
     Examples
     --------
@@ -396,7 +449,7 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
 
     wrt = _wrt(wrt)
     if gait is not None:
-        wrt = tuple(sorted(set(wrt) | {"load", "positions"}, key=PARAMETERS.index))
+        wrt = tuple(sorted(set(wrt) | {"load", "positions", "tangential"}, key=PARAMETERS.index))
     cs = solution if solution is not None else solve_cycle(cycle, method, **options)
     r = cs.friction_ratio
     if not np.any(np.isfinite(r)):
@@ -424,18 +477,46 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
     if gait is not None:
         params = dict(gait_params or {})
         cache: dict = {}
+        per_term: list[dict] = [dict() for _ in terms]
+        kink = False
         for name, value in params.items():
             h = step * max(1.0, abs(float(value)))
             plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
             vals = []
             for k, _, grads in terms:
-                dW = (plus.stances[k].wrench - minus.stances[k].wrench) / (2 * h)
-                dP = (plus.stances[k].positions - minus.stances[k].positions) / (2 * h)
-                vals.append(float(grads["load"] @ dW + np.sum(grads["positions"] * dP)))
+                sp, sm = plus.stances[k], minus.stances[k]
+                dW = (sp.wrench - sm.wrench) / (2 * h)
+                dP = (sp.positions - sm.positions) / (2 * h)
+                v = float(grads["load"] @ dW + np.sum(grads["positions"] * dP))
+                if sp.tangential is not None:       # prescribed tangential forces move too
+                    dT = (np.asarray(sp.tangential) - np.asarray(sm.tangential)) / (2 * h)
+                    v += float(np.sum(grads["tangential"] * dT))
+                vals.append(v)
+            for t, v in zip(per_term, vals):
+                t[name] = v
             if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
-                raise NotDifferentiable(f"required_mu_gradient: {len(terms)} (sample, foot) pairs tie at "
-                                        f"the largest ratio {top:.6g} and move differently with {name!r}: "
-                                        "only one-sided derivatives exist")
+                if on_tie != "subgradient":
+                    raise NotDifferentiable(f"required_mu_gradient: {len(terms)} (sample, foot) pairs "
+                                            f"tie at the largest ratio {top:.6g} and move differently "
+                                            f"with {name!r}: only one-sided derivatives exist (pass "
+                                            "on_tie='subgradient' for the steepest-descent direction)")
+                kink = True
             cache[name] = vals[0]
-        out.gait = cache
+        out.gait = _min_norm_hull(per_term) if kink else cache
+        out.gait_terms = per_term if len(terms) > 1 else []
     return out
+
+
+def _min_norm_hull(terms: list[dict[str, float]]) -> dict[str, float]:
+    """The minimum-norm point of the convex hull of gradient dicts: min ‖Σ λᵢgᵢ‖ over the
+    simplex, by non-negative least squares with the constraint Σλ = 1 as a heavy row."""
+    from scipy.optimize import nnls
+
+    names = list(terms[0])
+    Gm = np.array([[t[k] for t in terms] for k in names])           # (params, terms)
+    rho = 1e3 * max(1.0, float(np.abs(Gm).max()))
+    lam, _ = nnls(np.vstack([Gm, rho * np.ones((1, len(terms)))]),
+                  np.concatenate([np.zeros(len(names)), [rho]]))
+    lam = lam / lam.sum()
+    v = Gm @ lam
+    return {k: float(x) for k, x in zip(names, v)}

@@ -30,7 +30,8 @@ from forcealloc.stance import Stance
 
 __all__ = ["horizontal_min_norm", "tangential_forces", "vertical_system", "assemble",
            "horizontal_check", "unbalanced_message", "pseudo_inverse_normals", "pinv_batch",
-           "parse_alpha", "parse_normalize", "target_normals", "batch_target_normals"]
+           "parse_alpha", "parse_normalize", "target_normals", "batch_target_normals",
+           "symbolic_forces"]
 
 
 def horizontal_min_norm(stance: Stance) -> np.ndarray:
@@ -267,3 +268,61 @@ def batch_lstsq(A, b, clearly_inconsistent):
         if exact.size:
             x[exact] = (np.linalg.pinv(A[exact]) @ b[exact][..., None])[..., 0]
     return x, np.abs((A @ x[..., None])[..., 0] - b).max(axis=1)
+
+
+# --- the same decompositions in CasADi symbols (forcealloc.sensitivity) ---------------------
+def symbolic_forces(stance, theta, options, target: bool):
+    """(forces (3n,), objective) of the pseudo-inverse (``target=False``, objective ½‖f_z‖²)
+    or target-vector (``target=True``, eqs. 5–6, objective ½‖f_z − p‖²) solution as CasADi
+    expressions of θ = ``theta`` (load W (6), positions P (n, 3), prescribed tangential forces
+    (n, 2)) — the formulas of
+    :func:`pseudo_inverse_normals` / :func:`target_normals` with A⁺ = Aᵀ(AAᵀ)⁻¹ (full rank),
+    for :func:`forcealloc.sensitivity`."""
+    import casadi as ca
+
+    W, P = theta["load"], theta["positions"]
+    free, n = list(stance.free), stance.n
+    F = stance.fixed_forces()
+    Wf, Wm = W[:3], W[3:]
+    for j in range(n):
+        if j not in free:
+            Wf = Wf + ca.DM(F[j])
+            Wm = Wm + ca.cross(P[j, :].T, ca.DM(F[j]))
+    m = len(free)
+    x = ca.vertcat(*[P[i, 0] for i in free])
+    y = ca.vertcat(*[P[i, 1] for i in free])
+    z = ca.vertcat(*[P[i, 2] for i in free])
+    if stance.tangential is not None:           # prescribed: the θ symbols "tangential"
+        Ts = theta["tangential"]
+        ftx = ca.vertcat(*[Ts[i, 0] for i in free])
+        fty = ca.vertcat(*[Ts[i, 1] for i in free])
+    else:                                   # minimum-norm split of (F̃_x, F̃_y, M̃_z): Hᵀ(HHᵀ)⁻¹
+        H = ca.SX.zeros(3, 2 * m)
+        for k in range(m):
+            H[0, 2 * k], H[1, 2 * k + 1] = 1, 1
+            H[2, 2 * k], H[2, 2 * k + 1] = -y[k], x[k]
+        ft = ca.mtimes(H.T, ca.solve(ca.mtimes(H, H.T), -ca.vertcat(Wf[0], Wf[1], Wm[2])))
+        ftx, fty = ft[0::2], ft[1::2]
+    A = ca.vertcat(ca.DM.ones(1, m), x.T, y.T)
+    w = ca.vertcat(-Wf[2], Wm[1] + ca.dot(z, ftx), -Wm[0] + ca.dot(z, fty))
+    M = ca.mtimes(A, A.T)
+    fz_pi = ca.mtimes(A.T, ca.solve(M, w))
+    if target:
+        alpha = parse_alpha(options)
+        F_act = ca.sqrt(ftx ** 2 + fty ** 2)
+        if parse_normalize(options):
+            F_act = F_act * (ca.norm_2(fz_pi) / ca.norm_2(F_act))
+        p = alpha * F_act + (1.0 - alpha) * fz_pi
+        fz = fz_pi + p - ca.mtimes(A.T, ca.solve(M, ca.mtimes(A, p)))
+        objective = 0.5 * ca.sumsqr(fz - p)
+    else:
+        fz = fz_pi
+        objective = 0.5 * ca.sumsqr(fz)
+    parts, k = [], 0
+    for j in range(n):
+        if j in free:
+            parts += [ftx[k], fty[k], fz[k]]
+            k += 1
+        else:
+            parts += [ca.DM(F[j][a]) for a in range(3)]
+    return ca.vertcat(*parts), objective

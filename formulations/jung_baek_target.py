@@ -71,7 +71,14 @@ def batch(stance_batch, options):
     return res
 
 
+def symbolic(stance, theta, options):
+    """The closed form in CasADi symbols (:func:`._level.symbolic_forces`), for
+    :func:`forcealloc.sensitivity`."""
+    return _level.symbolic_forces(stance, theta, options, target=True)
+
+
 SPEC = register(MethodSpec(
+    differentiable="closed_form", symbolic=symbolic,
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (5)-(6)", friction="none", solve=solve,
     options={"alpha": "weight of the actuator forces in the target (default 0.5)",

@@ -69,7 +69,14 @@ def batch(stance_batch, options):
     return res
 
 
+def symbolic(stance, theta, options):
+    """The closed form in CasADi symbols (:func:`._level.symbolic_forces`), for
+    :func:`forcealloc.sensitivity`."""
+    return _level.symbolic_forces(stance, theta, options, target=False)
+
+
 SPEC = register(MethodSpec(
+    differentiable="closed_form", symbolic=symbolic,
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (3)-(4)", friction="none", solve=solve,
     options={}, level_ground_only=True, min_contacts=3, enforces=(),

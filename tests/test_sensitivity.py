@@ -40,6 +40,10 @@ def _perturbed(s, name, idx, h):
         cs[i] = c.replace(position=p)
     elif name == "mu":
         cs[i] = c.replace(mu=c.mu + h)
+    elif name == "tangential":
+        T = np.array(s.tangential, dtype=float)
+        T[idx] += h
+        return s.replace(tangential=T)
     else:
         cs[i] = c.replace(**{name: getattr(c, name) + h})
     return s.replace(contacts=tuple(cs))
@@ -147,7 +151,7 @@ def test_the_lp_gives_its_value_and_says_when_its_forces_have_no_derivative():
 def test_refusals_say_why():
     s = random_stance(3, n=4)
     with pytest.raises(fa.NotApplicable, match="available for"):
-        fa.sensitivity(s, "jung_baek_target")
+        fa.sensitivity(s, "chen_reduced_qp")
     with pytest.raises(fa.ProblemError, match="wrt"):
         fa.sensitivity(s, "qp_pyramid", wrt="stiffness")
     with pytest.raises(fa.ProblemError, match="not differentiated"):
@@ -208,3 +212,28 @@ def test_a_tie_at_the_maximum_is_said_and_symmetric_ties_still_have_gait_derivat
     params = {"speed": 1.6}
     g = fa.required_mu_gradient(c, "socp_cone", gait=_wave, gait_params=params)
     assert g.stance == {} and "speed" in g.gait
+
+
+@pytest.mark.parametrize("method", ["pseudo_inverse", "jung_baek_target"])
+@pytest.mark.parametrize("seed", [2, 5, 9])
+def test_closed_forms_derivatives_equal_central_differences(method, seed):
+    """The closed forms differentiate their own formula (checked to reproduce the answer)."""
+    s = fa.examples.random_sequence(3, level=True, seed=seed)[1]
+    d = fa.sensitivity(s, method)
+    scale = np.abs(d.forces).max()
+    for name in ("load", "positions"):
+        _agree(d[name], _fd(s, method, name, d[name].shape[2:]), scale)
+    assert np.all(d["mu"] == 0.0)           # these methods ignore μ
+
+
+def test_jung_baek_target_gait_gradient_through_prescribed_tangential_forces():
+    """On the wave the tangential forces are prescribed by the gait (the pantographs' driving
+    forces): they move with the gait parameters and enter the chain rule."""
+    params = {"speed": 1.6, "stroke": 0.7, "height": 1.0}
+    g = fa.required_mu_gradient(_wave(**params), "jung_baek_target", gait=_wave, gait_params=params)
+    for name, v in params.items():
+        h = 1e-4 * v
+        up, dn = (fa.solve_cycle(_wave(**{**params, name: v + s * h}), "jung_baek_target").required_mu
+                  for s in (1, -1))
+        fd = (up - dn) / (2 * h)
+        assert abs(g.gait[name] - fd) <= 1e-5 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
