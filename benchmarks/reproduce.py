@@ -414,6 +414,103 @@ JB_SENSITIVITY = (
 )
 
 
+#: The gradient study's box (stroke [m], body height [m]): the stroke sweep's range, and body
+#: heights the pantograph reaches at every stroke in it.
+JB_DESIGN_BOX = {"stroke": (0.4, 1.2), "height": (0.8, 1.2)}
+
+
+def _descend(make, method, x0, box, *, iters=30, step0=0.1, min_step=1e-3, rtol=1e-4):
+    """Projected gradient descent with backtracking (stopping once a step gains less than
+    ``rtol`` of μ) on a cycle's walkable μ (a method that
+    ignores μ: its required μ) over gait parameters; the gradient by
+    :func:`forcealloc.required_mu_gradient` — at a kink of the maximum (tied ratios) the
+    steepest-descent direction of its subdifferential.  Returns (path [(params, μ)], cycle
+    solves)."""
+    x = dict(x0)
+    cs = fa.solve_cycle(make(**x), method)
+    mu, solves = cs.required_mu, 1
+    path = [(dict(x), mu)]
+    step = step0
+    for _ in range(iters):
+        g = fa.required_mu_gradient(make(**x), method, solution=cs, gait=make, gait_params=x,
+                                    on_tie="subgradient").gait
+        norm = math.sqrt(sum(v * v for v in g.values()))
+        if norm <= 1e-9:                      # stationary (a kink where tied ratios balance)
+            break
+        while step >= min_step:
+            trial = {k: float(np.clip(x[k] - step * g[k] / norm, *box[k])) for k in x}
+            cs_t = fa.solve_cycle(make(**trial), method)
+            solves += 1
+            if np.isfinite(cs_t.required_mu) and cs_t.required_mu < mu:
+                gain = mu - cs_t.required_mu
+                x, mu, cs = trial, cs_t.required_mu, cs_t
+                path.append((dict(x), mu))
+                step *= 1.5
+                break
+            step *= 0.5
+        else:
+            break
+        if gain <= rtol * mu:                 # converged: steps no longer pay
+            break
+    return path, solves
+
+
+def jb_gradient_study(out, quick, files):
+    """Gradient descent on Jung & Baek's stroke and body height (v = 1.0 m/s, β = 1/2, the
+    pseudo-inverse of Figs. 7–8, whose walkable μ is its required μ) against the grid."""
+    import pandas as pd
+
+    n = 48 if quick else 96
+    pitch = fa.robots.jung_baek_hexapod().pitch
+
+    def make(stroke, height):
+        return fa.examples.jung_baek_wave(1.0, 0.5, stroke=stroke, samples=n, height=height)
+
+    path, solves = _descend(make, "pseudo_inverse", {"stroke": 0.82 * pitch, "height": 1.0},
+                            JB_DESIGN_BOX)
+    strokes = np.linspace(*JB_DESIGN_BOX["stroke"], 5 if quick else 7)
+    heights = np.linspace(*JB_DESIGN_BOX["height"], 3 if quick else 5)      # 1.0 m among them
+    grid = np.array([[fa.solve_cycle(make(S, h), "pseudo_inverse").required_mu for S in strokes]
+                     for h in heights])
+    rows = [{"kind": "descent", "step": i, "stroke": p["stroke"], "height": p["height"], "mu": m}
+            for i, (p, m) in enumerate(path)]
+    rows += [{"kind": "grid", "step": -1, "stroke": S, "height": h, "mu": grid[a, b]}
+             for a, h in enumerate(heights) for b, S in enumerate(strokes)]
+    write_table(pd.DataFrame(rows), out, "jung_baek_gradient_study")
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    shown = np.where(np.isfinite(grid), grid, np.nan)
+    im = ax.pcolormesh(strokes / pitch, heights, shown, shading="nearest", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="walkable μ (pseudo-inverse)")
+    bad = ~np.isfinite(grid)
+    if bad.any():
+        hs, ss = np.meshgrid(heights, strokes, indexing="ij")
+        ax.plot(ss[bad] / pitch, hs[bad], "x", color="r", label="no μ works (a foot pulls)")
+    px = [p["stroke"] / pitch for p, _ in path]
+    py = [p["height"] for p, _ in path]
+    ax.plot(px, py, "w.-", label=f"gradient descent ({solves} cycle solves)")
+    ax.plot(px[-1], py[-1], "w*", ms=12)
+    a, b = np.unravel_index(np.nanargmin(shown), shown.shape)
+    ax.plot(strokes[b] / pitch, heights[a], "s", mfc="none", mec="w", ms=12,
+            label=f"grid optimum ({grid.size} solves)")
+    ax.set_xlabel("stroke / body pitch (0.94 m)")
+    ax.set_ylabel("body height [m]")
+    ax.set_title("v = 1.0 m/s, β = 1/2: walkable μ over stroke and body height")
+    ax.legend(fontsize=7, loc="upper right")
+    _save(fig, out, "jung_baek_gradient_study", files)
+    mu_gd, mu_grid = path[-1][1], float(np.nanmin(shown))
+    one_d = grid[int(np.argmin(np.abs(heights - 1.0)))]          # the stroke sweep at 1.0 m
+    best = path[-1][0]
+    return [Verdict("Jung–Baek design by gradient",
+                    "min walkable μ over stroke and body height (v = 1.0, β = 1/2, pseudo-inverse)",
+                    "— (the paper sweeps the stroke at one height)",
+                    f"μ {mu_gd:.3f} at stroke/pitch {best['stroke'] / pitch:.2f}, height "
+                    f"{best['height']:.2f} m in {solves} cycle solves; the grid's best {mu_grid:.3f} "
+                    f"in {grid.size}, the stroke sweep's {np.nanmin(one_d):.3f} in {len(strokes)}",
+                    "study", "gradients by fa.required_mu_gradient (the arg-max rule, the gait's "
+                    "derivative by central differences of its generator)")]
+
+
 def jb_sensitivity(out, quick, files):
     """How walkable μ at 1.6 m/s, β = 2/3 depends on what the paper leaves open (one row per
     setting, every other setting at its default), and the ε switch."""
@@ -601,6 +698,7 @@ REPRODUCTIONS: list[tuple[str, Callable]] = [
     ("Jung–Baek Figs. 9, 12", jb_fig9_12),
     ("Jung–Baek walkable-μ floor", jb_bound),
     ("Jung–Baek sensitivity", jb_sensitivity),
+    ("Jung–Baek design by gradient", jb_gradient_study),
     ("Jung–Baek Figs. 10–11", jb_fig10_11),
     ("cross-method table", cross_method),
 ]
