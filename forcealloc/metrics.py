@@ -89,19 +89,18 @@ def _required_mu(d: _CycleData) -> float:
 def _jumps(d: _CycleData) -> tuple[float, float]:
     F, sup, ok = d.cs.forces, d.cs.support, d.ok
     T = len(d.cs)
-    max_jump, switch = 0.0, 0.0
-    for k in (range(T) if d.periodic else range(1, T)):
-        j = k - 1  # -1 wraps to the last sample
-        if not (ok[k] and ok[j]):
-            continue
-        both = sup[k] & sup[j]
-        if both.any():
-            max_jump = max(max_jump, float(np.max(np.linalg.norm(F[k, both] - F[j, both], axis=1))))
-        down, up = sup[k] & ~sup[j], ~sup[k] & sup[j]
-        if down.any():
-            switch = max(switch, float(np.max(np.linalg.norm(F[k, down], axis=1))))
-        if up.any():
-            switch = max(switch, float(np.max(np.linalg.norm(F[j, up], axis=1))))
+    # sample k against k − 1 (k = 0 against the last one when the cycle is periodic)
+    ks = np.arange(T) if d.periodic else np.arange(1, T)
+    js = ks - 1
+    pair = ok[ks] & ok[js]
+    with np.errstate(invalid="ignore"):
+        both = sup[ks] & sup[js] & pair[:, None]
+        step = np.linalg.norm(F[ks] - F[js], axis=2)
+        down = sup[ks] & ~sup[js] & pair[:, None]
+        up = ~sup[ks] & sup[js] & pair[:, None]
+        nk, nj = np.linalg.norm(F[ks], axis=2), np.linalg.norm(F[js], axis=2)
+    max_jump = float(np.max(step[both], initial=0.0))
+    switch = float(max(np.max(nk[down], initial=0.0), np.max(nj[up], initial=0.0)))
     return (max_jump if ok.sum() > 1 else math.nan), (switch if ok.any() else math.nan)
 
 

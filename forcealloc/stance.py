@@ -530,11 +530,26 @@ class Stance(_Frozen):
         return [None if c.torque_map is None else c.torque_map @ F[i]
                 for i, c in enumerate(self.contacts)]
 
+    def memo(self, key, compute):
+        """``compute()`` once per stance *and its μ variants*: a cache for derived data that does
+        not depend on μ (``with_mu`` copies share it; ``replace`` starts a new one).  Keys are
+        the caller's, e.g. ``("chen_reduced_qp", "rows", axis)``."""
+        cache = self.__dict__.get("_mu_free")
+        if cache is None:
+            cache = self.__dict__["_mu_free"] = {}
+        if key not in cache:
+            cache[key] = compute()
+        return cache[key]
+
     def scale(self) -> float:
         """A force scale [N] of the stance (load, fixed forces, finite lower bounds), ≥ tiny.
 
         Used to non-dimensionalise problems so the solvers see O(1) data whatever the load.
+        Computed once per stance (it does not depend on μ: ``with_mu`` copies keep it).
         """
+        cached = self.__dict__.get("_scale")
+        if cached is not None:
+            return cached
         P = self.positions
         ell = max(float(np.max(np.linalg.norm(P, axis=1))), 1e-3)
         cands = [np.max(np.abs(self.load.force)), np.max(np.abs(self.load.moment)) / ell]
@@ -542,7 +557,9 @@ class Stance(_Frozen):
             cands.append(max(float(np.max(np.abs(v))) for v in self.fixed.values()))
         cands.extend(abs(c.fz_min) for c in self.contacts if math.isfinite(c.fz_min))
         s = float(max(cands))
-        return s if s > 0.0 else 1.0
+        s = s if s > 0.0 else 1.0
+        self.__dict__["_scale"] = s            # immutable stance: a cache, not a change
+        return s
 
     def replace(self, **changes: Any) -> "Stance":
         """A copy with some fields changed (validated again)."""

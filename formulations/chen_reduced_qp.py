@@ -124,13 +124,16 @@ def reduced_problem(stance, options):
     mus = mu * np.sqrt(1.0 - (k / mu) ** 2)          # √(μ² − k²) without overflow at huge μ
     out["mu_star"] = mus
     n3 = 3 * m
-    ratio = np.zeros((m, n3))
-    for i in range(m):
-        ratio[i, 3 * i + a] = 1.0
-        ratio[i, 3 * i + 2] = -k
-    E = np.vstack([grasp_matrix(stance.positions[free]), ratio])
-    e = np.concatenate([-Wt, np.zeros(m)])
-    rr = row_reduce(E, e)
+
+    def equalities():                      # do not depend on μ: once per stance and μ variant
+        ratio = np.zeros((m, n3))
+        for i in range(m):
+            ratio[i, 3 * i + a] = 1.0
+            ratio[i, 3 * i + 2] = -k
+        E = np.vstack([grasp_matrix(stance.positions[free]), ratio])
+        return E, row_reduce(E, np.concatenate([-Wt, np.zeros(m)]))
+
+    E, rr = stance.memo((NAME, "equalities", axis), equalities)
     out["rr"] = rr
     if rr.inconsistency > 0:
         out["infeasible"] = ("the equilibrium and global-ratio equations have no common solution "

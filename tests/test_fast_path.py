@@ -536,3 +536,13 @@ def test_with_mu_keeps_a_packing_equal_to_a_fresh_one(seed):
     assert (k1, i1, K1) == (k2, i2, K2)
     np.testing.assert_array_equal(f1, f2)
     assert [(c, tuple(v)) for c, v in x1] == [(c, tuple(v)) for c, v in x2]
+
+
+def test_mu_free_memo_is_shared_by_with_mu_and_not_by_replace():
+    s = random_stance(3)
+    calls = []
+    s.memo("k", lambda: calls.append(1) or 42)
+    assert s.with_mu(0.3).memo("k", lambda: calls.append(1) or 0) == 42 and len(calls) == 1
+    moved = s.replace(load=fa.Wrench(force=(0, 0, -100)))
+    assert moved.memo("k", lambda: calls.append(1) or 7) == 7 and len(calls) == 2
+    assert s.with_mu(0.3).scale() == s.scale() and moved.scale() != s.scale()
