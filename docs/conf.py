@@ -150,7 +150,7 @@ def _generate() -> None:
 
 #: The public sub-namespaces of ``forcealloc`` documented name by name (their ``__all__``).
 API_MODULES = ("forcealloc.robots", "forcealloc.gaits", "forcealloc.examples",
-               "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot")
+               "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot", "forcealloc.jax")
 
 
 def _api_pages(gen: Path) -> None:

@@ -1,0 +1,88 @@
+r"""``socp_cone`` as a differentiable JAX function: a batch of stances inside a training loop.
+
+:func:`socp_cone` maps level-ground stances given as arrays — foot positions (B, m, 3),
+friction coefficients (B, m), loads (B, 6) — to the optimal forces (B, m, 3) of ``socp_cone``
+(min ½‖G‖² with equilibrium, the exact cone and f_n ≥ 0).  The forward pass is the fast path
+(:func:`forcealloc.solve_cycle` on :meth:`forcealloc.StanceBatch.from_arrays`), the backward
+pass the vector–Jacobian product of :func:`forcealloc.sensitivity` (implicit differentiation of
+the KKT system of each stance's active set).  Both run on the host through
+``jax.pure_callback``, so the function works under ``jax.jit`` and ``jax.grad``; it is not
+vmappable beyond its own batch axis.  It computes in float64 whatever the inputs' dtype and
+returns theirs: enable ``jax_enable_x64`` for double-precision forces and gradients.
+
+A stance without an optimum (infeasible, or not differentiable where the active set changes)
+gives NaN forces and NaN gradients for its row — never a guessed value.
+
+Requires the ``[jax]`` extra (``pip install -e ".[jax]"``).  Checked against ``cvxpylayers``
+(its JAX layer, diffcp) on the same problems in ``tests/test_jax.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import jax
+except ImportError as exc:  # pragma: no cover - the optional extra
+    raise ImportError("forcealloc.jax needs JAX: pip install -e \".[jax]\"") from exc
+
+__all__ = ["socp_cone"]
+
+
+def _batch(positions, mu, load):
+    import forcealloc as fa
+
+    return fa.StanceBatch.from_arrays(np.asarray(positions, dtype=float), np.asarray(mu, dtype=float),
+                                      np.asarray(load, dtype=float))
+
+
+def _forward(positions, mu, load):
+    import forcealloc as fa
+
+    cs = fa.solve_cycle(_batch(positions, mu, load), "socp_cone", continuity="none")
+    F = np.where((cs.status == "optimal")[:, None, None], cs.forces, np.nan)
+    return F.astype(np.asarray(positions).dtype)
+
+
+def _backward(positions, mu, load, cot):
+    """(∂L/∂positions, ∂L/∂mu, ∂L/∂load) for the cotangent ``cot`` = ∂L/∂forces."""
+    import forcealloc as fa
+
+    b = _batch(positions, mu, load)
+    cs = fa.solve_cycle(b, "socp_cone", continuity="none")
+    B, m = b.B, b.m
+    gP, gmu, gW = np.full((B, m, 3), np.nan), np.full((B, m), np.nan), np.full((B, 6), np.nan)
+    for r in range(B):
+        if cs.status[r] != "optimal":
+            continue
+        try:
+            d = fa.sensitivity(b.stances[r], "socp_cone", wrt=("load", "positions", "mu"),
+                               solution=cs.solutions[r])
+        except fa.NotDifferentiable:
+            continue
+        c = np.asarray(cot[r])
+        gP[r] = np.tensordot(c, d["positions"], axes=([0, 1], [0, 1]))
+        gmu[r] = np.tensordot(c, d["mu"], axes=([0, 1], [0, 1]))
+        gW[r] = np.tensordot(c, d["load"], axes=([0, 1], [0, 1]))
+    dt = np.asarray(positions).dtype
+    return gP.astype(dt), gmu.astype(dt), gW.astype(dt)
+
+
+@jax.custom_vjp
+def socp_cone(positions, mu, load):
+    """Optimal forces (B, m, 3) of ``socp_cone`` for level stances (module docstring)."""
+    shape = jax.ShapeDtypeStruct(positions.shape, positions.dtype)
+    return jax.pure_callback(_forward, shape, positions, mu, load)
+
+
+def _fwd(positions, mu, load):
+    return socp_cone(positions, mu, load), (positions, mu, load)
+
+
+def _bwd(res, cot):
+    positions, mu, load = res
+    shapes = tuple(jax.ShapeDtypeStruct(a.shape, positions.dtype) for a in (positions, mu, load))
+    return tuple(jax.pure_callback(_backward, shapes, positions, mu, load, cot))
+
+
+socp_cone.defvjp(_fwd, _bwd)

@@ -1,0 +1,81 @@
+"""forcealloc.jax against cvxpylayers (its JAX layer, diffcp) on the same problems.
+
+Independent truth: cvxpylayers differentiates the conic program of the same statement
+(min ½‖G‖², equilibrium, the exact cone) through diffcp's derivative of the SCS solution map;
+forcealloc differentiates the KKT system of the active set.  Forces and the gradients of a
+scalar loss with respect to positions, μ and load must agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+jax = pytest.importorskip("jax", reason="the [jax] extra is not installed")
+cvxpylayers_jax = pytest.importorskip("cvxpylayers.jax", reason="cvxpylayers is not installed")
+
+import cvxpy as cp  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import forcealloc as fa  # noqa: E402
+from forcealloc.jax import socp_cone  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+
+def _layer(m):
+    F = cp.Variable((m, 3))
+    P, mu, W = cp.Parameter((m, 3)), cp.Parameter(m, nonneg=True), cp.Parameter(6)
+    moment = [sum(P[i, 1] * F[i, 2] - P[i, 2] * F[i, 1] for i in range(m)),
+              sum(P[i, 2] * F[i, 0] - P[i, 0] * F[i, 2] for i in range(m)),
+              sum(P[i, 0] * F[i, 1] - P[i, 1] * F[i, 0] for i in range(m))]
+    cons = [cp.sum(F, axis=0) + W[:3] == 0, cp.hstack(moment) + W[3:] == 0]
+    cons += [cp.SOC(mu[i] * F[i, 2], F[i, :2]) for i in range(m)]
+    prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(F)), cons)
+    assert prob.is_dpp()
+    return cvxpylayers_jax.CvxpyLayer(prob, parameters=[P, mu, W], variables=[F])
+
+
+def _stances(B, m, seed, push=4.0, mu=0.5):
+    """Random level stances with horizontal loads ×``push``: friction cones active, so the
+    gradient with respect to μ is not zero."""
+    a = fa.examples.random_arrays(B, feet=m, seed=seed)
+    W = a["load"].copy()
+    W[:, :2] *= push
+    return jnp.asarray(a["positions"]), jnp.asarray(np.full((B, m), mu)), jnp.asarray(W)
+
+
+@pytest.mark.parametrize("m", [4, 5])
+def test_forces_and_gradients_equal_cvxpylayers(m):
+    P, mu, W = _stances(4, m, seed=m)
+    layer = _layer(m)
+    c = jnp.asarray(np.random.default_rng(m).normal(size=(4, m, 3)))
+
+    def ours(P, mu, W):
+        return jnp.sum(c * socp_cone(P, mu, W))
+
+    def theirs(P, mu, W):
+        (F,) = layer(P, mu, W, solver_args={"eps": 1e-12, "max_iters": 100000})
+        return jnp.sum(c * F)
+
+    F_ours = np.asarray(socp_cone(P, mu, W))
+    (F_theirs,) = layer(P, mu, W, solver_args={"eps": 1e-12, "max_iters": 100000})
+    scale = np.abs(F_ours).max()
+    np.testing.assert_allclose(F_ours, np.asarray(F_theirs), atol=1e-5 * scale)
+    g_ours = jax.grad(ours, argnums=(0, 1, 2))(P, mu, W)
+    g_theirs = jax.grad(theirs, argnums=(0, 1, 2))(P, mu, W)
+    assert np.abs(np.asarray(g_ours[1])).max() > 1.0          # cones active: μ matters
+    for a, b in zip(g_ours, g_theirs):
+        a, b = np.asarray(a), np.asarray(b)
+        assert np.abs(a - b).max() <= 1e-4 * np.abs(b).max(), (a, b)   # diffcp: SCS at 1e-12
+
+
+def test_it_runs_under_jit_and_marks_an_infeasible_stance_nan():
+    P, mu, W = _stances(3, 4, seed=1, push=1.0, mu=0.9)
+    mu = mu.at[1].set(0.01)                     # no distribution holds this stance
+    f = jax.jit(socp_cone)
+    F = np.asarray(f(P, mu, W))
+    assert np.isnan(F[1]).all() and np.isfinite(F[[0, 2]]).all()
+    g = jax.grad(lambda P: jnp.nansum(socp_cone(P, mu, W) ** 2))(P)
+    g = np.asarray(g)
+    assert np.isnan(g[1]).all() and np.isfinite(g[[0, 2]]).all()
