@@ -478,7 +478,7 @@ def jb_gradient_study(out, quick, files):
              for a, h in enumerate(heights) for b, S in enumerate(strokes)]
     write_table(pd.DataFrame(rows), out, "jung_baek_gradient_study")
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6, 4.6))
     shown = np.where(np.isfinite(grid), grid, np.nan)
     im = ax.pcolormesh(strokes / pitch, heights, shown, shading="nearest", cmap="viridis")
     fig.colorbar(im, ax=ax, label="walkable μ (pseudo-inverse)")
@@ -488,15 +488,15 @@ def jb_gradient_study(out, quick, files):
         ax.plot(ss[bad] / pitch, hs[bad], "x", color="r", label="no μ works (a foot pulls)")
     px = [p["stroke"] / pitch for p, _ in path]
     py = [p["height"] for p, _ in path]
-    ax.plot(px, py, "w.-", label=f"gradient descent ({solves} cycle solves)")
-    ax.plot(px[-1], py[-1], "w*", ms=12)
+    ax.plot(px, py, ".-", color="tab:orange", label=f"gradient descent ({solves} cycle solves)")
+    ax.plot(px[-1], py[-1], "*", color="tab:orange", ms=12)
     a, b = np.unravel_index(np.nanargmin(shown), shown.shape)
-    ax.plot(strokes[b] / pitch, heights[a], "s", mfc="none", mec="w", ms=12,
+    ax.plot(strokes[b] / pitch, heights[a], "s", mfc="none", mec="tab:cyan", ms=12, mew=2,
             label=f"grid optimum ({grid.size} solves)")
     ax.set_xlabel("stroke / body pitch (0.94 m)")
     ax.set_ylabel("body height [m]")
     ax.set_title("v = 1.0 m/s, β = 1/2: walkable μ over stroke and body height")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     _save(fig, out, "jung_baek_gradient_study", files)
     mu_gd, mu_grid = path[-1][1], float(np.nanmin(shown))
     one_d = grid[int(np.argmin(np.abs(heights - 1.0)))]          # the stroke sweep at 1.0 m
