@@ -1,6 +1,7 @@
-r"""``socp_cone`` as a differentiable JAX function: a batch of stances inside a training loop.
+r"""A method as a differentiable JAX function (``socp_cone`` by default): a batch of stances
+inside a training loop.
 
-:func:`socp_cone` maps level-ground stances given as arrays — foot positions (B, m, 3),
+:func:`layer` (by default for ``socp_cone``) maps level-ground stances given as arrays — foot positions (B, m, 3),
 friction coefficients (B, m), loads (B, 6) — to the optimal forces (B, m, 3) of ``socp_cone``
 (min ½‖G‖² with equilibrium, the exact cone and f_n ≥ 0).  The forward pass is the fast path
 (:func:`forcealloc.solve_cycle` on :meth:`forcealloc.StanceBatch.from_arrays`), the backward
@@ -26,7 +27,7 @@ try:
 except ImportError as exc:  # pragma: no cover - the optional extra
     raise ImportError("forcealloc.jax needs JAX: pip install -e \".[jax]\"") from exc
 
-__all__ = ["socp_cone"]
+__all__ = ["layer"]
 
 
 def _batch(positions, mu, load):
@@ -36,28 +37,28 @@ def _batch(positions, mu, load):
                                       np.asarray(load, dtype=float))
 
 
-def _forward(positions, mu, load):
+def _forward(method, options, positions, mu, load):
     import forcealloc as fa
 
-    cs = fa.solve_cycle(_batch(positions, mu, load), "socp_cone", continuity="none")
+    cs = fa.solve_cycle(_batch(positions, mu, load), method, continuity="none", **options)
     F = np.where((cs.status == "optimal")[:, None, None], cs.forces, np.nan)
     return F.astype(np.asarray(positions).dtype)
 
 
-def _backward(positions, mu, load, cot):
+def _backward(method, options, positions, mu, load, cot):
     """(∂L/∂positions, ∂L/∂mu, ∂L/∂load) for the cotangent ``cot`` = ∂L/∂forces."""
     import forcealloc as fa
 
     b = _batch(positions, mu, load)
-    cs = fa.solve_cycle(b, "socp_cone", continuity="none")
+    cs = fa.solve_cycle(b, method, continuity="none", **options)
     B, m = b.B, b.m
     gP, gmu, gW = np.full((B, m, 3), np.nan), np.full((B, m), np.nan), np.full((B, 6), np.nan)
     for r in range(B):
         if cs.status[r] != "optimal":
             continue
         try:
-            d = fa.sensitivity(b.stances[r], "socp_cone", wrt=("load", "positions", "mu"),
-                               solution=cs.solutions[r])
+            d = fa.sensitivity(b.stances[r], method, wrt=("load", "positions", "mu"),
+                               solution=cs.solutions[r], **options)
         except fa.NotDifferentiable:
             continue
         c = np.asarray(cot[r])
@@ -68,21 +69,46 @@ def _backward(positions, mu, load, cot):
     return gP.astype(dt), gmu.astype(dt), gW.astype(dt)
 
 
-@jax.custom_vjp
-def socp_cone(positions, mu, load):
-    """Optimal forces (B, m, 3) of ``socp_cone`` for level stances (module docstring)."""
-    shape = jax.ShapeDtypeStruct(positions.shape, positions.dtype)
-    return jax.pure_callback(_forward, shape, positions, mu, load)
+def layer(method: str = "socp_cone", **options):
+    """A JAX function ``f(positions (B, m, 3), mu (B, m), load (B, 6)) -> forces (B, m, 3)`` of
+    ``method`` (one whose answer :func:`forcealloc.sensitivity` differentiates, with unique
+    forces: ``MethodSpec.differentiable`` "quadratic" or "formula"), for level stances
+    (module docstring).
 
+    Examples
+    --------
+    >>> import jax, forcealloc as fa
+    >>> from forcealloc.jax import layer
+    >>> f = layer()                                   # socp_cone
+    >>> a = fa.examples.random_arrays(2, feet=4)
+    >>> g = jax.grad(lambda W: f(a["positions"], a["mu"], W).sum())(a["load"])
+    >>> g.shape
+    (2, 6)
+    """
+    from forcealloc.errors import NotApplicable
+    from forcealloc.registry import get_method
 
-def _fwd(positions, mu, load):
-    return socp_cone(positions, mu, load), (positions, mu, load)
+    spec = get_method(method)
+    if spec.differentiable not in ("quadratic", "formula"):
+        raise NotApplicable(f"forcealloc.jax.layer: {spec.name!r} has no unique differentiable forces "
+                            "(MethodSpec.differentiable is 'quadratic' or 'formula' for those)")
+    opts = dict(options)
 
+    @jax.custom_vjp
+    def f(positions, mu, load):
+        shape = jax.ShapeDtypeStruct(positions.shape, positions.dtype)
+        return jax.pure_callback(lambda P, u, W: _forward(spec.name, opts, P, u, W), shape,
+                                 positions, mu, load)
 
-def _bwd(res, cot):
-    positions, mu, load = res
-    shapes = tuple(jax.ShapeDtypeStruct(a.shape, positions.dtype) for a in (positions, mu, load))
-    return tuple(jax.pure_callback(_backward, shapes, positions, mu, load, cot))
+    def fwd(positions, mu, load):
+        return f(positions, mu, load), (positions, mu, load)
 
+    def bwd(res, cot):
+        positions, mu, load = res
+        shapes = tuple(jax.ShapeDtypeStruct(a.shape, positions.dtype) for a in (positions, mu, load))
+        return tuple(jax.pure_callback(lambda P, u, W, c: _backward(spec.name, opts, P, u, W, c),
+                                       shapes, positions, mu, load, cot))
 
-socp_cone.defvjp(_fwd, _bwd)
+    f.defvjp(fwd, bwd)
+    f.__doc__ = f"Optimal forces (B, m, 3) of {spec.name} for level stances (forcealloc.jax)."
+    return f

@@ -107,13 +107,13 @@ class MethodSpec:
         ``"quadratic"`` (the optimum of ½GᵀQG + pᵀG over the shared constraint families with
         this method's friction model) or ``"margin"`` (the friction-margin LP): then
         :func:`forcealloc.sensitivity` differentiates its optimum through the KKT system of
-        that statement; ``"closed_form"``: the method's answer is an explicit formula, given
+        that statement; ``"formula"``: the method's answer is an explicit formula, given
         by ``symbolic``; ``""`` when it cannot yet.
     symbolic:
         ``symbolic(stance, theta, options) -> (forces (3n,), objective)``: the method's
         closed form as CasADi expressions of the parameter symbols ``theta`` (``"load"``,
         ``"positions"``, ``"mu"``, ``"fz_min"``, ``"fz_max"``), for ``differentiable =
-        "closed_form"``.
+        "formula"``.
     summary:
         What it solves, in one line.
     confirm_infeasible:
@@ -160,11 +160,11 @@ class MethodSpec:
         if self.equilibrium not in ("exact", "soft"):
             raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
                                f"got {self.equilibrium!r}")
-        if self.differentiable not in ("", "quadratic", "margin", "closed_form"):
+        if self.differentiable not in ("", "quadratic", "margin", "formula"):
             raise ProblemError(f"MethodSpec {self.name!r}: differentiable must be '', 'quadratic', "
-                               f"'margin' or 'closed_form', got {self.differentiable!r}")
-        if self.differentiable == "closed_form" and self.symbolic is None:
-            raise ProblemError(f"MethodSpec {self.name!r}: differentiable='closed_form' needs "
+                               f"'margin' or 'formula', got {self.differentiable!r}")
+        if self.differentiable == "formula" and self.symbolic is None:
+            raise ProblemError(f"MethodSpec {self.name!r}: differentiable='formula' needs "
                                "symbolic=")
         if self.previous not in ("never", "always", "chained"):
             raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "

@@ -224,7 +224,7 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
                             f"{', '.join(ok)}")
     wrt = _wrt(wrt)
-    allowed = {"Q", "p"} if kind != "closed_form" else set(spec.options) - {"solver_options"}
+    allowed = {"Q", "p"} if kind != "formula" else set(spec.options) - {"solver_options"}
     unknown = set(options) - allowed
     if unknown:
         raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated "
@@ -233,7 +233,7 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     if sol.status != "optimal":
         raise NotDifferentiable(f"sensitivity: {spec.name} is {sol.status} at this stance: there is "
                                 "no optimum to differentiate")
-    if kind == "closed_form":
+    if kind == "formula":
         return _differentiate_formula(stance, spec, sol, wrt, options)
     st = _Statement(stance, spec.friction, kind, spec.enforced(options), options)
     return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
@@ -282,7 +282,7 @@ def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
     forces, objective = spec.symbolic(stance, theta, options)
     vals = _values(stance)
     th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
-    f = ca.Function("closed_form", [vec], [forces, ca.jacobian(forces, vec), objective,
+    f = ca.Function("formula", [vec], [forces, ca.jacobian(forces, vec), objective,
                                            ca.gradient(objective, vec)])
     F0, J, _, g = (np.asarray(a) for a in f(th0))
     scale = max(1.0, float(np.abs(sol.forces).max()))

@@ -78,7 +78,7 @@ def symbolic(stance, theta, options):
 
 
 SPEC = register(MethodSpec(
-    differentiable="closed_form", symbolic=symbolic,
+    differentiable="formula", symbolic=symbolic,
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (5)-(6)", friction="none", solve=solve,
     options={"alpha": "weight of the actuator forces in the target (default 0.5)",

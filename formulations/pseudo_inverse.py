@@ -76,7 +76,7 @@ def symbolic(stance, theta, options):
 
 
 SPEC = register(MethodSpec(
-    differentiable="closed_form", symbolic=symbolic,
+    differentiable="formula", symbolic=symbolic,
     name=NAME, kind="closed-form", backend="numpy",
     reference="Jung & Baek 2000 eqs. (3)-(4)", friction="none", solve=solve,
     options={}, level_ground_only=True, min_contacts=3, enforces=(),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 MODULES = ["forcealloc.solve", "forcealloc.friction", "forcealloc.stance", "forcealloc.cycle",
-           "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity"]
+           "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity", "forcealloc.jax"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -18,7 +18,9 @@ import cvxpy as cp  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import forcealloc as fa  # noqa: E402
-from forcealloc.jax import socp_cone  # noqa: E402
+from forcealloc.jax import layer  # noqa: E402
+
+socp_cone = layer("socp_cone")
 
 jax.config.update("jax_enable_x64", True)
 
@@ -68,6 +70,14 @@ def test_forces_and_gradients_equal_cvxpylayers(m):
     for a, b in zip(g_ours, g_theirs):
         a, b = np.asarray(a), np.asarray(b)
         assert np.abs(a - b).max() <= 1e-4 * np.abs(b).max(), (a, b)   # diffcp: SCS at 1e-12
+
+
+def test_a_method_without_unique_derivatives_is_refused():
+    with pytest.raises(fa.NotApplicable, match="unique"):
+        layer("lp_pyramid")
+    f = layer("jung_baek_target")             # a closed form differentiates too
+    P, mu, W = _stances(2, 4, seed=3, push=1.0)
+    assert np.isfinite(np.asarray(jax.grad(lambda W: f(P, mu, W).sum())(W))).all()
 
 
 def test_it_runs_under_jit_and_marks_an_infeasible_stance_nan():
