@@ -29,7 +29,7 @@ from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
 from .codegen import codegen
 from .sensitivity import (NotDifferentiable, RequiredMuGradient, Sensitivity, required_mu_gradient,
-                          sensitivity)
+                          sensitivity, walkable_mu_gradient)
 from . import examples, gaits, plot, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -42,7 +42,7 @@ __all__ = [
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
     "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable", "required_mu_gradient",
-    "RequiredMuGradient",
+    "RequiredMuGradient", "walkable_mu_gradient",
 ]
 
 

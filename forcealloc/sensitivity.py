@@ -27,11 +27,13 @@ once in CasADi symbols over G and θ, so every derivative in the system is exact
 differentiation), and the exact friction cone's active rows ‖(t₁·f, t₂·f)‖ − μ n·f = 0 bring
 their curvature into ∇²L.
 
-Where the conditions fail the derivative does not exist (the active set changes at θ: a
-one-sided derivative would be a guess) and :func:`sensitivity` raises
-:class:`NotDifferentiable` saying which row: a weakly active row (slack and multiplier both
-≈ 0), active rows that depend on each other, a foot at the apex of its cone (f = 0, where the
-cone is not smooth).  For the LP the optimum need not be unique; the derivative of the optimal
+A foot that carries no force sits at the apex of its friction cone, where the cone is not
+smooth: it stays unloaded near θ (three equality rows f = 0) when its multiplier lies strictly
+inside the dual cone, which is checked.  Where the conditions fail the derivative does not
+exist (the active set changes at θ: a one-sided derivative would be a guess) and
+:func:`sensitivity` raises :class:`NotDifferentiable` saying which row: a weakly active row
+(slack and multiplier both ≈ 0), active rows that depend on each other, an unloaded foot
+about to take load.  For the LP the optimum need not be unique; the derivative of the optimal
 margin always exists where the multipliers are unique, the forces' only where the optimum is
 a non-degenerate vertex — otherwise ``Sensitivity.forces_derivatives`` is None and says why.
 
@@ -50,7 +52,7 @@ import numpy as np
 from .errors import ForceAllocError, NotApplicable, ProblemError
 
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
-           "required_mu_gradient", "RequiredMuGradient"]
+           "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
 #: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — and prescribed tangential forces
@@ -113,12 +115,15 @@ class _Statement:
         m = len(free)
         self.n, self.free, self.m = n, free, m
         self.margin = objective == "margin"
+        self.threshold = objective == "threshold"       # min λ: every μᵢ scaled by λ
         self.theta, self.theta_vec = _symbols(n)
         W, P, mu = self.theta["load"], self.theta["positions"], self.theta["mu"]
         lo, hi = self.theta["fz_min"], self.theta["fz_max"]
         G = ca.SX.sym("G", 3 * m)
-        s = ca.SX.sym("s") if self.margin else None
-        x = ca.vertcat(G, s) if self.margin else G
+        s = ca.SX.sym("s") if (self.margin or self.threshold) else None
+        x = ca.vertcat(G, s) if s is not None else G
+        if self.threshold:
+            mu = s * mu
         self.x = x
         F = stance.fixed_forces()
         forces = []                                         # every contact's force (symbolic)
@@ -167,6 +172,8 @@ class _Statement:
             rows.append(-s)
             kinds.append(("margin", "", "linear"))
             self.f = -s
+        elif self.threshold:
+            self.f = s
         else:
             from .objective import quadratic_objective
 
@@ -305,7 +312,7 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     vals = _values(stance)
     th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
     G0 = np.asarray(sol.forces)[st.free].reshape(-1)
-    x0 = np.concatenate([G0, [sol.objective]]) if st.margin else G0
+    x0 = np.concatenate([G0, [sol.objective]]) if (st.margin or st.threshold) else G0
     rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
     eq_f = ca.Function("eq", [st.x, theta], [st.eq, ca.jacobian(st.eq, st.x)])
     gr_f = ca.Function("grad", [st.x, theta], [ca.gradient(st.f, st.x)])
@@ -316,15 +323,20 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     if np.abs(ev).max(initial=0.0) > 1e-6 * sigma:
         raise NotDifferentiable("sensitivity: the answer does not balance the load to 1e-6 σ")
     active = np.flatnonzero(rv >= -act_tol * sigma)
-    for j in active:                                      # the apex of a cone is not smooth
-        fam, who, shape = st.kinds[j]
-        if shape == "cone":
-            i = stance.names.index(who) if who in stance.names else None
-            f = np.asarray(sol.forces)[i] if i is not None else None
-            if f is not None and np.linalg.norm(f) <= act_tol * sigma:
-                raise NotDifferentiable(f"sensitivity: contact {who!r} is at the apex of its "
-                                        "friction cone (f = 0), where the cone is not smooth")
-    J = np.vstack([Je, Jr[active]]) if active.size else Je
+    # a foot with no force sits at the apex of its friction cone (or pyramid), where the rows
+    # are not smooth (or outnumber its force): there it stays f = 0 — three equality rows —
+    # when its multiplier lies strictly inside the dual cone (checked below)
+    apex = []
+    for k, i in enumerate(st.free):
+        if np.linalg.norm(np.asarray(sol.forces)[i]) <= act_tol * sigma and any(
+                st.kinds[j][0] == "friction" and st.kinds[j][1] == stance.names[i] for j in active):
+            apex.append((k, i))
+    apex_names = {stance.names[i] for _, i in apex}
+    active = np.array([j for j in active if st.kinds[j][1] not in apex_names], dtype=int)
+    Ja = np.zeros((3 * len(apex), len(x0)))
+    for a, (k, _) in enumerate(apex):
+        Ja[3 * a:3 * a + 3, 3 * k:3 * k + 3] = np.eye(3)
+    J = np.vstack([Je, Ja, Jr[active]]) if active.size else np.vstack([Je, Ja])
     # multipliers from stationarity ∇f + Jᵀν = 0 (least squares), checked
     nu, *_ = np.linalg.lstsq(J.T, -grad, rcond=None)
     res = np.abs(J.T @ nu + grad).max(initial=0.0)
@@ -339,8 +351,20 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     if J.shape[0] > J.shape[1]:
         raise NotDifferentiable("sensitivity: more active rows than unknowns (a degenerate vertex): "
                                 "the multipliers are not unique")
-    n_eq = Je.shape[0]
+    n_eq = Je.shape[0] + 3 * len(apex)
     mult = nu[n_eq:]
+    for a, (k, i) in enumerate(apex):              # −ν ∈ int K*: the foot stays unloaded
+        y = stance.frames[i].T @ (-nu[Je.shape[0] + 3 * a:Je.shape[0] + 3 * a + 3])
+        lam = sol.objective if st.threshold else 1.0
+        if spec.friction == "cone":
+            room = y[2] - lam * stance.mu[i] * math.hypot(y[0], y[1])
+        else:
+            c = lam * stance.mu[i] / (math.sqrt(2.0) if spec.friction == "pyramid" else 1.0)
+            room = y[2] - c * (abs(y[0]) + abs(y[1]))
+        if not room > strict_tol * scale:
+            raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no force and "
+                                    "is about to take some (its multiplier is on the dual cone's "
+                                    "boundary): the active set changes here")
     weak = [j for j, v in zip(active, mult) if v <= strict_tol * scale]
     if weak:
         fam, who, _ = st.kinds[weak[0]]
@@ -349,7 +373,10 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
                                 "and only one-sided derivatives exist")
     # the KKT system of the active set and its θ-derivatives (exact, CasADi)
     nu_s = ca.SX.sym("nu", J.shape[0])
-    g_act = ca.vertcat(st.eq, st.rows[list(active)]) if active.size else st.eq
+    parts = [st.eq] + [st.x[3 * k:3 * k + 3] for k, _ in apex]
+    if active.size:
+        parts.append(st.rows[list(active)])
+    g_act = ca.vertcat(*parts)
     L = st.f + ca.dot(nu_s, g_act)
     gx = ca.gradient(L, st.x)
     kkt = ca.Function("kkt", [st.x, theta, nu_s],
@@ -377,7 +404,8 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
         D = np.zeros((stance.n, 3, dx.shape[1]))
         D[st.free] = dx[:3 * st.m].reshape(st.m, 3, -1)
         derivs = _split(stance, D, (stance.n, 3), wrt)
-    act_list = [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
+    act_list = [("apex", stance.names[i], math.nan) for _, i in apex]
+    act_list += [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
     return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
                        derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
 
@@ -520,3 +548,96 @@ def _min_norm_hull(terms: list[dict[str, float]]) -> dict[str, float]:
     lam = lam / lam.sum()
     v = Gm @ lam
     return {k: float(x) for k, x in zip(names, v)}
+
+
+# --- walkable μ: the friction threshold of the active sample ------------------------------
+
+@dataclass
+class _Threshold:
+    """The answer of :func:`forcealloc.required_friction` in the shape ``_differentiate`` reads."""
+
+    forces: np.ndarray
+    objective: float
+
+
+def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
+                         gait_params: Mapping[str, float] | None = None, step: float = 1e-6,
+                         tie_rtol: float = 1e-7, act_tol: float = 1e-5, strict_tol: float = 1e-7,
+                         **options) -> RequiredMuGradient:
+    """Gradient of a cycle's walkable μ for a convex method that takes μ (one whose samples are
+    optimal exactly when they are feasible: ``MethodSpec.differentiable`` "quadratic" or
+    "margin", exact equilibrium, no chained samples): the walkable μ is then the largest
+    friction threshold over the samples, μ* = maxₖ λₖ* μ with λₖ* the optimal value of
+    :func:`forcealloc.required_friction`'s program (min λ with every foot's μ scaled by λ, the
+    method's friction model, bounds and torque limits).  The arg-max rule goes through the
+    sample with the largest threshold, and λ*'s gradient is the envelope theorem on that
+    program's KKT conditions (multipliers from its answer, checked; ``act_tol`` is looser than
+    :func:`sensitivity`'s because the threshold's forces are certified to 1e-6).  Ties, gait
+    parameters and ``step`` as in :func:`required_mu_gradient`.  ``stance["mu"]`` is empty: the
+    ground's μ is what walkable μ replaces."""
+    from .friction import required_friction
+    from .gaits import GaitCycle
+    from .registry import get_method
+
+    spec = get_method(method)
+    kind = getattr(spec, "differentiable", "")
+    if kind not in ("quadratic", "margin") or spec.equilibrium != "exact" or spec.uses_previous(options) \
+            or spec.friction not in ("cone", "pyramid"):
+        raise NotApplicable(f"walkable_mu_gradient: {spec.name!r} is not a convex method whose walkable μ "
+                            "is its samples' friction threshold")
+    stances = list(cycle.stances) if isinstance(cycle, GaitCycle) else list(cycle)
+    cone = "exact" if spec.friction == "cone" else "pyramid"
+    reqs = [required_friction(s, cone) for s in stances]
+    mus = np.array([r.mu if r.status == "optimal" else (np.inf if r.status == "infeasible" else np.nan)
+                    for r in reqs])
+    if not np.all(np.isfinite(mus)):
+        raise NotDifferentiable("walkable_mu_gradient: some sample has no certified finite friction "
+                                "threshold (no μ walks the cycle, or the bracket did not close)")
+    top = float(mus.max())
+    tied = np.flatnonzero(mus >= top * (1.0 - tie_rtol))
+    runner = float(np.max(np.where(mus >= top * (1.0 - tie_rtol), -np.inf, mus)))
+    wrt = ("load", "positions", "tangential")
+    terms = []
+    for k in tied:
+        s, r = stances[k], reqs[k]
+        # every foot's μ equal (walkable μ puts the ground's μ under every foot): λ* = μ*/μ
+        s1 = s.with_mu(1.0)
+        st = _Statement(s1, spec.friction, "threshold", spec.enforced(options), options)
+        d = _differentiate(st, s1, spec, _Threshold(np.asarray(r.forces), r.mu), wrt, act_tol,
+                           strict_tol)
+        terms.append((int(k), s, d.value_gradient))
+    if len(terms) > 1 and gait is None:
+        raise NotDifferentiable(f"walkable_mu_gradient: {len(terms)} samples tie at the largest friction "
+                                f"threshold {top:.6g}: give gait= for the gait parameters' derivative")
+    k0, s0, g0 = terms[0]
+    out = RequiredMuGradient(method=spec.name, required_mu=top, sample=k0, contact="",
+                             stance=g0 if len(terms) == 1 else {}, runner_up=runner)
+    if gait is not None:
+        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}), terms, step, top)
+    return out
+
+
+def _gait_chain(gait, params, terms, step, top):
+    """d(metric)/d(gait parameter) through the active sample(s) (their stance gradients
+    ``terms`` [(sample, stance, {θ: gradient})]), the gait differentiated by central
+    differences; tied terms must agree."""
+    out, per = {}, [dict() for _ in terms]
+    for name, value in params.items():
+        h = step * max(1.0, abs(float(value)))
+        plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
+        vals = []
+        for k, _, grads in terms:
+            sp, sm = plus.stances[k], minus.stances[k]
+            v = float(grads["load"] @ ((sp.wrench - sm.wrench) / (2 * h))
+                      + np.sum(grads["positions"] * ((sp.positions - sm.positions) / (2 * h))))
+            if sp.tangential is not None and "tangential" in grads:
+                v += float(np.sum(grads["tangential"]
+                                  * ((np.asarray(sp.tangential) - np.asarray(sm.tangential)) / (2 * h))))
+            vals.append(v)
+        for t, v in zip(per, vals):
+            t[name] = v
+        if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
+            raise NotDifferentiable(f"{len(terms)} samples tie at {top:.6g} and move differently with "
+                                    f"{name!r}: only one-sided derivatives exist")
+        out[name] = vals[0]
+    return out, (per if len(terms) > 1 else [])

@@ -237,3 +237,23 @@ def test_jung_baek_target_gait_gradient_through_prescribed_tangential_forces():
                   for s in (1, -1))
         fd = (up - dn) / (2 * h)
         assert abs(g.gait[name] - fd) <= 1e-5 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
+
+
+@pytest.mark.parametrize("method", ["socp_cone", "qp_pyramid"])
+def test_walkable_mu_gradient_equals_finite_differences_of_the_bisection(method):
+    """Walkable μ = the largest friction threshold over the samples (checked against the
+    bisection of fa.walkable_mu), its gait derivative through the threshold program's KKT
+    conditions (an unloaded foot at a cone's apex included) against central differences of
+    fa.walkable_mu itself."""
+    params = {"speed": 1.6, "stroke": 0.7, "height": 1.0}
+    c = _wave(**params)
+    g = fa.walkable_mu_gradient(c, method, gait=_wave, gait_params=params)
+    assert abs(g.required_mu - fa.walkable_mu(c, method, rtol=1e-9)) <= 1e-6 * g.required_mu
+    for name, v in params.items():
+        h = 1e-4 * v
+        up, dn = (fa.walkable_mu(_wave(**{**params, name: v + s * h}), method, rtol=1e-10)
+                  for s in (1, -1))
+        fd = (up - dn) / (2 * h)
+        assert abs(g.gait[name] - fd) <= 1e-4 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
+    with pytest.raises(fa.NotApplicable, match="threshold"):
+        fa.walkable_mu_gradient(c, "jung_baek_target")
