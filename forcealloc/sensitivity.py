@@ -503,35 +503,8 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
                              contact=st0.names[list(np.flatnonzero(cs.support[k0])).index(tied[0][1])],
                              stance=grads0 if len(terms) == 1 else {}, runner_up=float(rest.max()))
     if gait is not None:
-        params = dict(gait_params or {})
-        cache: dict = {}
-        per_term: list[dict] = [dict() for _ in terms]
-        kink = False
-        for name, value in params.items():
-            h = step * max(1.0, abs(float(value)))
-            plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
-            vals = []
-            for k, _, grads in terms:
-                sp, sm = plus.stances[k], minus.stances[k]
-                dW = (sp.wrench - sm.wrench) / (2 * h)
-                dP = (sp.positions - sm.positions) / (2 * h)
-                v = float(grads["load"] @ dW + np.sum(grads["positions"] * dP))
-                if sp.tangential is not None:       # prescribed tangential forces move too
-                    dT = (np.asarray(sp.tangential) - np.asarray(sm.tangential)) / (2 * h)
-                    v += float(np.sum(grads["tangential"] * dT))
-                vals.append(v)
-            for t, v in zip(per_term, vals):
-                t[name] = v
-            if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
-                if on_tie != "subgradient":
-                    raise NotDifferentiable(f"required_mu_gradient: {len(terms)} (sample, foot) pairs "
-                                            f"tie at the largest ratio {top:.6g} and move differently "
-                                            f"with {name!r}: only one-sided derivatives exist (pass "
-                                            "on_tie='subgradient' for the steepest-descent direction)")
-                kink = True
-            cache[name] = vals[0]
-        out.gait = _min_norm_hull(per_term) if kink else cache
-        out.gait_terms = per_term if len(terms) > 1 else []
+        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}), terms, step, top,
+                                               subgradient=on_tie == "subgradient")
     return out
 
 
@@ -617,11 +590,13 @@ def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
     return out
 
 
-def _gait_chain(gait, params, terms, step, top):
+def _gait_chain(gait, params, terms, step, top, subgradient=False):
     """d(metric)/d(gait parameter) through the active sample(s) (their stance gradients
     ``terms`` [(sample, stance, {θ: gradient})]), the gait differentiated by central
-    differences; tied terms must agree."""
+    differences: (derivatives, per-term derivatives when tied).  Tied terms must agree —
+    or, with ``subgradient``, the min-norm element of their hull is returned."""
     out, per = {}, [dict() for _ in terms]
+    kink = False
     for name, value in params.items():
         h = step * max(1.0, abs(float(value)))
         plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
@@ -637,7 +612,11 @@ def _gait_chain(gait, params, terms, step, top):
         for t, v in zip(per, vals):
             t[name] = v
         if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
-            raise NotDifferentiable(f"{len(terms)} samples tie at {top:.6g} and move differently with "
-                                    f"{name!r}: only one-sided derivatives exist")
+            if not subgradient:
+                raise NotDifferentiable(f"{len(terms)} (sample, foot) pairs tie at the largest value "
+                                        f"{top:.6g} and move differently with {name!r}: only one-sided "
+                                        "derivatives exist (on_tie='subgradient' gives the "
+                                        "steepest-descent direction)")
+            kink = True
         out[name] = vals[0]
-    return out, (per if len(terms) > 1 else [])
+    return (_min_norm_hull(per) if kink else out), (per if len(terms) > 1 else [])
