@@ -12,8 +12,10 @@
 ``backend="fast"``.  Per stance: the CVXPY path's median and p95 are over its stances (the
 wall time of each ``solve``); the fast path solves a whole sequence at once, so its per-stance
 time is the call's wall time / samples, and median/p95 are over ``repeats`` calls after one
-untimed warm-up call (which packs the stances and, for a GaitCycle, caches the grouping;
-a plain list is packed again by every call).
+untimed warm-up call (which packs the stances and, for a GaitCycle, caches the grouping —
+a plain list is packed again by every call; it also fills the stances' μ-independent memo,
+``Stance.memo``: chen_reduced_qp's equality elimination with four or more feet, which a
+fresh sequence pays once more, ≈ 0.3 ms per stance).
 Both paths are timed with the garbage collector off, as :mod:`timeit` does.
 ``ratio`` = CVXPY median / fast median, both measured here, now.  Each row also records
 whether the two paths agree (statuses; forces to 1e-6 of the largest force, or the LPs'
