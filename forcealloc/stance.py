@@ -533,7 +533,7 @@ class Stance(_Frozen):
     def memo(self, key, compute):
         """``compute()`` once per stance *and its μ variants*: a cache for derived data that does
         not depend on μ (``with_mu`` copies share it; ``replace`` starts a new one).  Keys are
-        the caller's, e.g. ``("chen_reduced_qp", "rows", axis)``."""
+        the caller's, e.g. ``("chen_reduced_qp", "equalities", axis)``."""
         cache = self.__dict__.get("_mu_free")
         if cache is None:
             cache = self.__dict__["_mu_free"] = {}
@@ -575,6 +575,7 @@ class Stance(_Frozen):
             raise ProblemError(f"Stance.with_mu: mu must be a number or {self.n} numbers, "
                                f"got {mu!r}") from exc
         contacts = tuple(c.with_mu(float(m)) for c, m in zip(self.contacts, mus))
+        self.__dict__.setdefault("_mu_free", {})     # one memo for the stance and its μ variants
         new = object.__new__(Stance)
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in _MU_CACHED})
         object.__setattr__(new, "contacts", contacts)

@@ -252,15 +252,7 @@ def _solve_simplex(batch: StanceBatch, prob, friction, objective, options) -> Ba
               "dense_path": np.zeros(B, dtype=bool), "dual_objective": dual,
               "simplex": opt | inf}
     out.certified = f"Farkas certificate ({SOLVER})"
-    rest = np.flatnonzero(~(opt | inf))
-    if rest.size:
-        sub_batch = batch.take(rest)
-        sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options),
-                         friction, objective, options, None)
-        out.status[rest], out.forces[rest], out.objective[rest] = sub.status, sub.forces, sub.objective
-        for k in ("iterations", "polished", "dense_path", "dual_objective"):
-            extras[k][rest] = sub.extras[k]
-    out.extras = extras
+    _rest_to_ipm(batch, out, extras, np.flatnonzero(~(opt | inf)), friction, objective, options, None)
     return out
 
 
@@ -280,17 +272,23 @@ def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, bl
     extras = {"iterations": steps.copy(), "polished": np.zeros(B, dtype=bool),
               "dense_path": np.zeros(B, dtype=bool), "active_set": done.copy()}
     out.certified = f"Farkas certificate ({SOLVER})"
-    rest = np.flatnonzero(~done)
+    _rest_to_ipm(batch, out, extras, np.flatnonzero(~done), friction, objective, options, blocks)
+    return out
+
+
+def _rest_to_ipm(batch, out, extras, rest, friction, objective, options, blocks) -> None:
+    """Solve the stances ``rest`` that a first solver left open with :func:`_solve_ipm` and
+    merge its answers and per-stance extras into ``out`` (which then carries ``extras``)."""
     if rest.size:
         sub_batch = batch.take(rest)
-        sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options,
-                                                  None if blocks is None else blocks[rest]),
-                         friction, objective, options, None if blocks is None else blocks[rest])
+        sub_blocks = None if blocks is None else blocks[rest]
+        sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options, sub_blocks),
+                         friction, objective, options, sub_blocks)
         out.status[rest], out.forces[rest], out.objective[rest] = sub.status, sub.forces, sub.objective
-        for k in ("iterations", "polished", "dense_path"):
-            extras[k][rest] = sub.extras[k]
+        for k in extras:
+            if k in sub.extras:
+                extras[k][rest] = sub.extras[k]
     out.extras = extras
-    return out
 
 
 def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:

@@ -546,3 +546,7 @@ def test_mu_free_memo_is_shared_by_with_mu_and_not_by_replace():
     moved = s.replace(load=fa.Wrench(force=(0, 0, -100)))
     assert moved.memo("k", lambda: calls.append(1) or 7) == 7 and len(calls) == 2
     assert s.with_mu(0.3).scale() == s.scale() and moved.scale() != s.scale()
+    # a memo first filled on one μ variant (a walkable-μ bisection step) serves the next one
+    t = random_stance(4)
+    t.with_mu(0.5).memo("k", lambda: calls.append(1) or 5)
+    assert t.with_mu(0.7).memo("k", lambda: calls.append(1) or 0) == 5 and len(calls) == 3
