@@ -108,12 +108,14 @@ class MethodSpec:
         this method's friction model) or ``"margin"`` (the friction-margin LP): then
         :func:`forcealloc.sensitivity` differentiates its optimum through the KKT system of
         that statement; ``"formula"``: the method's answer is an explicit formula, given
-        by ``symbolic``; ``""`` when it cannot yet.
+        by ``symbolic``; ``"program"``: the answer is the unique optimum of the method's own
+        optimisation problem, which ``symbolic`` states; ``""`` when it cannot yet.
     symbolic:
-        ``symbolic(stance, theta, options) -> (forces (3n,), objective)``: the method's
-        closed form as CasADi expressions of the parameter symbols ``theta`` (``"load"``,
-        ``"positions"``, ``"mu"``, ``"fz_min"``, ``"fz_max"``), for ``differentiable =
-        "formula"``.
+        ``symbolic(stance, theta, options) -> (forces (3n,), objective[, note])``: the
+        method's closed form as CasADi expressions of the parameter symbols ``theta``
+        (:func:`forcealloc.sensitivity.symbols`), for ``differentiable = "formula"`` (a note
+        says where the derivative holds only along some directions); for ``"program"``, ``symbolic(stance, options) ->``
+        :class:`forcealloc.sensitivity.Program` (the method's problem in those symbols).
     summary:
         What it solves, in one line.
     confirm_infeasible:
@@ -160,12 +162,12 @@ class MethodSpec:
         if self.equilibrium not in ("exact", "soft"):
             raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
                                f"got {self.equilibrium!r}")
-        if self.differentiable not in ("", "quadratic", "margin", "formula"):
+        if self.differentiable not in ("", "quadratic", "margin", "formula", "program"):
             raise ProblemError(f"MethodSpec {self.name!r}: differentiable must be '', 'quadratic', "
-                               f"'margin' or 'formula', got {self.differentiable!r}")
-        if self.differentiable == "formula" and self.symbolic is None:
-            raise ProblemError(f"MethodSpec {self.name!r}: differentiable='formula' needs "
-                               "symbolic=")
+                               f"'margin', 'formula' or 'program', got {self.differentiable!r}")
+        if self.differentiable in ("formula", "program") and self.symbolic is None:
+            raise ProblemError(f"MethodSpec {self.name!r}: differentiable={self.differentiable!r} "
+                               "needs symbolic=")
         if self.previous not in ("never", "always", "chained"):
             raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "
                                f"'chained', got {self.previous!r}")

@@ -55,9 +55,11 @@ __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
            "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
-#: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — and prescribed tangential forces
-#: (n, 2), ``Stance.tangential``, which the level-ground closed forms read (zero elsewhere).
-PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max", "tangential")
+#: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — prescribed tangential forces
+#: (n, 2), ``Stance.tangential``, which the level-ground closed forms read, and the previous
+#: sample's forces (n, 3), ``Stance.previous``, which the methods with a continuity term read
+#: (derivatives are zero for the methods that do not read them).
+PARAMETERS = ("load", "positions", "mu", "fz_min", "fz_max", "tangential", "previous")
 
 
 class NotDifferentiable(ForceAllocError):
@@ -103,86 +105,161 @@ def _wrt(wrt) -> tuple[str, ...]:
     return wrt
 
 
-class _Statement:
-    """The shared statement at one stance in CasADi symbols: x = (G_free[, s]) and the
-    parameters θ = (W, P, μ, fz_min, fz_max); every constraint as g(x; θ) ≤ 0 or = 0."""
+@dataclass
+class Program:
+    """A method's optimisation problem at one stance in CasADi symbols, for implicit
+    differentiation (:func:`sensitivity`).
 
-    def __init__(self, stance, friction: str, objective: str, enforces, options):
-        import casadi as ca
+    ``x``: the variables — the free contacts' forces G_free (3m, physical units, in
+    ``stance.free`` order) first, then, for ``value`` "margin" or "threshold", one more (the
+    margin s [N] or the threshold λ); ``f``: the objective; ``eq``: rows = 0; ``rows``: rows
+    ≤ 0, each with ``kinds[j] = (family, contact name, "linear" | "cone")``; all functions of
+    ``x`` and the parameter symbols ``theta`` (:func:`symbols`, vector ``theta_vec``).
+    ``value``: "objective" (the optimal value is f), "margin" (it is s = −f) or
+    "threshold" (λ = f).  ``apex``: the friction model ("cone", "pyramid",
+    "outer_pyramid") whose apex an unloaded foot may sit at — its rows are then replaced by
+    f = 0, valid while its multiplier lies strictly inside the dual cone (checked) — or None
+    (no such special case: the active rows must satisfy LICQ as they are)."""
 
-        self.ca = ca
-        n, free = stance.n, list(stance.free)
-        m = len(free)
-        self.n, self.free, self.m = n, free, m
-        self.margin = objective == "margin"
-        self.threshold = objective == "threshold"       # min λ: every μᵢ scaled by λ
-        self.theta, self.theta_vec = _symbols(n)
-        W, P, mu = self.theta["load"], self.theta["positions"], self.theta["mu"]
-        lo, hi = self.theta["fz_min"], self.theta["fz_max"]
-        G = ca.SX.sym("G", 3 * m)
-        s = ca.SX.sym("s") if (self.margin or self.threshold) else None
-        x = ca.vertcat(G, s) if s is not None else G
-        if self.threshold:
-            mu = s * mu
-        self.x = x
-        F = stance.fixed_forces()
-        forces = []                                         # every contact's force (symbolic)
-        k = 0
-        for i in range(n):
-            if i in free:
-                forces.append(G[3 * k:3 * k + 3])
-                k += 1
-            else:
-                forces.append(ca.DM(F[i]))
-        tot_f = sum(forces[1:], forces[0]) + W[:3]
-        tot_m = W[3:]
-        for i in range(n):
-            tot_m = tot_m + ca.cross(P[i, :].T, forces[i])
-        eq = [tot_f, tot_m]
-        rows, kinds = [], []                                # g ≤ 0, with (family, contact)
-        R = stance.frames
-        sq2 = math.sqrt(2.0)
-        for k, i in enumerate(free):
-            c = stance.contacts[i]
-            f = forces[i]
-            t1, t2, nn = (ca.DM(R[i][:, a]) for a in range(3))
-            fn, ft1, ft2 = ca.dot(nn, f), ca.dot(t1, f), ca.dot(t2, f)
-            if "friction" in enforces and friction in ("pyramid", "outer_pyramid"):
-                cf = mu[i] / sq2 if friction == "pyramid" else mu[i]
-                for v in (ft1 - cf * fn, -ft1 - cf * fn, ft2 - cf * fn, -ft2 - cf * fn):
-                    rows.append(v + s if self.margin else v)
-                    kinds.append(("friction", c.name or f"c{i}", "linear"))
-            elif "friction" in enforces and friction == "cone":
-                rows.append(ca.sqrt(ft1 ** 2 + ft2 ** 2) - mu[i] * fn)
-                kinds.append(("friction", c.name or f"c{i}", "cone"))
-            if "normal_min" in enforces and math.isfinite(c.fz_min):
-                rows.append(lo[i] - fn)
-                kinds.append(("normal_min", c.name or f"c{i}", "linear"))
-            if "normal_max" in enforces and math.isfinite(c.fz_max):
-                rows.append(fn - hi[i])
-                kinds.append(("normal_max", c.name or f"c{i}", "linear"))
-            if "torque" in enforces and c.torque_map is not None and c.tau_max is not None:
-                for j in range(c.torque_map.shape[0]):
-                    if math.isfinite(c.tau_max[j]):
-                        tau = ca.dot(ca.DM(c.torque_map[j]), f)
-                        for v in (tau - c.tau_max[j], -tau - c.tau_max[j]):
-                            rows.append(v)
-                            kinds.append(("torque", c.name or f"c{i}", "linear"))
-        if self.margin:
-            rows.append(-s)
-            kinds.append(("margin", "", "linear"))
-            self.f = -s
-        elif self.threshold:
-            self.f = s
+    x: Any
+    f: Any
+    eq: Any
+    rows: Any
+    kinds: list
+    free: list
+    theta: dict
+    theta_vec: Any
+    value: str = "objective"
+    apex: str | None = None
+    #: {parameter: why} — parameters with respect to which the answer has no derivative here
+    #: (e.g. a discrete choice that a change of the load switches); asking for one raises
+    not_wrt: dict = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return len(self.free)
+
+    @property
+    def margin(self) -> bool:
+        return self.value == "margin"
+
+    @property
+    def threshold(self) -> bool:
+        return self.value == "threshold"
+
+
+def shared_forces(stance, G, theta):
+    """Every contact's force as a CasADi column (free ones the slices of ``G``, fixed ones
+    constants) and the equilibrium rows A(P) G + W (6) of θ = ``theta`` — docs/conventions.md."""
+    import casadi as ca
+
+    F = stance.fixed_forces()
+    forces, k = [], 0
+    for i in range(stance.n):
+        if i in stance.free:
+            forces.append(G[3 * k:3 * k + 3])
+            k += 1
         else:
-            from .objective import quadratic_objective
+            forces.append(ca.DM(F[i]))
+    W, P = theta["load"], theta["positions"]
+    tot_f = sum(forces[1:], forces[0]) + W[:3]
+    tot_m = W[3:]
+    for i in range(stance.n):
+        tot_m = tot_m + ca.cross(P[i, :].T, forces[i])
+    return forces, ca.vertcat(tot_f, tot_m)
 
-            Q, p, _ = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p")})
-            Gall = ca.vertcat(*forces)
-            self.f = 0.5 * ca.dot(Gall, ca.mtimes(ca.DM(Q), Gall)) + ca.dot(ca.DM(p), Gall)
-        self.eq = ca.vertcat(*eq)
-        self.rows = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-        self.kinds = kinds
+
+def bound_rows(stance, forces, theta, enforces, normal=None):
+    """The normal-bound and torque-limit rows (≤ 0) of the free contacts, with their kinds:
+    fz_min − n·f, n·f − fz_max (finite bounds), ±τ_j − τ_max,j (finite limits).  ``normal``:
+    a function (i, f) → the normal force expression (default n_i·f)."""
+    import casadi as ca
+
+    lo, hi = theta["fz_min"], theta["fz_max"]
+    rows, kinds = [], []
+    for i in stance.free:
+        c = stance.contacts[i]
+        f = forces[i]
+        fn = normal(i, f) if normal else ca.dot(ca.DM(stance.frames[i][:, 2]), f)
+        name = c.name or f"c{i}"
+        if "normal_min" in enforces and math.isfinite(c.fz_min):
+            rows.append(lo[i] - fn)
+            kinds.append(("normal_min", name, "linear"))
+        if "normal_max" in enforces and math.isfinite(c.fz_max):
+            rows.append(fn - hi[i])
+            kinds.append(("normal_max", name, "linear"))
+        if "torque" in enforces and c.torque_map is not None and c.tau_max is not None:
+            for j in range(c.torque_map.shape[0]):
+                if math.isfinite(c.tau_max[j]):
+                    tau = ca.dot(ca.DM(c.torque_map[j]), f)
+                    for v in (tau - c.tau_max[j], -tau - c.tau_max[j]):
+                        rows.append(v)
+                        kinds.append(("torque", name, "linear"))
+    return rows, kinds
+
+
+def quadratic_expression(stance, forces, theta, options):
+    """½GᵀQG + pᵀG + ½w_c‖G − G_prev‖² (:mod:`forcealloc.objective`, options Q, p, w_c) of
+    every contact's force ``forces`` (:func:`shared_forces`), G_prev = θ["previous"]."""
+    import casadi as ca
+
+    from .objective import quadratic_objective
+
+    Q, p, w_c = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p", "w_c")})
+    Gall = ca.vertcat(*forces)
+    out = 0.5 * ca.dot(Gall, ca.mtimes(ca.DM(Q), Gall)) + ca.dot(ca.DM(p), Gall)
+    if w_c:
+        d = Gall - ca.reshape(theta["previous"].T, -1, 1)
+        out = out + 0.5 * w_c * ca.dot(d, d)
+    return out
+
+
+def shared_program(stance, friction: str, objective: str, enforces, options) -> Program:
+    """The shared statement (docs/conventions.md) as a :class:`Program`: equilibrium, the
+    friction model's rows, normal bounds and torque limits; ``objective`` "quadratic"
+    (½GᵀQG + pᵀG, options Q, p), "margin" (max s with every friction row tightened by s) or
+    "threshold" (min λ with every μᵢ scaled by λ)."""
+    import casadi as ca
+
+    theta, theta_vec = symbols(stance.n)
+    free = list(stance.free)
+    margin, threshold = objective == "margin", objective == "threshold"
+    G = ca.SX.sym("G", 3 * len(free))
+    s = ca.SX.sym("s") if (margin or threshold) else None
+    x = ca.vertcat(G, s) if s is not None else G
+    mu = s * theta["mu"] if threshold else theta["mu"]
+    forces, eq = shared_forces(stance, G, theta)
+    rows, kinds = [], []                                # g ≤ 0, with (family, contact)
+    R = stance.frames
+    sq2 = math.sqrt(2.0)
+    for i in free:
+        name = stance.contacts[i].name or f"c{i}"
+        f = forces[i]
+        t1, t2, nn = (ca.DM(R[i][:, a]) for a in range(3))
+        fn, ft1, ft2 = ca.dot(nn, f), ca.dot(t1, f), ca.dot(t2, f)
+        if "friction" in enforces and friction in ("pyramid", "outer_pyramid"):
+            cf = mu[i] / sq2 if friction == "pyramid" else mu[i]
+            for v in (ft1 - cf * fn, -ft1 - cf * fn, ft2 - cf * fn, -ft2 - cf * fn):
+                rows.append(v + s if margin else v)
+                kinds.append(("friction", name, "linear"))
+        elif "friction" in enforces and friction == "cone":
+            rows.append(ca.sqrt(ft1 ** 2 + ft2 ** 2) - mu[i] * fn)
+            kinds.append(("friction", name, "cone"))
+    more, more_kinds = bound_rows(stance, forces, theta, enforces)
+    rows += more
+    kinds += more_kinds
+    if margin:
+        rows.append(-s)
+        kinds.append(("margin", "", "linear"))
+        f_obj = -s
+    elif threshold:
+        f_obj = s
+    else:
+        f_obj = quadratic_expression(stance, forces, theta, options)
+    return Program(x=x, f=f_obj, eq=eq, rows=ca.vertcat(*rows) if rows else ca.SX(0, 1),
+                   kinds=kinds, free=free, theta=theta, theta_vec=theta_vec,
+                   value="margin" if margin else ("threshold" if threshold else "objective"),
+                   apex=friction if "friction" in enforces and friction != "none" else None)
 
 
 def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
@@ -200,12 +277,15 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     wrt:
         Some of :data:`PARAMETERS`.
     solution:
-        The method's :class:`~forcealloc.Solution` at this stance, if already solved.
+        The method's :class:`~forcealloc.Solution` at this stance, if already solved (else
+        it is solved — by the method's fast path where it has one: exact KKT points).
     act_tol, strict_tol:
         A row is active when its slack is below ``act_tol`` σ; an active row's multiplier
         must exceed ``strict_tol`` (scaled) — else :class:`NotDifferentiable`.
     **options:
-        The method's options (``Q``, ``p``).
+        The method's options (for "quadratic" methods ``Q``, ``p``, ``w_c``; for "program"
+        and "formula" methods all of theirs; ``solver_options`` everywhere — it changes the
+        accuracy of the answer differentiated, not the problem).
 
     Examples
     --------
@@ -220,7 +300,6 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     -0.375
     """
     from .registry import get_method
-    from .solve import solve
 
     spec = get_method(method)
     kind = getattr(spec, "differentiable", "")
@@ -231,29 +310,43 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
                             f"{', '.join(ok)}")
     wrt = _wrt(wrt)
-    allowed = {"Q", "p"} if kind != "formula" else set(spec.options) - {"solver_options"}
+    allowed = ({"Q", "p", "w_c"} if kind == "quadratic" else set() if kind == "margin"
+               else set(spec.options)) | {"solver_options"}      # accuracy, not the problem
     unknown = set(options) - allowed
     if unknown:
         raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated "
                            f"({', '.join(sorted(allowed)) or 'none'} are)")
-    sol = solution if solution is not None else solve(stance, method, **options)
+    sol = solution if solution is not None else _answer(stance, method, options)
     if sol.status != "optimal":
         raise NotDifferentiable(f"sensitivity: {spec.name} is {sol.status} at this stance: there is "
                                 "no optimum to differentiate")
     if kind == "formula":
         return _differentiate_formula(stance, spec, sol, wrt, options)
-    st = _Statement(stance, spec.friction, kind, spec.enforced(options), options)
+    if kind == "program":
+        st = spec.symbolic(stance, options)
+    else:
+        st = shared_program(stance, spec.friction, kind, spec.enforced(options), options)
     return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
 
 
-def _symbols(n: int):
-    """The parameter symbols θ and their vector (positions row-major)."""
+def _answer(stance, method, options):
+    """The method's answer at one stance, from its fast path where it has one (its answers are
+    KKT points to ~1e-12, which the active-set detection needs; a declarative solver at its
+    default accuracy may leave an active row 1e-7 σ open) — else :func:`forcealloc.solve`."""
+    from .cycle import solve_cycle
+
+    return solve_cycle([stance], method, continuity="none", **options).solutions[0]
+
+
+def symbols(n: int):
+    """The parameter symbols θ of :data:`PARAMETERS` for n contacts and their vector
+    (positions and tangential forces row-major): what :class:`Program` expressions read."""
     import casadi as ca
 
     theta = {"load": ca.SX.sym("W", 6), "positions": ca.SX.sym("P", n, 3),
              "mu": ca.SX.sym("mu", n), "fz_min": ca.SX.sym("lo", n), "fz_max": ca.SX.sym("hi", n),
-             "tangential": ca.SX.sym("T", n, 2)}
-    vec = ca.vertcat(*[ca.reshape(theta[k].T, -1, 1) if k in ("positions", "tangential")
+             "tangential": ca.SX.sym("T", n, 2), "previous": ca.SX.sym("Gp", n, 3)}
+    vec = ca.vertcat(*[ca.reshape(theta[k].T, -1, 1) if k in ("positions", "tangential", "previous")
                        else theta[k] for k in PARAMETERS])
     return theta, vec
 
@@ -264,11 +357,13 @@ def _values(stance) -> dict[str, np.ndarray]:
             "fz_min": np.array([x.fz_min if math.isfinite(x.fz_min) else 0.0 for x in c]),
             "fz_max": np.array([x.fz_max if math.isfinite(x.fz_max) else 0.0 for x in c]),
             "tangential": (np.zeros((stance.n, 2)) if stance.tangential is None
-                           else np.asarray(stance.tangential, dtype=float))}
+                           else np.asarray(stance.tangential, dtype=float)),
+            "previous": (np.zeros((stance.n, 3)) if stance.previous is None
+                         else np.asarray(stance.previous, dtype=float))}
 
 
 def _split(stance, flat_rows: np.ndarray, lead: tuple, wrt) -> dict[str, np.ndarray]:
-    """Columns of a Jacobian over θ (:func:`_symbols` order) → {name: lead + θ.shape}."""
+    """Columns of a Jacobian over θ (:func:`symbols` order) → {name: lead + θ.shape}."""
     vals = _values(stance)
     out, o = {}, 0
     for k in PARAMETERS:
@@ -285,8 +380,8 @@ def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
     checked to give the method's answer at θ, differentiated exactly."""
     import casadi as ca
 
-    theta, vec = _symbols(stance.n)
-    forces, objective = spec.symbolic(stance, theta, options)
+    theta, vec = symbols(stance.n)
+    forces, objective, *note = spec.symbolic(stance, theta, options)
     vals = _values(stance)
     th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
     f = ca.Function("formula", [vec], [forces, ca.jacobian(forces, vec), objective,
@@ -300,13 +395,23 @@ def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
         raise NotDifferentiable(f"sensitivity: {spec.name}'s formula is not differentiable here "
                                 "(a foot with no tangential force, collinear feet)")
     n = stance.n
+    note = note[0] if note else ""
+    if not np.all(np.isfinite(g)):
+        note = (note + "; " if note else "") + (f"{spec.name}'s objective is not differentiable here (e.g. a ratio √(k_x²+k_y²) "
+                "at k = 0): its gradient is NaN; the forces' derivatives stand")
+        g = np.full(g.shape, np.nan)
     return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
                        derivatives=_split(stance, J, (n, 3), wrt),
-                       value_gradient=_split(stance, g.reshape(-1), (), wrt))
+                       value_gradient=_split(stance, g.reshape(-1), (), wrt), note=note)
 
 
-def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
-    ca = st.ca
+def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
+    import casadi as ca
+
+    refused = [w for w in wrt if w in st.not_wrt]
+    if refused:
+        raise NotDifferentiable(f"sensitivity: no derivative with respect to {refused[0]!r} here: "
+                                f"{st.not_wrt[refused[0]]}")
     sigma = stance.scale()
     theta = st.theta_vec
     vals = _values(stance)
@@ -321,13 +426,14 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     rv = rv.reshape(-1)
     grad = np.asarray(gr_f(x0, th0)).reshape(-1)
     if np.abs(ev).max(initial=0.0) > 1e-6 * sigma:
-        raise NotDifferentiable("sensitivity: the answer does not balance the load to 1e-6 σ")
+        raise NotDifferentiable("sensitivity: the answer does not satisfy the method's equality rows "
+                                "(equilibrium) to 1e-6 σ")
     active = np.flatnonzero(rv >= -act_tol * sigma)
     # a foot with no force sits at the apex of its friction cone (or pyramid), where the rows
     # are not smooth (or outnumber its force): there it stays f = 0 — three equality rows —
     # when its multiplier lies strictly inside the dual cone (checked below)
     apex = []
-    for k, i in enumerate(st.free):
+    for k, i in enumerate(st.free if st.apex else ()):
         if np.linalg.norm(np.asarray(sol.forces)[i]) <= act_tol * sigma and any(
                 st.kinds[j][0] == "friction" and st.kinds[j][1] == stance.names[i] for j in active):
             apex.append((k, i))
@@ -337,6 +443,9 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     for a, (k, _) in enumerate(apex):
         Ja[3 * a:3 * a + 3, 3 * k:3 * k + 3] = np.eye(3)
     J = np.vstack([Je, Ja, Jr[active]]) if active.size else np.vstack([Je, Ja])
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(grad))):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
+                                "(an active row or the objective has no gradient here)")
     # multipliers from stationarity ∇f + Jᵀν = 0 (least squares), checked
     nu, *_ = np.linalg.lstsq(J.T, -grad, rcond=None)
     res = np.abs(J.T @ nu + grad).max(initial=0.0)
@@ -356,10 +465,10 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
     for a, (k, i) in enumerate(apex):              # −ν ∈ int K*: the foot stays unloaded
         y = stance.frames[i].T @ (-nu[Je.shape[0] + 3 * a:Je.shape[0] + 3 * a + 3])
         lam = sol.objective if st.threshold else 1.0
-        if spec.friction == "cone":
+        if st.apex == "cone":
             room = y[2] - lam * stance.mu[i] * math.hypot(y[0], y[1])
         else:
-            c = lam * stance.mu[i] / (math.sqrt(2.0) if spec.friction == "pyramid" else 1.0)
+            c = lam * stance.mu[i] / (math.sqrt(2.0) if st.apex == "pyramid" else 1.0)
             room = y[2] - c * (abs(y[0]) + abs(y[1]))
         if not room > strict_tol * scale:
             raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no force and "
@@ -383,6 +492,9 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
                       [ca.hessian(L, st.x)[0], ca.jacobian(gx, theta), ca.jacobian(g_act, theta),
                        ca.gradient(L, theta)])
     H, Lxt, Gt, Lt = (np.asarray(a) for a in kkt(x0, th0, nu))
+    if not all(np.all(np.isfinite(a)) for a in (H, Lxt, Gt, Lt)):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
+                                "(a norm at zero: a foot with no tangential force?)")
     nx = len(x0)
     K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
     rhs = -np.vstack([Lxt, Gt])
@@ -404,6 +516,19 @@ def _differentiate(st: _Statement, stance, spec, sol, wrt, act_tol, strict_tol) 
         D = np.zeros((stance.n, 3, dx.shape[1]))
         D[st.free] = dx[:3 * st.m].reshape(st.m, 3, -1)
         derivs = _split(stance, D, (stance.n, 3), wrt)
+    # an unloaded foot whose lower normal bound is 0 sits where raising the bound makes it
+    # take load and lowering it changes nothing: that column is one-sided — NaN, said
+    kinked = [i for _, i in apex if math.isfinite(stance.contacts[i].fz_min)
+              and abs(stance.contacts[i].fz_min) <= act_tol * sigma]
+    if kinked:
+        for i in kinked:
+            if derivs is not None and "fz_min" in derivs:
+                derivs["fz_min"][..., i] = np.nan
+            if "fz_min" in out_val:
+                out_val["fz_min"][i] = np.nan
+        note = (note + "; " if note else "") + (
+            f"∂/∂fz_min of {', '.join(stance.names[i] for i in kinked)} is NaN: an unloaded foot "
+            "with fz_min = 0 takes load when the bound rises and not when it falls (one-sided only)")
     act_list = [("apex", stance.names[i], math.nan) for _, i in apex]
     act_list += [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
     return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
@@ -486,15 +611,18 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
     top = float(flat.max())
     tied = np.argwhere(flat >= top - tie_rtol * max(1.0, abs(top)))
     rest = np.where(flat >= top - tie_rtol * max(1.0, abs(top)), -np.inf, flat)
-    stances = cycle.stances if hasattr(cycle, "stances") else list(cycle)
+    solved = _Solved(cycle, cs, method, options)
+    if gait is not None and solved.chained:
+        wrt = tuple(sorted(set(wrt) | {"previous"}, key=PARAMETERS.index))
     terms = []
     for k, leg in tied:
-        st = stances[k]
+        st = solved.stances[k]
         i = list(np.flatnonzero(cs.support[k])).index(leg)
-        sens = sensitivity(st, method, wrt=wrt, solution=cs.solutions[k], **options)
+        sens = sensitivity(st, method, wrt=wrt, solution=cs.solutions[k], **solved.options[k])
         _, dr = _ratio_gradient(st, sens.forces, i)
-        terms.append((int(k), st, {name: np.tensordot(dr, sens[name][i], axes=(0, 0)) for name in wrt}))
-    k0, st0, grads0 = terms[0]
+        grads = {name: np.tensordot(dr, sens[name][i], axes=(0, 0)) for name in wrt}
+        terms.append((int(k), st, grads, int(leg), dr))
+    k0, st0, grads0 = terms[0][:3]
     if len(terms) > 1 and gait is None:
         raise NotDifferentiable(f"required_mu_gradient: the largest friction ratio {top:.6g} is attained "
                                 f"at {len(terms)} (sample, foot) pairs: it has no gradient with respect "
@@ -503,9 +631,136 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
                              contact=st0.names[list(np.flatnonzero(cs.support[k0])).index(tied[0][1])],
                              stance=grads0 if len(terms) == 1 else {}, runner_up=float(rest.max()))
     if gait is not None:
-        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}), terms, step, top,
+        if solved.chained:
+            fns = solved.chain_terms(terms, wrt)
+        else:
+            solved.refuse_blend([t[0] for t in terms])
+            fns = [_stance_term(k, grads) for k, _, grads, _, _ in terms]
+        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}), fns, step, top,
                                                subgradient=on_tie == "subgradient")
     return out
+
+
+def _dtheta(plus, minus, k, h) -> dict[str, np.ndarray]:
+    """Central differences of sample k's load, positions and prescribed tangential forces
+    between two gait cycles (the generator at p ± h)."""
+    sp, sm = plus.stances[k], minus.stances[k]
+    out = {"load": (sp.wrench - sm.wrench) / (2 * h),
+           "positions": (sp.positions - sm.positions) / (2 * h)}
+    if sp.tangential is not None:
+        out["tangential"] = (np.asarray(sp.tangential) - np.asarray(sm.tangential)) / (2 * h)
+    return out
+
+
+def _contract(grads, dth) -> float | np.ndarray:
+    """Σ over θ of (gradient · dθ): the gradient's leading axes kept."""
+    total = 0.0
+    for name, d in dth.items():
+        if name in grads:
+            g = np.asarray(grads[name])
+            total = total + np.tensordot(g, d, axes=d.ndim)
+    return total
+
+
+def _stance_term(k, grads):
+    """A tied ratio's derivative along a gait parameter: its stance gradient · dθ_k."""
+    return lambda plus, minus, h: float(_contract(grads, _dtheta(plus, minus, k, h)))
+
+
+class _Solved:
+    """The stances of a solved cycle as :func:`forcealloc.solve_cycle` solved them: Chen's
+    δ blend's imposed force as a fixed contact, and — for a chained cycle — ``Stance.previous``
+    by solve_cycle's chain rule (the first sample reads its own answer without the continuity
+    options; a later one the previous sample's forces, legs not in contact zero)."""
+
+    def __init__(self, cycle, cs, method, options):
+        from .gaits import GaitCycle
+        from .registry import get_method
+
+        self.spec = get_method(method)
+        self.cs, self.method, self.base = cs, method, dict(options)
+        stances = list(cycle.stances) if isinstance(cycle, GaitCycle) else list(cycle)
+        legs = list(cs.legs)
+        self.blend = dict(cs.extras.get("blend", {}))
+        out = []
+        for k, s in enumerate(stances[:len(cs.status)]):
+            if k in self.blend:
+                leg, f = self.blend[k]
+                if np.all(np.isfinite(f)):
+                    on = list(np.flatnonzero(cs.support[k]))
+                    s = s.replace(fixed={on.index(legs.index(leg)): np.asarray(f)})
+            out.append(s)
+        self.chained = "previous" in cs.continuity
+        self.options = [dict(options)] * len(out)
+        self.first = None
+        if self.chained:
+            from .solve import solve
+
+            unchained = self.spec.unchained(options)
+            self.first = (out[0], unchained, solve(out[0], method, **unchained))
+            for k in range(len(out)):
+                if k == 0:
+                    f0 = self.first[2]
+                    prev = np.nan_to_num(f0.forces) if f0.status == "optimal" else np.zeros((out[0].n, 3))
+                else:
+                    j = k - 1 if cs.status[k - 1] == "optimal" else k - 2
+                    on = np.flatnonzero(cs.support[k])
+                    prev = np.nan_to_num(cs.forces[j][on]) if j >= 0 else np.zeros((len(on), 3))
+                out[k] = out[k].replace(previous=prev)
+        self.stances = out
+
+    def refuse_blend(self, samples):
+        hit = sorted(set(samples) & set(self.blend))
+        if hit:
+            raise NotApplicable(f"gait derivative: sample {hit[0]} carries Chen's δ blend, whose imposed "
+                                "force is the answer at another stance (the blend target): the chain "
+                                "rule through it is not implemented here; solve the cycle with "
+                                "continuity='none' (or 'previous') to differentiate it")
+
+    def chain_terms(self, terms, wrt):
+        """Derivative functions of the tied ratios of a chained cycle: forward-mode through the
+        chain, dG_k = ∂G_k/∂θ_k · dθ_k + ∂G_k/∂G_prev · dG_{k−1} (module docstring), from
+        the first sample (itself chained to its own unchained answer)."""
+        kmax = max(t[0] for t in terms)
+        self.refuse_blend(range(kmax + 1))
+        cs = self.cs
+        bad = [k for k in range(kmax + 1) if cs.status[k] != "optimal"]
+        if bad:
+            raise NotDifferentiable(f"gait derivative: sample {bad[0]} of the chain is {cs.status[bad[0]]}: "
+                                    "the chain from it to the arg-max has no derivative")
+        names = tuple(sorted(set(wrt) | {"load", "positions", "tangential", "previous"},
+                             key=PARAMETERS.index))
+        s0, opt0, sol0 = self.first
+        sens0 = sensitivity(s0, self.method, wrt=names, solution=sol0, **opt0)
+        sens = [sensitivity(self.stances[k], self.method, wrt=names, solution=cs.solutions[k],
+                            **self.options[k]) for k in range(kmax + 1)]
+        L = cs.support.shape[1]
+        memo = {}
+
+        def forward(plus, minus, h):
+            key = (id(plus), id(minus))
+            if key in memo:
+                return memo[key]
+            dG, last = [], None
+            for k in range(kmax + 1):
+                dth = _dtheta(plus, minus, k, h)
+                on = np.flatnonzero(cs.support[k])
+                if k == 0:
+                    dprev = np.asarray(_contract(sens0.derivatives, dth))
+                else:                                   # every sample up to kmax is optimal
+                    dprev = last[on]
+                d = np.asarray(_contract(sens[k].derivatives, dth)) + np.tensordot(
+                    sens[k]["previous"], dprev, axes=2)
+                full = np.zeros((L, 3))
+                full[on] = d
+                dG.append(full)
+                last = full
+            memo.clear()
+            memo[key] = dG
+            return dG
+
+        return [(lambda plus, minus, h, k=k, leg=leg, dr=dr: float(dr @ forward(plus, minus, h)[k][leg]))
+                for k, _, _, leg, dr in terms]
 
 
 def _min_norm_hull(terms: list[dict[str, float]]) -> dict[str, float]:
@@ -575,7 +830,7 @@ def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
         s, r = stances[k], reqs[k]
         # every foot's μ equal (walkable μ puts the ground's μ under every foot): λ* = μ*/μ
         s1 = s.with_mu(1.0)
-        st = _Statement(s1, spec.friction, "threshold", spec.enforced(options), options)
+        st = shared_program(s1, spec.friction, "threshold", spec.enforced(options), options)
         d = _differentiate(st, s1, spec, _Threshold(np.asarray(r.forces), r.mu), wrt, act_tol,
                            strict_tol)
         terms.append((int(k), s, d.value_gradient))
@@ -586,37 +841,30 @@ def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
     out = RequiredMuGradient(method=spec.name, required_mu=top, sample=k0, contact="",
                              stance=g0 if len(terms) == 1 else {}, runner_up=runner)
     if gait is not None:
-        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}), terms, step, top)
+        out.gait, out.gait_terms = _gait_chain(gait, dict(gait_params or {}),
+                                               [_stance_term(k, g) for k, _, g in terms], step, top)
     return out
 
 
-def _gait_chain(gait, params, terms, step, top, subgradient=False):
-    """d(metric)/d(gait parameter) through the active sample(s) (their stance gradients
-    ``terms`` [(sample, stance, {θ: gradient})]), the gait differentiated by central
-    differences: (derivatives, per-term derivatives when tied).  Tied terms must agree —
-    or, with ``subgradient``, the min-norm element of their hull is returned."""
-    out, per = {}, [dict() for _ in terms]
+def _gait_chain(gait, params, fns, step, top, subgradient=False):
+    """d(metric)/d(gait parameter) through the active sample(s): ``fns`` gives each tied
+    term's derivative along a parameter from the cycles at p ± h (central differences of the
+    generator).  Tied terms must agree — or, with ``subgradient``, the min-norm element of
+    their hull is returned.  (derivatives, per-term derivatives when tied)."""
+    out, per = {}, [dict() for _ in fns]
     kink = False
     for name, value in params.items():
         h = step * max(1.0, abs(float(value)))
         plus, minus = gait(**{**params, name: value + h}), gait(**{**params, name: value - h})
-        vals = []
-        for k, _, grads in terms:
-            sp, sm = plus.stances[k], minus.stances[k]
-            v = float(grads["load"] @ ((sp.wrench - sm.wrench) / (2 * h))
-                      + np.sum(grads["positions"] * ((sp.positions - sm.positions) / (2 * h))))
-            if sp.tangential is not None and "tangential" in grads:
-                v += float(np.sum(grads["tangential"]
-                                  * ((np.asarray(sp.tangential) - np.asarray(sm.tangential)) / (2 * h))))
-            vals.append(v)
+        vals = [fn(plus, minus, h) for fn in fns]
         for t, v in zip(per, vals):
             t[name] = v
         if max(vals) - min(vals) > 1e-6 * max(1e-9, max(abs(v) for v in vals)):
             if not subgradient:
-                raise NotDifferentiable(f"{len(terms)} (sample, foot) pairs tie at the largest value "
+                raise NotDifferentiable(f"{len(fns)} (sample, foot) pairs tie at the largest value "
                                         f"{top:.6g} and move differently with {name!r}: only one-sided "
                                         "derivatives exist (on_tie='subgradient' gives the "
                                         "steepest-descent direction)")
             kink = True
         out[name] = vals[0]
-    return (_min_norm_hull(per) if kink else out), (per if len(terms) > 1 else [])
+    return (_min_norm_hull(per) if kink else out), (per if len(fns) > 1 else [])

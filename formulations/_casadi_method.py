@@ -8,6 +8,7 @@ batched and chained answers are the same problem's.
 
 from __future__ import annotations
 
+import math
 import time
 from types import SimpleNamespace
 from typing import Any, Callable, Mapping
@@ -128,6 +129,86 @@ class CasadiMethod:
         out.objective[ok] = obj[ok]
         out.certified = f"{name} (KKT conditions checked)"
         return out
+
+    # ------------------------------------------------------------------ derivatives
+
+    def program(self, stance, options):
+        """The method's statement at ``stance`` as a :class:`forcealloc.sensitivity.Program`:
+        the very expressions the solvers see (:func:`._casadi._expressions`), with the
+        parameter blocks that θ moves — free contacts' positions, μ, the reduced load
+        W̃ = W + A_fixed G_fixed, the previous forces, the normal bounds — replaced by θ's
+        symbols and x = G/σ by the physical forces (σ held at its value: every objective
+        here is invariant under the scaling, so the minimiser and σ²·objective do not depend
+        on it).  Rows are multiplied by σ (newtons for the linear ones)."""
+        import casadi as ca
+
+        from forcealloc.sensitivity import Program, shared_forces, symbols
+
+        batch = group([stance])[0]
+        st, w, view = self.statement(options), self.weights(options), self._view(batch)
+        H = self.hessian(batch, options) if self.hessian else None
+        XP, has = _previous(batch)
+        w = dict(w, alpha=w.get("alpha", 0.0) if has[0] else 0.0)
+        P0 = K.pack(view, w, H)[:, 0]
+        lbx, ubx, lbg, ubg = (a[:, 0] for a in K.bounds(view, st))
+        m, torque_row = view.m, tuple(view.torque_row)
+        x, P, xp, f, g = K._expressions(st, m, torque_row)
+        sigma = float(batch.sigma[0])
+        free = list(stance.free)
+        theta, theta_vec = symbols(stance.n)
+        G = ca.SX.sym("G", 3 * m)
+        _, eq_full = shared_forces(stance, G, theta)
+        Wt = ca.substitute(eq_full, G, ca.DM.zeros(3 * m))          # W̃(θ): A G + W̃ at G = 0
+        lay = K._layout(m, len(torque_row))
+        Pe = ca.SX(ca.DM(P0))
+
+        def put(name, expr):
+            s0, n0 = lay[name]
+            Pe[s0:s0 + n0] = expr
+
+        put("p", ca.vertcat(*[theta["positions"][i, :].T for i in free]))
+        put("mu", ca.vertcat(*[theta["mu"][i] for i in free]))
+        put("w", Wt / sigma)
+        prev = (ca.vertcat(*[theta["previous"][i, :].T for i in free]) / sigma if has[0]
+                else ca.DM(XP[0]))
+        gs = ca.substitute([f, g], [x, P, xp], [G / sigma, Pe, prev])
+        f_phys, g_phys = sigma ** 2 * gs[0], gs[1]
+        nf = K.FRICTION_ROWS[st.friction]
+        lo_e, hi_e = [ca.SX(ca.DM(lbg))[j] for j in range(len(lbg))], \
+            [ca.SX(ca.DM(ubg))[j] for j in range(len(ubg))]
+        kind_of = []
+        for k, i in enumerate(free):
+            c = stance.contacts[i]
+            name = c.name or f"c{i}"
+            kind_of += [("friction", name)] * nf + [("normal", name)]
+            j = k * (nf + 1) + nf                                     # the normal row
+            if math.isfinite(c.fz_min) and (st.friction != "cone" or c.fz_min > 0):
+                lo_e[j] = theta["fz_min"][i] / sigma
+            if math.isfinite(c.fz_max):
+                hi_e[j] = theta["fz_max"][i] / sigma
+        kind_of += [("torque", stance.contacts[free[c]].name or f"c{free[c]}") for c in torque_row]
+        if st.equilibrium == "exact":
+            kind_of += [("equilibrium", "")] * 6
+            base = len(lbg) - 6
+            for r in range(6):
+                lo_e[base + r] = hi_e[base + r] = -Wt[r] / sigma
+        eq, rows, kinds = [], [], []
+        for j, (fam, name) in enumerate(kind_of):
+            gj = g_phys[j]
+            if lbg[j] == ubg[j]:
+                eq.append(sigma * (gj - lo_e[j]))
+                continue
+            shape = "cone" if fam == "friction" and st.friction != "outer_pyramid" else "linear"
+            if math.isfinite(lbg[j]):
+                rows.append(sigma * (lo_e[j] - gj))
+                kinds.append(("normal_min" if fam == "normal" else fam, name, shape))
+            if math.isfinite(ubg[j]):
+                rows.append(sigma * (gj - hi_e[j]))
+                kinds.append(("normal_max" if fam == "normal" else fam, name, shape))
+        return Program(x=G, f=f_phys, eq=ca.vertcat(*eq) if eq else ca.SX(0, 1),
+                       rows=ca.vertcat(*rows) if rows else ca.SX(0, 1), kinds=kinds, free=free,
+                       theta=theta, theta_vec=theta_vec,
+                       apex=st.friction if st.friction in ("cone", "outer_pyramid") else None)
 
     # ------------------------------------------------------------------ C code
 

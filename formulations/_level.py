@@ -271,13 +271,15 @@ def batch_lstsq(A, b, clearly_inconsistent):
 
 
 # --- the same decompositions in CasADi symbols (forcealloc.sensitivity) ---------------------
-def symbolic_forces(stance, theta, options, target: bool):
+def symbolic_forces(stance, theta, options, target: bool, parts_only: bool = False):
     """(forces (3n,), objective) of the pseudo-inverse (``target=False``, objective ½‖f_z‖²)
     or target-vector (``target=True``, eqs. 5–6, objective ½‖f_z − p‖²) solution as CasADi
     expressions of θ = ``theta`` (load W (6), positions P (n, 3), prescribed tangential forces
     (n, 2)) — the formulas of
     :func:`pseudo_inverse_normals` / :func:`target_normals` with A⁺ = Aᵀ(AAᵀ)⁻¹ (full rank),
-    for :func:`forcealloc.sensitivity`."""
+    for :func:`forcealloc.sensitivity`.  ``parts_only``: the pieces instead — {"ftx", "fty",
+    "fz" (free feet), "A" (3, m) and "w" of the vertical system A f_z = w, "Wf", "Wm" (the
+    reduced load's force and moment)}."""
     import casadi as ca
 
     W, P = theta["load"], theta["positions"]
@@ -318,6 +320,8 @@ def symbolic_forces(stance, theta, options, target: bool):
     else:
         fz = fz_pi
         objective = 0.5 * ca.sumsqr(fz)
+    if parts_only:
+        return {"ftx": ftx, "fty": fty, "fz": fz, "A": A, "w": w, "Wf": Wf, "Wm": Wm}
     parts, k = [], 0
     for j in range(n):
         if j in free:

@@ -117,10 +117,57 @@ def batch(stance_batch, options):
     return out
 
 
+def symbolic(stance, theta, options):
+    """The closed form in CasADi symbols of θ (load, positions), for
+    :func:`forcealloc.sensitivity`.  The four equations above have rank ≤ 3: with
+    d = (k_x, k_y, 1), k_x·row 2 + k_y·row 3 + row 4 = 0 identically (parallel forces have
+    a moment perpendicular to them), so they are consistent exactly when the reduced load
+    satisfies k_x M̃_x + k_y M̃_y + M̃_z = 0 — the stances where the method is feasible.
+    There the answer is the minimum-norm solution of the first three rows,
+    f_z = M₃ᵀ(M₃M₃ᵀ)⁻¹ r₃ (what the least squares returns), written here; its derivative with
+    respect to the positions is the derivative, and with respect to the load it is the
+    derivative along loads that keep the condition (off it the method is infeasible: there
+    is no two-sided derivative) — ``Sensitivity.note`` says so."""
+    import casadi as ca
+
+    from forcealloc.sensitivity import NotDifferentiable
+
+    free, F = list(stance.free), stance.fixed_forces()
+    W, P = theta["load"], theta["positions"]
+    Wf, Wm = W[:3], W[3:]
+    for j in range(stance.n):
+        if j not in free:
+            Wf = Wf + ca.DM(F[j])
+            Wm = Wm + ca.cross(P[j, :].T, ca.DM(F[j]))
+    kx, ky = Wf[0] / Wf[2], Wf[1] / Wf[2]
+    x, y, z = (ca.vertcat(*[P[i, c] for i in free]) for c in range(3))
+    M3 = ca.vertcat(ca.DM.ones(1, len(free)), (y - z * ky).T, (z * kx - x).T)
+    P0, Wt0 = stance.positions[free], stance.reduced_load()
+    M0 = np.vstack([np.ones(len(free)), P0[:, 1] - P0[:, 2] * Wt0[1] / Wt0[2],
+                    P0[:, 2] * Wt0[0] / Wt0[2] - P0[:, 0]])
+    sv = np.linalg.svd(M0, compute_uv=False)
+    if sv[-1] <= 1e-9 * sv[0]:
+        raise NotDifferentiable(f"sensitivity: {NAME}: the feet are collinear along the load's "
+                                "line of action (the vertical system has rank < 3)")
+    r3 = -ca.vertcat(Wf[2], Wm[0], Wm[1])
+    fz = ca.mtimes(M3.T, ca.solve(ca.mtimes(M3, M3.T), r3))
+    out, k = [], 0
+    for j in range(stance.n):
+        if j in free:
+            out += [kx * fz[k], ky * fz[k], fz[k]]
+            k += 1
+        else:
+            out += [ca.DM(F[j][a]) for a in range(3)]
+    note = ("the load derivative is along loads with k_x M̃_x + k_y M̃_y + M̃_z = 0 (off them "
+            "the method is infeasible)")
+    return ca.vertcat(*out), ca.sqrt(kx ** 2 + ky ** 2), note
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="closed-form", backend="numpy",
     reference="Liu & Wen 1997 (Chen et al. 2000, 'Analytical Method', Fig. 5)",
     friction="none", solve=solve, options={}, level_ground_only=True, min_contacts=3, enforces=(),
     batch=batch, batch_solver="closed-form", confirm_infeasible=None,
+    differentiable="formula", symbolic=symbolic,
     summary="every foot at the global ratio F_t/F_z, normal forces by least squares",
 ))

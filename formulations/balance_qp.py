@@ -129,6 +129,7 @@ SPEC = register(MethodSpec(
     batch=batch, batch_solver="QPOASES", batch_options=("S", "alpha", "eps", "solver_options"),
     batch_chain=batch_chain, previous="always", equilibrium="soft", confirm_infeasible=confirm,
     codegen=codegen,
+    differentiable="program", symbolic=METHOD.program,
     summary="min ‖AG + W‖²_S + α‖G − G_prev‖² + ε‖G‖² in the outer pyramid (soft equilibrium)",
 ))
 

@@ -401,6 +401,49 @@ def _batch_reduced(b, options):
     return out
 
 
+def program(stance, options):
+    """Chen's problem (6)–(19) in the forces, for :func:`forcealloc.sensitivity`: the QP
+    ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) with equilibrium, the ratio rows f_ai = k f_zi
+    (all but the last free foot's, which the force balance implies), the band
+    ±f_bi − μ*ᵢ f_zi ≤ 0 with k = F̃_a/F̃_z and μ*ᵢ = √(μᵢ² − k²) functions of θ, the normal
+    bounds and torque limits.  The tied axis is held: where |k_x| = |k_y| (and ``axis`` is
+    not given) a change of the load switches it, so there is no derivative with respect to
+    the load there (``Program.not_wrt``); the other parameters keep theirs."""
+    import casadi as ca
+
+    from forcealloc.sensitivity import Program, bound_rows, quadratic_expression, shared_forces, symbols
+
+    theta, vec = symbols(stance.n)
+    free = list(stance.free)
+    G = ca.SX.sym("G", 3 * len(free))
+    forces, eq = shared_forces(stance, G, theta)
+    Wt = ca.substitute(eq, G, ca.DM.zeros(G.shape[0]))           # F̃, M̃ as functions of θ
+    W0 = stance.reduced_load()
+    axis = parse_axis(options)
+    not_wrt = {}
+    if axis is None:
+        kx, ky = abs(W0[0] / W0[2]), abs(W0[1] / W0[2])
+        if abs(kx - ky) <= 1e-9 * max(kx, ky, 1e-300):
+            not_wrt["load"] = (f"{NAME}'s tied axis (the larger |k|) switches where |k_x| = |k_y| "
+                               "(a vertical load has k_x = k_y = 0); give axis= to hold it")
+        axis = "y" if ky >= kx else "x"
+    a, b = (0, 1) if axis == "x" else (1, 0)
+    k = Wt[a] / Wt[2]
+    ratio, rows, kinds = [], [], []
+    for j, i in enumerate(free):
+        f = forces[i]
+        name = stance.contacts[i].name or f"c{i}"
+        if j < len(free) - 1:
+            ratio.append(f[a] - k * f[2])
+        mus = ca.sqrt(theta["mu"][i] ** 2 - k ** 2)
+        rows += [f[b] - mus * f[2], -f[b] - mus * f[2]]
+        kinds += [("friction", name, "linear")] * 2
+    more, more_kinds = bound_rows(stance, forces, theta, SPEC.enforced(options), normal=lambda i, f: f[2])
+    return Program(x=G, f=quadratic_expression(stance, forces, theta, options),
+                   eq=ca.vertcat(eq, *ratio), rows=ca.vertcat(*(rows + more)),
+                   kinds=kinds + more_kinds, free=free, theta=theta, theta_vec=vec, not_wrt=not_wrt)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="reduced QP", backend="numpy+cvxpy",
     reference="Chen et al. 2000 eqs. (6)-(28)", friction="cone", solve=solve,
@@ -413,6 +456,7 @@ SPEC = register(MethodSpec(
     level_ground_only=True, min_contacts=3, confirm_infeasible=confirm_infeasible,
     batch=batch, batch_solver="closed-form", batch_options=("axis", "Q", "p", "closed_form"),
     previous="chained", chain_options=("w_c",), batch_couples=("Q", "p"),
+    differentiable="program", symbolic=program,
     summary="f_a = k f_z on the larger-ratio axis, |f_b| <= mu* f_z; equalities eliminated, "
             "closed form when dim x = 1",
 ))

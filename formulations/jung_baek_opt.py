@@ -371,6 +371,51 @@ def batch_chain(groups, support, contact_leg, options):
     return [BatchResult.empty(g, SOLVER) for g in groups] if res is None else res
 
 
+def program(stance, options):
+    """Eqs. (7)–(12) in the forces, for :func:`forcealloc.sensitivity`: the tangential forces
+    and the target f⁺ are the closed forms of ``jung_baek_target`` in θ
+    (:func:`._level.symbolic_forces`), held by equality rows f_t,i = f_t,i(θ) with the vertical
+    system A(θ) f_z = w(θ) (eq. 9: A Δf = 0); (8) with f⁻ = θ["previous"] (or f⁺(θ) without a
+    previous sample); (10) ‖f_t,i(θ)‖ − μᵢ f_zi ≤ 0, (11), and (12) |f_zi − f⁻ᵢ| ≤ ε, where
+    ``epsilon_weight`` makes ε = ε_w |F_z(θ)|."""
+    import casadi as ca
+
+    from forcealloc.sensitivity import Program, symbols
+
+    theta, vec = symbols(stance.n)
+    free = list(stance.free)
+    m = len(free)
+    parts = _level.symbolic_forces(stance, theta, options, target=True, parts_only=True)
+    ftx, fty, fplus, A, w = parts["ftx"], parts["fty"], parts["fz"], parts["A"], parts["w"]
+    G = ca.SX.sym("G", 3 * m)
+    fz = G[2::3]
+    fprev = (ca.vertcat(*[theta["previous"][i, 2] for i in free]) if stance.previous is not None
+             else fplus)
+    mu = ca.vertcat(*[theta["mu"][i] for i in free])
+    ftn = ca.sqrt(ftx ** 2 + fty ** 2)
+    eq = ca.vertcat(G[0::3] - ftx, G[1::3] - fty, ca.mtimes(A, fz) - w)
+    rows, kinds = [], []
+    frac, eps = options.get("epsilon_weight"), parse_epsilon(options, stance)
+    for k, i in enumerate(free):
+        c = stance.contacts[i]
+        name = c.name or f"c{i}"
+        rows.append(ftn[k] - mu[k] * fz[k])
+        kinds.append(("friction", name, "linear"))
+        if math.isfinite(c.fz_min):
+            rows.append(theta["fz_min"][i] - fz[k])
+            kinds.append(("normal_min", name, "linear"))
+        if math.isfinite(c.fz_max):
+            rows.append(fz[k] - theta["fz_max"][i])
+            kinds.append(("normal_max", name, "linear"))
+        if eps is not None:
+            e = float(frac) * ca.fabs(theta["load"][2]) if frac is not None else eps
+            rows += [fz[k] - fprev[k] - e, fprev[k] - fz[k] - e]
+            kinds += [("continuity", name, "linear")] * 2
+    f = ca.sumsqr(fz - fprev) + ca.sumsqr(mu * fz - ftn)
+    return Program(x=G, f=f, eq=eq, rows=ca.vertcat(*rows), kinds=kinds, free=free, theta=theta,
+                   theta_vec=vec)
+
+
 SPEC = register(MethodSpec(
     name=NAME, kind="QP", backend="cvxpy",
     reference="Jung & Baek 2000 eqs. (7)-(12)", friction="cone", solve=solve,
@@ -386,5 +431,6 @@ SPEC = register(MethodSpec(
     batch=batch, batch_chain=batch_chain, batch_solver=SOLVER,
     batch_options=("alpha", "normalize", "epsilon", "epsilon_weight"),
     chain_options=("epsilon", "epsilon_weight"),
+    differentiable="program", symbolic=program,
     summary="Δf in null(A) minimising (8) with no-slip (10), bounds (11), continuity (12)",
 ))

@@ -191,5 +191,6 @@ SPEC = register(MethodSpec(
              "solver_options": "dict of CasADi nlpsol options"},
     batch=batch, batch_solver=_fast.SOLVER, batch_options=("q",),
     codegen=codegen,
+    differentiable="program", symbolic=METHOD.program,
     summary="min Σ τᵢᵀ qᵢ τᵢ (τᵢ = Tᵢ fᵢ) inside the exact friction cone",
 ))

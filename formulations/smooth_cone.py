@@ -211,5 +211,6 @@ SPEC = register(MethodSpec(
     batch_options=("epsilon", "barrier", "barrier_mu", "barrier_delta", "solver_options"),
     soft_options={"barrier": ("friction",)}, confirm_infeasible=confirm,
     codegen=codegen,
+    differentiable="program", symbolic=METHOD.program,
     summary="min ½‖G‖² inside the smooth cone μf_n ≥ sqrt(‖f_t‖² + ε) (or its relaxed barrier)",
 ))

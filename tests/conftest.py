@@ -54,6 +54,54 @@ def random_stance(seed: int, *, n: int | None = None, level: bool | None = None,
     return fa.Stance(contacts=contacts, load=load, fixed=fix, previous=prev)
 
 
+def perturbed(s, name, idx, h):
+    """The stance with parameter ``name`` (of fa.sensitivity.PARAMETERS) moved by h at idx."""
+    if name == "load":
+        v = s.wrench.copy()
+        v[idx] += h
+        return s.replace(load=fa.Wrench(force=v[:3], moment=v[3:]))
+    cs = list(s.contacts)
+    i = idx[0] if isinstance(idx, tuple) else idx
+    c = cs[i]
+    if name == "positions":
+        p = c.position.copy()
+        p[idx[1]] += h
+        cs[i] = c.replace(position=p)
+    elif name == "mu":
+        cs[i] = c.replace(mu=c.mu + h)
+    elif name == "tangential":
+        T = np.array(s.tangential, dtype=float)
+        T[idx] += h
+        return s.replace(tangential=T)
+    elif name == "previous":
+        G = np.array(s.previous, dtype=float)
+        G[idx] += h
+        return s.replace(previous=G)
+    else:
+        cs[i] = c.replace(**{name: getattr(c, name) + h})
+    return s.replace(contacts=tuple(cs))
+
+
+def central_differences(s, method, name, shape, h=1e-5, value=False, richardson=False, **options):
+    """Central differences of ``method``'s forces (or, ``value``, its objective) at stance s
+    with respect to parameter ``name`` of shape ``shape``: (n, 3) + shape (or shape).
+    ``richardson``: (4 D(h/2) − D(h)) / 3, truncation O(h⁴) — for strongly curved optima
+    (several cones active near infeasibility), where O(h²) is not small enough."""
+    if richardson:
+        d1 = central_differences(s, method, name, shape, h, value, **options)
+        d2 = central_differences(s, method, name, shape, h / 2, value, **options)
+        return (4 * d2 - d1) / 3
+    out = np.zeros(shape if value else (s.n, 3) + shape)
+    for idx in np.ndindex(*shape):
+        key = idx if len(idx) > 1 else idx[0]
+        a, b = (fa.solve(perturbed(s, name, key, sgn * h), method, **options)
+                for sgn in (1, -1))
+        assert a.status == b.status == "optimal", "the perturbation left the feasible set"
+        d = (a.objective - b.objective) if value else (a.forces - b.forces)
+        out[idx if value else (slice(None), slice(None)) + idx] = d / (2 * h)
+    return out
+
+
 def four_feet(mu: float = 0.6, z: float = -0.243, **kw) -> list[fa.Contact]:
     """Chen's initial foot positions (legs 1..4)."""
     feet = [(-0.3, 0.2, z), (0.3, 0.2, z), (-0.3, -0.2, z), (0.3, -0.2, z)]

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import forcealloc as fa
 
-from conftest import random_stance
+from conftest import central_differences, perturbed, random_stance
 
 #: The QP's declarative reference, tight (Clarabel's defaults leave ~1e-8 of the forces, which
 #: central differences with h = 1e-5 would amplify to 1e-3).
@@ -26,39 +26,8 @@ TIGHT = {"qp_pyramid": {"solver_options": {"tol_gap_abs": 1e-13, "tol_gap_rel": 
                                            "tol_feas": 1e-13}}}
 
 
-def _perturbed(s, name, idx, h):
-    if name == "load":
-        v = s.wrench.copy()
-        v[idx] += h
-        return s.replace(load=fa.Wrench(force=v[:3], moment=v[3:]))
-    cs = list(s.contacts)
-    i = idx[0] if isinstance(idx, tuple) else idx
-    c = cs[i]
-    if name == "positions":
-        p = c.position.copy()
-        p[idx[1]] += h
-        cs[i] = c.replace(position=p)
-    elif name == "mu":
-        cs[i] = c.replace(mu=c.mu + h)
-    elif name == "tangential":
-        T = np.array(s.tangential, dtype=float)
-        T[idx] += h
-        return s.replace(tangential=T)
-    else:
-        cs[i] = c.replace(**{name: getattr(c, name) + h})
-    return s.replace(contacts=tuple(cs))
-
-
 def _fd(s, method, name, shape, h=1e-5, value=False):
-    out = np.zeros(shape if value else (s.n, 3) + shape)
-    for idx in np.ndindex(*shape):
-        key = idx if len(idx) > 1 else idx[0]
-        a, b = (fa.solve(_perturbed(s, name, key, sgn * h), method, **TIGHT.get(method, {}))
-                for sgn in (1, -1))
-        assert a.status == b.status == "optimal", "the perturbation left the feasible set"
-        d = (a.objective - b.objective) if value else (a.forces - b.forces)
-        out[idx if value else (slice(None), slice(None)) + idx] = d / (2 * h)
-    return out
+    return central_differences(s, method, name, shape, h=h, value=value, **TIGHT.get(method, {}))
 
 
 def _agree(ana, num, scale):
@@ -150,12 +119,10 @@ def test_the_lp_gives_its_value_and_says_when_its_forces_have_no_derivative():
 
 def test_refusals_say_why():
     s = random_stance(3, n=4)
-    with pytest.raises(fa.NotApplicable, match="available for"):
-        fa.sensitivity(s, "chen_reduced_qp")
     with pytest.raises(fa.ProblemError, match="wrt"):
         fa.sensitivity(s, "qp_pyramid", wrt="stiffness")
     with pytest.raises(fa.ProblemError, match="not differentiated"):
-        fa.sensitivity(s, "qp_pyramid", w_c=0.3)
+        fa.sensitivity(s, "lp_pyramid", Q=2.0)
     low = s.with_mu(0.01)
     with pytest.raises(fa.NotDifferentiable, match="infeasible"):
         fa.sensitivity(low, "socp_cone")
@@ -197,7 +164,7 @@ def test_required_mu_gradient_wrt_the_active_samples_stance():
         for j in range(n):
             vals = []
             for s in (1, -1):
-                st2 = stances[:k] + [_perturbed(stances[k], name, j, s * 1e-4)] + stances[k + 1:]
+                st2 = stances[:k] + [perturbed(stances[k], name, j, s * 1e-4)] + stances[k + 1:]
                 vals.append(fa.solve_cycle(st2, "socp_cone", continuity="none").required_mu)
             num[j] = (vals[0] - vals[1]) / 2e-4
         np.testing.assert_allclose(g.stance[name], num, atol=1e-5 * max(1.0, np.abs(num).max()))
