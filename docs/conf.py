@@ -142,7 +142,7 @@ def _generate() -> None:
     (gen / "reproduce").mkdir()
     for f in [rep / "REPORT.md", *sorted(rep.glob("*.png"))]:
         shutil.copy(f, gen / "reproduce" / f.name)
-    for f in ("SOLVE_TIME.md", "PEERS.md", "CASADI.md"):
+    for f in ("SOLVE_TIME.md", "PEERS.md", "CASADI.md", "GRADIENTS.md"):
         shutil.copy(ROOT / "benchmarks" / "results" / f, gen / f)
     shutil.copy(ROOT / "CHANGELOG.md", gen / "CHANGELOG.md")
     _api_pages(gen)
@@ -150,7 +150,8 @@ def _generate() -> None:
 
 #: The public sub-namespaces of ``forcealloc`` documented name by name (their ``__all__``).
 API_MODULES = ("forcealloc.robots", "forcealloc.gaits", "forcealloc.examples",
-               "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot", "forcealloc.jax")
+               "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot", "forcealloc.jax",
+               "forcealloc.sensitivity")
 
 
 def _api_pages(gen: Path) -> None:

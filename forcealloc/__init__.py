@@ -28,8 +28,8 @@ from .cycle import CycleSolution, solve_cycle
 from .metrics import compare, cycle_metrics, walkable_mu
 from .sweep import sweep
 from .codegen import codegen
-from .sensitivity import (NotDifferentiable, RequiredMuGradient, Sensitivity, required_mu_gradient,
-                          sensitivity, walkable_mu_gradient)
+from .sensitivity import (CycleSensitivity, NotDifferentiable, RequiredMuGradient, Sensitivity,
+                          cycle_sensitivity, required_mu_gradient, sensitivity, walkable_mu_gradient)
 from . import examples, gaits, plot, robots  # noqa: E402
 
 __version__ = "0.1.0.dev0"
@@ -42,6 +42,7 @@ __all__ = [
     "NoSolutionFound", "__version__", "GaitCycle", "CycleSolution", "solve_cycle", "gaits",
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
     "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable", "required_mu_gradient",
+    "cycle_sensitivity", "CycleSensitivity",
     "RequiredMuGradient", "walkable_mu_gradient",
 ]
 

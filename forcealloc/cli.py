@@ -154,6 +154,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         df = casadi_methods.run(repeats=min(args.repeats, 5))
         for f in casadi_methods.write(df, args.out):
             print("wrote", f)
+        from forcealloc.benchmarks import gradients
+
+        print("time per stance of the derivatives (fa.cycle_sensitivity), batched vs symbolic vs "
+              "central differences:")
+        df = gradients.run(repeats=min(args.repeats, 3))
+        for f in gradients.write(df, args.out):
+            print("wrote", f)
     return 0
 
 

@@ -52,7 +52,8 @@ import numpy as np
 from .errors import ForceAllocError, NotApplicable, ProblemError
 
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
-           "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient"]
+           "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient",
+           "cycle_sensitivity", "CycleSensitivity", "Program"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
 #: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — prescribed tangential forces
@@ -423,8 +424,61 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     gr_f = ca.Function("grad", [st.x, theta], [ca.gradient(st.f, st.x)])
     rv, Jr = (np.asarray(a) for a in rows_f(x0, th0))
     ev, Je = (np.asarray(a) for a in eq_f(x0, th0))
-    rv = rv.reshape(-1)
     grad = np.asarray(gr_f(x0, th0)).reshape(-1)
+    point = _kkt_point(stance, st.free, st.kinds, st.apex, sol.objective if st.threshold else 1.0,
+                       np.asarray(sol.forces), rv.reshape(-1), Jr, ev.reshape(-1), Je, grad,
+                       act_tol, strict_tol, spec.name)
+    # the KKT system of the active set and its θ-derivatives (exact, CasADi)
+    nu_s = ca.SX.sym("nu", point.J.shape[0])
+    parts = [st.eq] + [st.x[3 * k:3 * k + 3] for k, _ in point.apex]
+    if point.active.size:
+        parts.append(st.rows[list(point.active)])
+    g_act = ca.vertcat(*parts)
+    L = st.f + ca.dot(nu_s, g_act)
+    gx = ca.gradient(L, st.x)
+    kkt = ca.Function("kkt", [st.x, theta, nu_s],
+                      [ca.hessian(L, st.x)[0], ca.jacobian(gx, theta), ca.jacobian(g_act, theta),
+                       ca.gradient(L, theta)])
+    H, Lxt, Gt, Lt = (np.asarray(a) for a in kkt(x0, th0, point.nu))
+    if not all(np.all(np.isfinite(a)) for a in (H, Lxt, Gt, Lt)):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
+                                "(a norm at zero: a foot with no tangential force?)")
+    K, rhs = _kkt_system(H, point.J, Lxt, Gt)
+    # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
+    value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
+    dx = None
+    svk = np.linalg.svd(K, compute_uv=False)
+    if svk[-1] > 1e-12 * svk[0]:
+        dx = np.linalg.solve(K, rhs)[:len(x0)]
+    elif not st.margin:
+        raise NotDifferentiable("sensitivity: " + _NOT_UNIQUE)
+    return _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol)
+
+
+_NOT_UNIQUE = ("the optimum is not unique here (the KKT matrix of the active set is singular): only "
+               "the optimal value is differentiable")
+
+
+@dataclass
+class _Point:
+    """The active set at an answer: ``active`` inequality rows, ``apex`` [(slot, contact)]
+    feet held at f = 0, the active Jacobian ``J`` (equalities, apex rows, active rows), the
+    multipliers ``nu`` (in that order) and the active rows' multipliers ``mult``."""
+
+    active: np.ndarray
+    apex: list
+    J: np.ndarray
+    nu: np.ndarray
+    mult: np.ndarray
+
+
+def _kkt_point(stance, free, kinds, apex_model, lam, forces, rv, Jr, ev, Je, grad, act_tol,
+               strict_tol, name) -> _Point:
+    """The active set, its multipliers (least squares on stationarity ∇f + Jᵀν = 0) and the
+    conditions of the implicit-function theorem, checked (module docstring): equalities hold,
+    stationarity holds, LICQ, strict complementarity, an unloaded foot's multiplier strictly
+    inside the dual cone.  ``rv`` (rows ≤ 0) and ``Jr`` over the program's variables."""
+    sigma = stance.scale()
     if np.abs(ev).max(initial=0.0) > 1e-6 * sigma:
         raise NotDifferentiable("sensitivity: the answer does not satisfy the method's equality rows "
                                 "(equilibrium) to 1e-6 σ")
@@ -433,20 +487,20 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     # are not smooth (or outnumber its force): there it stays f = 0 — three equality rows —
     # when its multiplier lies strictly inside the dual cone (checked below)
     apex = []
-    for k, i in enumerate(st.free if st.apex else ()):
-        if np.linalg.norm(np.asarray(sol.forces)[i]) <= act_tol * sigma and any(
-                st.kinds[j][0] == "friction" and st.kinds[j][1] == stance.names[i] for j in active):
+    for k, i in enumerate(free if apex_model else ()):
+        if np.linalg.norm(forces[i]) <= act_tol * sigma and any(
+                kinds[j][0] == "friction" and kinds[j][1] == stance.names[i] for j in active):
             apex.append((k, i))
     apex_names = {stance.names[i] for _, i in apex}
-    active = np.array([j for j in active if st.kinds[j][1] not in apex_names], dtype=int)
-    Ja = np.zeros((3 * len(apex), len(x0)))
+    active = np.array([j for j in active if kinds[j][1] not in apex_names], dtype=int)
+    nx = Je.shape[1]
+    Ja = np.zeros((3 * len(apex), nx))
     for a, (k, _) in enumerate(apex):
         Ja[3 * a:3 * a + 3, 3 * k:3 * k + 3] = np.eye(3)
     J = np.vstack([Je, Ja, Jr[active]]) if active.size else np.vstack([Je, Ja])
     if not (np.all(np.isfinite(J)) and np.all(np.isfinite(grad))):
-        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
+        raise NotDifferentiable(f"sensitivity: {name}'s problem is not smooth at this answer "
                                 "(an active row or the objective has no gradient here)")
-    # multipliers from stationarity ∇f + Jᵀν = 0 (least squares), checked
     nu, *_ = np.linalg.lstsq(J.T, -grad, rcond=None)
     res = np.abs(J.T @ nu + grad).max(initial=0.0)
     scale = max(1.0, np.abs(grad).max(initial=0.0))
@@ -460,65 +514,49 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     if J.shape[0] > J.shape[1]:
         raise NotDifferentiable("sensitivity: more active rows than unknowns (a degenerate vertex): "
                                 "the multipliers are not unique")
-    n_eq = Je.shape[0] + 3 * len(apex)
-    mult = nu[n_eq:]
+    n_e = Je.shape[0]
     for a, (k, i) in enumerate(apex):              # −ν ∈ int K*: the foot stays unloaded
-        y = stance.frames[i].T @ (-nu[Je.shape[0] + 3 * a:Je.shape[0] + 3 * a + 3])
-        lam = sol.objective if st.threshold else 1.0
-        if st.apex == "cone":
+        y = stance.frames[i].T @ (-nu[n_e + 3 * a:n_e + 3 * a + 3])
+        if apex_model == "cone":
             room = y[2] - lam * stance.mu[i] * math.hypot(y[0], y[1])
         else:
-            c = lam * stance.mu[i] / (math.sqrt(2.0) if st.apex == "pyramid" else 1.0)
+            c = lam * stance.mu[i] / (math.sqrt(2.0) if apex_model == "pyramid" else 1.0)
             room = y[2] - c * (abs(y[0]) + abs(y[1]))
         if not room > strict_tol * scale:
             raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no force and "
                                     "is about to take some (its multiplier is on the dual cone's "
                                     "boundary): the active set changes here")
+    mult = nu[n_e + 3 * len(apex):]
     weak = [j for j, v in zip(active, mult) if v <= strict_tol * scale]
     if weak:
-        fam, who, _ = st.kinds[weak[0]]
+        fam, who, _ = kinds[weak[0]]
         raise NotDifferentiable(f"sensitivity: the {fam} row of {who or 'the margin'} is weakly "
                                 "active (slack and multiplier both ~0): the active set changes here "
                                 "and only one-sided derivatives exist")
-    # the KKT system of the active set and its θ-derivatives (exact, CasADi)
-    nu_s = ca.SX.sym("nu", J.shape[0])
-    parts = [st.eq] + [st.x[3 * k:3 * k + 3] for k, _ in apex]
-    if active.size:
-        parts.append(st.rows[list(active)])
-    g_act = ca.vertcat(*parts)
-    L = st.f + ca.dot(nu_s, g_act)
-    gx = ca.gradient(L, st.x)
-    kkt = ca.Function("kkt", [st.x, theta, nu_s],
-                      [ca.hessian(L, st.x)[0], ca.jacobian(gx, theta), ca.jacobian(g_act, theta),
-                       ca.gradient(L, theta)])
-    H, Lxt, Gt, Lt = (np.asarray(a) for a in kkt(x0, th0, nu))
-    if not all(np.all(np.isfinite(a)) for a in (H, Lxt, Gt, Lt)):
-        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
-                                "(a norm at zero: a foot with no tangential force?)")
-    nx = len(x0)
-    K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
-    rhs = -np.vstack([Lxt, Gt])
-    # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
-    value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
-    derivs = None
-    note = ""
-    svk = np.linalg.svd(K, compute_uv=False)
-    if svk[-1] <= 1e-12 * svk[0]:
-        note = ("the optimum is not unique here (the KKT matrix of the active set is singular): only "
-                "the optimal value is differentiable")
-        if not st.margin:
-            raise NotDifferentiable("sensitivity: " + note)
-    else:
-        dx = np.linalg.solve(K, rhs)[:nx]
-        derivs = {}
+    return _Point(active, apex, J, nu, mult)
+
+
+def _kkt_system(H, J, Lxt, Gt):
+    """K = [[∇²L, Jᵀ], [J, 0]] and the right-hand sides −[∂²L/∂x∂θ; ∂g_act/∂θ]."""
+    r = J.shape[0]
+    return np.block([[H, J.T], [J, np.zeros((r, r))]]), -np.vstack([Lxt, Gt])
+
+
+def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_tol) -> Sensitivity:
+    """The Sensitivity of one answer from the solved KKT system (``dx`` (nx, nθ) or None when
+    the KKT matrix is singular — only the value then)."""
+    sigma = stance.scale()
+    note = "" if dx is not None else _NOT_UNIQUE
     out_val = _split(stance, value_grad, (), wrt)
-    if derivs is not None:
+    derivs = None
+    if dx is not None:
+        m = len(free)
         D = np.zeros((stance.n, 3, dx.shape[1]))
-        D[st.free] = dx[:3 * st.m].reshape(st.m, 3, -1)
+        D[free] = dx[:3 * m].reshape(m, 3, -1)
         derivs = _split(stance, D, (stance.n, 3), wrt)
     # an unloaded foot whose lower normal bound is 0 sits where raising the bound makes it
     # take load and lowering it changes nothing: that column is one-sided — NaN, said
-    kinked = [i for _, i in apex if math.isfinite(stance.contacts[i].fz_min)
+    kinked = [i for _, i in point.apex if math.isfinite(stance.contacts[i].fz_min)
               and abs(stance.contacts[i].fz_min) <= act_tol * sigma]
     if kinked:
         for i in kinked:
@@ -529,10 +567,159 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
         note = (note + "; " if note else "") + (
             f"∂/∂fz_min of {', '.join(stance.names[i] for i in kinked)} is NaN: an unloaded foot "
             "with fz_min = 0 takes load when the bound rises and not when it falls (one-sided only)")
-    act_list = [("apex", stance.names[i], math.nan) for _, i in apex]
-    act_list += [(st.kinds[j][0], st.kinds[j][1], float(v)) for j, v in zip(active, mult)]
-    return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
+    act_list = [("apex", stance.names[i], math.nan) for _, i in point.apex]
+    act_list += [(kinds[j][0], kinds[j][1], float(v)) for j, v in zip(point.active, point.mult)]
+    return Sensitivity(method=method, forces=np.asarray(sol.forces), objective=float(sol.objective),
                        derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
+
+
+# --- a whole cycle -------------------------------------------------------------------------
+
+@dataclass
+class CycleSensitivity:
+    """Derivatives of every sample of a solved cycle (:func:`cycle_sensitivity`), leg-indexed.
+
+    ``derivatives[name]`` has shape (T, L, 3) + the parameter's leg shape — load (6,),
+    positions (L, 3), μ, fz_min, fz_max (L,), tangential (L, 2), previous (L, 3): ∂ of sample
+    k's force at leg l with respect to sample k's own parameters (legs not in contact: 0;
+    samples without a derivative: NaN).  ``value_gradient[name]``: (T,) + leg shape.
+    ``status[k]``: "ok", or why sample k has none (its solve failed, or
+    :class:`NotDifferentiable`'s message); ``backend``: "batch" (closed-form KKT pieces,
+    one batched solve) or "per-sample" (:func:`sensitivity` at each sample).  In a chained
+    cycle the previous sample's forces are a parameter ("previous"): these are the partial
+    derivatives, which :func:`required_mu_gradient` chains."""
+
+    method: str
+    legs: tuple
+    derivatives: dict[str, np.ndarray]
+    value_gradient: dict[str, np.ndarray]
+    status: np.ndarray
+    backend: str
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.derivatives[name]
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(T,) True where the sample has derivatives."""
+        return self.status == "ok"
+
+    def __repr__(self) -> str:
+        return (f"CycleSensitivity({self.method}, {len(self.status)} samples, {int(self.ok.sum())} "
+                f"differentiable, wrt {sorted(self.derivatives)}, backend {self.backend})")
+
+
+_LEG_SHAPE = {"load": lambda L: (6,), "positions": lambda L: (L, 3), "mu": lambda L: (L,),
+              "fz_min": lambda L: (L,), "fz_max": lambda L: (L,), "tangential": lambda L: (L, 2),
+              "previous": lambda L: (L, 3)}
+
+
+def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
+                      solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
+                      backend: str = "auto", **options) -> CycleSensitivity:
+    """Derivatives of every sample of a cycle (a GaitCycle, a list of stances or a
+    StanceBatch) — what :func:`sensitivity` gives one stance, for all of them in one call, at
+    the stances :func:`forcealloc.solve_cycle` solved (Chen's δ blend, chained previous
+    forces).
+
+    ``backend="auto"``: for the methods whose answer is the shared quadratic statement
+    (``differentiable == "quadratic"``: qp_pyramid, socp_cone; without ``w_c``) the KKT
+    pieces are written in closed form (:mod:`forcealloc._sens_batch`) and every sample's
+    system is solved in one batched call — ≈ 0.5 ms per stance, 7–9× faster than the symbolic
+    path and 12–18× faster than central differences through the fast path
+    (benchmarks/results/GRADIENTS.md); other methods go through :func:`sensitivity` sample
+    by sample ("per-sample").  Both give the same numbers (tested).  Deviation: the KKT
+    systems are rebuilt from the answers rather than taken from the fast path's own
+    factorisations, which live inside its compiled kernels and are not handed back.  The active-set rules and refusals are :func:`sensitivity`'s;
+    a sample without a derivative says why in ``status`` instead of raising.
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> cyc = fa.examples.jung_baek_wave(samples=24)
+    >>> d = fa.cycle_sensitivity(cyc, "socp_cone", wrt=("load", "mu"))
+    >>> d["load"].shape, d.backend               # (T, legs, 3, 6)
+    ((24, 6, 3, 6), 'batch')
+    >>> bool(d.ok.all())
+    True
+    """
+    from . import _args
+    from .cycle import solve_cycle
+    from .registry import get_method
+
+    wrt = _wrt(wrt)
+    _args.choice(backend, "backend", ("auto", "batch", "per-sample"))
+    spec = get_method(method)
+    cs = solution if solution is not None else solve_cycle(cycle, method, **options)
+    solved = _Solved(cycle, cs, method, options)
+    Tn, L = cs.support.shape
+    can_batch = spec.differentiable == "quadratic" and not options.get("w_c") and \
+        set(options) <= {"Q", "p", "solver_options"}
+    if backend == "batch" and not can_batch:
+        raise NotApplicable(f"cycle_sensitivity: the batch backend covers the shared quadratic statement "
+                            f"(qp_pyramid, socp_cone without w_c); {spec.name!r} with "
+                            f"{sorted(options) or 'no options'} needs backend='per-sample'")
+    use_batch = can_batch and backend != "per-sample"
+    D = {w: np.full((Tn, L, 3) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
+    V = {w: np.full((Tn,) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
+    status = np.array(["" for _ in range(Tn)], dtype=object)
+    per: list[tuple[int, Sensitivity]] = []
+    systems = []                                  # (k, pieces, point, K, rhs)
+    for k in range(Tn):
+        if cs.status[k] != "optimal":
+            status[k] = f"the sample is {cs.status[k]}"
+            continue
+        st, sol = solved.stances[k], cs.solutions[k]
+        try:
+            if use_batch:
+                from ._sens_batch import SharedPieces
+
+                pc = SharedPieces(st, sol.forces, spec.friction, spec.enforced(options), options)
+                point = _kkt_point(st, pc.free, pc.kinds, spec.friction, 1.0, np.asarray(sol.forces),
+                                   pc.rv, pc.Jr, pc.ev, pc.Je, pc.grad, act_tol, strict_tol, spec.name)
+                H, Lxt, Gt, Lt = pc.kkt(point)
+                K, rhs = _kkt_system(H, point.J, Lxt, Gt)
+                systems.append((k, st, sol, pc, point, K, rhs, Lt))
+            else:
+                per.append((k, sensitivity(st, method, wrt=wrt, solution=sol, act_tol=act_tol,
+                                           strict_tol=strict_tol, **solved.options[k])))
+        except NotDifferentiable as exc:
+            status[k] = str(exc)
+    if systems:                                   # one batched solve, padded to one size
+        N = max(K.shape[0] for *_, K, _, _ in systems)
+        C = max(rhs.shape[1] for *_, rhs, _ in systems)
+        KK = np.tile(np.eye(N), (len(systems), 1, 1))
+        RR = np.zeros((len(systems), N, C))
+        for b, (*_, K, rhs, _) in enumerate(systems):
+            KK[b, :K.shape[0], :K.shape[0]] = K
+            RR[b, :rhs.shape[0], :rhs.shape[1]] = rhs
+        cond = np.linalg.cond(KK)
+        good = cond < 1e12
+        X = np.zeros_like(RR)
+        if good.any():
+            X[good] = np.linalg.solve(KK[good], RR[good])
+        for b, (k, st, sol, pc, point, K, rhs, Lt) in enumerate(systems):
+            if not good[b]:
+                status[k] = "sensitivity: " + _NOT_UNIQUE
+                continue
+            dx = X[b, :3 * pc.m, :rhs.shape[1]]
+            per.append((k, _result(st, spec.name, sol, pc.free, pc.kinds, point, dx, Lt, wrt, act_tol)))
+    for k, sens in per:
+        legs = np.flatnonzero(cs.support[k])
+        for w in wrt:
+            D[w][k] = 0.0
+            V[w][k] = 0.0
+            d, v = sens.derivatives[w], sens.value_gradient[w]
+            if w == "load":
+                D[w][k, legs] = d
+                V[w][k] = v
+            else:
+                idx = (legs, np.arange(3), legs) + ((np.arange(d.shape[3]),) if d.ndim == 4 else ())
+                D[w][k][np.ix_(*idx)] = d
+                V[w][k][legs] = v
+        status[k] = "ok"
+    return CycleSensitivity(method=spec.name, legs=tuple(cs.legs), derivatives=D, value_gradient=V,
+                            status=status, backend="batch" if use_batch else "per-sample")
 
 
 # --- a cycle's required friction: the arg-max rule ----------------------------------------
@@ -674,12 +861,12 @@ class _Solved:
     options; a later one the previous sample's forces, legs not in contact zero)."""
 
     def __init__(self, cycle, cs, method, options):
-        from .gaits import GaitCycle
+        from .cycle import _as_cycle
         from .registry import get_method
 
         self.spec = get_method(method)
         self.cs, self.method, self.base = cs, method, dict(options)
-        stances = list(cycle.stances) if isinstance(cycle, GaitCycle) else list(cycle)
+        stances = list(_as_cycle(cycle)[0])
         legs = list(cs.legs)
         self.blend = dict(cs.extras.get("blend", {}))
         out = []

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import forcealloc as fa
 from forcealloc.sensitivity import _Solved
 
-from conftest import central_differences, perturbed, random_stance
+from conftest import adversarial_stances, central_differences, perturbed, random_stance
 
 #: Declarative references tightened where the default accuracy would drown central
 #: differences (h = 1e-5 turns 1e-8 of force noise into 1e-3 of derivative).
@@ -264,3 +264,64 @@ def test_perturbed_helper_moves_the_previous_forces():
     s = random_stance(1, n=4)
     p = perturbed(s, "previous", (2, 1), 0.5)
     assert p.previous[2, 1] - s.previous[2, 1] == pytest.approx(0.5)
+
+
+# --- a whole cycle at once ------------------------------------------------------------------
+
+def _same(a, b):
+    assert np.array_equal(a.status, b.status), [(k, x[:60], y[:60]) for k, (x, y) in
+                                               enumerate(zip(a.status, b.status)) if x != y]
+    for name in a.derivatives:
+        x, y = a[name], b[name]
+        assert np.array_equal(np.isnan(x), np.isnan(y)), name
+        scale = max(1.0, float(np.nanmax(np.abs(y), initial=0.0)))
+        assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-8 * scale, name
+        v, w = a.value_gradient[name], b.value_gradient[name]
+        assert np.nanmax(np.abs(v - w), initial=0.0) <= 1e-8 * max(1.0, float(np.nanmax(np.abs(w), initial=0.0)))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(stances=st.lists(adversarial_stances(), min_size=3, max_size=6),
+       method=st.sampled_from(["socp_cone", "qp_pyramid"]))
+def test_cycle_sensitivity_batch_equals_the_symbolic_path(stances, method):
+    """The closed-form KKT pieces (hand-derived) against CasADi's automatic differentiation,
+    sample by sample, on adversarial stances (unloaded, near-collinear, torque-limited,
+    tilted, bounded, fixed feet): same refusals, same numbers."""
+    cs = fa.solve_cycle(stances, method)
+    a = fa.cycle_sensitivity(stances, method, solution=cs)
+    b = fa.cycle_sensitivity(stances, method, solution=cs, backend="per-sample")
+    assert a.backend == "batch" and b.backend == "per-sample"
+    _same(a, b)
+
+
+@pytest.mark.parametrize("method", ["socp_cone", "qp_pyramid"])
+def test_cycle_sensitivity_on_gaits_with_active_rows(method):
+    for cyc in (fa.examples.jung_baek_wave(samples=24, mu=0.45),
+                fa.examples.chen_crawl("II", samples=20, mu=0.2)):
+        cs = fa.solve_cycle(cyc, method)
+        a = fa.cycle_sensitivity(cyc, method, solution=cs)
+        b = fa.cycle_sensitivity(cyc, method, solution=cs, backend="per-sample")
+        _same(a, b)
+        assert a.ok.sum() >= len(a.status) // 2
+        # legs in the air carry no force: no derivative there, and nothing moves them
+        swing = ~cs.support
+        assert np.all(a["load"][a.ok][swing[a.ok]] == 0.0)
+
+
+def test_cycle_sensitivity_per_sample_methods_and_refusals():
+    cyc = _wave(speed=1.2, stroke=0.7, swing_height=0.03)
+    d = fa.cycle_sensitivity(cyc, "jung_baek_opt", wrt=("load", "previous"))
+    assert d.backend == "per-sample" and d.ok.all()
+    cs = fa.solve_cycle(cyc, "jung_baek_opt")
+    solved = _Solved(cyc, cs, "jung_baek_opt", {})
+    k = 7
+    legs = np.flatnonzero(cs.support[k])
+    one = fa.sensitivity(solved.stances[k], "jung_baek_opt", wrt="previous", solution=cs.solutions[k])
+    np.testing.assert_allclose(d["previous"][k][np.ix_(legs, range(3), legs, range(3))],
+                               one["previous"], atol=1e-12)
+    with pytest.raises(fa.NotApplicable, match="per-sample"):
+        fa.cycle_sensitivity(cyc, "jung_baek_opt", backend="batch")
+    low = fa.examples.jung_baek_wave(samples=12, mu=0.05)
+    d = fa.cycle_sensitivity(low, "socp_cone", wrt="load")
+    assert not d.ok.any() and all("infeasible" in s for s in d.status)
+    assert np.isnan(d["load"]).all()
