@@ -40,6 +40,7 @@ WRT = ("load", "positions", "mu", "fz_min", "fz_max")
 
 
 def sequences():
+    """(name, maker) of the timed sequences (module docstring)."""
     yield "jung_baek_wave", lambda: fa.examples.jung_baek_wave(samples=240, mu=0.45)
     yield "random4", lambda: fa.examples.random_sequence(200, seed=5, mu=(0.3, 0.7))
 

@@ -138,14 +138,17 @@ class Program:
 
     @property
     def m(self) -> int:
+        """Number of free contacts."""
         return len(self.free)
 
     @property
     def margin(self) -> bool:
+        """True for the friction-margin LP (the value is s = −f)."""
         return self.value == "margin"
 
     @property
     def threshold(self) -> bool:
+        """True for the friction-threshold program (the value is λ = f)."""
         return self.value == "threshold"
 
 
@@ -204,9 +207,9 @@ def quadratic_expression(stance, forces, theta, options):
     every contact's force ``forces`` (:func:`shared_forces`), G_prev = θ["previous"]."""
     import casadi as ca
 
-    from .objective import quadratic_objective
+    from .objective import OPTIONS, quadratic_objective
 
-    Q, p, w_c = quadratic_objective(stance, {k: v for k, v in options.items() if k in ("Q", "p", "w_c")})
+    Q, p, w_c = quadratic_objective(stance, {k: v for k, v in options.items() if k in OPTIONS})
     Gall = ca.vertcat(*forces)
     out = 0.5 * ca.dot(Gall, ca.mtimes(ca.DM(Q), Gall)) + ca.dot(ca.DM(p), Gall)
     if w_c:
@@ -311,7 +314,9 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
                             f"{', '.join(ok)}")
     wrt = _wrt(wrt)
-    allowed = ({"Q", "p", "w_c"} if kind == "quadratic" else set() if kind == "margin"
+    from .objective import OPTIONS
+
+    allowed = (set(OPTIONS) if kind == "quadratic" else set() if kind == "margin"
                else set(spec.options)) | {"solver_options"}      # accuracy, not the problem
     unknown = set(options) - allowed
     if unknown:
@@ -653,8 +658,11 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     cs = solution if solution is not None else solve_cycle(cycle, method, **options)
     solved = _Solved(cycle, cs, method, options)
     Tn, L = cs.support.shape
-    can_batch = spec.differentiable == "quadratic" and not options.get("w_c") and \
-        set(options) <= {"Q", "p", "solver_options"}
+    from .objective import OPTIONS
+
+    # the shared quadratic statement of a single stance: no continuity term chaining samples
+    can_batch = spec.differentiable == "quadratic" and not spec.uses_previous(options) and \
+        set(options) <= set(OPTIONS) | {"solver_options"}
     if backend == "batch" and not can_batch:
         raise NotApplicable(f"cycle_sensitivity: the batch backend covers the shared quadratic statement "
                             f"(qp_pyramid, socp_cone without w_c); {spec.name!r} with "
