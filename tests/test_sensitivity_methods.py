@@ -325,3 +325,21 @@ def test_cycle_sensitivity_per_sample_methods_and_refusals():
     d = fa.cycle_sensitivity(low, "socp_cone", wrt="load")
     assert not d.ok.any() and all("infeasible" in s for s in d.status)
     assert np.isnan(d["load"]).all()
+
+
+def test_duty_factor_and_foot_placement_derivatives():
+    """The remaining gait parameters of the issue: the duty factor (event times move; the
+    support pattern of the samples stays) and the foot placement (the hips' lateral offset
+    of the rectangle layout), through the arg-max — against central differences of the
+    pipeline with steps small enough that no event crosses a sample."""
+    def make(**p):
+        return fa.examples.jung_baek_wave(samples=48, mu=3.0, layout="rectangle", **p)
+
+    params = {"duty_factor": 0.7, "half_width": 0.5}
+    g = fa.required_mu_gradient(make(**params), "socp_cone", gait=make, gait_params=params)
+    for name, v in params.items():
+        h = 1e-5 * v
+        up, dn = (fa.solve_cycle(make(**{**params, name: v + s * h}), "socp_cone").required_mu
+                  for s in (1, -1))
+        fd = (up - dn) / (2 * h)
+        assert abs(g.gait[name] - fd) <= 1e-4 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
