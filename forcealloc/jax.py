@@ -5,8 +5,8 @@ inside a training loop.
 friction coefficients (B, m), loads (B, 6) — to the optimal forces (B, m, 3) of ``socp_cone``
 (min ½‖G‖² with equilibrium, the exact cone and f_n ≥ 0).  The forward pass is the fast path
 (:func:`forcealloc.solve_cycle` on :meth:`forcealloc.StanceBatch.from_arrays`), the backward
-pass the vector–Jacobian product of :func:`forcealloc.sensitivity` (implicit differentiation of
-the KKT system of each stance's active set).  Both run on the host through
+pass the vector–Jacobian product of :func:`forcealloc.cycle_sensitivity` (implicit
+differentiation of the KKT system of each stance's active set, the batch at once).  Both run on the host through
 ``jax.pure_callback``, so the function works under ``jax.jit`` and ``jax.grad``; it is not
 vmappable beyond its own batch axis.  It computes in float64 whatever the inputs' dtype and
 returns theirs: enable ``jax_enable_x64`` for double-precision forces and gradients.
@@ -51,20 +51,13 @@ def _backward(method, options, positions, mu, load, cot):
 
     b = _batch(positions, mu, load)
     cs = fa.solve_cycle(b, method, continuity="none", **options)
-    B, m = b.B, b.m
-    gP, gmu, gW = np.full((B, m, 3), np.nan), np.full((B, m), np.nan), np.full((B, 6), np.nan)
-    for r in range(B):
-        if cs.status[r] != "optimal":
-            continue
-        try:
-            d = fa.sensitivity(b.stances[r], method, wrt=("load", "positions", "mu"),
-                               solution=cs.solutions[r], **options)
-        except fa.NotDifferentiable:
-            continue
-        c = np.asarray(cot[r])
-        gP[r] = np.tensordot(c, d["positions"], axes=([0, 1], [0, 1]))
-        gmu[r] = np.tensordot(c, d["mu"], axes=([0, 1], [0, 1]))
-        gW[r] = np.tensordot(c, d["load"], axes=([0, 1], [0, 1]))
+    d = fa.cycle_sensitivity(b, method, wrt=("load", "positions", "mu"), solution=cs, **options)
+    c = np.asarray(cot, dtype=float)
+    ok = d.ok                                # the others stay NaN: no optimum, or no derivative
+    gP = np.einsum("bij,bijkl->bkl", c, d["positions"])
+    gmu = np.einsum("bij,bijk->bk", c, d["mu"])
+    gW = np.einsum("bij,bijk->bk", c, d["load"])
+    gP[~ok], gmu[~ok], gW[~ok] = np.nan, np.nan, np.nan
     dt = np.asarray(positions).dtype
     return gP.astype(dt), gmu.astype(dt), gW.astype(dt)
 
@@ -72,8 +65,9 @@ def _backward(method, options, positions, mu, load, cot):
 def layer(method: str = "socp_cone", **options):
     """A JAX function ``f(positions (B, m, 3), mu (B, m), load (B, 6)) -> forces (B, m, 3)`` of
     ``method`` (one whose answer :func:`forcealloc.sensitivity` differentiates, with unique
-    forces: ``MethodSpec.differentiable`` "quadratic" or "formula"), for level stances
-    (module docstring).
+    forces: ``MethodSpec.differentiable`` "quadratic", "program" or "formula"), for level
+    stances (module docstring).  The backward pass is :func:`forcealloc.cycle_sensitivity`
+    over the batch (closed-form KKT pieces, one batched solve, for the quadratic methods).
 
     Examples
     --------
@@ -89,9 +83,10 @@ def layer(method: str = "socp_cone", **options):
     from forcealloc.registry import get_method
 
     spec = get_method(method)
-    if spec.differentiable not in ("quadratic", "formula"):
+    if spec.differentiable not in ("quadratic", "program", "formula"):
         raise NotApplicable(f"forcealloc.jax.layer: {spec.name!r} has no unique differentiable forces "
-                            "(MethodSpec.differentiable is 'quadratic' or 'formula' for those)")
+                            "(MethodSpec.differentiable is 'quadratic', 'program' or 'formula' for "
+                            "those)")
     opts = dict(options)
 
     @jax.custom_vjp

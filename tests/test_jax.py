@@ -89,3 +89,21 @@ def test_it_runs_under_jit_and_marks_an_infeasible_stance_nan():
     g = jax.grad(lambda P: jnp.nansum(socp_cone(P, mu, W) ** 2))(P)
     g = np.asarray(g)
     assert np.isnan(g[1]).all() and np.isfinite(g[[0, 2]]).all()
+
+
+def test_a_method_with_its_own_problem_as_a_layer():
+    """balance_qp (soft equilibrium, the outer pyramid, qpOASES) through the layer: its
+    vector–Jacobian product against central differences of its own forward pass."""
+    f = layer("balance_qp")
+    P, mu, W = _stances(3, 4, seed=5, push=1.0)
+    c = np.random.default_rng(1).normal(size=(3, 4, 3))
+    g = np.asarray(jax.grad(lambda W: jnp.sum(c * f(P, mu, W)))(W))
+    h = 1e-4
+    num = np.zeros_like(g)
+    for b in range(3):
+        for j in range(6):
+            e = np.zeros_like(np.asarray(W))
+            e[b, j] = h
+            num[b, j] = (np.sum(c * np.asarray(f(P, mu, W + e)))
+                         - np.sum(c * np.asarray(f(P, mu, W - e)))) / (2 * h)
+    assert np.abs(g - num).max() <= 1e-5 * max(np.abs(num).max(), 1.0)
