@@ -21,6 +21,14 @@ itself is not timed; it is the same for all three):
 
 Per-stance time = wall time of the call / samples (median over ``repeats``); rows record
 whether the batch and symbolic paths agree (statuses, derivatives to 1e-8) and the machine.
+
+``layer`` rows (when JAX and cvxpylayers are installed — the ``[dev]`` extra has both): the
+gradient of a scalar loss Σ c·F with respect to the loads of 200 random level four-foot
+stances through ``forcealloc.jax.layer("socp_cone")`` (forward on the fast path, backward by
+``cycle_sensitivity``) beside cvxpylayers' JAX layer on the same problem (min ½‖G‖²,
+equilibrium, the exact cone; SCS through diffcp at its default settings, problem and layer
+built outside the timing), forward + backward per stance, the first call of each untimed (JAX
+tracing; cvxpylayers' canonicalisation); the maximum gradient deviation is reported.
 """
 
 from __future__ import annotations
@@ -139,7 +147,55 @@ def run(repeats: int = 3, progress: bool = True):
                      f"{rows[-2]['per_stance_us']:.0f} us, central differences "
                      f"{rows[-1]['per_stance_us']:.0f} us per stance")
     bar.close()
+    rows += _layers(repeats)
     return pd.DataFrame(rows)
+
+
+def _layers(repeats: int) -> list[dict]:
+    """The ``layer`` rows (module docstring); none without JAX and cvxpylayers."""
+    try:
+        import cvxpy as cp
+        import jax
+        import jax.numpy as jnp
+        from cvxpylayers.jax import CvxpyLayer
+    except ImportError:
+        return []
+    from forcealloc.jax import layer
+
+    jax.config.update("jax_enable_x64", True)
+    B, m = 200, 4
+    a = fa.examples.random_arrays(B, feet=m, seed=7, torque=False)
+    P, mu, W = (jnp.asarray(a[k]) for k in ("positions", "mu", "load"))
+    c = jnp.asarray(np.random.default_rng(1).normal(size=(B, m, 3)))
+    F = cp.Variable((m, 3))
+    Pp, mup, Wp = cp.Parameter((m, 3)), cp.Parameter(m, nonneg=True), cp.Parameter(6)
+    moment = [sum(Pp[i, 1] * F[i, 2] - Pp[i, 2] * F[i, 1] for i in range(m)),
+              sum(Pp[i, 2] * F[i, 0] - Pp[i, 0] * F[i, 2] for i in range(m)),
+              sum(Pp[i, 0] * F[i, 1] - Pp[i, 1] * F[i, 0] for i in range(m))]
+    cons = [cp.sum(F, axis=0) + Wp[:3] == 0, cp.hstack(moment) + Wp[3:] == 0]
+    cons += [cp.SOC(mup[i] * F[i, 2], F[i, :2]) for i in range(m)]
+    theirs = CvxpyLayer(cp.Problem(cp.Minimize(0.5 * cp.sum_squares(F)), cons),
+                        parameters=[Pp, mup, Wp], variables=[F])
+    ours = layer("socp_cone")
+    grads = {"forcealloc.jax.layer": jax.grad(lambda w: jnp.sum(c * ours(P, mu, w))),
+             "cvxpylayers (SCS, diffcp)": jax.grad(lambda w: jnp.sum(c * theirs(P, mu, w)[0]))}
+    out, got = [], {}
+    for name, g in grads.items():
+        got[name] = np.asarray(g(W))                     # untimed first call
+        t = []
+        for _ in range(max(1, min(repeats, 3))):
+            t0 = time.perf_counter()
+            np.asarray(g(W))
+            t.append(time.perf_counter() - t0)
+        out.append({"sequence": f"random{m} (level, B={B})", "samples": B, "method": "socp_cone",
+                    "way": name, "per_stance_us": 1e6 * float(np.median(t)) / B})
+    base = out[0]["per_stance_us"]
+    dev = float(np.abs(got[out[0]["way"]] - got[out[1]["way"]]).max()) / max(
+        1.0, float(np.abs(got[out[0]["way"]]).max()))
+    for r in out:
+        r["vs_batch"] = r["per_stance_us"] / base
+        r["max_rel_error_vs_batch"] = dev if r is out[1] else None
+    return out
 
 
 def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
@@ -153,7 +209,15 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
              "## Machine", "", *[f"- {k}: {v}" for k, v in env.items()], "", "## Summary", ""]
     for (seq, m), g in df.groupby(["sequence", "method"], sort=False):
         r = {w.way: w for w in g.itertuples()}
-        lines.append(f"- {m} on {seq} ({r['batch'].samples} samples, {r['batch'].differentiable} "
+        if "batch" not in r:                       # the layer rows
+            ours, theirs = (r[k] for k in r)
+            lines.append(f"- {m} as a JAX layer on {seq}, gradient of Σ c·F by the loads (forward + "
+                         f"backward): {ours.way} {ours.per_stance_us:.0f} µs per stance, "
+                         f"{theirs.way} ×{theirs.vs_batch:.1f} slower (max relative gradient "
+                         f"deviation {theirs.max_rel_error_vs_batch:.1e}: SCS at its default "
+                         "accuracy)")
+            continue
+        lines.append(f"- {m} on {seq} ({r['batch'].samples} samples, {int(r['batch'].differentiable)} "
                      f"differentiable): batch {r['batch'].per_stance_us:.0f} µs per stance; symbolic "
                      f"×{r['symbolic'].vs_batch:.1f} slower; central differences "
                      f"×{r['central_differences'].vs_batch:.1f} slower (max relative deviation "

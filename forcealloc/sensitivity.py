@@ -630,8 +630,8 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     ``backend="auto"``: for the methods whose answer is the shared quadratic statement
     (``differentiable == "quadratic"``: qp_pyramid, socp_cone; without ``w_c``) the KKT
     pieces are written in closed form (:mod:`forcealloc._sens_batch`) and every sample's
-    system is solved in one batched call — ≈ 0.5 ms per stance, 7–9× faster than the symbolic
-    path and 12–18× faster than central differences through the fast path
+    system is solved in one batched call — ≈ 0.5 ms per stance, 5–8× faster than the symbolic
+    path and 11–17× faster than central differences through the fast path
     (benchmarks/results/GRADIENTS.md); other methods go through :func:`sensitivity` sample
     by sample ("per-sample").  Both give the same numbers (tested).  Deviation: the KKT
     systems are rebuilt from the answers rather than taken from the fast path's own
