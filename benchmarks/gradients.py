@@ -151,13 +151,31 @@ def run(repeats: int = 3, progress: bool = True):
     return pd.DataFrame(rows)
 
 
+def cvxpylayers_socp(m: int):
+    """cvxpylayers' JAX layer of socp_cone's statement for m level feet — min ½‖G‖² with
+    equilibrium and the exact cone, parameters (positions (m, 3), μ (m,), load (6,)) — the
+    peer (and the tests' independent truth) of ``forcealloc.jax.layer("socp_cone")``."""
+    import cvxpy as cp
+    from cvxpylayers.jax import CvxpyLayer
+
+    F = cp.Variable((m, 3))
+    P, mu, W = cp.Parameter((m, 3)), cp.Parameter(m, nonneg=True), cp.Parameter(6)
+    moment = [sum(P[i, 1] * F[i, 2] - P[i, 2] * F[i, 1] for i in range(m)),
+              sum(P[i, 2] * F[i, 0] - P[i, 0] * F[i, 2] for i in range(m)),
+              sum(P[i, 0] * F[i, 1] - P[i, 1] * F[i, 0] for i in range(m))]
+    cons = [cp.sum(F, axis=0) + W[:3] == 0, cp.hstack(moment) + W[3:] == 0]
+    cons += [cp.SOC(mu[i] * F[i, 2], F[i, :2]) for i in range(m)]
+    prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(F)), cons)
+    assert prob.is_dpp()
+    return CvxpyLayer(prob, parameters=[P, mu, W], variables=[F])
+
+
 def _layers(repeats: int) -> list[dict]:
     """The ``layer`` rows (module docstring); none without JAX and cvxpylayers."""
     try:
-        import cvxpy as cp
         import jax
         import jax.numpy as jnp
-        from cvxpylayers.jax import CvxpyLayer
+        import cvxpylayers.jax  # noqa: F401
     except ImportError:
         return []
     from forcealloc.jax import layer
@@ -167,15 +185,7 @@ def _layers(repeats: int) -> list[dict]:
     a = fa.examples.random_arrays(B, feet=m, seed=7, torque=False)
     P, mu, W = (jnp.asarray(a[k]) for k in ("positions", "mu", "load"))
     c = jnp.asarray(np.random.default_rng(1).normal(size=(B, m, 3)))
-    F = cp.Variable((m, 3))
-    Pp, mup, Wp = cp.Parameter((m, 3)), cp.Parameter(m, nonneg=True), cp.Parameter(6)
-    moment = [sum(Pp[i, 1] * F[i, 2] - Pp[i, 2] * F[i, 1] for i in range(m)),
-              sum(Pp[i, 2] * F[i, 0] - Pp[i, 0] * F[i, 2] for i in range(m)),
-              sum(Pp[i, 0] * F[i, 1] - Pp[i, 1] * F[i, 0] for i in range(m))]
-    cons = [cp.sum(F, axis=0) + Wp[:3] == 0, cp.hstack(moment) + Wp[3:] == 0]
-    cons += [cp.SOC(mup[i] * F[i, 2], F[i, :2]) for i in range(m)]
-    theirs = CvxpyLayer(cp.Problem(cp.Minimize(0.5 * cp.sum_squares(F)), cons),
-                        parameters=[Pp, mup, Wp], variables=[F])
+    theirs = cvxpylayers_socp(m)
     ours = layer("socp_cone")
     grads = {"forcealloc.jax.layer": jax.grad(lambda w: jnp.sum(c * ours(P, mu, w))),
              "cvxpylayers (SCS, diffcp)": jax.grad(lambda w: jnp.sum(c * theirs(P, mu, w)[0]))}

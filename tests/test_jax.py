@@ -14,7 +14,6 @@ import pytest
 jax = pytest.importorskip("jax", reason="the [jax] extra is not installed")
 cvxpylayers_jax = pytest.importorskip("cvxpylayers.jax", reason="cvxpylayers is not installed")
 
-import cvxpy as cp  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import forcealloc as fa  # noqa: E402
@@ -26,16 +25,10 @@ jax.config.update("jax_enable_x64", True)
 
 
 def _layer(m):
-    F = cp.Variable((m, 3))
-    P, mu, W = cp.Parameter((m, 3)), cp.Parameter(m, nonneg=True), cp.Parameter(6)
-    moment = [sum(P[i, 1] * F[i, 2] - P[i, 2] * F[i, 1] for i in range(m)),
-              sum(P[i, 2] * F[i, 0] - P[i, 0] * F[i, 2] for i in range(m)),
-              sum(P[i, 0] * F[i, 1] - P[i, 1] * F[i, 0] for i in range(m))]
-    cons = [cp.sum(F, axis=0) + W[:3] == 0, cp.hstack(moment) + W[3:] == 0]
-    cons += [cp.SOC(mu[i] * F[i, 2], F[i, :2]) for i in range(m)]
-    prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(F)), cons)
-    assert prob.is_dpp()
-    return cvxpylayers_jax.CvxpyLayer(prob, parameters=[P, mu, W], variables=[F])
+    """cvxpylayers' layer of the same statement (benchmarks/gradients.py states it once)."""
+    from forcealloc.benchmarks.gradients import cvxpylayers_socp
+
+    return cvxpylayers_socp(m)
 
 
 def _stances(B, m, seed, push=4.0, mu=0.5):
