@@ -10,7 +10,9 @@ for ``socp_cone`` and ``qp_pyramid``, the derivatives of every sample's forces w
 the load, positions, μ and normal bounds, three ways — each from the solved cycle (the solve
 itself is not timed; it is the same for all three):
 
-* ``batch``: :func:`forcealloc.cycle_sensitivity` (closed-form KKT pieces, one batched solve);
+* ``batch``: :func:`forcealloc.cycle_sensitivity` (closed-form KKT pieces of every sample at
+  once, one batched solve; each repeat on a freshly solved cycle, so the stance arrays it
+  reads are built inside the timing);
 * ``symbolic``: :func:`forcealloc.sensitivity` at every sample (CasADi automatic
   differentiation of the method's statement, built per stance) —
   ``cycle_sensitivity(backend="per-sample")``;
@@ -119,6 +121,7 @@ def run(repeats: int = 3, progress: bool = True):
             times = {"batch": [], "symbolic": [], "central_differences": []}
             with _no_gc():
                 for r in range(repeats):
+                    cs = fa.solve_cycle(stances, m, continuity="none")   # fresh: nothing cached
                     t0 = time.perf_counter()
                     a = fa.cycle_sensitivity(stances, m, wrt=WRT, solution=cs)
                     times["batch"].append(time.perf_counter() - t0)

@@ -18,11 +18,17 @@ enough to write by hand, over the free contacts' forces G = (f_1, …, f_m) and
   ±τ_j·f − τ_max,j ≤ 0 (no θ);
 * the objective ½GᵀQG + pᵀG: ∇ = Q_ff G + p_f + Q_f,fixed G_fixed, ∇² = Q_ff.
 
-The active-set logic (which rows are active, apex feet, multipliers, the checks of the
-implicit-function theorem) is the one :func:`forcealloc.sensitivity` runs
-(:func:`~forcealloc.sensitivity._kkt_point`); the KKT systems of all samples are padded to
-one size (padded unknowns carry an identity block and a zero right-hand side) and solved by
-one batched LAPACK call.  The tests hold this to the CasADi path sample by sample.
+:func:`vectorised` writes these pieces for every sample of a cycle at once, as (T, L, …)
+arrays over the legs (the stance arrays of ``CycleSolution.stance_arrays``): the candidate
+rows of every slot, the active ones gathered first (padded rows and multipliers carry an
+identity and a zero right-hand side), multipliers from the normal equations, the checks of
+the implicit-function theorem (equalities, stationarity, LICQ by the smallest singular value,
+strict complementarity, an unloaded foot's multiplier strictly inside the dual cone), and
+one batched LAPACK solve of the KKT systems.  A sample whose checks fail or come within
+:data:`MARGIN` of their tolerances is not decided here: :class:`SharedPieces` and
+:func:`~forcealloc.sensitivity._kkt_point` — :func:`forcealloc.sensitivity`'s own active-set
+logic — decide it, so refusals are the same and worded the same.  The tests hold both to the
+CasADi path sample by sample.
 """
 
 from __future__ import annotations
@@ -166,3 +172,243 @@ class SharedPieces:
                 Lxt[3 * k:3 * k + 3, col] += v * dmu
         Gt = np.vstack(Gt)
         return H, Lxt, Gt, nu @ Gt
+
+
+# --- every sample at once ---------------------------------------------------------------
+
+#: Margins of the vectorised checks: a sample whose active set or conditions are within these
+#: factors of :func:`~forcealloc.sensitivity._kkt_point`'s tolerances is handed to the
+#: per-sample path, which decides (and words any refusal) exactly as ``fa.sensitivity`` does.
+MARGIN = 10.0
+
+
+def take(A, idx):
+    """The samples ``idx`` of a cycle's stance arrays (``CycleSolution.stance_arrays``)."""
+    from .cycle import _StanceArrays
+
+    where = np.full(len(A.scale), -1)
+    where[idx] = np.arange(len(idx))
+    keep = where[A.tq_sample] >= 0
+    return _StanceArrays(A.frames[idx], A.positions[idx], A.mu[idx], A.fz_min[idx], A.fz_max[idx],
+                         A.wrench[idx], A.scale[idx], A.fixed[idx], where[A.tq_sample[keep]],
+                         A.tq_leg[keep], A.tq_T[keep], A.tq_tau[keep])
+
+
+def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
+    """Derivatives of every sample at once (module docstring), leg-indexed over θ = (load,
+    positions, μ, fz_min, fz_max), from the samples' stance arrays ``A`` (as solved: the
+    blended legs fixed): (D {name: (T, L, 3) + leg shape}, V {name: (T,) + leg shape},
+    done (T,) bool).  Samples not ``done`` — a check failed or came within :data:`MARGIN` of
+    its tolerance — are left to the per-sample path."""
+    T, L = support.shape
+    sigma = A.scale
+    Fo = np.nan_to_num(np.asarray(forces, dtype=float))                  # (T, L, 3)
+    free = support & ~A.fixed
+    R = np.nan_to_num(A.frames)
+    t1, t2, nn = R[..., 0], R[..., 1], R[..., 2]                           # (T, L, 3)
+    mu = np.nan_to_num(A.mu)
+    fn = np.einsum("tla,tla->tl", nn, Fo)
+    f1, f2 = np.einsum("tla,tla->tl", t1, Fo), np.einsum("tla,tla->tl", t2, Fo)
+    # candidate rows per slot: friction block (nf per leg), then bounds and torque (nb per leg)
+    fric = "friction" in enforces and friction in ("pyramid", "outer_pyramid", "cone")
+    cone = friction == "cone"
+    nf = (1 if cone else 4) if fric else 0
+    kmax = 0
+    if "torque" in enforces and A.tq_sample.size:
+        cnt = np.zeros((T, L), dtype=int)
+        np.add.at(cnt, (A.tq_sample, A.tq_leg), 1)
+        kmax = int(cnt.max())
+    nb = 2 + 2 * kmax
+    grad_f = np.zeros((T, L, nf, 3))
+    rv_f = np.full((T, L, nf), -np.inf)
+    dmu_f = np.zeros((T, L, nf))                       # ∂row/∂μ
+    mix_f = np.zeros((T, L, nf, 3))                    # ∂(∇row)/∂μ
+    hess = np.zeros((T, L, 3, 3))
+    if fric and not cone:
+        cf = 1.0 / math.sqrt(2.0) if friction == "pyramid" else 1.0
+        for j, (a, sgn) in enumerate(((t1, 1.0), (t1, -1.0), (t2, 1.0), (t2, -1.0))):
+            grad_f[:, :, j] = sgn * a - cf * mu[..., None] * nn
+            rv_f[:, :, j] = np.einsum("tla,tla->tl", grad_f[:, :, j], Fo)
+            dmu_f[:, :, j] = -cf * fn
+            mix_f[:, :, j] = -cf * nn
+    elif fric:
+        nt = np.hypot(f1, f2)
+        safe = np.where(nt > 0, nt, 1.0)
+        u1, u2 = f1 / safe, f2 / safe
+        grad_f[:, :, 0] = u1[..., None] * t1 + u2[..., None] * t2 - mu[..., None] * nn
+        rv_f[:, :, 0] = nt - mu * fn
+        dmu_f[:, :, 0] = -fn
+        mix_f[:, :, 0] = -nn
+        # Tᵀ(I − uuᵀ)T/‖Tf‖ = v vᵀ/‖Tf‖ with v = −u₂ t₁ + u₁ t₂ (the unit normal of u in the plane)
+        v = -u2[..., None] * t1 + u1[..., None] * t2
+        hess = np.einsum("tla,tlb->tlab", v, v) / safe[..., None, None]
+    grad_b = np.zeros((T, L, nb, 3))
+    rv_b = np.full((T, L, nb), -np.inf)
+    lo, hi = A.fz_min, A.fz_max
+    if "normal_min" in enforces:
+        ok = np.isfinite(lo)
+        grad_b[:, :, 0] = -nn
+        rv_b[:, :, 0] = np.where(ok, np.where(ok, lo, 0.0) - fn, -np.inf)
+    if "normal_max" in enforces:
+        ok = np.isfinite(hi)
+        grad_b[:, :, 1] = nn
+        rv_b[:, :, 1] = np.where(ok, fn - np.where(ok, hi, 0.0), -np.inf)
+    if kmax:
+        # the rows of one (sample, leg) are contiguous and in the contact's order: j counts them
+        k, l = A.tq_sample, A.tq_leg
+        key = k * L + l
+        first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
+        j = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
+        g = A.tq_T
+        tau = np.einsum("ra,ra->r", g, Fo[k, l])
+        grad_b[k, l, 2 + 2 * j], grad_b[k, l, 3 + 2 * j] = g, -g
+        rv_b[k, l, 2 + 2 * j], rv_b[k, l, 3 + 2 * j] = tau - A.tq_tau, -tau - A.tq_tau
+    rv_f = np.where(free[..., None], rv_f, -np.inf)
+    rv_b = np.where(free[..., None], rv_b, -np.inf)
+    tol = act_tol * sigma[:, None, None]
+    act_f, act_b = rv_f >= -tol, rv_b >= -tol
+    # borderline slacks (near the activity threshold on either side): per sample
+    near = (np.any((rv_f >= -MARGIN * tol) & (rv_f <= -tol / MARGIN), axis=(1, 2))
+            | np.any((rv_b >= -MARGIN * tol) & (rv_b <= -tol / MARGIN), axis=(1, 2)))
+    # apex feet: no force, a friction row active — held at f = 0 (three rows)
+    fnorm = np.linalg.norm(Fo, axis=2)
+    apex = free & (fnorm <= act_tol * sigma[:, None]) & act_f.any(axis=2) if fric else \
+        np.zeros((T, L), bool)
+    near |= np.any(free & (fnorm > act_tol * sigma[:, None]) & (fnorm <= MARGIN * act_tol * sigma[:, None])
+                   & act_f.any(axis=2), axis=1)
+    act_f &= ~apex[..., None]
+    act_b &= ~apex[..., None]
+    # the candidate rows: 6 equalities, 3 per slot (apex), nf·L friction rows, nb·L others
+    m3 = 3 * L
+    n_th = 6 + 6 * L
+    o_pos, o_mu, o_lo, o_hi = 6, 6 + 3 * L, 6 + 4 * L, 6 + 5 * L
+    Rf, Rb = L * nf, L * nb
+    Rall = 6 + 3 * L + Rf + Rb
+    Jall = np.zeros((T, Rall, m3))
+    Gall = np.zeros((T, Rall, n_th))
+    P = A.positions
+    sk = np.zeros((T, L, 3, 3))
+    sk[..., 0, 1], sk[..., 0, 2], sk[..., 1, 2] = -P[..., 2], P[..., 1], -P[..., 0]
+    sk[..., 1, 0], sk[..., 2, 0], sk[..., 2, 1] = P[..., 2], -P[..., 1], P[..., 0]
+    fr = free[..., None, None]
+    for l in range(L):
+        Jall[:, 0:3, 3 * l:3 * l + 3] = np.where(fr[:, l], np.eye(3), 0.0)
+        Jall[:, 3:6, 3 * l:3 * l + 3] = np.where(fr[:, l], sk[:, l], 0.0)
+        for a in range(3):
+            Jall[:, 6 + 3 * l + a, 3 * l + a] = 1.0
+    Gall[:, :6, :6] = np.eye(6)
+    skF = np.zeros((T, L, 3, 3))                        # −[F]× of every contact's force
+    skF[..., 0, 1], skF[..., 0, 2], skF[..., 1, 2] = Fo[..., 2], -Fo[..., 1], Fo[..., 0]
+    skF[..., 1, 0], skF[..., 2, 0], skF[..., 2, 1] = -Fo[..., 2], Fo[..., 1], -Fo[..., 0]
+    for l in range(L):
+        Gall[:, 3:6, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(support[:, l, None, None], skF[:, l], 0.0)
+    base_f = 6 + 3 * L
+    slot_f = np.repeat(np.arange(L), nf)
+    slot_b = np.repeat(np.arange(L), nb)
+    for r in range(Rf):
+        l, j = slot_f[r], r % nf if nf else 0
+        Jall[:, base_f + r, 3 * l:3 * l + 3] = grad_f[:, l, j]
+        Gall[:, base_f + r, o_mu + l] = dmu_f[:, l, j]
+    base_b = base_f + Rf
+    for r in range(Rb):
+        l, j = slot_b[r], r % nb
+        Jall[:, base_b + r, 3 * l:3 * l + 3] = grad_b[:, l, j]
+        if j == 0:
+            Gall[:, base_b + r, o_lo + l] = 1.0
+        elif j == 1:
+            Gall[:, base_b + r, o_hi + l] = -1.0
+    use = np.concatenate([np.ones((T, 6), bool), np.repeat(apex, 3, axis=1),
+                          act_f.reshape(T, Rf), act_b.reshape(T, Rb)], axis=1)
+    r_b = use.sum(axis=1)
+    rmax = int(r_b.max())
+    order = np.argsort(~use, axis=1, kind="stable")[:, :rmax]           # used rows first, in order
+    pad = np.arange(rmax)[None, :] >= r_b[:, None]
+    J = np.take_along_axis(Jall, order[:, :, None], axis=1)
+    J[pad] = 0.0
+    Gt = np.take_along_axis(Gall, order[:, :, None], axis=1)
+    Gt[pad] = 0.0
+    grad = np.where(np.repeat(free, 3, axis=1), Fo.reshape(T, m3), 0.0)   # Q = I, p = 0
+    ev = A.wrench + np.concatenate([Fo.sum(axis=1), np.cross(P, Fo).sum(axis=1)], axis=1)
+    bad = np.abs(ev).max(axis=1) > 1e-6 * sigma / MARGIN
+    m_free = free.sum(axis=1)
+    bad |= r_b > 3 * m_free                                # more active rows than unknowns
+    # multipliers: (J Jᵀ) ν = −J ∇f, padded rows an identity
+    JJ = J @ J.transpose(0, 2, 1)
+    JJ[pad] = 0.0
+    idx = np.arange(rmax)
+    JJ[:, idx, idx] += pad
+    sv = np.linalg.svd(J, compute_uv=False)                # (T, min(rmax, 3L)), descending
+    smin = np.take_along_axis(sv, np.clip(r_b - 1, 0, sv.shape[1] - 1)[:, None], axis=1)[:, 0]
+    bad |= ~(smin > 1e-8 * sv[:, 0])                       # LICQ (with a margin)
+    good = ~bad
+    nu = np.zeros((T, rmax))
+    if good.any():
+        nu[good] = -np.linalg.solve(JJ[good], (J[good] @ grad[good][..., None]))[..., 0]
+    res = np.abs(np.einsum("tr,trx->tx", nu, J) + grad).max(axis=1)
+    scale = np.maximum(1.0, np.abs(grad).max(axis=1))
+    bad |= ~(res <= 1e-6 * scale / MARGIN)
+    # apex rooms: −ν of the foot's three rows strictly inside the dual cone (with margin)
+    pos_in = np.cumsum(use, axis=1) - 1                    # position of each used row in J
+    for l in range(L):
+        hit = apex[:, l]
+        if not hit.any():
+            continue
+        k = np.flatnonzero(hit)
+        rows = pos_in[k, 6 + 3 * l][:, None] + np.arange(3)[None, :]
+        y = np.einsum("tab,ta->tb", R[k, l], -np.take_along_axis(nu[k], rows, axis=1))
+        if cone:
+            room = y[:, 2] - mu[k, l] * np.hypot(y[:, 0], y[:, 1])
+        else:
+            c = mu[k, l] / (math.sqrt(2.0) if friction == "pyramid" else 1.0)
+            room = y[:, 2] - c * (np.abs(y[:, 0]) + np.abs(y[:, 1]))
+        bad[k] |= ~(room > MARGIN * strict_tol * scale[k])
+    # strict complementarity of the active inequality rows
+    is_ineq = np.take_along_axis(np.concatenate([np.zeros((T, 6 + 3 * L), bool),
+                                                 np.ones((T, Rf + Rb), bool)], axis=1), order, axis=1) & ~pad
+    bad |= np.any(is_ineq & ~(nu > MARGIN * strict_tol * scale[:, None]), axis=1)
+    good = ~bad
+    # the KKT system: H = I + Σ κ ∇²φ, mixed terms, one batched solve
+    H = np.tile(np.eye(m3), (T, 1, 1))
+    Lxt = np.zeros((T, m3, n_th))
+    nu_m = nu[:, 3:6]
+    skn = np.zeros((T, 3, 3))
+    skn[:, 0, 1], skn[:, 0, 2], skn[:, 1, 2] = -nu_m[:, 2], nu_m[:, 1], -nu_m[:, 0]
+    skn[:, 1, 0], skn[:, 2, 0], skn[:, 2, 1] = nu_m[:, 2], -nu_m[:, 1], nu_m[:, 0]
+    for l in range(L):
+        Lxt[:, 3 * l:3 * l + 3, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(fr[:, l], skn, 0.0)
+    if nf:
+        nu_all = np.zeros((T, Rall))
+        np.put_along_axis(nu_all, order, np.where(pad, 0.0, nu), axis=1)
+        nu_f = nu_all[:, base_f:base_f + Rf].reshape(T, L, nf)          # 0 where inactive
+        mixed = np.einsum("tlj,tlja->tla", nu_f, mix_f)
+        for l in range(L):
+            Lxt[:, 3 * l:3 * l + 3, o_mu + l] += mixed[:, l]
+            if cone:
+                H[:, 3 * l:3 * l + 3, 3 * l:3 * l + 3] += nu_f[:, l, 0, None, None] * hess[:, l]
+    N = m3 + rmax
+    K = np.zeros((T, N, N))
+    K[:, :m3, :m3] = H
+    K[:, :m3, m3:] = J.transpose(0, 2, 1)
+    K[:, m3:, :m3] = J
+    K[:, m3 + idx, m3 + idx] = pad                         # padded multipliers: identity
+    rhs = -np.concatenate([Lxt, Gt], axis=1)
+    dx = np.zeros((T, N, n_th))
+    # with LICQ (checked) and ∇²L = I + Σ κ ∇²φ ≻ 0 (Q = I, κ ≥ 0, φ convex) K is nonsingular
+    if good.any():
+        dx[good] = np.linalg.solve(K[good], rhs[good])
+        good &= np.isfinite(dx).all(axis=(1, 2))
+    dG = dx[:, :m3].reshape(T, L, 3, n_th)
+    Lt = np.einsum("tr,trc->tc", np.where(pad, 0.0, nu), Gt)
+    D = {"load": dG[..., :6], "positions": dG[..., o_pos:o_mu].reshape(T, L, 3, L, 3),
+         "mu": dG[..., o_mu:o_lo], "fz_min": dG[..., o_lo:o_hi], "fz_max": dG[..., o_hi:]}
+    V = {"load": Lt[:, :6], "positions": Lt[:, o_pos:o_mu].reshape(T, L, 3), "mu": Lt[:, o_mu:o_lo],
+         "fz_min": Lt[:, o_lo:o_hi], "fz_max": Lt[:, o_hi:]}
+    # an unloaded foot at fz_min = 0: its ∂/∂fz_min column is one-sided (NaN), as fa.sensitivity
+    kinked = apex & np.isfinite(lo) & (np.abs(np.where(np.isfinite(lo), lo, 0.0)) <= act_tol * sigma[:, None])
+    if kinked.any():
+        k, l = np.nonzero(kinked)
+        D["fz_min"][k, :, :, l] = np.nan
+        V["fz_min"][k, l] = np.nan
+    for name in D:                     # legs not in contact carry nothing; no θ of theirs moves
+        D[name][~support] = 0.0
+    return D, V, good

@@ -600,6 +600,8 @@ class CycleSensitivity:
     value_gradient: dict[str, np.ndarray]
     status: np.ndarray
     backend: str
+    #: samples the batch backend handed to the per-sample path (a check failed or came close)
+    per_sample: list = field(default_factory=list)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.derivatives[name]
@@ -629,11 +631,12 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
 
     ``backend="auto"``: for the methods whose answer is the shared quadratic statement
     (``differentiable == "quadratic"``: qp_pyramid, socp_cone; without ``w_c``) the KKT
-    pieces are written in closed form (:mod:`forcealloc._sens_batch`) and every sample's
-    system is solved in one batched call — ≈ 0.5 ms per stance, 5–8× faster than the symbolic
-    path and 11–17× faster than central differences through the fast path
-    (benchmarks/results/GRADIENTS.md); other methods go through :func:`sensitivity` sample
-    by sample ("per-sample").  Both give the same numbers (tested).  Deviation: the KKT
+    pieces are written in closed form (:mod:`forcealloc._sens_batch`) for every sample at
+    once and solved in one batched call (benchmarks/results/GRADIENTS.md has the time per
+    stance beside the symbolic path and central differences); a sample whose checks fail or
+    come close to their tolerances is decided by the per-sample path instead
+    (``per_sample`` lists them), so refusals are worded as :func:`sensitivity` words them.
+    Other methods go through :func:`sensitivity` sample by sample ("per-sample").  Both give the same numbers (tested).  Deviation: the KKT
     systems are rebuilt from the answers rather than taken from the fast path's own
     factorisations, which live inside its compiled kernels and are not handed back.  The active-set rules and refusals are :func:`sensitivity`'s;
     a sample without a derivative says why in ``status`` instead of raising.
@@ -673,11 +676,32 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     status = np.array(["" for _ in range(Tn)], dtype=object)
     per: list[tuple[int, Sensitivity]] = []
     systems = []                                  # (k, pieces, point, K, rhs)
+    done = np.zeros(Tn, dtype=bool)
+    todo = np.flatnonzero(cs.status == "optimal")
+    if use_batch and todo.size and not set(options) & set(OPTIONS):
+        # the default objective: every sample's KKT system at once; what is not clear-cut goes
+        # through the per-sample path below, which decides as fa.sensitivity does
+        from ._sens_batch import take, vectorised
+
+        Dv, Vv, good = vectorised(take(cs.stance_arrays, todo), cs.support[todo], cs.forces[todo],
+                                  spec.friction, spec.enforced(options), act_tol, strict_tol)
+        for w in wrt:
+            if w in Dv:
+                D[w][todo[good]], V[w][todo[good]] = Dv[w][good], Vv[w][good]
+            else:                                 # tangential, previous: not read by the method
+                D[w][todo[good]], V[w][todo[good]] = 0.0, 0.0
+        done[todo[good]] = True
+        status[todo[good]] = "ok"
+    handed = []
     for k in range(Tn):
+        if done[k]:
+            continue
         if cs.status[k] != "optimal":
             status[k] = f"the sample is {cs.status[k]}"
             continue
-        st, sol = solved.stances[k], cs.solutions[k]
+        if use_batch:
+            handed.append(k)
+        st, sol = solved.stance(k), cs.solutions[k]
         try:
             if use_batch:
                 from ._sens_batch import SharedPieces
@@ -727,7 +751,8 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
                 V[w][k][legs] = v
         status[k] = "ok"
     return CycleSensitivity(method=spec.name, legs=tuple(cs.legs), derivatives=D, value_gradient=V,
-                            status=status, backend="batch" if use_batch else "per-sample")
+                            status=status, backend="batch" if use_batch else "per-sample",
+                            per_sample=handed)
 
 
 # --- a cycle's required friction: the arg-max rule ----------------------------------------
@@ -811,7 +836,7 @@ def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str]
         wrt = tuple(sorted(set(wrt) | {"previous"}, key=PARAMETERS.index))
     terms = []
     for k, leg in tied:
-        st = solved.stances[k]
+        st = solved.stance(k)
         i = list(np.flatnonzero(cs.support[k])).index(leg)
         sens = sensitivity(st, method, wrt=wrt, solution=cs.solutions[k], **solved.options[k])
         _, dr = _ratio_gradient(st, sens.forces, i)
@@ -874,35 +899,52 @@ class _Solved:
 
         self.spec = get_method(method)
         self.cs, self.method, self.base = cs, method, dict(options)
-        stances = list(_as_cycle(cycle)[0])
-        legs = list(cs.legs)
+        self._raw = _as_cycle(cycle)[0]              # indexable; an array batch stays lazy
+        self._memo: dict[int, Any] = {}
+        self._first = None
         self.blend = dict(cs.extras.get("blend", {}))
-        out = []
-        for k, s in enumerate(stances[:len(cs.status)]):
-            if k in self.blend:
-                leg, f = self.blend[k]
-                if np.all(np.isfinite(f)):
-                    on = list(np.flatnonzero(cs.support[k]))
-                    s = s.replace(fixed={on.index(legs.index(leg)): np.asarray(f)})
-            out.append(s)
         self.chained = "previous" in cs.continuity
-        self.options = [dict(options)] * len(out)
-        self.first = None
-        if self.chained:
+        self.options = [dict(options)] * len(cs.status)
+
+    def _blended(self, k):
+        s = self._raw[k]
+        if k in self.blend:
+            leg, f = self.blend[k]
+            if np.all(np.isfinite(f)):
+                on = list(np.flatnonzero(self.cs.support[k]))
+                s = s.replace(fixed={on.index(list(self.cs.legs).index(leg)): np.asarray(f)})
+        return s
+
+    @property
+    def first(self):
+        """(stance 0, its unchained options, its unchained answer) of a chained cycle."""
+        if self._first is None and self.chained:
             from .solve import solve
 
-            unchained = self.spec.unchained(options)
-            self.first = (out[0], unchained, solve(out[0], method, **unchained))
-            for k in range(len(out)):
+            s0, unchained = self._blended(0), self.spec.unchained(self.base)
+            self._first = (s0, unchained, solve(s0, self.method, **unchained))
+        return self._first
+
+    def stance(self, k):
+        """Sample k as it was solved (made on first use)."""
+        if k not in self._memo:
+            s, cs = self._blended(k), self.cs
+            if self.chained:
                 if k == 0:
                     f0 = self.first[2]
-                    prev = np.nan_to_num(f0.forces) if f0.status == "optimal" else np.zeros((out[0].n, 3))
+                    prev = np.nan_to_num(f0.forces) if f0.status == "optimal" else np.zeros((s.n, 3))
                 else:
                     j = k - 1 if cs.status[k - 1] == "optimal" else k - 2
                     on = np.flatnonzero(cs.support[k])
                     prev = np.nan_to_num(cs.forces[j][on]) if j >= 0 else np.zeros((len(on), 3))
-                out[k] = out[k].replace(previous=prev)
-        self.stances = out
+                s = s.replace(previous=prev)
+            self._memo[k] = s
+        return self._memo[k]
+
+    @property
+    def stances(self):
+        """Every sample as it was solved."""
+        return [self.stance(k) for k in range(len(self.cs.status))]
 
     def refuse_blend(self, samples):
         hit = sorted(set(samples) & set(self.blend))
@@ -927,7 +969,7 @@ class _Solved:
                              key=PARAMETERS.index))
         s0, opt0, sol0 = self.first
         sens0 = sensitivity(s0, self.method, wrt=names, solution=sol0, **opt0)
-        sens = [sensitivity(self.stances[k], self.method, wrt=names, solution=cs.solutions[k],
+        sens = [sensitivity(self.stance(k), self.method, wrt=names, solution=cs.solutions[k],
                             **self.options[k]) for k in range(kmax + 1)]
         L = cs.support.shape[1]
         memo = {}

@@ -280,7 +280,7 @@ def _same(a, b):
         assert np.nanmax(np.abs(v - w), initial=0.0) <= 1e-8 * max(1.0, float(np.nanmax(np.abs(w), initial=0.0)))
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(stances=st.lists(adversarial_stances(), min_size=3, max_size=6),
        method=st.sampled_from(["socp_cone", "qp_pyramid"]))
 def test_cycle_sensitivity_batch_equals_the_symbolic_path(stances, method):
@@ -303,6 +303,7 @@ def test_cycle_sensitivity_on_gaits_with_active_rows(method):
         b = fa.cycle_sensitivity(cyc, method, solution=cs, backend="per-sample")
         _same(a, b)
         assert a.ok.sum() >= len(a.status) // 2
+        assert a.per_sample == []              # clear-cut samples: all vectorised
         # legs in the air carry no force: no derivative there, and nothing moves them
         swing = ~cs.support
         assert np.all(a["load"][a.ok][swing[a.ok]] == 0.0)
