@@ -31,8 +31,10 @@ def _fd(s, method, name, shape, h=1e-5, value=False):
 
 
 def _agree(ana, num, scale):
-    """Relative error ≤ 1e-5 of the derivative's size (FD noise ~1e-9 of the force scale)."""
-    assert np.abs(ana - num).max() <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale)
+    """Relative error ≤ 1e-5 of the derivative's size, above a floor of 1e-7 of the force scale
+    per unit parameter: even at 1e-13 an interior-point reference depends ~1e-8 σ on rows near
+    activity (a "derivative" of ~1e-6 N per unit μ where the exact one is 0)."""
+    assert np.abs(ana - num).max() <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale) + 1e-7 * scale
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -69,7 +69,9 @@ def _check(method, s, **options):
         else:
             num = central_differences(s, method, name, ana.shape[2:], richardson=True, **ref)
         err = np.abs(ana - num).max()
-        assert err <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale), (method, name, err)
+        # the floor 1e-7 σ per unit parameter: interior-point references (even tightened)
+        # depend ~1e-8 σ on rows near activity, where the exact derivative is 0
+        assert err <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale) + 1e-7 * scale, (method, name, err)
     return d
 
 
