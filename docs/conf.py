@@ -118,6 +118,7 @@ def _generate() -> None:
                         ["solvers", ", ".join(spec.solvers) or "closed form"],
                         ["default solver", spec.default_solver or "—"],
                         ["fast path", spec.batch_solver if spec.batch else "no"],
+                        ["derivatives (fa.sensitivity)", _DERIVATIVES.get(spec.differentiable, "none")],
                         ["friction model", spec.friction], ["equilibrium", spec.equilibrium],
                         ["options", "; ".join(f"{k}: {v}" for k, v in spec.options.items()) or "—"],
                         ["reference", spec.reference]], ["", name])
@@ -146,6 +147,13 @@ def _generate() -> None:
         shutil.copy(ROOT / "benchmarks" / "results" / f, gen / f)
     shutil.copy(ROOT / "CHANGELOG.md", gen / "CHANGELOG.md")
     _api_pages(gen)
+
+
+#: What ``MethodSpec.differentiable`` means on a method's page.
+_DERIVATIVES = {"quadratic": "forces and value (the shared quadratic statement's KKT system)",
+                "margin": "the margin's gradient; the forces' at a unique vertex",
+                "formula": "forces and value (the closed form in CasADi symbols)",
+                "program": "forces and value (the method's own problem in CasADi symbols)"}
 
 
 #: The public sub-namespaces of ``forcealloc`` documented name by name (their ``__all__``).

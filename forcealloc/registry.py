@@ -311,7 +311,9 @@ def methods():
     """All registered methods as a pandas DataFrame.
 
     Columns: ``name, kind, backend, default_solver, solvers, friction, level_ground_only,
-    equilibrium, fast_path, reference, summary`` (``fast_path``: what ``solve_cycle``'s fast path runs).
+    equilibrium, fast_path, derivatives, reference, summary`` (``fast_path``: what
+    ``solve_cycle``'s fast path runs; ``derivatives``: ``MethodSpec.differentiable``, what
+    :func:`forcealloc.sensitivity` differentiates).
     """
     import pandas as pd
 
@@ -327,6 +329,7 @@ def methods():
             "level_ground_only": s.level_ground_only,
             "equilibrium": s.equilibrium,
             "fast_path": s.batch_solver if s.batch is not None else "",
+            "derivatives": s.differentiable,
             "reference": s.reference,
             "summary": s.summary,
         }
