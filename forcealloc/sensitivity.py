@@ -1049,7 +1049,9 @@ def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
     if kind not in ("quadratic", "margin") or spec.equilibrium != "exact" or spec.uses_previous(options) \
             or spec.friction not in ("cone", "pyramid"):
         raise NotApplicable(f"walkable_mu_gradient: {spec.name!r} is not a convex method whose walkable μ "
-                            "is its samples' friction threshold")
+                            "is its samples' friction threshold (one that takes μ, with exact "
+                            "equilibrium and unchained samples); for a method whose answer does not "
+                            "depend on μ its walkable μ is its required μ: use required_mu_gradient")
     stances = list(cycle.stances) if isinstance(cycle, GaitCycle) else list(cycle)
     cone = "exact" if spec.friction == "cone" else "pyramid"
     reqs = [required_friction(s, cone) for s in stances]

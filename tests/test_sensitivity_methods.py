@@ -346,3 +346,11 @@ def test_duty_factor_and_foot_placement_derivatives():
                   for s in (1, -1))
         fd = (up - dn) / (2 * h)
         assert abs(g.gait[name] - fd) <= 1e-4 * max(abs(fd), 1e-2), (name, g.gait[name], fd)
+
+
+@pytest.mark.parametrize("method", ["jung_baek_opt", "balance_qp", "pseudo_inverse"])
+def test_walkable_mu_gradient_refuses_what_is_not_a_friction_threshold(method):
+    """Chained (jung_baek_opt), soft equilibrium (balance_qp), μ-free (pseudo_inverse): the
+    walkable μ is not the samples' friction threshold; the refusal says what to use."""
+    with pytest.raises(fa.NotApplicable, match="required_mu_gradient"):
+        fa.walkable_mu_gradient(_wave(), method)
