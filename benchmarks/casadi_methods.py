@@ -35,7 +35,7 @@ import numpy as np
 import forcealloc as fa
 from forcealloc._display import status_counts
 
-from .harness import environment, markdown, write_table
+from .harness import markdown, report_header, write_table
 from .solve_time import _no_gc
 
 METHODS = ["balance_qp", "smooth_cone", "min_torque"]
@@ -100,11 +100,8 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
     """casadi_methods.csv / .md and CASADI.md (the target lines and the machine)."""
     out = Path(out)
     files = write_table(df, out, "casadi_methods")
-    env = environment()
-    lines = ["# The CasADi methods: one batched call vs one stance at a time", "",
-             "Measured in one run by `forcealloc bench` (benchmarks/casadi_methods.py; its "
-             "docstring says how each number is measured).", "",
-             "## Machine", "", *[f"- {k}: {v}" for k, v in env.items()], "",
+    lines = report_header("The CasADi methods: one batched call vs one stance at a time",
+                          "benchmarks/casadi_methods.py") + [
              f"## Target: ≤ {TARGET_US:g} µs per stance on a 200-sample crawl, one batched call", ""]
     for r in df[df.sequence.str.startswith("chen_crawl")].itertuples():
         verdict = "meets" if r.median_us <= TARGET_US else "misses"

@@ -42,7 +42,7 @@ import numpy as np
 
 import forcealloc as fa
 
-from .harness import environment, markdown, write_table
+from .harness import markdown, report_header, write_table
 from .solve_time import _no_gc
 
 METHODS = ["socp_cone", "qp_pyramid"]
@@ -215,11 +215,8 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
     """gradients.csv / .md and GRADIENTS.md (the ratios and the machine)."""
     out = Path(out)
     files = write_table(df, out, "gradients")
-    env = environment()
-    lines = ["# Derivatives of a cycle's forces: batched, symbolic, central differences", "",
-             "Measured in one run by `forcealloc bench` (benchmarks/gradients.py; its docstring "
-             "says how each number is measured).", "",
-             "## Machine", "", *[f"- {k}: {v}" for k, v in env.items()], "", "## Summary", ""]
+    lines = report_header("Derivatives of a cycle's forces: batched, symbolic, central differences",
+                          "benchmarks/gradients.py") + ["## Summary", ""]
     for (seq, m), g in df.groupby(["sequence", "method"], sort=False):
         r = {w.way: w for w in g.itertuples()}
         if "batch" not in r:                       # the layer rows

@@ -125,6 +125,15 @@ def write_table(df, out: Path, name: str) -> list[Path]:
     return [csv, md]
 
 
+def report_header(title: str, source: str, command: str = "forcealloc bench",
+                  what: str = "how each number is measured", extra: list[str] | None = None) -> list[str]:
+    """The opening lines of a benchmark report: its title, where its numbers come from and the
+    machine (:func:`environment`), then ``extra`` machine lines."""
+    return [f"# {title}", "",
+            f"Measured in one run by `{command}` ({source}; its docstring says {what}).", "",
+            "## Machine", "", *[f"- {k}: {v}" for k, v in environment().items()], *(extra or []), ""]
+
+
 def markdown(df) -> str:
     """A GitHub Markdown table of a DataFrame (no tabulate dependency)."""
     cols = list(df.columns)

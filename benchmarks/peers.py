@@ -36,7 +36,7 @@ import numpy as np
 
 import forcealloc as fa
 
-from .harness import environment, markdown, write_table
+from .harness import markdown, report_header, write_table
 from .solve_time import _no_gc
 
 PROBLEMS = ("qp_pyramid", "socp_cone", "lp_pyramid")
@@ -410,7 +410,6 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
     """PEERS.md, peers.csv / peers.md (qpbenchmark style: one long-form table + a report)."""
     out = Path(out)
     files = write_table(df, out, "peers")
-    env = environment()
     import importlib.metadata as md
 
     vers = []
@@ -420,11 +419,10 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
         except md.PackageNotFoundError:
             pass
     ours = df[df.solver == "forcealloc"].set_index(["problem", "m", "B"])
-    lines = ["# forcealloc beside the solvers a user would pick", "",
-             "Measured in one run by `forcealloc bench --peers` (benchmarks/peers.py; its docstring "
-             "says what is timed). Times are µs per stance, from raw arrays unless marked packed.", "",
-             "## Machine", "", *[f"- {k}: {v}" for k, v in env.items()], f"- versions: {', '.join(vers)}",
-             "", "## Targets", ""]
+    lines = report_header("forcealloc beside the solvers a user would pick", "benchmarks/peers.py",
+                          "forcealloc bench --peers", "what is timed; times are µs per stance, from raw "
+                          "arrays unless marked packed", [f"- versions: {', '.join(vers)}"]) + [
+        "## Targets", ""]
     B = int(df.B.mode()[0])
     targets = {"qp_pyramid": "DAQP loop", "lp_pyramid": "DAQP loop", "socp_cone": "QOCO (workspace)"}
     for p, peer in targets.items():

@@ -40,7 +40,7 @@ import numpy as np
 
 import forcealloc as fa
 
-from .harness import environment, markdown, write_table
+from .harness import markdown, report_header, write_table
 
 METHODS = ["pseudo_inverse", "jung_baek_target", "jung_baek_opt", "analytical_equal_ratio",
            "chen_reduced_qp", "lp_pyramid", "compact_dual_lp", "qp_pyramid", "socp_cone"]
@@ -125,13 +125,9 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
     """solve_time.csv / .md plus a report with the environment."""
     out = Path(out)
     files = write_table(df, out, "solve_time")
-    env = environment()
     fast = df[df.backend == "fast"]
-    lines = ["# Solve time per stance: fast path vs CVXPY", "",
-             "Measured in one run by `forcealloc bench` (benchmarks/solve_time.py; its docstring says "
-             "how each number is measured).", "",
-             "## Machine", "", *[f"- {k}: {v}" for k, v in env.items()], "",
-             "## Targets", ""]
+    lines = report_header("Solve time per stance: fast path vs CVXPY", "benchmarks/solve_time.py") + [
+        "## Targets", ""]
     conv = fast[fast.method.isin(["lp_pyramid", "qp_pyramid", "socp_cone"]) & (fast.sequence == "random4")]
     for r in conv.itertuples():
         lines.append(f"- {r.method} on {r.samples} random stances: ×{r.ratio:.1f} "
