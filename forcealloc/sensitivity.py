@@ -53,7 +53,8 @@ from .errors import ForceAllocError, NotApplicable, ProblemError
 
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
            "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient",
-           "cycle_sensitivity", "CycleSensitivity", "Program"]
+           "cycle_sensitivity", "CycleSensitivity", "Program", "symbols", "shared_forces",
+           "bound_rows", "quadratic_expression", "shared_program"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
 #: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — prescribed tangential forces
