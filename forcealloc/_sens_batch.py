@@ -16,7 +16,8 @@ enough to write by hand, over the free contacts' forces G = (f_1, …, f_m) and
   ∇φ = Tᵀu − μ n,  ∇²φ = Tᵀ(I − uuᵀ)T/‖Tf‖,  ∂φ/∂μ = −n·f,  ∂²L/∂f∂μ = −κ n;
 * normal bounds  fz_min − n·f ≤ 0, n·f − fz_max ≤ 0 (∂/∂bound = ±1); torque limits
   ±τ_j·f − τ_max,j ≤ 0 (no θ);
-* the objective ½GᵀQG + pᵀG: ∇ = Q_ff G + p_f + Q_f,fixed G_fixed, ∇² = Q_ff.
+* the default objective ½‖G‖²: ∇ = G_free, ∇² = I (a given Q or p goes through
+  :func:`forcealloc.sensitivity`).
 
 :func:`vectorised` writes these pieces for every sample of a cycle at once, as (T, L, …)
 arrays over the legs (the stance arrays of ``CycleSolution.stance_arrays``): the candidate
@@ -25,10 +26,9 @@ identity and a zero right-hand side), multipliers from the normal equations, the
 the implicit-function theorem (equalities, stationarity, LICQ by the smallest singular value,
 strict complementarity, an unloaded foot's multiplier strictly inside the dual cone), and
 one batched LAPACK solve of the KKT systems.  A sample whose checks fail or come within
-:data:`MARGIN` of their tolerances is not decided here: :class:`SharedPieces` and
-:func:`~forcealloc.sensitivity._kkt_point` — :func:`forcealloc.sensitivity`'s own active-set
-logic — decide it, so refusals are the same and worded the same.  The tests hold both to the
-CasADi path sample by sample.
+:data:`MARGIN` of their tolerances is not decided here: :func:`forcealloc.sensitivity`
+decides it, so refusals are the same and worded the same.  The tests hold this path to
+:func:`forcealloc.sensitivity` sample by sample.
 """
 
 from __future__ import annotations
@@ -37,148 +37,22 @@ import math
 
 import numpy as np
 
-__all__ = ["SharedPieces"]
+__all__ = ["vectorised", "take"]
 
 
 def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-class SharedPieces:
-    """The shared quadratic statement at one stance and answer, numerically: rows g ≤ 0 with
-    their kinds, gradients and θ-derivatives, the equalities, the objective's gradient, and
-    :meth:`kkt` for the Hessian and mixed derivatives at given multipliers."""
-
-    def __init__(self, stance, forces, friction: str, enforces, options):
-        from .objective import quadratic_objective
-
-        n = stance.n
-        free = list(stance.free)
-        m = len(free)
-        self.n, self.m, self.free = n, m, free
-        self.off = {"load": 0, "positions": 6, "mu": 6 + 3 * n, "fz_min": 6 + 4 * n,
-                    "fz_max": 6 + 5 * n, "tangential": 6 + 6 * n, "previous": 6 + 8 * n}
-        self.n_theta = 6 + 11 * n
-        F = np.asarray(forces, dtype=float)
-        G = F[free].reshape(-1)
-        P, R = stance.positions, stance.frames
-        # equalities
-        Je = np.zeros((6, 3 * m))
-        Ge = np.zeros((6, self.n_theta))
-        Ge[:, :6] = np.eye(6)
-        ev = stance.wrench + np.concatenate([F.sum(axis=0), np.cross(P, F).sum(axis=0)])
-        sk = np.zeros((n, 3, 3))                        # −[f_i]× for every contact
-        sk[:, 0, 1], sk[:, 0, 2], sk[:, 1, 2] = F[:, 2], -F[:, 1], F[:, 0]
-        sk[:, 1, 0], sk[:, 2, 0], sk[:, 2, 1] = -F[:, 2], F[:, 1], -F[:, 0]
-        o = self.off["positions"]
-        Ge[3:, o:o + 3 * n] = sk.transpose(1, 0, 2).reshape(3, 3 * n)
-        eye = np.eye(3)
-        for k, i in enumerate(free):
-            Je[:3, 3 * k:3 * k + 3] = eye
-            Je[3:, 3 * k:3 * k + 3] = _skew(P[i])
-        self.ev, self.Je, self.Ge = ev, Je, Ge
-        # inequality rows: (kind, slot, gradient (3,), θ partials {col: value}, extra)
-        rows, kinds, rv = [], [], []
-        sq2 = math.sqrt(2.0)
-        for k, i in enumerate(free):
-            c = stance.contacts[i]
-            name = c.name or f"c{i}"
-            f = F[i]
-            t1, t2, nn = R[i][:, 0], R[i][:, 1], R[i][:, 2]
-            fn = float(nn @ f)
-            mu_col = self.off["mu"] + i
-            if "friction" in enforces and friction in ("pyramid", "outer_pyramid"):
-                cf = 1.0 / sq2 if friction == "pyramid" else 1.0
-                for a in (t1, -t1, t2, -t2):
-                    g = a - cf * c.mu * nn
-                    rows.append(("lin", k, g, {mu_col: -cf * fn}, -cf * nn))
-                    rv.append(float(g @ f))
-                    kinds.append(("friction", name, "linear"))
-            elif "friction" in enforces and friction == "cone":
-                tf = np.array([t1 @ f, t2 @ f])
-                nt = float(np.hypot(*tf))
-                T = np.vstack([t1, t2])
-                if nt > 0:
-                    u = tf / nt
-                    g = T.T @ u - c.mu * nn
-                    hess = T.T @ (np.eye(2) - np.outer(u, u)) @ T / nt
-                else:                          # the apex: no gradient (handled as f = 0)
-                    g, hess = np.full(3, np.nan), None
-                rows.append(("cone", k, g, {mu_col: -fn}, (-nn, hess)))
-                rv.append(nt - c.mu * fn)
-                kinds.append(("friction", name, "cone"))
-        for k, i in enumerate(free):
-            c = stance.contacts[i]
-            name = c.name or f"c{i}"
-            f = F[i]
-            nn = R[i][:, 2]
-            fn = float(nn @ f)
-            if "normal_min" in enforces and math.isfinite(c.fz_min):
-                rows.append(("lin", k, -nn, {self.off["fz_min"] + i: 1.0}, None))
-                rv.append(c.fz_min - fn)
-                kinds.append(("normal_min", name, "linear"))
-            if "normal_max" in enforces and math.isfinite(c.fz_max):
-                rows.append(("lin", k, nn, {self.off["fz_max"] + i: -1.0}, None))
-                rv.append(fn - c.fz_max)
-                kinds.append(("normal_max", name, "linear"))
-            if "torque" in enforces and c.torque_map is not None and c.tau_max is not None:
-                for j in range(c.torque_map.shape[0]):
-                    if math.isfinite(c.tau_max[j]):
-                        tj = np.asarray(c.torque_map[j], dtype=float)
-                        for sgn in (1.0, -1.0):
-                            rows.append(("lin", k, sgn * tj, {}, None))
-                            rv.append(float(sgn * tj @ f) - c.tau_max[j])
-                            kinds.append(("torque", name, "linear"))
-        self.rows, self.kinds, self.rv = rows, kinds, np.array(rv)
-        Jr = np.zeros((len(rows), 3 * m))
-        for r, (_, k, g, _, _) in enumerate(rows):
-            Jr[r, 3 * k:3 * k + 3] = g
-        self.Jr = Jr
-        if "Q" in options or "p" in options:
-            Q, p, _ = quadratic_objective(stance, {k: options[k] for k in ("Q", "p") if k in options})
-            cols = np.array([3 * i + a for i in free for a in range(3)], dtype=int)
-            self.Qff = Q[np.ix_(cols, cols)]
-            self.grad = Q[cols] @ F.reshape(-1) + p[cols]
-        else:                                           # the default Q = I, p = 0
-            self.Qff, self.grad = np.eye(3 * m), G.copy()
-        self.G = G
-
-    def kkt(self, point):
-        """(∇²L, ∂²L/∂G∂θ, ∂g_act/∂θ, ∂L/∂θ) at the multipliers of ``point`` (rows in its
-        order: equalities, apex rows, active rows)."""
-        m3 = 3 * self.m
-        H = self.Qff.copy()
-        Lxt = np.zeros((m3, self.n_theta))
-        nu = point.nu
-        nu_m = nu[3:6]
-        for k, i in enumerate(self.free):
-            c0 = self.off["positions"] + 3 * i
-            Lxt[3 * k:3 * k + 3, c0:c0 + 3] += _skew(nu_m)
-        n_apex = 3 * len(point.apex)
-        Gt = [self.Ge, np.zeros((n_apex, self.n_theta))]
-        for j, v in zip(point.active, point.mult):
-            kind, k, _, partial, extra = self.rows[j]
-            row = np.zeros(self.n_theta)
-            for col, val in partial.items():
-                row[col] = val
-            Gt.append(row[None])
-            if kind == "lin" and extra is not None:
-                col = next(iter(partial))
-                Lxt[3 * k:3 * k + 3, col] += v * extra
-            elif kind == "cone":
-                dmu, hess = extra
-                H[3 * k:3 * k + 3, 3 * k:3 * k + 3] += v * hess
-                col = next(iter(partial))
-                Lxt[3 * k:3 * k + 3, col] += v * dmu
-        Gt = np.vstack(Gt)
-        return H, Lxt, Gt, nu @ Gt
+    """[v]× of (..., 3) vectors: (..., 3, 3) with [v]× w = v × w."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return out
 
 
 # --- every sample at once ---------------------------------------------------------------
 
 #: Margins of the vectorised checks: a sample whose active set or conditions are within these
-#: factors of :func:`~forcealloc.sensitivity._kkt_point`'s tolerances is handed to the
-#: per-sample path, which decides (and words any refusal) exactly as ``fa.sensitivity`` does.
+#: factors of :func:`forcealloc.sensitivity`'s tolerances is handed to it, which decides (and
+#: words any refusal) as for one stance.
 MARGIN = 10.0
 
 
@@ -287,9 +161,7 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     Jall = np.zeros((T, Rall, m3))
     Gall = np.zeros((T, Rall, n_th))
     P = A.positions
-    sk = np.zeros((T, L, 3, 3))
-    sk[..., 0, 1], sk[..., 0, 2], sk[..., 1, 2] = -P[..., 2], P[..., 1], -P[..., 0]
-    sk[..., 1, 0], sk[..., 2, 0], sk[..., 2, 1] = P[..., 2], -P[..., 1], P[..., 0]
+    sk = _skew(P)
     fr = free[..., None, None]
     for l in range(L):
         Jall[:, 0:3, 3 * l:3 * l + 3] = np.where(fr[:, l], np.eye(3), 0.0)
@@ -297,9 +169,7 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
         for a in range(3):
             Jall[:, 6 + 3 * l + a, 3 * l + a] = 1.0
     Gall[:, :6, :6] = np.eye(6)
-    skF = np.zeros((T, L, 3, 3))                        # −[F]× of every contact's force
-    skF[..., 0, 1], skF[..., 0, 2], skF[..., 1, 2] = Fo[..., 2], -Fo[..., 1], Fo[..., 0]
-    skF[..., 1, 0], skF[..., 2, 0], skF[..., 2, 1] = -Fo[..., 2], Fo[..., 1], -Fo[..., 0]
+    skF = _skew(-Fo)                                    # −[F]× of every contact's force
     for l in range(L):
         Gall[:, 3:6, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(support[:, l, None, None], skF[:, l], 0.0)
     base_f = 6 + 3 * L
@@ -371,9 +241,7 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     H = np.tile(np.eye(m3), (T, 1, 1))
     Lxt = np.zeros((T, m3, n_th))
     nu_m = nu[:, 3:6]
-    skn = np.zeros((T, 3, 3))
-    skn[:, 0, 1], skn[:, 0, 2], skn[:, 1, 2] = -nu_m[:, 2], nu_m[:, 1], -nu_m[:, 0]
-    skn[:, 1, 0], skn[:, 2, 0], skn[:, 2, 1] = nu_m[:, 2], -nu_m[:, 1], nu_m[:, 0]
+    skn = _skew(nu_m)
     for l in range(L):
         Lxt[:, 3 * l:3 * l + 3, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(fr[:, l], skn, 0.0)
     if nf:

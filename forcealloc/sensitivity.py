@@ -54,7 +54,7 @@ from .errors import ForceAllocError, NotApplicable, ProblemError
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
            "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient",
            "cycle_sensitivity", "CycleSensitivity", "Program", "symbols", "shared_forces",
-           "bound_rows", "quadratic_expression", "shared_program"]
+           "reduced_load", "bound_rows", "quadratic_expression", "shared_program"]
 
 #: Parameters one can differentiate with respect to, and their shapes (n contacts): the load
 #: (6,), positions (n, 3), μ (n,), the normal bounds (n,) — prescribed tangential forces
@@ -172,6 +172,21 @@ def shared_forces(stance, G, theta):
     for i in range(stance.n):
         tot_m = tot_m + ca.cross(P[i, :].T, forces[i])
     return forces, ca.vertcat(tot_f, tot_m)
+
+
+def reduced_load(stance, theta):
+    """W̃(θ) = W + Σ_fixed (F_j, p_j × F_j) (6): the load the free contacts carry, fixed
+    contacts moved into it (Chen eq. 14; ``Stance.reduced_load`` in numbers)."""
+    import casadi as ca
+
+    F = stance.fixed_forces()
+    W, P = theta["load"], theta["positions"]
+    Wf, Wm = W[:3], W[3:]
+    for j in range(stance.n):
+        if j not in stance.free:
+            Wf = Wf + ca.DM(F[j])
+            Wm = Wm + ca.cross(P[j, :].T, ca.DM(F[j]))
+    return ca.vertcat(Wf, Wm)
 
 
 def bound_rows(stance, forces, theta, enforces, normal=None):
@@ -369,6 +384,12 @@ def _values(stance) -> dict[str, np.ndarray]:
                          else np.asarray(stance.previous, dtype=float))}
 
 
+def _theta0(stance) -> np.ndarray:
+    """θ at the stance as the vector of :func:`symbols`."""
+    vals = _values(stance)
+    return np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
+
+
 def _split(stance, flat_rows: np.ndarray, lead: tuple, wrt) -> dict[str, np.ndarray]:
     """Columns of a Jacobian over θ (:func:`symbols` order) → {name: lead + θ.shape}."""
     vals = _values(stance)
@@ -389,8 +410,7 @@ def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
 
     theta, vec = symbols(stance.n)
     forces, objective, *note = spec.symbolic(stance, theta, options)
-    vals = _values(stance)
-    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
+    th0 = _theta0(stance)
     f = ca.Function("formula", [vec], [forces, ca.jacobian(forces, vec), objective,
                                            ca.gradient(objective, vec)])
     F0, J, _, g = (np.asarray(a) for a in f(th0))
@@ -419,10 +439,8 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     if refused:
         raise NotDifferentiable(f"sensitivity: no derivative with respect to {refused[0]!r} here: "
                                 f"{st.not_wrt[refused[0]]}")
-    sigma = stance.scale()
     theta = st.theta_vec
-    vals = _values(stance)
-    th0 = np.concatenate([np.asarray(vals[k]).reshape(-1) for k in PARAMETERS])
+    th0 = _theta0(stance)
     G0 = np.asarray(sol.forces)[st.free].reshape(-1)
     x0 = np.concatenate([G0, [sol.objective]]) if (st.margin or st.threshold) else G0
     rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
@@ -449,7 +467,9 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     if not all(np.all(np.isfinite(a)) for a in (H, Lxt, Gt, Lt)):
         raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
                                 "(a norm at zero: a foot with no tangential force?)")
-    K, rhs = _kkt_system(H, point.J, Lxt, Gt)
+    J = point.J
+    K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
+    rhs = -np.vstack([Lxt, Gt])                         # −[∂²L/∂x∂θ; ∂g_act/∂θ]
     # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
     value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
     dx = None
@@ -542,12 +562,6 @@ def _kkt_point(stance, free, kinds, apex_model, lam, forces, rv, Jr, ev, Je, gra
     return _Point(active, apex, J, nu, mult)
 
 
-def _kkt_system(H, J, Lxt, Gt):
-    """K = [[∇²L, Jᵀ], [J, 0]] and the right-hand sides −[∂²L/∂x∂θ; ∂g_act/∂θ]."""
-    r = J.shape[0]
-    return np.block([[H, J.T], [J, np.zeros((r, r))]]), -np.vstack([Lxt, Gt])
-
-
 def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_tol) -> Sensitivity:
     """The Sensitivity of one answer from the solved KKT system (``dx`` (nx, nθ) or None when
     the KKT matrix is singular — only the value then)."""
@@ -631,7 +645,7 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     forces).
 
     ``backend="auto"``: for the methods whose answer is the shared quadratic statement
-    (``differentiable == "quadratic"``: qp_pyramid, socp_cone; without ``w_c``) the KKT
+    (``differentiable == "quadratic"``: qp_pyramid, socp_cone; default objective) the KKT
     pieces are written in closed form (:mod:`forcealloc._sens_batch`) for every sample at
     once and solved in one batched call (benchmarks/results/GRADIENTS.md has the time per
     stance beside the symbolic path and central differences); a sample whose checks fail or
@@ -662,26 +676,22 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     cs = solution if solution is not None else solve_cycle(cycle, method, **options)
     solved = _Solved(cycle, cs, method, options)
     Tn, L = cs.support.shape
-    from .objective import OPTIONS
-
-    # the shared quadratic statement of a single stance: no continuity term chaining samples
-    can_batch = spec.differentiable == "quadratic" and not spec.uses_previous(options) and \
-        set(options) <= set(OPTIONS) | {"solver_options"}
+    # the shared quadratic statement with its default objective, no continuity term chaining
+    # the samples: what the vectorised KKT pieces cover
+    can_batch = spec.differentiable == "quadratic" and set(options) <= {"solver_options"}
     if backend == "batch" and not can_batch:
         raise NotApplicable(f"cycle_sensitivity: the batch backend covers the shared quadratic statement "
-                            f"(qp_pyramid, socp_cone without w_c); {spec.name!r} with "
+                            f"with its default objective (qp_pyramid, socp_cone); {spec.name!r} with "
                             f"{sorted(options) or 'no options'} needs backend='per-sample'")
     use_batch = can_batch and backend != "per-sample"
     D = {w: np.full((Tn, L, 3) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
     V = {w: np.full((Tn,) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
     status = np.array(["" for _ in range(Tn)], dtype=object)
-    per: list[tuple[int, Sensitivity]] = []
-    systems = []                                  # (k, pieces, point, K, rhs)
     done = np.zeros(Tn, dtype=bool)
     todo = np.flatnonzero(cs.status == "optimal")
-    if use_batch and todo.size and not set(options) & set(OPTIONS):
-        # the default objective: every sample's KKT system at once; what is not clear-cut goes
-        # through the per-sample path below, which decides as fa.sensitivity does
+    if use_batch and todo.size:
+        # every sample's KKT system at once; what is not clear-cut goes through
+        # fa.sensitivity below, which decides (and words a refusal) as for one stance
         from ._sens_batch import take, vectorised
 
         Dv, Vv, good = vectorised(take(cs.stance_arrays, todo), cs.support[todo], cs.forces[todo],
@@ -693,7 +703,7 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
                 D[w][todo[good]], V[w][todo[good]] = 0.0, 0.0
         done[todo[good]] = True
         status[todo[good]] = "ok"
-    handed = []
+    handed, per = [], []
     for k in range(Tn):
         if done[k]:
             continue
@@ -702,41 +712,11 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
             continue
         if use_batch:
             handed.append(k)
-        st, sol = solved.stance(k), cs.solutions[k]
         try:
-            if use_batch:
-                from ._sens_batch import SharedPieces
-
-                pc = SharedPieces(st, sol.forces, spec.friction, spec.enforced(options), options)
-                point = _kkt_point(st, pc.free, pc.kinds, spec.friction, 1.0, np.asarray(sol.forces),
-                                   pc.rv, pc.Jr, pc.ev, pc.Je, pc.grad, act_tol, strict_tol, spec.name)
-                H, Lxt, Gt, Lt = pc.kkt(point)
-                K, rhs = _kkt_system(H, point.J, Lxt, Gt)
-                systems.append((k, st, sol, pc, point, K, rhs, Lt))
-            else:
-                per.append((k, sensitivity(st, method, wrt=wrt, solution=sol, act_tol=act_tol,
-                                           strict_tol=strict_tol, **solved.options[k])))
+            per.append((k, sensitivity(solved.stance(k), method, wrt=wrt, solution=cs.solutions[k],
+                                       act_tol=act_tol, strict_tol=strict_tol, **solved.options[k])))
         except NotDifferentiable as exc:
             status[k] = str(exc)
-    if systems:                                   # one batched solve, padded to one size
-        N = max(K.shape[0] for *_, K, _, _ in systems)
-        C = max(rhs.shape[1] for *_, rhs, _ in systems)
-        KK = np.tile(np.eye(N), (len(systems), 1, 1))
-        RR = np.zeros((len(systems), N, C))
-        for b, (*_, K, rhs, _) in enumerate(systems):
-            KK[b, :K.shape[0], :K.shape[0]] = K
-            RR[b, :rhs.shape[0], :rhs.shape[1]] = rhs
-        cond = np.linalg.cond(KK)
-        good = cond < 1e12
-        X = np.zeros_like(RR)
-        if good.any():
-            X[good] = np.linalg.solve(KK[good], RR[good])
-        for b, (k, st, sol, pc, point, K, rhs, Lt) in enumerate(systems):
-            if not good[b]:
-                status[k] = "sensitivity: " + _NOT_UNIQUE
-                continue
-            dx = X[b, :3 * pc.m, :rhs.shape[1]]
-            per.append((k, _result(st, spec.name, sol, pc.free, pc.kinds, point, dx, Lt, wrt, act_tol)))
     for k, sens in per:
         legs = np.flatnonzero(cs.support[k])
         for w in wrt:

@@ -142,7 +142,7 @@ class CasadiMethod:
         on it).  Rows are multiplied by σ (newtons for the linear ones)."""
         import casadi as ca
 
-        from forcealloc.sensitivity import Program, shared_forces, symbols
+        from forcealloc.sensitivity import Program, reduced_load, symbols
 
         batch = group([stance])[0]
         st, w, view = self.statement(options), self.weights(options), self._view(batch)
@@ -157,8 +157,7 @@ class CasadiMethod:
         free = list(stance.free)
         theta, theta_vec = symbols(stance.n)
         G = ca.SX.sym("G", 3 * m)
-        _, eq_full = shared_forces(stance, G, theta)
-        Wt = ca.substitute(eq_full, G, ca.DM.zeros(3 * m))          # W̃(θ): A G + W̃ at G = 0
+        Wt = reduced_load(stance, theta)
         lay = K._layout(m, len(torque_row))
         Pe = ca.SX(ca.DM(P0))
 

@@ -282,14 +282,13 @@ def symbolic_forces(stance, theta, options, target: bool, parts_only: bool = Fal
     reduced load's force and moment)}."""
     import casadi as ca
 
-    W, P = theta["load"], theta["positions"]
+    from forcealloc.sensitivity import reduced_load
+
+    P = theta["positions"]
     free, n = list(stance.free), stance.n
     F = stance.fixed_forces()
-    Wf, Wm = W[:3], W[3:]
-    for j in range(n):
-        if j not in free:
-            Wf = Wf + ca.DM(F[j])
-            Wm = Wm + ca.cross(P[j, :].T, ca.DM(F[j]))
+    Wt = reduced_load(stance, theta)
+    Wf, Wm = Wt[:3], Wt[3:]
     m = len(free)
     x = ca.vertcat(*[P[i, 0] for i in free])
     y = ca.vertcat(*[P[i, 1] for i in free])

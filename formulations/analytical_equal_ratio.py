@@ -130,15 +130,12 @@ def symbolic(stance, theta, options):
     is no two-sided derivative) — ``Sensitivity.note`` says so."""
     import casadi as ca
 
-    from forcealloc.sensitivity import NotDifferentiable
+    from forcealloc.sensitivity import NotDifferentiable, reduced_load
 
     free, F = list(stance.free), stance.fixed_forces()
-    W, P = theta["load"], theta["positions"]
-    Wf, Wm = W[:3], W[3:]
-    for j in range(stance.n):
-        if j not in free:
-            Wf = Wf + ca.DM(F[j])
-            Wm = Wm + ca.cross(P[j, :].T, ca.DM(F[j]))
+    P = theta["positions"]
+    Wt = reduced_load(stance, theta)
+    Wf, Wm = Wt[:3], Wt[3:]
     kx, ky = Wf[0] / Wf[2], Wf[1] / Wf[2]
     x, y, z = (ca.vertcat(*[P[i, c] for i in free]) for c in range(3))
     M3 = ca.vertcat(ca.DM.ones(1, len(free)), (y - z * ky).T, (z * kx - x).T)

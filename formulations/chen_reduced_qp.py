@@ -411,13 +411,14 @@ def program(stance, options):
     the load there (``Program.not_wrt``); the other parameters keep theirs."""
     import casadi as ca
 
-    from forcealloc.sensitivity import Program, bound_rows, quadratic_expression, shared_forces, symbols
+    from forcealloc.sensitivity import (Program, bound_rows, quadratic_expression, reduced_load,
+                                        shared_forces, symbols)
 
     theta, vec = symbols(stance.n)
     free = list(stance.free)
     G = ca.SX.sym("G", 3 * len(free))
     forces, eq = shared_forces(stance, G, theta)
-    Wt = ca.substitute(eq, G, ca.DM.zeros(G.shape[0]))           # F̃, M̃ as functions of θ
+    Wt = reduced_load(stance, theta)                              # F̃, M̃ as functions of θ
     W0 = stance.reduced_load()
     axis = parse_axis(options)
     not_wrt = {}
