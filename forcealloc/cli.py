@@ -203,6 +203,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     fn, grid, options = load_config(args.config)
     _writable_file(args.out)
+    # the methods (CVXPY, CasADi and what they import) load before the first point does: a
+    # Ctrl-C inside a native module's import aborts the process instead of stopping the sweep
+    fa.method_names()
     client = None
     if args.scheduler:
         from dask.distributed import Client
