@@ -35,7 +35,8 @@ Four solvers, one statement:
 
 Stances whose free contacts do not span the six equilibrium equations (rank A < 6:
 collinear feet, fewer than three contacts), every sample the IPM neither solves to its
-tolerance nor proves infeasible, and (dense path) every optimum whose polish is not
+tolerance nor proves infeasible (an LP that stalls is first solved again with the other
+regularisations of ``REG_MARGIN_RETRY``), and (dense path) every optimum whose polish is not
 certified, come back as ``fallback`` and are solved on the declarative path by
 ``solve_cycle`` — so the statuses are the declarative ones by construction where the
 fast path is unsure.  Continuity against ``Stance.previous`` (``w_c``) couples consecutive
@@ -71,6 +72,12 @@ TOL_SIMPLEX, SIMPLEX_MAX_FEET = 1e-9, 5
 #: contracts by δ/(λmin(Dᵢ) + δ), λmin ≥ 1), larger for the LP (P = 0, λmin(Dᵢ) → 0; below
 #: 1e-11 up to a tenth of random LPs stall before the tolerance — measured, see the tests).
 REG_QUAD, REG_MARGIN = 1e-14, 1e-11
+#: … and what the LP's stalled stances are tried again with before the dense path: a stall is
+#: a regularisation that the refinement cannot remove (δᵢ ≫ λmin(Dᵢ)) or one too small for
+#: the factorisation; which one differs by stance (measured on 10 000 random stances of 4–32
+#: feet: of 9 stalled at 1e-11, 1e-10 then 1e-13 solve all 9, where the dense and declarative
+#: paths cost ≈ 1000× a kernel lane).
+REG_MARGIN_RETRY = (1e-10, 1e-13)
 #: Its iteration cap: random stances converge in 7–15 iterations (≤ 23 seen in 3200); a lane
 #: still running at 30 is stalled and goes to the dense path — waiting longer holds its
 #: lane-mates (one stalled LP lane made a 100-stance batch 2.5× slower at 60).
@@ -128,8 +135,8 @@ def _pairs(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def build_contact(batch: StanceBatch, friction: str, objective: str, options, blocks=None):
     """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
     objective couples contacts (then :func:`build`).  The linear rows are reordered — ± pairs
-    first (``n_pair``: the kernel treats each pair as one row vector), then the rest — and
-    ``prob.perm`` maps them back (row j of the problem is row ``perm[j]`` of
+    first (``n_pair``: the kernel treats each pair as one row vector), then the rest — by
+    ``prob.take``, without copying them (row j of the problem is row ``take[j]`` of
     :func:`forcealloc.conic.build.inequality_rows`, −1 for the margin's own row)."""
     B, m = batch.B, batch.m
     b = equilibrium(batch)[1]
@@ -138,16 +145,14 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options, bl
     plus, minus, rest = _pairs(rows)
     nl = rows.n_lin
     perm = np.concatenate([plus, minus, rest, np.arange(nl, rows.R)]).astype(int)
-    V, h, contact = rows.V[:, perm], rows.h[:, perm], rows.contact[perm]
+    contact = rows.contact[perm]
     kinds = [rows.kinds[r] for r in perm]
     e = np.zeros(rows.R)
     if margin:
         e[:nl] = [1.0 if kd == "friction" else 0.0 for kd in kinds[:nl]]   # … + t ≤ 0
-        V = np.concatenate([V[:, :nl], np.zeros((B, 1, 3)), V[:, nl:]], axis=1)
-        h = np.concatenate([h[:, :nl], np.zeros((B, 1)), h[:, nl:]], axis=1)
         contact = np.concatenate([contact[:nl], [-1], contact[nl:]])
         e = np.concatenate([e[:nl], [-1.0], e[nl:]])                        # −t ≤ 0
-        perm = np.concatenate([perm[:nl], [-1], perm[nl:]])
+        perm = np.concatenate([perm[:nl], [-1], perm[nl:]])                 # (a zero row)
         nl += 1
         P, q = np.zeros((1, m, 3, 3)), np.zeros((B, m, 3))
     elif blocks is not None:                     # per-stance contact blocks (min_torque)
@@ -158,10 +163,11 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options, bl
         if P is None:
             return None
         q = qv.reshape(B, m, 3)
-    prob = _cipm.ContactQP(P=P, q=q, positions=batch.positions, b=b, V=V, h=h, contact=contact,
-                           e=e, n_lin=nl, n_soc=rows.n_soc, c_t=-1.0 if margin else 0.0,
-                           margin=margin, n_pair=len(plus))
-    prob.perm = perm
+    # the rows stay where inequality_rows put them: ``take`` reorders them as the kernel packs
+    prob = _cipm.ContactQP(P=P, q=q, positions=batch.positions, b=b, V=rows.V, h=rows.h,
+                           contact=contact, e=e, n_lin=nl, n_soc=rows.n_soc,
+                           c_t=-1.0 if margin else 0.0, margin=margin, n_pair=len(plus),
+                           take=perm)
     return prob
 
 
@@ -247,7 +253,8 @@ def _solve_simplex(batch: StanceBatch, prob, friction, objective, options) -> Ba
     # cᵀu of the compact dual at its solution z: Σ z_r (h_r − V_r·g) (= the margin)
     gc = np.where(prob.contact[None, :, None] >= 0, g[:, np.maximum(prob.contact, 0)], 0.0)
     dual = np.full(B, np.nan)
-    dual[opt] = (np.sum(z * (prob.h - np.sum(prob.V * gc, axis=2)), axis=1) * batch.sigma)[opt]
+    V, h = prob.rows()
+    dual[opt] = (np.sum(z * (h - np.sum(V * gc, axis=2)), axis=1) * batch.sigma)[opt]
     extras = {"iterations": pivots.copy(), "polished": np.zeros(B, dtype=bool),
               "dense_path": np.zeros(B, dtype=bool), "dual_objective": dual,
               "simplex": opt | inf}
@@ -296,9 +303,17 @@ def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks) -
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
-    res = _cipm.solve(prob, tol=TOL_MARGIN if prob.margin else TOL_QUAD,
-                      reg=REG_MARGIN if prob.margin else REG_QUAD, max_iter=MAX_ITER)
+    tol = TOL_MARGIN if prob.margin else TOL_QUAD
+    res = _cipm.solve(prob, tol=tol, reg=REG_MARGIN if prob.margin else REG_QUAD, max_iter=MAX_ITER)
     rank_ok = spans_equilibrium(batch.positions)
+    for reg in REG_MARGIN_RETRY if prob.margin else ():
+        stuck = np.flatnonzero((res.status == _cipm.UNKNOWN) & rank_ok)
+        if not stuck.size:
+            break
+        again = _cipm.solve(prob.subset(stuck), tol=tol, reg=reg, max_iter=MAX_ITER)
+        again.iterations += res.iterations[stuck]               # what the stance cost in all
+        for name in ("g", "t", "y", "s", "z", "status", "iterations"):
+            getattr(res, name)[stuck] = getattr(again, name)
     free_forces = res.g * batch.sigma[:, None, None]
     opt = (res.status == _cipm.OPTIMAL) & rank_ok
     inf = (res.status == _cipm.INFEASIBLE) & rank_ok
@@ -307,7 +322,7 @@ def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks) -
         weak = np.flatnonzero(opt & _weakly_active(res, prob))
         if weak.size:
             ok_w, g_w = _polish_weak(batch.take(weak), friction, objective, options, res, weak,
-                                     prob.perm, None if blocks is None else blocks[weak])
+                                     prob.take, None if blocks is None else blocks[weak])
             polished[weak] = ok_w
             free_forces[weak[ok_w]] = g_w[ok_w] * batch.sigma[weak[ok_w], None, None]
             opt[weak[~ok_w]] = False                 # uncertified: the declarative path

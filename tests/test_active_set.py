@@ -32,13 +32,14 @@ def _dense(prob, grp, r):
     P = prob.P[0 if prob.P.shape[0] == 1 else r]
     for i in range(m):
         H[3 * i:3 * i + 3, 3 * i:3 * i + 3] = P[i]
-    C = np.zeros((prob.V.shape[1], 3 * m))
+    V, h = prob.rows()
+    C = np.zeros((V.shape[1], 3 * m))
     n_pair = prob.n_pair
-    for k in range(prob.V.shape[1]):
-        v, i = (prob.V[r, k - n_pair], prob.contact[k - n_pair]) if n_pair <= k < 2 * n_pair \
-            else (prob.V[r, k], prob.contact[k])
+    for k in range(V.shape[1]):
+        v, i = (V[r, k - n_pair], prob.contact[k - n_pair]) if n_pair <= k < 2 * n_pair \
+            else (V[r, k], prob.contact[k])
         C[k, 3 * i:3 * i + 3] = -v if n_pair <= k < 2 * n_pair else v
-    return H, prob.q[r].ravel(), grp.grasp()[r], prob.b[r], C, prob.h[r]
+    return H, prob.q[r].ravel(), grp.grasp()[r], prob.b[r], C, h[r]
 
 
 def _clarabel(H, q, A, b, C, d):
@@ -124,10 +125,11 @@ def test_closed_form_start_equals_the_iteration_from_scratch():
     closed = (status == AS.OPTIMAL) & (steps == 0)
     assert closed.sum() >= 10
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    V, h = prob.rows()
     for r in np.flatnonzero(closed):
-        x, yy, zz = np.zeros(15), np.zeros(6), np.zeros(prob.V.shape[1])
+        x, yy, zz = np.zeros(15), np.zeros(6), np.zeros(V.shape[1])
         st_, it = AS._solve_one(5, f(prob.P[0]), f(prob.q[r].ravel()), f(prob.positions[r]),
-                                f(prob.b[r]), f(prob.V[r]), f(prob.h[r]),
+                                f(prob.b[r]), f(V[r]), f(h[r]),
                                 prob.contact.astype(np.int64), prob.n_pair, 1e-9, 500, x, yy, zz)
         assert st_ == AS.OPTIMAL and it == 6          # the six equality rows, nothing else
         np.testing.assert_allclose(x, g[r].ravel(), atol=1e-12)

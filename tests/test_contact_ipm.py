@@ -28,12 +28,13 @@ def _dense(prob: C.ContactQP, k: int):
     """Problem k as dense matrices over x = (g, t): P, c, A, b, G, h."""
     m = prob.positions.shape[1]
     N = 3 * m + 1
-    R = prob.V.shape[1]
+    V, h = prob.rows()
+    R = V.shape[1]
     G = np.zeros((R, N))
     for r in range(R):
         i = prob.contact[r]
         if i >= 0:
-            G[r, 3 * i:3 * i + 3] = prob.V[k, r]
+            G[r, 3 * i:3 * i + 3] = V[k, r]
         G[r, 3 * m] = prob.e[r]
     A = np.zeros((6, N))
     for i, (px, py, pz) in enumerate(prob.positions[k]):
@@ -46,7 +47,7 @@ def _dense(prob: C.ContactQP, k: int):
     c = np.zeros(N)
     c[:3 * m] = prob.q[k].ravel()
     c[3 * m] = prob.c_t
-    return P, c, A, prob.b[k], G, prob.h[k]
+    return P, c, A, prob.b[k], G, h[k]
 
 
 def _clarabel(prob: C.ContactQP, k: int):
@@ -145,7 +146,7 @@ def test_a_problem_alone_and_inside_any_batch_gives_the_same_answer(friction, ob
         one = C.ContactQP(P=prob.P, q=prob.q[k:k + 1], positions=prob.positions[k:k + 1],
                           b=prob.b[k:k + 1], V=prob.V[k:k + 1], h=prob.h[k:k + 1],
                           contact=prob.contact, e=prob.e, n_lin=prob.n_lin, n_soc=prob.n_soc,
-                          c_t=prob.c_t, margin=prob.margin)
+                          c_t=prob.c_t, margin=prob.margin, take=prob.take)
         alone = C.solve(one)
         assert alone.status[0] == full.status[k]
         assert abs(alone.iterations[0] - full.iterations[k]) <= 1
@@ -159,7 +160,7 @@ def test_empty_batch_and_margin_with_cones_are_handled():
     _, prob = _problem(1, "cone", "quad", n=3)
     empty = C.ContactQP(P=prob.P, q=prob.q[:0], positions=prob.positions[:0], b=prob.b[:0],
                         V=prob.V[:0], h=prob.h[:0], contact=prob.contact, e=prob.e,
-                        n_lin=prob.n_lin, n_soc=prob.n_soc)
+                        n_lin=prob.n_lin, n_soc=prob.n_soc, take=prob.take)
     assert C.solve(empty).status.shape == (0,)
     prob.margin = True
     with pytest.raises(ValueError, match="margin"):
@@ -191,3 +192,47 @@ def test_collinear_feet_are_never_reported_by_the_fast_path():
     grp = B.group([st])[0]
     for fr, obj in CASES:
         assert _fast.solve_batch(grp, fr, obj, {}).status[0] == B.FALLBACK
+
+
+@pytest.mark.parametrize("friction,objective", CASES)
+def test_suspended_stragglers_resume_to_their_answers_alone(friction, objective):
+    """A group runs while half its lanes do; the rest are suspended and resumed, packed with
+    other groups' stragglers, from their iterates (x, y, s, z).  A problem converged in the
+    batch, resumed or not, must give the answer it gives solved alone (round-off: a group
+    refines while any lane needs it) in its own number of iterations (±1).  Lanes that stall
+    (LPs on tilted ground, the fast path's retry takes them) or whose diverging iterates
+    break down before the Farkas test are decided by round-off, alone or not — the kernel
+    before suspension did the same — so they are not compared."""
+    grp, prob = _problem(11, friction, objective, n=3 * C.LANES + 9, mu=(0.3, 0.9))
+    full = C.solve(prob)
+    assert full.resumed.any() and not full.resumed.all()
+    compared = {True: 0, False: 0}
+    for k in np.flatnonzero(full.status == C.OPTIMAL):
+        alone = C.solve(prob.subset([k]))
+        assert not alone.resumed[0]                   # one problem: nothing to compact
+        if alone.status[0] != C.OPTIMAL:
+            continue
+        compared[bool(full.resumed[k])] += 1
+        assert abs(alone.iterations[0] - full.iterations[k]) <= 1
+        if prob.margin:
+            assert alone.t[0] == pytest.approx(full.t[k], abs=1e-9)
+        else:
+            np.testing.assert_allclose(alone.g[0], full.g[k], rtol=0, atol=1e-9)
+    assert compared[True] >= 0.9 * np.sum(full.resumed & (full.status == C.OPTIMAL))
+    assert compared[False] >= 0.9 * np.sum(~full.resumed & (full.status == C.OPTIMAL))
+
+
+def test_take_reorders_rows_without_copying_them():
+    """build_contact hands the builder's rows with ``take`` (its reordering and the margin's
+    zero row): the kernel reading them through ``take`` must give what the materialised rows
+    give, and ``rows()`` is that materialisation."""
+    grp, prob = _problem(3, "pyramid", "margin", n=20)
+    V, h = prob.rows()
+    assert V.shape == (prob.B, prob.R, 3) and not np.any(V[:, prob.take < 0])
+    dense = C.ContactQP(P=prob.P, q=prob.q, positions=prob.positions, b=prob.b, V=V, h=h,
+                        contact=prob.contact, e=prob.e, n_lin=prob.n_lin, n_soc=prob.n_soc,
+                        c_t=prob.c_t, margin=prob.margin, n_pair=prob.n_pair)
+    a, b = C.solve(prob), C.solve(dense)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.z, b.z)

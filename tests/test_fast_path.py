@@ -550,3 +550,49 @@ def test_mu_free_memo_is_shared_by_with_mu_and_not_by_replace():
     t = random_stance(4)
     t.with_mu(0.5).memo("k", lambda: calls.append(1) or 5)
     assert t.with_mu(0.7).memo("k", lambda: calls.append(1) or 0) == 5 and len(calls) == 3
+
+
+def test_stalled_lp_stances_are_tried_again_before_the_dense_path(monkeypatch):
+    """An LP lane that stalls at the default regularisation is solved again with the next
+    ones (REG_MARGIN_RETRY) before it may go to the dense and declarative paths: here the
+    first attempt is made to leave stances 0 and 7 UNKNOWN; they must come back optimal from
+    the retry, with the margin of an untouched solve and all attempts' iterations counted."""
+    from forcealloc.conic import contact_ipm as cipm
+    from forcealloc.formulations import _fast
+
+    batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(40, feet=7, seed=4))
+    clean = _fast.solve_batch(batch, "pyramid", "margin", {})
+    real, calls = cipm.solve, []
+
+    def stalls_first(prob, **kw):
+        res = real(prob, **kw)
+        calls.append((prob.B, kw["reg"]))
+        if len(calls) == 1:
+            res.status[[0, 7]] = cipm.UNKNOWN
+        return res
+
+    monkeypatch.setattr(cipm, "solve", stalls_first)
+    out = _fast.solve_batch(batch, "pyramid", "margin", {})
+    assert calls == [(40, _fast.REG_MARGIN), (2, _fast.REG_MARGIN_RETRY[0])]
+    assert list(out.status) == list(clean.status) and not out.extras["dense_path"].any()
+    np.testing.assert_allclose(out.objective, clean.objective, rtol=1e-9)
+    assert np.all(out.extras["iterations"][[0, 7]] > clean.extras["iterations"][[0, 7]])
+
+
+def test_lps_of_many_feet_need_no_dense_path():
+    """32-foot random LPs: the stances that stall at the first regularisation (4 of these
+    1000 did before the retry, and went to the declarative path at ≈ 1000× a lane's cost)
+    are solved by the retry; each margin equals HiGHS's."""
+    from forcealloc.formulations import _fast
+
+    arrays = fa.examples.random_arrays(1000, feet=32, seed=0)
+    batch = fa.StanceBatch.from_arrays(**arrays)
+    out = _fast.solve_batch(batch, "pyramid", "margin", {})
+    assert not out.extras["dense_path"].any() and np.all(out.status == "optimal")
+    first = _fast._cipm.solve(_fast.build_contact(batch, "pyramid", "margin", {}),
+                              tol=_fast.TOL_MARGIN, reg=_fast.REG_MARGIN, max_iter=_fast.MAX_ITER)
+    retried = np.flatnonzero(first.status == _fast._cipm.UNKNOWN)
+    for k in list(retried) + [1, 2]:
+        ref = fa.solve(batch.take([k]).stances[0], "lp_pyramid")
+        assert ref.status == "optimal"
+        assert abs(out.objective[k] - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))

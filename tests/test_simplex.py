@@ -28,6 +28,7 @@ def _check(stances):
             continue
         prob = _fast.build_contact(grp, "pyramid", "margin", {})
         g, t, z, status, _ = SX.solve(prob)
+        V, h = prob.rows()
         spans = _fast.spans_equilibrium(grp.positions)
         A = grp.grasp()
         for r in np.flatnonzero(spans):
@@ -46,10 +47,10 @@ def _check(stances):
             assert np.abs(A[r] @ x - prob.b[r]).max() <= 1e-9 * (1 + np.abs(prob.b[r]).max())
             # every row (with the margin t) holds, and cᵀu = Σ z_r (h_r − V_r·g) equals t
             gi = np.where(prob.contact[:, None] >= 0, g[r][np.maximum(prob.contact, 0)], 0.0)
-            lhs = np.sum(prob.V[r] * gi, axis=1) + prob.e * t[r]
-            assert (lhs - prob.h[r]).max() <= 1e-9 * (1 + np.abs(prob.h[r]).max())
+            lhs = np.sum(V[r] * gi, axis=1) + prob.e * t[r]
+            assert (lhs - h[r]).max() <= 1e-9 * (1 + np.abs(h[r]).max())
             assert z[r].min() >= -1e-12
-            assert abs(np.sum(z[r] * (prob.h[r] - np.sum(prob.V[r] * gi, axis=1))) - t[r]) <= 1e-8
+            assert abs(np.sum(z[r] * (h[r] - np.sum(V[r] * gi, axis=1))) - t[r]) <= 1e-8
     return counts
 
 

@@ -495,14 +495,15 @@ def solve(prob, *, tol: float = 1e-9, max_steps: int | None = None):
     if prob.margin or prob.n_soc:
         raise ValueError("the active-set method takes QPs with linear rows only")
     B, m = prob.positions.shape[:2]
-    R = prob.V.shape[1]
+    V, h = prob.rows()
+    R = V.shape[1]
     n_pair = int(prob.n_pair)
     X, Y = np.zeros((B, 3 * m)), np.zeros((B, 6))
     Z = np.zeros((B, R))
     status, steps = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
     f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
     # the − row of pair k is −V[k] (the kernel reads V[k] for both, as contact_ipm does)
-    _solve_all(f64(prob.P), f64(prob.q), f64(prob.positions), f64(prob.b), f64(prob.V), f64(prob.h),
+    _solve_all(f64(prob.P), f64(prob.q), f64(prob.positions), f64(prob.b), f64(V), f64(h),
                np.ascontiguousarray(prob.contact, dtype=np.int64), n_pair, tol,
                int(max_steps if max_steps is not None else 4 * R + 24),
                X, Y, Z, status, steps)

@@ -118,48 +118,63 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
     sig = batch.sigma[:, None]
     R = batch.frames
     t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]             # (B, m, 3)
-    vecs, who, rhs, kinds = [], [], [], []
+    if friction not in (None, "cone", "pyramid", "none"):
+        raise ValueError(f"friction must be 'cone', 'pyramid' or None, got {friction!r}")
     ar = np.arange(m)
-
-    def add(v, rows, h, kind):
-        vecs.append(v)
-        who.append(rows)
-        rhs.append(h)
-        kinds.extend([kind] * len(rows))
-
+    lo, hi, K = ar[batch.lo], ar[batch.hi], batch.torque_row.size
+    n_fric = {"pyramid": 4 * m, "cone": 3 * m}.get(friction, 0)
+    n_rows = n_fric + lo.size + hi.size + 2 * K
+    # every family written in place into one (B, R, 3) array (the concatenation of the pieces
+    # was most of this function's time at 16 feet: measured)
+    V = np.empty((B, n_rows, 3))
+    h = np.zeros((B, n_rows))
+    who, kinds = [], []
+    o = 0
     if friction in ("cone", "pyramid"):
         kn, kt = friction_coefficients(batch, friction, normal_coef=normal_coef,
                                        tangent_coef=tangent_coef, normalize=normalize)
     if friction == "pyramid":
         kmu = kn[..., None] * nrm
         ct1, ct2 = kt[..., None] * t1, kt[..., None] * t2
-        for v in (ct1 - kmu, -ct1 - kmu, ct2 - kmu, -ct2 - kmu):
-            add(v, ar, np.zeros((B, m)), "friction")
-    elif friction not in (None, "cone", "none"):
-        raise ValueError(f"friction must be 'cone', 'pyramid' or None, got {friction!r}")
-    if batch.lo.any():
-        add(-nrm[:, batch.lo], ar[batch.lo], (-batch.fz_min / sig)[:, batch.lo], "normal_min")
-    if batch.hi.any():
-        add(nrm[:, batch.hi], ar[batch.hi], (batch.fz_max / sig)[:, batch.hi], "normal_max")
-    if batch.torque_row.size:
+        for ct, sign in ((ct1, 1.0), (ct1, -1.0), (ct2, 1.0), (ct2, -1.0)):
+            blk = V[:, o:o + m]
+            np.multiply(ct, sign, out=blk)
+            blk -= kmu
+            who.append(ar)
+            o += m
+        kinds += ["friction"] * (4 * m)
+    if lo.size:
+        np.negative(nrm[:, lo], out=V[:, o:o + lo.size])
+        h[:, o:o + lo.size] = (-batch.fz_min / sig)[:, lo]
+        who.append(lo)
+        kinds += ["normal_min"] * lo.size
+        o += lo.size
+    if hi.size:
+        V[:, o:o + hi.size] = nrm[:, hi]
+        h[:, o:o + hi.size] = (batch.fz_max / sig)[:, hi]
+        who.append(hi)
+        kinds += ["normal_max"] * hi.size
+        o += hi.size
+    if K:
         tm = batch.tau_max / sig
-        add(batch.torque_map, batch.torque_row, tm, "torque")
-        add(-batch.torque_map, batch.torque_row, tm, "torque")
-    n_lin = len(kinds)
+        V[:, o:o + K] = batch.torque_map
+        np.negative(batch.torque_map, out=V[:, o + K:o + 2 * K])
+        h[:, o:o + K] = tm
+        h[:, o + K:o + 2 * K] = tm
+        who += [batch.torque_row, batch.torque_row]
+        kinds += ["torque"] * (2 * K)
+        o += 2 * K
+    n_lin = o
     n_soc = 0
     if friction == "cone":
-        C = np.empty((B, m, 3, 3))
-        C[:, :, 0] = -kn[..., None] * nrm                         # s₀ = kn n·g
-        C[:, :, 1] = -kt[..., None] * t1
-        C[:, :, 2] = -kt[..., None] * t2
-        add(C.reshape(B, 3 * m, 3), np.repeat(ar, 3), np.zeros((B, 3 * m)), "friction")
+        C = V[:, o:].reshape(B, m, 3, 3)
+        np.multiply(-kn[..., None], nrm, out=C[:, :, 0])          # s₀ = kn n·g
+        np.multiply(-kt[..., None], t1, out=C[:, :, 1])
+        np.multiply(-kt[..., None], t2, out=C[:, :, 2])
+        who.append(np.repeat(ar, 3))
+        kinds += ["friction"] * (3 * m)
         n_soc = m
-    if vecs:
-        V = np.concatenate(vecs, axis=1)
-        h = np.concatenate(rhs, axis=1)
-        contact = np.concatenate(who).astype(int)
-    else:
-        V, h, contact = np.zeros((B, 0, 3)), np.zeros((B, 0)), np.zeros(0, dtype=int)
+    contact = np.concatenate(who).astype(int) if who else np.zeros(0, dtype=int)
     return Rows(V=V, contact=contact, h=h, kinds=tuple(kinds), n_lin=n_lin, n_soc=n_soc)
 
 

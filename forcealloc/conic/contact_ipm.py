@@ -45,8 +45,15 @@ refinement; step 0.99 × the step to the boundary.  Start (CVXOPT): minimise ½g
 shifted into the cone.
 
 Layout: the problems of a batch advance ``LANES`` at a time, the lane index last in every
-array so that each inner loop is one SIMD loop; a finished lane keeps its iterates; a group
-refines while any of its lanes needs it.
+array so that each inner loop is one SIMD loop; the kernel packs each group from the
+problem-first arrays itself (reading the rows in the order ``take``, so the builder's rows
+are never copied) and unpacks its answers.  A finished lane keeps its iterates; a group
+refines while any of its lanes needs it.  A group runs while at least half its lanes do;
+then its stragglers are suspended — an IPM's state is (x, y, s, z), everything else is
+recomputed every iteration — and resumed in full groups packed from the stragglers of
+several, until one group's worth is left, which runs to the end: a group no longer runs all
+its lanes to its slowest one (24 % of the lane-iterations of 16-foot LPs were spent on
+finished lanes; measured 13–17 % less kernel time at 4 and 16 feet).
 
 Termination per problem:
 
@@ -105,7 +112,12 @@ class ContactQP:
     grasp matrix A), ``b`` (B, 6), ``V`` (B, R, 3) and ``h`` (B, R) the rows, ``contact``
     (R,) the contact of each row (−1: a row on t alone), ``e`` (R,) the coefficient of t in
     each row (zeros without a margin), ``n_lin`` linear rows then ``n_soc`` Q³ blocks, ``c_t``
-    the cost of t and ``margin`` whether t exists."""
+    the cost of t and ``margin`` whether t exists.
+
+    ``take`` (R,), optional: the rows reordered without copying them — row r of the problem
+    is row ``take[r]`` of ``V`` / ``h`` (which then hold the builder's rows, (B, R', …)), a
+    zero row where ``take[r] < 0``.  :func:`solve` reads them through ``take`` while it packs
+    its lanes; :meth:`rows` materialises them for other solvers."""
 
     P: np.ndarray
     q: np.ndarray
@@ -120,11 +132,41 @@ class ContactQP:
     c_t: float = 0.0
     margin: bool = False
     n_pair: int = 0
+    take: np.ndarray | None = None
 
     @property
     def B(self) -> int:
         """Number of problems."""
         return self.b.shape[0]
+
+    @property
+    def R(self) -> int:
+        """Number of rows of each problem."""
+        return len(self.contact)
+
+    def subset(self, idx) -> ContactQP:
+        """The problems ``idx`` of the batch (same structure, same ``take``)."""
+        def sel(a):
+            return a if a.shape[0] == 1 and self.B != 1 else a[idx]
+        return ContactQP(P=sel(self.P), q=sel(self.q), positions=self.positions[idx],
+                         b=self.b[idx], V=sel(self.V), h=sel(self.h), contact=self.contact,
+                         e=self.e, n_lin=self.n_lin, n_soc=self.n_soc, c_t=self.c_t,
+                         margin=self.margin, n_pair=self.n_pair, take=self.take)
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(V (B, R, 3), h (B, R)): the problem's rows in its order (``take`` applied)."""
+        if self.take is None:
+            return self.V, self.h
+        if getattr(self, "_rows", None) is None:
+            k = np.asarray(self.take)
+            src = np.maximum(k, 0)
+            zero = k < 0
+            V = self.V[:, src]
+            h = self.h[:, src]
+            V[:, zero] = 0.0
+            h[:, zero] = 0.0
+            self._rows = (V, h)
+        return self._rows
 
 
 @dataclass
@@ -138,6 +180,7 @@ class ContactResult:
     z: np.ndarray           # (B, R) multipliers of the rows
     status: np.ndarray      # (B,) OPTIMAL / INFEASIBLE / UNKNOWN
     iterations: np.ndarray  # (B,)
+    resumed: np.ndarray | None = None   # (B,) suspended as a straggler and resumed
 
 
 # Every array below carries the lane index last: x[k, l] is entry k of problem l of a group.
@@ -303,25 +346,30 @@ def _jdiv(lam, v, out, n_lin, n_soc):
 
 
 @njit(**_JIT)
-def _max_step(x, d, n_lin, n_soc, out):
-    """out = min(out, largest α ≥ 0 with x + α d ∈ K) per lane (x interior; inf: unbounded)."""
+def _max_step(x, d, e, n_lin, n_soc, out):
+    """out = min(out, largest α ≥ 0 with x + α d ∈ K and x + α e ∈ K) per lane (x interior;
+    inf: unbounded).  On a linear row α ≤ xᵣ/max(−dᵣ, −eᵣ): one division for both."""
+    worst = np.zeros(LANES)              # max over the linear rows of max(−dᵣ, −eᵣ)/xᵣ
     for r in range(n_lin):
         for l in range(LANES):
-            a = -x[r, l] / d[r, l] if d[r, l] < 0.0 else np.inf
-            out[l] = min(out[l], a)
+            worst[l] = max(worst[l], -min(d[r, l], e[r, l]) / x[r, l])
+    for l in range(LANES):
+        if worst[l] > 0.0:
+            out[l] = min(out[l], 1.0 / worst[l])
     for j in range(n_soc):
         o = n_lin + 3 * j
         for l in range(LANES):
             x0, x1, x2 = x[o, l], x[o + 1, l], x[o + 2, l]
-            d0, d1, d2 = d[o, l], d[o + 1, l], d[o + 2, l]
-            a = d0 * d0 - d1 * d1 - d2 * d2
-            b = 2.0 * (x0 * d0 - x1 * d1 - x2 * d2)
             c = x0 * x0 - x1 * x1 - x2 * x2
-            disc = b * b - 4.0 * a * c
-            den = -b + np.sqrt(max(disc, 0.0))
-            t = 2.0 * c / den if (disc >= 0.0 and den > 0.0 and (a < 0.0 or b < 0.0)) else np.inf
-            t2 = -x0 / d0 if d0 < 0.0 else np.inf
-            out[l] = min(out[l], t, t2)
+            for dd in (d, e):
+                d0, d1, d2 = dd[o, l], dd[o + 1, l], dd[o + 2, l]
+                a = d0 * d0 - d1 * d1 - d2 * d2
+                b = 2.0 * (x0 * d0 - x1 * d1 - x2 * d2)
+                disc = b * b - 4.0 * a * c
+                den = -b + np.sqrt(max(disc, 0.0))
+                t = 2.0 * c / den if (disc >= 0.0 and den > 0.0 and (a < 0.0 or b < 0.0)) else np.inf
+                t2 = -x0 / d0 if d0 < 0.0 else np.inf
+                out[l] = min(out[l], t, t2)
 
 
 @njit(**_JIT)
@@ -548,7 +596,12 @@ def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos
         # β = D_tt − cᵀD⁻¹c in its residual form Σ_r ωᵣ(eᵣ − Vᵣ·uᵢ₍ᵣ₎)² + Σᵢ uᵢᵀ(Pᵢ + δᵢI)uᵢ,
         # uᵢ = Dᵢ⁻¹cᵢ (the same number, as Dᵢuᵢ = cᵢ): a sum of squares, where the difference
         # loses every digit once active rows weigh 1e20 × the inactive ones (LP end game)
-        for r in range(n_lin):
+        for k in range(n_pair):               # ± pairs (no t): one residual, both weights
+            i = contact[k]
+            for l in range(LANES):
+                res = V[k, 0, l] * cu[i, 0, l] + V[k, 1, l] * cu[i, 1, l] + V[k, 2, l] * cu[i, 2, l]
+                den[l] += res * res * (wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l])
+        for r in range(2 * n_pair, n_lin):
             i, er = contact[r], e[r]
             if i >= 0:
                 for l in range(LANES):
@@ -926,9 +979,14 @@ def _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, re
 
 @njit(**_JIT)
 def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
-                 tol_inf, max_iter, reg, x, y, s, z, status, iters):
+                 tol_inf, max_iter, reg, x, y, s, z, status, iters, resume, before, stop_below,
+                 live):
     """LANES problems (C) at once: x = (g, t), y, s, z hold the last iterates; status and
-    iterations per lane."""
+    iterations per lane (``before`` of them taken by an earlier call).  ``resume``: go on
+    from the iterates given instead of the start (an IPM's state is (x, y, s, z): scaling,
+    residuals and factors are recomputed every iteration).  ``stop_below`` > 0: return once
+    fewer lanes than that are running, ``live`` marking them — the caller packs such
+    stragglers of several groups into one and resumes them."""
     m = pos.shape[0]
     n = n_lin + 3 * n_soc
     N = 3 * m + 1
@@ -957,13 +1015,19 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
     tr, tr2, gz, tmp = wsn[0], wsn[1], wsn[2], wsn[11]
     status[:] = UNKNOWN
     iters[:] = 0
-    _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1, eta, D,
-           Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a, dz_a, tl,
-           nl_, wsn)
+    live[:] = False
+    if not resume:
+        _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, reg, w, wi, w0, w1,
+               eta, D, Dinv, cc, delta, M6, av, den, cu, ok, rx, ry, t, wbz, x, y, s, z, ds_a,
+               dz_a, tl, nl_, wsn)
     _grasp_gram(pos, AA, ok)
     _scales(q, b, h, c_t, bn, hn, cn)
     act[:] = ok
-    for it in range(max_iter):
+    it = 0
+    while True:
+        for l in range(L):                 # a lane's budget: max_iter steps over all calls
+            if act[l] and before[l] + it >= max_iter:
+                iters[l], act[l] = it, False
         _residuals(P, q, pos, b, V, h, contact, e, n_pair, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
                    nrm)
         # (only once some running lane has bᵀy + hᵀz < 0 or hᵀz < 0: a certificate in sight)
@@ -976,7 +1040,16 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
                 _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
                 break
         if not _terminate(nrm, far, yc, y, tol, tol_inf, bn, hn, cn, it, act, status, iters):
-            return
+            break
+        if stop_below > 0:
+            running = 0
+            for l in range(L):
+                running += act[l]
+            if running < stop_below:
+                for l in range(L):
+                    if act[l]:
+                        live[l], iters[l] = True, it
+                break
         _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tr)
         ok[:] = True
         _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
@@ -995,8 +1068,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
         _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, 0, dxa, dya, ds_a, dz_a, wsn)
         a2[:] = 1.0
-        _max_step(lam, ds_a, n_lin, n_soc, a2)
-        _max_step(lam, dz_a, n_lin, n_soc, a2)
+        _max_step(lam, ds_a, dz_a, n_lin, n_soc, a2)
         _corrector_rhs(lam, ds_a, dz_a, a2, nrm[3], nu, n_lin, n_soc, rs, tr, tr2)
         _jdiv(lam, rs, t, n_lin, n_soc)
         # refinement is needed only at the end game, where the weights 1/wᵣ² spread widely
@@ -1008,8 +1080,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
         _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, refine, dx, dy, ds_t, dz_t, wsn)
         alpha[:] = np.inf
-        _max_step(lam, ds_t, n_lin, n_soc, alpha)
-        _max_step(lam, dz_t, n_lin, n_soc, alpha)
+        _max_step(lam, ds_t, dz_t, n_lin, n_soc, alpha)
         for l in range(L):
             if not ok[l] and act[l]:
                 status[l], iters[l], act[l] = UNKNOWN, it, False
@@ -1017,36 +1088,111 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
         _apply(dz_t, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         _update(alpha, act, s, z, x, y, tr, tr2, dx, dy)
         _lost(x, s, z, n_lin, n_soc, it, act, status, iters)
+        it += 1
     for l in range(L):
-        if act[l]:
-            iters[l] = max_iter
+        iters[l] += before[l]
 
 
 @njit(**_JIT)
-def _solve_all(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
-               tol_inf, max_iter, reg, X, Y, S, Z, status, iters):
-    """Every group of LANES problems (inputs and outputs with the group first, lane last)."""
-    for k in range(b.shape[0]):
-        _solve_group(P[k], q[k], pos[k], b[k], V[k], h[k], contact, e, n_pair, n_lin, n_soc, c_t, margin,
-                     t_sign, tol, tol_inf, max_iter, reg, X[k], Y[k], S[k], Z[k], status[k],
-                     iters[k])
+def _pack(P, q, pos, b, V, h, take, idx, cnt, Pl, ql, pl, bl, Vl, hl, shared):
+    """Lane l of the group ← problem idx[min(l, cnt − 1)] (lanes past cnt: copies, discarded)."""
+    m, R = pos.shape[1], take.shape[0]
+    for l in range(LANES):
+        j = idx[min(l, cnt - 1)]
+        jp = 0 if shared else j
+        for i in range(m):
+            for a in range(3):
+                for c in range(3):
+                    Pl[i, a, c, l] = P[jp, i, a, c]
+                ql[i, a, l] = q[j, i, a]
+                pl[i, a, l] = pos[j, i, a]
+        for k in range(6):
+            bl[k, l] = b[j, k]
+        for r in range(R):
+            k = take[r]
+            if k >= 0:
+                Vl[r, 0, l], Vl[r, 1, l], Vl[r, 2, l] = V[j, k, 0], V[j, k, 1], V[j, k, 2]
+                hl[r, l] = h[j, k]
+            else:
+                Vl[r, 0, l], Vl[r, 1, l], Vl[r, 2, l] = 0.0, 0.0, 0.0
+                hl[r, l] = 0.0
 
 
-def _lanes(a: np.ndarray, B: int, G: int) -> np.ndarray:
-    """(B, …) → (G, …, LANES), padded with copies of the last problem."""
-    a = np.asarray(a, dtype=float)
-    a = np.broadcast_to(a, (B,) + a.shape[1:]) if a.shape[0] != B else a
-    pad = G * LANES - B
-    if pad:
-        a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)])
-    a = a.reshape((G, LANES) + a.shape[1:])
-    return np.ascontiguousarray(np.moveaxis(a, 1, -1))
+@njit(**_JIT)
+def _move_state(idx, cnt, X, Y, S, Z, x, y, s, z, to_lanes):
+    """(x, y, s, z) of problem idx[l] ↔ lane l (``to_lanes``: into the lanes; lanes past cnt
+    get copies of the last problem's)."""
+    N, R = X.shape[1], S.shape[1]
+    for l in range(LANES if to_lanes else cnt):
+        j = idx[min(l, cnt - 1)]
+        for k in range(N):
+            if to_lanes:
+                x[k, l] = X[j, k]
+            else:
+                X[j, k] = x[k, l]
+        for k in range(6):
+            if to_lanes:
+                y[k, l] = Y[j, k]
+            else:
+                Y[j, k] = y[k, l]
+        for r in range(R):
+            if to_lanes:
+                s[r, l], z[r, l] = S[j, r], Z[j, r]
+            else:
+                S[j, r], Z[j, r] = s[r, l], z[r, l]
 
 
-def _unlanes(a: np.ndarray, B: int) -> np.ndarray:
-    """(G, …, LANES) → (B, …)."""
-    a = np.moveaxis(a, -1, 1)
-    return a.reshape((-1,) + a.shape[2:])[:B]
+@njit(**_JIT)
+def _solve_all(P, q, pos, b, V, h, take, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
+               tol_inf, max_iter, reg, X, Y, S, Z, status, iters, resumed):
+    """Every problem, LANES at a time — inputs and outputs problem-first (B, …), ``P`` (1, …)
+    when shared, row r of a problem row ``take[r]`` of V, h (< 0: a zero row).  A group's data
+    is packed lane-last here, one group at a time (numpy's transposes of the whole batch
+    cost ≈ 10 µs per 16-foot stance, measured).  A group runs while at least half its lanes
+    do; its stragglers are suspended and packed with those of other groups into full groups
+    that resume them (a group otherwise runs to its slowest lane: 24 % of the lane-iterations
+    of 16-foot LPs were spent on finished lanes, measured), until one group's worth is
+    left, which runs to the end."""
+    B, m = pos.shape[0], pos.shape[1]
+    R = take.shape[0]
+    N = 3 * m + 1
+    L = LANES
+    Pl, ql, pl = np.empty((m, 3, 3, L)), np.empty((m, 3, L)), np.empty((m, 3, L))
+    bl, Vl, hl = np.empty((6, L)), np.empty((R, 3, L)), np.empty((R, L))
+    x, y, s, z = np.zeros((N, L)), np.zeros((6, L)), np.zeros((R, L)), np.zeros((R, L))
+    st, it = np.empty(L, dtype=np.int64), np.empty(L, dtype=np.int64)
+    live, before = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.int64)
+    shared = P.shape[0] == 1
+    queue = np.arange(B)
+    resume = False
+    done = np.zeros(B, dtype=np.int64)            # iterations taken before a suspension
+    while queue.size:
+        nq = queue.size
+        later = np.empty(nq, dtype=np.int64)
+        n_later = 0
+        stop_below = L // 2 if nq > L else 0
+        for g0 in range(0, nq, L):
+            idx = queue[g0:g0 + L]
+            cnt = idx.size
+            _pack(P, q, pos, b, V, h, take, idx, cnt, Pl, ql, pl, bl, Vl, hl, shared)
+            if resume:
+                _move_state(idx, cnt, X, Y, S, Z, x, y, s, z, True)
+            for l in range(L):
+                before[l] = done[idx[min(l, cnt - 1)]] if resume else 0
+            _solve_group(Pl, ql, pl, bl, Vl, hl, contact, e, n_pair, n_lin, n_soc, c_t, margin,
+                         t_sign, tol, tol_inf, max_iter, reg, x, y, s, z, st, it, resume, before,
+                         stop_below, live)
+            _move_state(idx, cnt, X, Y, S, Z, x, y, s, z, False)
+            for l in range(cnt):
+                j = idx[l]
+                status[j], iters[j] = st[l], it[l]
+                if live[l]:
+                    done[j] = it[l]
+                    resumed[j] = True
+                    later[n_later] = j
+                    n_later += 1
+        queue = later[:n_later]
+        resume = True
 
 
 def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_iter: int = 60,
@@ -1055,32 +1201,37 @@ def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_ite
     ``tol_inf`` the Farkas test's, ``reg`` the relative static regularisation δᵢ of the 3 × 3
     blocks (the fast path uses 1e-14 where P ≻ 0, 1e-11 for the LP)."""
     B, m = prob.positions.shape[:2]
-    R = prob.V.shape[1]
+    R = prob.R
     if prob.margin and prob.n_soc:
         raise ValueError("contact_ipm: a margin t is supported on linear rows only (n_soc = 0)")
     if B == 0:
         z = np.zeros((0, R))
         return ContactResult(np.zeros((0, m, 3)), np.zeros(0), np.zeros((0, 6)), z, z,
-                             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    G = -(-B // LANES)
-    contact = np.asarray(prob.contact)
-    t_only = (contact < 0)[:prob.n_lin]
-    t_sign = bool(prob.margin and np.any(t_only & (np.asarray(prob.e)[:prob.n_lin] < 0)
-                                         & np.all(np.asarray(prob.h)[:, :prob.n_lin] == 0, axis=0)))
-    X = np.zeros((G, 3 * m + 1, LANES))
-    Y = np.zeros((G, 6, LANES))
-    S = np.zeros((G, R, LANES))
-    Z = np.zeros((G, R, LANES))
-    status = np.full((G, LANES), UNKNOWN, dtype=np.int64)
-    iters = np.zeros((G, LANES), dtype=np.int64)
-    _solve_all(_lanes(prob.P, B, G), _lanes(prob.q, B, G), _lanes(prob.positions, B, G),
-               _lanes(prob.b, B, G), _lanes(prob.V, B, G), _lanes(prob.h, B, G),
-               np.ascontiguousarray(prob.contact, dtype=np.int64),
-               np.ascontiguousarray(prob.e, dtype=float), int(prob.n_pair), int(prob.n_lin),
-               int(prob.n_soc),
-               float(prob.c_t), bool(prob.margin), t_sign, float(tol), float(tol_inf),
-               int(max_iter), float(reg), X, Y, S, Z, status, iters)
-    Xb = _unlanes(X, B)
-    return ContactResult(g=Xb[:, :3 * m].reshape(B, m, 3), t=Xb[:, 3 * m], y=_unlanes(Y, B),
-                         s=_unlanes(S, B), z=_unlanes(Z, B), status=_unlanes(status, B),
-                         iterations=_unlanes(iters, B))
+                             np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                             np.zeros(0, dtype=bool))
+    take = (np.arange(R) if prob.take is None else np.asarray(prob.take)).astype(np.int64)
+    contact = np.ascontiguousarray(prob.contact, dtype=np.int64)
+    e = np.ascontiguousarray(prob.e, dtype=float)
+    h = np.asarray(prob.h, dtype=float)
+    # a row −t ≤ 0 (t alone, negative coefficient, h = 0 in every problem)
+    t_rows = np.flatnonzero((contact < 0)[:prob.n_lin] & (e[:prob.n_lin] < 0))
+    t_sign = bool(prob.margin and any(take[r] < 0 or not np.any(h[:, take[r]]) for r in t_rows))
+    P = prob.P if prob.P.shape[0] == B else np.broadcast_to(prob.P, (1,) + prob.P.shape[1:])
+    X = np.empty((B, 3 * m + 1))
+    Y = np.empty((B, 6))
+    S = np.empty((B, R))
+    Z = np.empty((B, R))
+    status = np.full(B, UNKNOWN, dtype=np.int64)
+    iters = np.zeros(B, dtype=np.int64)
+    resumed = np.zeros(B, dtype=bool)
+
+    def f64(a):                          # (B, …) contiguous; a (1, …) array broadcast
+        a = np.asarray(a, dtype=float)
+        return np.ascontiguousarray(np.broadcast_to(a, (B,) + a.shape[1:]))
+
+    _solve_all(f64(P), f64(prob.q), f64(prob.positions), f64(prob.b), f64(prob.V), f64(h), take,
+               contact, e, int(prob.n_pair), int(prob.n_lin), int(prob.n_soc), float(prob.c_t),
+               bool(prob.margin), t_sign, float(tol), float(tol_inf), int(max_iter), float(reg),
+               X, Y, S, Z, status, iters, resumed)
+    return ContactResult(g=X[:, :3 * m].reshape(B, m, 3), t=X[:, 3 * m], y=Y, s=S, z=Z,
+                         status=status, iterations=iters, resumed=resumed)

@@ -370,11 +370,12 @@ def solve(prob, *, tol: float = 1e-9, max_pivots: int | None = None):
     if not prob.margin or prob.n_soc:
         raise ValueError("the compact-dual simplex takes the margin LP with linear rows only")
     B, m = prob.positions.shape[:2]
-    R = prob.V.shape[1]
+    V, h = prob.rows()
+    R = V.shape[1]
     X, T, Zd = np.zeros((B, 3 * m)), np.zeros(B), np.zeros((B, R))
     status, pivots = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
     f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    _solve_all(f64(prob.positions), f64(prob.b), f64(prob.V), f64(prob.h),
+    _solve_all(f64(prob.positions), f64(prob.b), f64(V), f64(h),
                np.ascontiguousarray(prob.contact, dtype=np.int64), f64(prob.e), tol,
                int(max_pivots or 4 * (R + 3 * m)), X, T, Zd, status, pivots)
     return X.reshape(B, m, 3), T, Zd, status, pivots
