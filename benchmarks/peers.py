@@ -21,7 +21,8 @@ numpy over the batch, plus what each needs per stance — CSC matrices, settings
 loop); ``packed`` times the solve alone on prebuilt data.  Median of ``repeats`` calls, GC
 off; the first call of each is untimed (imports, JIT caches, workspace creation).  Forces
 are compared with ours (max |ΔG| / max |G|, and statuses); the LP compares the margin.
-``fresh`` (ours) = the first timed call on arrays never solved before / the median.
+``fresh`` (ours) = the first timed call on arrays never solved before (the median over
+``FRESH_SETS`` such sets of the same distribution) / the median of repeated calls.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ from .harness import markdown, report_header, write_table
 from .solve_time import _no_gc
 
 PROBLEMS = ("qp_pyramid", "socp_cone", "lp_pyramid")
+#: Sets of never-solved arrays whose first calls give the "fresh" time (their median).
+FRESH_SETS = 3
 SQRT2 = math.sqrt(2.0)
 
 
@@ -341,7 +344,11 @@ def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed:
     # second try, the polish) loaded, so that "fresh" measures new stances, not a new process
     _ours(fa.examples.random_arrays(B, feet=m, seed=seed + 1), problem)
     _warm_second_tries(problem, m)
-    fresh_t, _ = _timed(lambda: _ours(arrays, problem), 1)
+    # "fresh": the first call on arrays never solved before — on FRESH_SETS such sets (one
+    # timed call each, the median taken: one call alone moved by ±40 % on these shared cores)
+    fresh_t = [_timed(lambda: _ours(a, problem), 1)[0][0]
+               for a in [arrays] + [fa.examples.random_arrays(B, feet=m, seed=seed + 100 + k)
+                                    for k in range(FRESH_SETS - 1)]]
     t_raw, ref = _timed(lambda: _ours(arrays, problem), repeats)
     batch = fa.StanceBatch.from_arrays(**arrays)
     t_packed, _ = _timed(lambda: fa.solve_cycle(batch, problem, continuity="none"), repeats)
@@ -351,7 +358,8 @@ def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed:
     base = {"problem": problem, "m": m, "B": B}
     rows = [{**base, "solver": "forcealloc", "raw_us": 1e6 * np.median(t_raw) / B,
              "packed_us": 1e6 * np.median(t_packed) / B, "max_force_diff": 0.0,
-             "statuses_agree": True, "fresh_over_repeated": float(fresh_t[0] / np.median(t_raw)),
+             "statuses_agree": True,
+             "fresh_over_repeated": float(np.median(fresh_t) / np.median(t_raw)),
              "fallback": len(ref.extras.get("fallback", []))}]
     if problem == "lp_pyramid":
         rows.append({**base, **_ipm_path_row(arrays, problem, repeats)})
