@@ -75,8 +75,8 @@ REG_QUAD, REG_MARGIN = 1e-14, 1e-11
 #: … and what the LP's stalled stances are tried again with before the dense path: a stall is
 #: a regularisation that the refinement cannot remove (δᵢ ≫ λmin(Dᵢ)) or one too small for
 #: the factorisation; which one differs by stance (measured on 10 000 random stances of 4–32
-#: feet: of 9 stalled at 1e-11, 1e-10 then 1e-13 solve all 9, where the dense and declarative
-#: paths cost ≈ 1000× a kernel lane).
+#: feet, level and tilted: 8 stall at 1e-11 — which ones shifts with round-off —, 1e-10 then
+#: 1e-13 solve all 8, where the dense and declarative paths cost ≈ 1000× a kernel lane).
 REG_MARGIN_RETRY = (1e-10, 1e-13)
 #: Its iteration cap: random stances converge in 7–15 iterations (≤ 23 seen in 3200); a lane
 #: still running at 30 is stalled and goes to the dense path — waiting longer holds its
