@@ -18,8 +18,10 @@ functions: a cost a user pays once per process and shape), ``median_us`` / ``p95
 ``repeats`` later calls.  ``per_stance``: ``backend="cvxpy"`` — every sample through
 ``fa.solve`` with the method's own solver (qpOASES, IPOPT), median over the samples.  The
 array batch is built inside the timed call (``from_arrays`` included).  Rows record whether
-both paths give the same statuses and forces (to 1e-6 of the largest force), the samples the
-batch handed to the per-stance path, and the machine.
+both paths give the same statuses and forces (to 1e-6 of the largest force) and objectives
+(``max_rel_objective_error``: where the minimiser is not unique the forces may differ while
+the objectives agree, and the report says so), the samples the batch handed to the
+per-stance path, and the machine.
 
 Target (issue "CasADi formulations"; never asserted in tests): each method on a 200-sample
 crawl in one batched call at ≤ 50 µs per stance.
@@ -79,6 +81,11 @@ def run(repeats: int = 5, progress: bool = True):
             ok = (ref.status == "optimal") & (fast.status == "optimal")
             scale = float(np.nanmax(np.abs(ref.forces[ok]))) if ok.any() else 1.0
             err = float(np.nanmax(np.abs(ref.forces[ok] - fast.forces[ok]))) / scale if ok.any() else 0.0
+            # where the minimiser is not unique (min_torque on legs with singular torque maps)
+            # the forces may differ while the objectives agree: both numbers are reported
+            obj_scale = float(np.nanmax(np.abs(ref.objective[ok]))) if ok.any() else 1.0
+            obj_err = (float(np.nanmax(np.abs(ref.objective[ok] - fast.objective[ok])))
+                       / max(obj_scale, 1e-300) if ok.any() else 0.0)
             t = 1e6 * np.array(times)
             rows.append({"sequence": seq, "samples": len(fast), "method": m,
                          "solver": ", ".join(sorted(set(map(str, fast.solvers)))),
@@ -87,7 +94,8 @@ def run(repeats: int = 5, progress: bool = True):
                          "per_stance_us": 1e6 * float(np.median(cv)),
                          "ratio": float(np.median(cv) * 1e6 / np.median(t)),
                          "statuses_agree": bool(np.all(ref.status == fast.status)),
-                         "max_rel_error": err, "fallback": len(fast.extras.get("fallback", [])),
+                         "max_rel_error": err, "max_rel_objective_error": obj_err,
+                         "fallback": len(fast.extras.get("fallback", [])),
                          "statuses": status_counts(fast.status)})
             r = rows[-1]
             bar.step(f"{seq} {m}: batched {r['median_us']:.1f} us, per stance "
@@ -109,6 +117,15 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
                      f"×{r.ratio:.1f} faster than per stance, statuses agree: {r.statuses_agree}, "
                      f"max relative force error {r.max_rel_error:.1e}; {r.statuses}"
                      + (f"; {r.fallback} samples on the per-stance path" if r.fallback else ""))
+    loose = df[(df.max_rel_error > 1e-6) & (df.max_rel_objective_error <= 1e-9)]
+    if len(loose):
+        lines += ["", "Forces that differ while the objectives agree (to 1e-9) are two minimisers "
+                  "of a problem whose minimiser is not unique, not an error: "
+                  + "; ".join(f"{r.method} on {r.sequence} (forces {r.max_rel_error:.1e}, "
+                              f"objectives {r.max_rel_objective_error:.1e})"
+                              for r in loose.itertuples())
+                  + " — min_torque's module: a leg whose torque map is singular leaves its force "
+                    "free along the null direction."]
     lines += ["", "## Table", "", markdown(df), ""]
     rep = out / "CASADI.md"
     rep.write_text("\n".join(lines))
