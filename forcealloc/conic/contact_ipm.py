@@ -1216,7 +1216,9 @@ def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_ite
     # a row −t ≤ 0 (t alone, negative coefficient, h = 0 in every problem)
     t_rows = np.flatnonzero((contact < 0)[:prob.n_lin] & (e[:prob.n_lin] < 0))
     t_sign = bool(prob.margin and any(take[r] < 0 or not np.any(h[:, take[r]]) for r in t_rows))
-    P = prob.P if prob.P.shape[0] == B else np.broadcast_to(prob.P, (1,) + prob.P.shape[1:])
+    P = np.ascontiguousarray(prob.P, dtype=float)     # (1, …): one block set for every problem
+    if P.shape[0] not in (1, B):
+        raise ValueError(f"contact_ipm: P has {P.shape[0]} problems' blocks, expected 1 or {B}")
     X = np.empty((B, 3 * m + 1))
     Y = np.empty((B, 6))
     S = np.empty((B, R))
@@ -1229,7 +1231,7 @@ def solve(prob: ContactQP, *, tol: float = 1e-11, tol_inf: float = 1e-8, max_ite
         a = np.asarray(a, dtype=float)
         return np.ascontiguousarray(np.broadcast_to(a, (B,) + a.shape[1:]))
 
-    _solve_all(f64(P), f64(prob.q), f64(prob.positions), f64(prob.b), f64(prob.V), f64(h), take,
+    _solve_all(P, f64(prob.q), f64(prob.positions), f64(prob.b), f64(prob.V), f64(h), take,
                contact, e, int(prob.n_pair), int(prob.n_lin), int(prob.n_soc), float(prob.c_t),
                bool(prob.margin), t_sign, float(tol), float(tol_inf), int(max_iter), float(reg),
                X, Y, S, Z, status, iters, resumed)
