@@ -32,6 +32,9 @@ import itertools
 import json
 import math
 import os
+import signal
+import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -62,6 +65,42 @@ def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
 def _key(point: Mapping[str, Any]) -> str:
     return json.dumps({k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
                        for k, v in point.items()}, sort_keys=True, default=str)
+
+
+class _Interrupts:
+    """Ctrl-C during a serial sweep.  Python raises KeyboardInterrupt wherever the main thread
+    is, also inside a garbage-collection callback (jax installs one; CVXPY imports jax when
+    it is installed), where the exception is printed as "Exception ignored" and dropped — and
+    the sweep ran on to its end.  Inside this guard every SIGINT is recorded, a
+    KeyboardInterrupt dropped that way is kept off stderr, and ``check()`` (before each point)
+    raises the recorded interrupt.  Outside the main thread, or when SIGINT is not Python's
+    own handler, it does nothing."""
+
+    def __enter__(self):
+        self.hit, self._prev, self._hook = False, None, None
+        prev = signal.getsignal(signal.SIGINT)
+        if threading.current_thread() is threading.main_thread() and callable(prev):
+            def on_sigint(signum, frame):
+                self.hit = True
+                prev(signum, frame)
+
+            def unraisable(info, _before=sys.unraisablehook):
+                if not (self.hit and isinstance(info.exc_value, KeyboardInterrupt)):
+                    _before(info)
+
+            self._prev, self._hook = prev, sys.unraisablehook
+            signal.signal(signal.SIGINT, on_sigint)
+            sys.unraisablehook = unraisable
+        return self
+
+    def check(self) -> None:
+        if self.hit:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        if self._prev is not None:
+            signal.signal(signal.SIGINT, self._prev)
+            sys.unraisablehook = self._hook
 
 
 def _evaluate(fn: Callable, point: dict) -> dict:
@@ -226,9 +265,14 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
 
     if client is None:
         step = chunk or 1
-        for s in range(0, len(todo), step):
-            batch = todo[s:s + step]
-            record([(i, _evaluate(fn, p)) for i, p in batch])
+        with _Interrupts() as interrupts:
+            for s in range(0, len(todo), step):
+                rows = []
+                for i, p in todo[s:s + step]:
+                    interrupts.check()
+                    rows.append((i, _evaluate(fn, p)))
+                record(rows)
+            interrupts.check()
     else:
         record_distributed(client, fn, todo, chunk, retries, record)
     bar.close()

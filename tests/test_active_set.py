@@ -46,7 +46,12 @@ def _clarabel(H, q, A, b, C, d):
     x = cp.Variable(len(q))
     prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(H)) + q @ x),
                       [A @ x == b, C @ x <= d])
-    prob.solve(solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    try:
+        prob.solve(solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    except cp.SolverError:
+        # at these tolerances Clarabel can fail outright on a near-degenerate adversarial
+        # stance (seen in CI); its default tolerances are the reference there
+        prob.solve(solver="CLARABEL")
     return prob.status, x.value
 
 

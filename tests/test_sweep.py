@@ -224,3 +224,35 @@ def test_the_manifest_records_the_grid(tmp_path):
     fa.sweep(counted, {"x": [1, 2], "log": [str(log)]}, progress=False, out=out)
     manifest = json.loads((tmp_path / "r.parquet.parts" / "manifest.json").read_text())
     assert manifest["parameters"] == ["x", "log"] and manifest["points"] == 2
+
+
+def test_an_interrupt_dropped_inside_a_gc_callback_still_stops_the_sweep(capsys):
+    """A Ctrl-C that lands in a garbage-collection callback (jax installs one) is raised
+    there, printed as "Exception ignored" and dropped by Python; the serial sweep records
+    every SIGINT and stops before the next point, without that message."""
+    import gc
+    import signal
+
+    calls, fired = [], []
+
+    def in_gc(phase, info):
+        if phase == "start" and len(calls) == 2 and not fired:
+            fired.append(True)
+            signal.raise_signal(signal.SIGINT)
+            fired.append(sum(range(10)))            # bytecode: the handler runs in here
+
+    def fn(k):
+        calls.append(k)
+        if k == 1:
+            gc.collect()
+        return {"k": k}
+
+    gc.callbacks.append(in_gc)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            fa.sweep(fn, {"k": [0, 1, 2, 3]}, progress=False)
+    finally:
+        gc.callbacks.remove(in_gc)
+    assert fired and calls == [0, 1]
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # restored
