@@ -95,8 +95,8 @@ def cvx_cone(s: fa.Stance, objective: str, epsilon=0.0, q=None):
         if c.torque_map is not None and c.tau_max is not None:
             cons.append(cp.abs(c.torque_map @ f) <= c.tau_max)
         if objective == "torque":
-            qq = np.eye(3) if q is None else q
-            L = np.linalg.cholesky(qq + 1e-15 * np.eye(3))
+            qq = np.eye(len(c.torque_map)) if q is None else q
+            L = np.linalg.cholesky(qq + 1e-15 * np.eye(len(qq)))
             terms.append(cp.sum_squares(L.T @ (c.torque_map @ f)))
         else:
             terms.append(0.5 * cp.sum_squares(f))
@@ -279,6 +279,23 @@ def test_min_torque_and_min_force_are_two_rows():
     torque = {m: np.nansum([sum(float(t @ t) for t in sol.torques if t is not None)
                             for sol in cs.solutions if sol.ok]) for m, cs in tq.items()}
     assert torque["min_torque"] < torque["socp_cone"]        # and min torque on Σ‖τ‖²
+
+
+@pytest.mark.parametrize("mu", [0.36, 0.5])
+def test_min_torque_fast_path_keeps_the_hexapods_non_unique_minimisers(mu):
+    """The pantograph's torque maps are singular, so min_torque's minimiser on Jung–Baek's
+    hexapod is not unique.  The fast path still certifies every sample itself (it handed 3
+    of these 48 to IPOPT, one by one, before its polish took singular objectives), at the
+    optimal value of the declarative path and of the cone SOCP in CVXPY."""
+    c = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=48).with_mu(mu)
+    fast = fa.solve_cycle(c, "min_torque", continuity="none")
+    assert fast.backend == "fast" and fast.ok and fast.extras["fallback"] == []
+    ref = fa.solve_cycle(c, "min_torque", continuity="none", backend="cvxpy")
+    assert list(ref.status) == list(fast.status)
+    np.testing.assert_allclose(fast.objective, ref.objective, rtol=1e-6)
+    for k in range(0, len(c), 8):
+        status, _G, value = cvx_cone(c.stances[k], "torque")
+        assert status == "optimal" and fast.objective[k] == pytest.approx(value, rel=1e-6)
 
 
 def test_min_torque_without_torque_maps_is_not_applicable():

@@ -262,6 +262,43 @@ def test_ipm_optimum_is_a_kkt_point():
     assert res.polished.sum() >= 0.9 * prob.B
 
 
+def _singular_cone_qps(seed, rank, l, q, B_=40, k=5):
+    """Cone QPs whose P has rank < k and whose c lies in range(P): the objective is constant
+    along null(P), and with few rows active at the optimum the minimiser is not unique."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(B_, k, rank))
+    P = A @ np.swapaxes(A, 1, 2) * 0.1
+    c = (P @ (3.0 * rng.normal(size=(B_, k, 1))))[..., 0]
+    G = rng.normal(size=(B_, l + 3 * q, k))
+    u0 = rng.normal(size=(B_, k)) * 0.3
+    sl = rng.uniform(0.1, 1, (B_, l))
+    sc = rng.normal(size=(B_, q, 3))
+    sc[..., 0] = np.linalg.norm(sc[..., 1:], axis=-1) + rng.uniform(0.1, 1, (B_, q))
+    h = (G @ u0[..., None])[..., 0] + np.concatenate([sl, sc.reshape(B_, -1)], 1)
+    return _ipm.BatchConeQP(P, c, G, h, l, q)
+
+
+@pytest.mark.parametrize("rank, l, q", [(2, 4, 1), (3, 6, 0)])
+def test_polish_certifies_non_unique_minimisers(rank, l, q):
+    """A singular P whose null space the active rows do not fix (min_torque on a leg at a
+    singularity): the polish's Newton matrix is singular there.  Every stance is still
+    polished to a KKT point of the whole problem, at Clarabel's optimal value (without the
+    polish's proximal term fewer than half were, measured)."""
+    prob = _singular_cone_qps(0, rank, l, q)
+    res = _ipm.solve_batch(prob)
+    assert np.all(res.status == _ipm.OPTIMAL) and np.all(res.polished)
+    for b in range(prob.B):
+        u, z = res.u[b], res.z[b]
+        s = prob.h[b] - prob.G[b] @ u
+        assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
+        assert _ipm._cone_violation(s[None], prob.n_lin, prob.n_soc)[0] < 1e-10
+        assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] < 1e-10
+        assert abs(s @ z) < 1e-10
+        status, _u, val = _clarabel(prob, b)
+        assert status == "optimal"
+        assert 0.5 * u @ prob.P[b] @ u + prob.c[b] @ u == pytest.approx(val, rel=1e-7, abs=1e-8)
+
+
 def test_ipm_infeasibility_certificate_is_a_farkas_certificate():
     prob = _random_cone_qps(7, infeasible=20)
     res = _ipm.solve_batch(prob)

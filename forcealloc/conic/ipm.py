@@ -442,7 +442,11 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
     constraint is weakly active.)  Where a weakly active constraint makes the first guess
     wrong, up to ``passes`` guesses are tried, each dropping the rows (blocks) whose
     multiplier left the dual cone and adding those the polished point violates — as the
-    per-stance :func:`.polish.polish` does."""
+    per-stance :func:`.polish.polish` does.  Newton's matrix carries a proximal term
+    ρI (:data:`PROX` × max |P|) in its P block: where P is singular along directions the
+    active rows leave free (a non-unique minimiser: ``min_torque`` on a leg at a
+    singularity) the matrix stays invertible and the point stays near the IPM's; the
+    residuals and the certificate use P itself."""
     n_lin, n_soc = prob.n_lin, prob.n_soc
     idx = np.flatnonzero(res.status == OPTIMAL)
     z0, s0 = res.z[idx], res.s[idx]
@@ -473,6 +477,10 @@ def _polish(prob: BatchConeQP, res: IPMResult, *, steps: int = 3, tol: float = 1
         if np.array_equal(a, act[bad]):
             return
         idx, act = idx[bad], a
+
+
+#: The polish's proximal term, relative to the largest entry of P (:func:`_newton_polish`).
+PROX = 1e-10
 
 
 def _newton_polish(P, c, G, h, act, u, z, n_lin, n_soc, steps, tol):
@@ -506,6 +514,12 @@ def _newton_polish(P, c, G, h, act, u, z, n_lin, n_soc, steps, tol):
         A = np.where(from_j, xs[:, None, :], 0.0) + np.where(from_i, xs[:, :, None], 0.0)
         return A + np.where(diag_mask, xd[:, :, None], 0.0)
 
+    # a proximal term ρI in the Newton matrix only (the residuals keep P): a singular P whose
+    # null space the active rows do not fix (a non-unique minimiser) leaves the matrix
+    # invertible, and the point converges to a minimiser near the IPM's; ρ ≪ P's other
+    # eigenvalues keeps the steps Newton's elsewhere.  The certificate below is unchanged.
+    scale = np.abs(P).max(axis=(1, 2)) if Bn else np.zeros(0)
+    prox = (PROX * np.where(scale > 0, scale, 1.0))[:, None, None] * np.eye(k)
     alive = np.ones(Bn, dtype=bool)
     with np.errstate(all="ignore"):
         zA = np.take_along_axis(z, order, axis=1) * valid
@@ -516,7 +530,7 @@ def _newton_polish(P, c, G, h, act, u, z, n_lin, n_soc, steps, tol):
             rx = (P @ u[..., None])[..., 0] + c + (GAt @ zA[..., None])[..., 0]
             rc = np.take_along_axis(_jprod(sfull, zfull, n_lin, n_soc), order, axis=1) * valid
             Kk = np.zeros((Bn, k + na, k + na))
-            Kk[:, :k, :k] = P
+            Kk[:, :k, :k] = P + prox
             Kk[:, :k, k:] = GAt
             Kk[:, k:, :k] = -arrow_sel(zfull) @ GA
             Kk[:, k:, k:] = arrow_sel(sfull) + np.where(valid, 0.0, 1.0)[:, :, None] * eye
