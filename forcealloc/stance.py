@@ -302,7 +302,7 @@ def grasp_matrix(positions: np.ndarray) -> np.ndarray:
 
 
 #: Stance attributes cached on first use that depend on μ (dropped by ``with_mu``).
-_MU_CACHED = ("mu", "_batch_data")
+_MU_CACHED = ("mu", "_batch_data", "contacts", "_mu_of")
 
 
 @dataclass(frozen=True, eq=False)
@@ -567,26 +567,52 @@ class Stance(_Frozen):
 
     def with_mu(self, mu: float | Iterable[float]) -> "Stance":
         """A copy with every contact's μ replaced (one value or one per contact).  Only μ is
-        validated again; what does not depend on μ (positions, frames, grasp matrix) is kept
-        (walkable-μ searches make thousands of these)."""
-        try:
-            mus = np.broadcast_to(np.asarray(mu, dtype=float), (self.n,))
-        except (TypeError, ValueError) as exc:
-            raise ProblemError(f"Stance.with_mu: mu must be a number or {self.n} numbers, "
-                               f"got {mu!r}") from exc
-        contacts = tuple(c.with_mu(float(m)) for c, m in zip(self.contacts, mus))
-        self.__dict__.setdefault("_mu_free", {})     # one memo for the stance and its μ variants
+        validated again; what does not depend on μ (positions, frames, grasp matrix, the
+        packed batch arrays but their μ) is kept, and the copy's contacts are made on first
+        use (walkable-μ searches make thousands of these and solve them from the packed
+        arrays, never reading a contact)."""
+        d = self.__dict__
+        base = d["_mu_of"][0] if "contacts" not in d else self.contacts
+        label = lambda c: f"Contact {c.name!r}" if c.name else "Contact"    # noqa: E731
+        if isinstance(mu, (int, float, np.floating, np.integer)):   # one value, checked once
+            mus = np.full(len(base), _mu(mu, label(base[0])))
+        else:
+            try:
+                mus = np.array(np.broadcast_to(np.asarray(mu, dtype=float), (len(base),)))
+            except (TypeError, ValueError) as exc:
+                raise ProblemError(f"Stance.with_mu: mu must be a number or {len(base)} "
+                                   f"numbers, got {mu!r}") from exc
+            for i, c in enumerate(base):
+                mus[i] = _mu(mus[i], label(c))
+        d.setdefault("_mu_free", {})     # one memo for the stance and its μ variants
         new = object.__new__(Stance)
-        new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in _MU_CACHED})
-        object.__setattr__(new, "contacts", contacts)
-        packed = self.__dict__.get("_batch_data")
+        nd = new.__dict__
+        nd.update(d)
+        for k in _MU_CACHED:
+            nd.pop(k, None)
+        nd["_mu_of"] = (base, mus)            # the contacts, made by __getattr__
+        mus.setflags(write=False)
+        nd["mu"] = mus
+        packed = d.get("_batch_data")
         if packed is not None:       # the packed arrays with only their μ slice replaced
             key, ids, (flat, fixed, K) = packed
             m = key[0]
             flat = flat.copy()
-            flat[12 * m:13 * m] = mus[list(ids[1])]          # after positions (3m), frames (9m)
+            # after positions (3m) and frames (9m): the free contacts' μ
+            flat[12 * m:13 * m] = mus if m == len(mus) else mus[list(ids[1])]
             new.__dict__["_batch_data"] = (key, ids, (flat, fixed, K))
         return new
+
+    def __getattr__(self, name: str):
+        # only for what normal lookup does not find: the contacts of a with_mu copy
+        if name == "contacts":
+            lazy = self.__dict__.get("_mu_of")
+            if lazy is not None:
+                base, mus = lazy
+                contacts = tuple(c.with_mu(float(m)) for c, m in zip(base, mus))
+                self.__dict__["contacts"] = contacts
+                return contacts
+        raise AttributeError(f"'Stance' object has no attribute {name!r}")
 
     def __repr__(self) -> str:
         return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "

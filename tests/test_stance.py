@@ -77,6 +77,39 @@ def test_replace_and_with_mu_revalidate():
         s.contacts[0].replace(fz_min=10.0, fz_max=1.0)
 
 
+def test_with_mu_copies_make_their_contacts_on_first_use_and_equal_a_fresh_stance():
+    """``with_mu`` copies (walkable-μ searches make thousands) carry the packed arrays and build
+    their contacts only when read; whatever is read equals a stance built with that μ."""
+    import pickle
+
+    feet = four_feet(mu=0.6)
+    feet[1] = feet[1].replace(name="front", torque_map=np.eye(3), tau_max=np.array([50.0, 60.0, 200.0]))
+    s = fa.Stance(contacts=feet, load=fa.Wrench(force=(1.0, -2.0, -250.0)), fixed={3: (0, 0, 40.0)})
+    fa.solve(s, "socp_cone")                             # packs the stance's batch arrays
+    for mu in (0.3, [0.2, 0.4, 0.5, 0.7]):
+        v = s.with_mu(0.9).with_mu(mu)                   # a copy of a copy
+        assert "contacts" not in v.__dict__
+        np.testing.assert_array_equal(v.mu, np.broadcast_to(mu, (4,)))
+        assert not v.mu.flags.writeable
+        fresh = fa.Stance(contacts=[c.replace(mu=m) for c, m in zip(feet, np.broadcast_to(mu, (4,)))],
+                          load=s.load, fixed=s.fixed)
+        np.testing.assert_array_equal(v._batch_data[2][0], fresh._batch_data[2][0])
+        for a, b in zip(v.contacts, fresh.contacts):        # made now, from the original's
+            assert (a.mu, a.name, a.fz_min) == (b.mu, b.name, b.fz_min)
+            np.testing.assert_array_equal(a.frame, b.frame)
+        back = pickle.loads(pickle.dumps(s.with_mu(mu)))
+        np.testing.assert_array_equal([c.mu for c in back.contacts], np.broadcast_to(mu, (4,)))
+        a, b = fa.solve(v, "socp_cone"), fa.solve(fresh, "socp_cone")
+        assert a.status == b.status == "optimal"
+        np.testing.assert_allclose(a.forces, b.forces, atol=1e-9)
+    with pytest.raises(fa.ProblemError, match="Contact 'front': mu must be > 0"):
+        s.with_mu([0.5, -0.1, 0.5, 0.5])
+    with pytest.raises(fa.ProblemError, match="mu must be a number or 4 numbers"):
+        s.with_mu([0.5, 0.5])
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        s.with_mu(0.5).nope
+
+
 BAD_CONTACTS = [
     (dict(position=(0, 0, math.nan), mu=0.5), "finite"),
     (dict(position=(0, math.inf, 0), mu=0.5), "finite"),
