@@ -407,11 +407,12 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
     support, p, v, a, events = schedule(times=times, **sched)
     loads, states = robot.loads(p, v, a, support, reaction=reaction, weight=weight)
     split = horizontal_min_norm if tangential == "min-norm" else driving_min_norm
+    W = np.array([w.vector for w in loads])
+    ft = split(p, W, support)                 # every sample at once (zero for swinging legs)
     stances = []
     for k, t in enumerate(times):
         legs = list(np.flatnonzero(support[k]))
-        s = robot.stance(p[k], mu, loads[k], legs, time=float(t))
-        stances.append(s.replace(tangential=split(s.positions, s.wrench)))
+        stances.append(robot.stance(p[k], mu, loads[k], legs, time=float(t), tangential=ft[k, legs]))
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=tuple(stances),
                      events=events, duty_factor=duty_factor, blend=None, name=name,

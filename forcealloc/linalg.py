@@ -112,20 +112,43 @@ def horizontal_matrix(positions: np.ndarray) -> np.ndarray:
     return H
 
 
-def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray) -> np.ndarray:
-    """(n, 2) minimum-norm tangential forces balancing (F_x, F_y, M_z) of the load ``wrench``."""
+def _min_norm(H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """pinv(H) @ rhs over a batch: (…, r, c), (…, r) → (…, c).  A zero column of H (a leg
+    not in contact) gets a zero entry (up to the SVD's round-off, which the callers clear):
+    the pseudo-inverse of [H_s 0] is [pinv(H_s); 0]."""
+    return (np.linalg.pinv(H) @ rhs[..., None])[..., 0]
+
+
+def _feet(positions, wrench, support):
+    P = np.asarray(positions, dtype=float)
+    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)
     W = np.asarray(wrench, dtype=float)
-    rhs = -np.array([W[0], W[1], W[5]])
-    return (np.linalg.pinv(horizontal_matrix(positions)) @ rhs).reshape(-1, 2)
+    on = np.ones(P.shape[:-1]) if support is None else np.asarray(support, dtype=float)
+    return P, W, on
 
 
-def driving_min_norm(positions: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None) -> np.ndarray:
+    """(n, 2) minimum-norm tangential forces balancing (F_x, F_y, M_z) of the load ``wrench``;
+    batched: positions (…, n, 3), wrench (…, 6), ``support`` (…, n) bool (a foot not in
+    contact gets zero) → (…, n, 2)."""
+    P, W, on = _feet(positions, wrench, support)
+    n = P.shape[-2]
+    H = np.zeros(P.shape[:-2] + (3, 2 * n))
+    H[..., 0, 0::2] = on
+    H[..., 1, 1::2] = on
+    H[..., 2, 0::2] = -P[..., 1] * on
+    H[..., 2, 1::2] = P[..., 0] * on
+    rhs = -np.stack([W[..., 0], W[..., 1], W[..., 5]], axis=-1)
+    return _min_norm(H, rhs).reshape(P.shape[:-1] + (2,)) * on[..., None]
+
+
+def driving_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None) -> np.ndarray:
     """(n, 2) tangential forces along the body x axis only (f_y = 0): the minimum-norm f_x
     balancing (F_x, M_z) of the load — a pantograph that drives along x (Jung & Baek eq. 10's
-    |f_x|).  F_y is left to the load: it is zero when every leg moves in a vertical x–z plane."""
-    P = np.asarray(positions, dtype=float).reshape(-1, 3)
-    W = np.asarray(wrench, dtype=float)
-    H = np.vstack([np.ones(len(P)), -P[:, 1]])
-    out = np.zeros((len(P), 2))
-    out[:, 0] = np.linalg.pinv(H) @ -np.array([W[0], W[5]])
+    |f_x|).  F_y is left to the load: it is zero when every leg moves in a vertical x–z plane.
+    Batched as :func:`horizontal_min_norm`."""
+    P, W, on = _feet(positions, wrench, support)
+    H = np.stack([on, -P[..., 1] * on], axis=-2)                 # (…, 2, n)
+    out = np.zeros(P.shape[:-1] + (2,))
+    out[..., 0] = _min_norm(H, -np.stack([W[..., 0], W[..., 5]], axis=-1)) * on
     return out

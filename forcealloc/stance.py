@@ -231,7 +231,7 @@ class Contact(_Frozen):
         """Contact frame R_i = [t1 t2 n] (columns), see :func:`contact_frame` (read-only)."""
         return _readonly(contact_frame(self.normal))
 
-    @property
+    @cached_property
     def is_level(self) -> bool:
         """True when the normal is +z (level ground)."""
         return bool(abs(self.normal[0]) <= LEVEL_TOLERANCE and abs(self.normal[1]) <= LEVEL_TOLERANCE
@@ -245,6 +245,7 @@ class Contact(_Frozen):
         """A copy at ``position`` (only the position is validated again: the rest is known
         good, and the cached frame — which depends on the normal alone — stays valid).  Robot
         models make their gait's contacts this way from one validated contact per leg."""
+        self.frame, self.is_level                  # cached here first: every copy inherits them
         new = object.__new__(Contact)
         new.__dict__.update(self.__dict__)
         what = f"Contact {self.name!r}" if self.name else "Contact"
@@ -512,7 +513,12 @@ class Stance(_Frozen):
 
     def reduced_load(self) -> np.ndarray:
         """W̃ = W + A_fixed G_fixed (Chen eq. 14): the load the free contacts must carry."""
-        return self.wrench + self.grasp_matrix() @ self.fixed_forces().reshape(-1)
+        W = np.array(self.wrench, dtype=float)
+        for k, f in (self.fixed or {}).items():          # A_k f_k = [f_k; p_k × f_k]
+            W[:3] += f
+            x, y, z = self.contacts[k].position
+            W[3:] += (y * f[2] - z * f[1], z * f[0] - x * f[2], x * f[1] - y * f[0])
+        return W
 
     def residual(self, forces: np.ndarray) -> float:
         """Equilibrium residual ‖A G + W‖∞ of (n, 3) forces."""

@@ -216,8 +216,58 @@ def test_pantograph_magnifies_5_and_4():
     np.testing.assert_allclose(res["lengths"], [[0.7, 1.0, 0.2, 0.56]] * 3, atol=1e-12)
 
 
+def _casadi_pantograph(leg):
+    """The pantograph of the hexapod module's docstring stated symbolically in CasADi: link
+    centres and angles as expressions of q, Jacobians and their rates by CasADi's symbolic
+    differentiation (independent of the numpy forward differentiation the model uses)."""
+    import casadi as ca
+
+    q, qd, qdd = (ca.SX.sym(n, 2) for n in ("q", "qd", "qdd"))
+    (l1, m1, i1), (l2, m2, i2), (l3, m3, i3), (l4, m4, i4) = leg.links
+    A, B = ca.vertcat(q[0], 0), ca.vertcat(0, q[1])
+    F = 5 * A - 4 * B
+    BF = F - B
+    dist = ca.sqrt(ca.dot(BF, BF))
+    u = BF / dist
+    along = (l1 ** 2 - l2 ** 2 + dist ** 2) / (2 * dist)
+    h = ca.sqrt(ca.fmax(l1 ** 2 - along ** 2, 0))
+    K = B + along * u - h * ca.vertcat(-u[1], u[0])
+    N, M = B + (l3 / l2) * (K - B), K + (l3 / l2) * (F - K)
+    ends = [(B, K), (K, F), (N, A), (A, M)]
+    c = ca.vertcat(*[(e0 + e1) / 2 for e0, e1 in ends])
+    th = ca.vertcat(*[ca.atan2(e1[1] - e0[1], e1[0] - e0[0]) for e0, e1 in ends])
+    Jc, Jt = ca.jacobian(c, q), ca.jacobian(th, q)
+    cdd = Jc @ qdd + ca.jacobian(Jc @ qd, q) @ qd
+    thdd = Jt @ qdd + ca.jacobian(Jt @ qd, q) @ qd
+    Q = (Jc.T @ (ca.DM(np.repeat([m1, m2, m3, m4], 2)) * (cdd - ca.DM([0.0, -9.81] * 4)))
+         + Jt.T @ (ca.DM([i1, i2, i3, i4]) * thdd))
+    return ca.Function("pantograph", [q, qd, qdd], [Q, c, cdd, thdd, F, K])
+
+
+def test_pantograph_dynamics_equal_casadis_symbolic_derivatives():
+    leg = fa.robots.jung_baek_hexapod().leg
+    rng = np.random.default_rng(3)
+    k = 500
+    q = np.column_stack([rng.uniform(-0.08, 0.08, k), rng.uniform(0.22, 0.3, k)])  # in reach
+    qd, qdd = rng.normal(0, 0.5, (k, 2)), rng.normal(0, 5.0, (k, 2))
+    mine = leg.evaluate(q, qd, qdd)
+    ref = [np.array(v).T for v in _casadi_pantograph(leg).map(k)(q.T, qd.T, qdd.T)]
+    names = ("Q", "c", "cdd", "thdd", "foot", "knee")
+    for name, r in zip(names, ref):
+        got = mine[name].reshape(k, -1)
+        np.testing.assert_allclose(got, r, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(r).max()),
+                                   err_msg=name)
+
+
+def test_pantograph_out_of_reach_is_a_problem_error_not_nan():
+    leg = fa.robots.jung_baek_hexapod().leg
+    q = np.array([[0.0, 0.25], [0.3, 0.4]])          # the second foot is 2.6 m from B: no knee
+    with pytest.raises(fa.ProblemError, match="out of its workspace"):
+        leg.evaluate(q, np.ones_like(q), np.ones_like(q))
+
+
 def test_pantograph_power_balance():
-    """Independent check of the CasADi dynamics: actuator power Q·q̇ equals dE/dt."""
+    """Independent check of the leg dynamics: actuator power Q·q̇ equals dE/dt."""
     leg = fa.robots.jung_baek_hexapod().leg
     t = np.linspace(0, 0.4, 4001)
     q = np.column_stack([0.05 * np.sin(8 * t), 0.3 + 0.02 * np.cos(11 * t)])

@@ -13,7 +13,8 @@ shipped here satisfy it, and so does a user's own class (no base class to inheri
                              load=load, **kw)
 
 * :class:`Robot` — ``leg_names``, ``nominal_feet`` and ``stance(feet, mu, load, legs, **kw)``
-  (``kw``: ``time=``, passed on to :class:`~forcealloc.Stance`).  Enough for crawl and trot.
+  (``kw``: ``time=``, and for the wave ``tangential=``, passed on to
+  :class:`~forcealloc.Stance`).  Enough for crawl and trot.
 * :class:`LegDynamicsRobot` — a Robot whose legs' dynamics load the body, for the wave gait:
   ``pitch`` (the hip spacing the stroke defaults to) and ``loads(feet, feet_v, feet_a,
   support, reaction=...)`` returning (one :class:`~forcealloc.Wrench` per sample, states).

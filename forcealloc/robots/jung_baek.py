@@ -21,7 +21,8 @@ their centres), moving in the leg's vertical x–z plane.
 Leg dynamics (Jung & Baek eq. 1)
 --------------------------------
 With the actuator coordinates q = (x, y) (A's x and B's z relative to the hip) the link
-centres c_i(q) and angles θ_i(q) are built symbolically in CasADi; the generalised
+centres c_i(q) and angles θ_i(q) are evaluated with their exact first and second time
+derivatives (second-order forward differentiation in numpy, ``_Jet``); the generalised
 (actuator) forces follow from the principle of virtual work (equivalently Lagrange's
 equations)
 
@@ -64,7 +65,6 @@ paper's 0.537 / 0.561 cannot hold under it; its transfer force must have been sm
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -88,6 +88,67 @@ REACTIONS = ("momentum", "actuator", "actuator_hip")
 SWING_HEIGHT = 0.02
 
 
+class _Jet:
+    """A quantity along a trajectory q(t) with its first two time derivatives (x, ẋ, ẍ), each
+    an array over samples: second-order forward (Taylor-mode) differentiation, so that
+    velocities and accelerations of the pantograph's points come out exactly (chain rule),
+    vectorised in numpy."""
+
+    __slots__ = ("v", "d", "dd")
+
+    def __init__(self, v, d, dd):
+        self.v, self.d, self.dd = v, d, dd
+
+    def __add__(self, o):
+        if isinstance(o, _Jet):
+            return _Jet(self.v + o.v, self.d + o.d, self.dd + o.dd)
+        return _Jet(self.v + o, self.d, self.dd)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Jet(-self.v, -self.d, -self.dd)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, _Jet):
+            return _Jet(self.v * o.v, self.d * o.v + self.v * o.d,
+                        self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd)
+        return _Jet(self.v * o, self.d * o, self.dd * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if not isinstance(o, _Jet):
+            return self * (1.0 / o)
+        c = self.v / o.v
+        cd = (self.d - c * o.d) / o.v
+        return _Jet(c, cd, (self.dd - 2.0 * cd * o.d - c * o.dd) / o.v)
+
+    def sqrt(self):
+        r = np.sqrt(self.v)
+        rd = self.d / (2.0 * r)
+        return _Jet(r, rd, (self.dd - 2.0 * rd * rd) / (2.0 * r))
+
+    def positive(self):
+        """max(x, 0)."""
+        on = self.v > 0
+        return _Jet(np.where(on, self.v, 0.0), np.where(on, self.d, 0.0), np.where(on, self.dd, 0.0))
+
+    @staticmethod
+    def atan2(y, x):
+        r2 = x.v * x.v + y.v * y.v
+        n = x.v * y.d - y.v * x.d
+        th_d = n / r2
+        th_dd = ((x.v * y.dd - y.v * x.dd) - th_d * 2.0 * (x.v * x.d + y.v * y.d)) / r2
+        return _Jet(np.arctan2(y.v, x.v), th_d, th_dd)
+
+
 @dataclass(frozen=True)
 class PantographLeg:
     """The pantograph of Table 1 in its vertical plane, actuator coordinates q = (x, y).
@@ -105,86 +166,87 @@ class PantographLeg:
         """Total mass of the four links [kg]."""
         return float(sum(m for _, m, _ in self.links))
 
-    def __getstate__(self):
-        # the compiled CasADi functions are rebuilt on first use after unpickling
-        return {k: v for k, v in self.__dict__.items() if k != "_functions"}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-
     def inputs(self, foot_xz):
         """(x, y) putting the foot at (foot_x, foot_z) relative to the hip: F = 5A − 4B."""
         fx, fz = np.asarray(foot_xz, dtype=float)[..., 0], np.asarray(foot_xz, dtype=float)[..., 1]
         return np.stack([fx / self.ratio_x, -fz / self.ratio_y], axis=-1)
 
-    @cached_property
-    def _functions(self):
-        import casadi as ca
-
-        q = ca.SX.sym("q", 2)
-        qd = ca.SX.sym("qd", 2)
-        qdd = ca.SX.sym("qdd", 2)
-        (l1, m1, i1), (l2, m2, i2), (l3, m3, i3), (l4, m4, i4) = self.links
-        Apt = ca.vertcat(q[0], 0)
-        Bpt = ca.vertcat(0, q[1])
-        F = self.ratio_x * Apt - (self.ratio_x - 1) * Bpt
+    def _points(self, q, qd, qdd):
+        """The pantograph's points and link angles along (q, q̇, q̈) ((k, 2) each), as jets:
+        ({"B", "A", "F", "K", "N", "M"}: (x, z) jets, [θ₁ … θ₄] jets)."""
+        zero = np.zeros(len(q))
+        qx = _Jet(q[:, 0], qd[:, 0], qdd[:, 0])
+        qy = _Jet(q[:, 1], qd[:, 1], qdd[:, 1])
+        (l1, _, _), (l2, _, _), (l3, _, _), _ = self.links
+        Bp = (_Jet(zero, zero, zero), qy)
+        Ap = (qx, _Jet(zero, zero, zero))
+        F = (self.ratio_x * qx, -(self.ratio_x - 1) * qy)          # F = 5A − 4B
         # knee K: |BK| = l1, |KF| = l2, on the rear side of BF
-        BF = F - Bpt
-        dist = ca.sqrt(ca.dot(BF, BF))
-        u = BF / dist
-        along = (l1 ** 2 - l2 ** 2 + dist ** 2) / (2 * dist)
-        h = ca.sqrt(ca.fmax(l1 ** 2 - along ** 2, 0))
-        nrm = ca.vertcat(-u[1], u[0])          # u rotated +90° in the x–z plane: +x when BF points down
-        K = Bpt + along * u - h * nrm          # the knee on the rear side
-        r = l3 / l2                            # 0.2: KM / KF and BN / BK
-        N = Bpt + r * (K - Bpt)
-        M = K + r * (F - K)
-        centres = [(Bpt + K) / 2, (K + F) / 2, (N + Apt) / 2, (Apt + M) / 2]
-        ends = [(Bpt, K), (K, F), (N, Apt), (Apt, M)]
-        angles = [ca.atan2(e1[1] - e0[1], e1[0] - e0[0]) for e0, e1 in ends]
-        masses = [m1, m2, m3, m4]
-        inert = [i1, i2, i3, i4]
-        c = ca.vertcat(*centres)               # (8,) x, z of each centre
-        th = ca.vertcat(*angles)               # (4,)
-        Jc = ca.jacobian(c, q)
-        Jt = ca.jacobian(th, q)
-        cd = Jc @ qd
-        thd = Jt @ qd
-        cdd = Jc @ qdd + ca.jacobian(cd, q) @ qd
-        thdd = Jt @ qdd + ca.jacobian(thd, q) @ qd
-        g = ca.DM([0.0, -G] * 4)
-        mvec = ca.DM(np.repeat(masses, 2))
-        Q = Jc.T @ (mvec * (cdd - g)) + Jt.T @ (ca.DM(inert) * thdd)
-        lengths = ca.vertcat(ca.norm_2(K - Bpt), ca.norm_2(F - K), ca.norm_2(Apt - N), ca.norm_2(M - Apt))
-        f = ca.Function("pantograph", [q, qd, qdd], [Q, c, cdd, thdd, F, K, lengths],
-                        ["q", "qd", "qdd"], ["Q", "c", "cdd", "thdd", "foot", "knee", "lengths"])
-        return f, np.array(masses), np.array(inert)
+        bx, bz = F[0] - Bp[0], F[1] - Bp[1]
+        dist = (bx * bx + bz * bz).sqrt()
+        ux, uz = bx / dist, bz / dist
+        along = (dist * dist + (l1 ** 2 - l2 ** 2)) / (2.0 * dist)
+        h = ((l1 ** 2) - along * along).positive().sqrt()
+        # u rotated +90° in the x–z plane, (−u_z, u_x): +x when BF points down
+        K = (Bp[0] + along * ux + h * uz, Bp[1] + along * uz - h * ux)
+        r = l3 / l2                              # 0.2: KM / KF and BN / BK
+        N = (Bp[0] + r * (K[0] - Bp[0]), Bp[1] + r * (K[1] - Bp[1]))
+        M = (K[0] + r * (F[0] - K[0]), K[1] + r * (F[1] - K[1]))
+        ends = [(Bp, K), (K, F), (N, Ap), (Ap, M)]
+        angles = [_Jet.atan2(e1[1] - e0[1], e1[0] - e0[0]) for e0, e1 in ends]
+        return {"B": Bp, "A": Ap, "F": F, "K": K, "N": N, "M": M}, ends, angles
 
     def evaluate(self, q, qd, qdd):
-        """Vectorised over samples: dict of Q (k,2), c (k,4,2), cdd (k,4,2), thdd (k,4), foot (k,2)."""
-        f, _, _ = self._functions
+        """Vectorised over samples: dict of Q (k,2), c (k,4,2), cdd (k,4,2), thdd (k,4), foot
+        (k,2), knee (k,2), lengths (k,4) — the module docstring's kinematics and Q, in numpy
+        with exact (second-order forward) derivatives; the Jacobians J_c, J_θ are the
+        velocities along q̇ = e_x and e_y."""
         q, qd, qdd = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (q, qd, qdd))
         k = q.shape[0]
-        fm = f.map(k)
-        out = fm(q.T, qd.T, qdd.T)
-        names = ["Q", "c", "cdd", "thdd", "foot", "knee", "lengths"]
-        res = {n: np.array(v).T for n, v in zip(names, out)}
-        res["c"] = res["c"].reshape(k, 4, 2)
-        res["cdd"] = res["cdd"].reshape(k, 4, 2)
-        if np.any(np.abs(res["lengths"] - np.array([l for l, _, _ in self.links])) > 1e-6):
+        masses, inert = self.masses, self.inertias
+
+        def centres(ends):
+            return [((e0[0] + e1[0]) * 0.5, (e0[1] + e1[1]) * 0.5) for e0, e1 in ends]
+
+        # (outside the workspace the knee's derivatives are NaN: the length check below says so)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pts, ends, ang = self._points(q, qd, qdd)
+            # Jacobian columns: the velocities along q̇ = e_x, e_y (no acceleration needed)
+            along_e = [self._points(q, np.broadcast_to(e, (k, 2)), np.zeros((k, 2))) for e in np.eye(2)]
+        c = centres(ends)
+        cols = []
+        for _, ends_e, ang_e in along_e:
+            cols.append((np.stack([np.stack([x.d, z.d], axis=-1) for x, z in centres(ends_e)], axis=1),
+                         np.stack([a.d for a in ang_e], axis=1)))
+        Jc = np.stack([cols[0][0], cols[1][0]], axis=-1)          # (k, 4, 2 [x, z], 2 [q])
+        Jt = np.stack([cols[0][1], cols[1][1]], axis=-1)          # (k, 4, 2)
+        cv = np.stack([np.stack([x.v, z.v], axis=-1) for x, z in c], axis=1)       # (k, 4, 2)
+        cdd = np.stack([np.stack([x.dd, z.dd], axis=-1) for x, z in c], axis=1)
+        thdd = np.stack([a.dd for a in ang], axis=1)
+        g = np.array([0.0, -G])
+        Q = (np.einsum("kipj,kip->kj", Jc, masses[None, :, None] * (cdd - g))
+             + np.einsum("kij,ki->kj", Jt, inert[None] * thdd))
+
+        def xz(p):
+            return np.stack([p[0].v, p[1].v], axis=-1)
+
+        B, F, K, N, M, A = (xz(pts[n]) for n in "BFKNMA")
+        lengths = np.stack([np.linalg.norm(K - B, axis=1), np.linalg.norm(F - K, axis=1),
+                            np.linalg.norm(A - N, axis=1), np.linalg.norm(M - A, axis=1)], axis=1)
+        if np.any(np.abs(lengths - np.array([l for l, _, _ in self.links])) > 1e-6):
             raise ProblemError("pantograph out of its workspace (the knee triangle cannot close): "
                                "shorten the stroke or the body height")
-        return res
+        return {"Q": Q, "c": cv, "cdd": cdd, "thdd": thdd, "foot": F, "knee": K, "lengths": lengths}
 
     @property
     def masses(self) -> np.ndarray:
         """(4,) link masses [kg] (Table 1)."""
-        return self._functions[1]
+        return np.array([m for _, m, _ in self.links])
 
     @property
     def inertias(self) -> np.ndarray:
         """(4,) link moments of inertia about their centres [kg m²] (Table 1)."""
-        return self._functions[2]
+        return np.array([i for _, _, i in self.links])
 
 
 #: Hip layouts: the hexagon Table 1's "Body Radius (0.94)" describes, and the rectangles the
