@@ -299,6 +299,21 @@ def test_polish_certifies_non_unique_minimisers(rank, l, q):
         assert 0.5 * u @ prob.P[b] @ u + prob.c[b] @ u == pytest.approx(val, rel=1e-7, abs=1e-8)
 
 
+def test_dense_kernel_divides_by_zero_into_inf_not_an_exception():
+    """A cone λ whose λ₀² − ‖λ₁‖² rounds to exactly 0 made the compiled dense kernel raise
+    ZeroDivisionError out of a walkable-μ search (numba's default error model; it depended on
+    how one compilation reassociated the sums).  In numpy's error model the division gives
+    inf/NaN, which the iteration reports as UNKNOWN — the caller's fallback."""
+    from forcealloc.conic import ipm_kernel as K
+
+    out = np.zeros(3)
+    K._jdiv(np.array([1.0, 1.0, 0.0]), np.array([1.0, 0.5, 0.0]), out, 0, 1)   # λ on ∂Q³
+    assert not np.all(np.isfinite(out))
+    out = np.zeros(1)
+    K._jdiv(np.array([0.0]), np.array([1.0]), out, 1, 0)
+    assert out[0] == np.inf
+
+
 def test_ipm_infeasibility_certificate_is_a_farkas_certificate():
     prob = _random_cone_qps(7, infeasible=20)
     res = _ipm.solve_batch(prob)

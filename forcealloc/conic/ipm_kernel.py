@@ -33,9 +33,14 @@ OPTIMAL, INFEASIBLE, UNKNOWN = 0, 1, 2
 #: "ninf" — the step to the boundary is +inf when unbounded and the iterates are checked
 #: for finiteness, so IEEE infinities and NaNs must keep their meaning.
 _FM = {"reassoc", "contract"}
+#: numpy's error model: a division by zero gives ±inf / NaN, which the iteration turns into
+#: UNKNOWN (the caller's fallback), never a ZeroDivisionError out of the kernel — e.g. a cone
+#: λ whose λ₀² − ‖λ₁‖² rounds to exactly 0 (seen with one compilation of this module and
+#: not another: reassociation changes that rounding).
+_JIT = {"cache": True, "fastmath": _FM, "error_model": "numpy"}
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _apply(v, out, n_lin, n_soc, w, w0, w1, eta, inverse):
     """out = W v (or W⁻¹ v) for one problem (module docstring of ._ipm)."""
     for i in range(n_lin):
@@ -53,7 +58,7 @@ def _apply(v, out, n_lin, n_soc, w, w0, w1, eta, inverse):
         out[o + 2] = f * (v2 + sg * v0 * b + b * g)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _wi_g(G, x, tmp, out, n_lin, n_soc, w, w0, w1, eta):
     """out = W⁻¹ (G x) (tmp: work vector of the rows)."""
     n, k = G.shape
@@ -65,7 +70,7 @@ def _wi_g(G, x, tmp, out, n_lin, n_soc, w, w0, w1, eta):
     _apply(tmp, out, n_lin, n_soc, w, w0, w1, eta, True)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _max_step(x, d, n_lin, n_soc):
     """Largest α ≥ 0 with x + α d ∈ K (inf when unbounded), x interior."""
     best = math.inf
@@ -95,7 +100,7 @@ def _max_step(x, d, n_lin, n_soc):
     return best
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _jprod(x, y, out, n_lin, n_soc):
     for i in range(n_lin):
         out[i] = x[i] * y[i]
@@ -106,7 +111,7 @@ def _jprod(x, y, out, n_lin, n_soc):
         out[o + 2] = x[o] * y[o + 2] + y[o] * x[o + 2]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _jdiv(lam, v, out, n_lin, n_soc):
     """out with lam ∘ out = v."""
     for i in range(n_lin):
@@ -121,7 +126,7 @@ def _jdiv(lam, v, out, n_lin, n_soc):
         out[o + 2] = (v[o + 2] - u0 * l2) / l0
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _interior(x, n_lin, n_soc):
     for i in range(n_lin):
         if not (x[i] > 0.0) or not math.isfinite(x[i]):
@@ -135,7 +140,7 @@ def _interior(x, n_lin, n_soc):
     return True
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _shift(x, n_lin, n_soc):
     t = -math.inf
     norm = 1.0
@@ -157,7 +162,7 @@ def _shift(x, n_lin, n_soc):
             x[n_lin + 3 * j] += 1.0 + t
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _chol(M, k):
     """In-place lower Cholesky factor; False when M is not (numerically) positive definite."""
     for j in range(k):
@@ -176,7 +181,7 @@ def _chol(M, k):
     return True
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _chol_solve(L, b, x, k):
     for i in range(k):
         s = b[i]
@@ -190,7 +195,7 @@ def _chol_solve(L, b, x, k):
         x[i] = s / L[i, i]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _start(P, c, G, h, n_lin, n_soc, M, rhs, u, s, z):
     """Starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, both shifted
     into the cone; False when that fails (the problem is then UNKNOWN)."""
@@ -219,7 +224,7 @@ def _start(P, c, G, h, n_lin, n_soc, M, rhs, u, s, z):
     return _interior(s, n_lin, n_soc) and _interior(z, n_lin, n_soc)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _residuals(P, c, G, Gt, h, u, s, z, rx, rz, Gtz):
     """rx = Pu + c + Gᵀz, rz = Gu + s − h, Gtz = Gᵀz; returns (‖rz‖∞, ‖rx‖∞, sᵀz, hᵀz, ‖Gᵀz‖∞)."""
     n, k = G.shape
@@ -251,7 +256,7 @@ def _residuals(P, c, G, Gt, h, u, s, z, rx, rz, Gtz):
     return pres, dres, gap, hz, gtz
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp):
     """Nesterov–Todd scaling at (s, z) into (w; w̄₀, w̄₁, η) and λ = W z."""
     for i in range(n_lin):
@@ -276,7 +281,7 @@ def _scaling(s, z, n_lin, n_soc, w, w0, w1, eta, lam, tmp):
         lam[o], lam[o + 1], lam[o + 2] = tmp[o], tmp[o + 1], tmp[o + 2]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _normal_matrix(P, G, n_lin, n_soc, w, w0, w1, eta, reg, M):
     """M = P + Gᵀ W⁻² G (+ static regularisation), factored in place (lower Cholesky);
     False when it is not positive definite."""
@@ -309,7 +314,7 @@ def _normal_matrix(P, G, n_lin, n_soc, w, w0, w1, eta, reg, M):
     return _chol(M, k)
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _minus_gtv(Gt, v, rhs):
     """rhs −= Gᵀ v (Gt = Gᵀ, k × n), each entry accumulated in row order."""
     k, n = Gt.shape
@@ -320,7 +325,7 @@ def _minus_gtv(Gt, v, rhs):
         rhs[i] = acc
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
                rhs, du, ds, dz, cu, tmp, tmp2):
     """The Newton direction for the complementarity right-hand side λ∘t (scaled):
@@ -357,7 +362,7 @@ def _direction(M, P, G, Gt, rx, t, wbz, n_lin, n_soc, w, w0, w1, eta, refine,
             dz[r] += tmp2[r]
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, z):
     """One problem: returns (status, iterations); u, s, z hold the last iterate."""
     n, k = G.shape
@@ -428,7 +433,7 @@ def _solve_one(P, c, G, Gt, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, u, s, 
     return UNKNOWN, max_iter
 
 
-@njit(cache=True, fastmath=_FM)
+@njit(**_JIT)
 def solve_all(P, c, G, h, n_lin, n_soc, tol, tol_inf, max_iter, reg, U, S, Z, status, iters):
     """Run :func:`_solve_one` on every problem of the batch (outputs in U, S, Z, status, iters)."""
     for b in range(G.shape[0]):
