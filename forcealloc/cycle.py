@@ -727,6 +727,34 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     )
 
 
+def _verdicts(cycle, method: str, solver, options) -> np.ndarray:
+    """(T,) statuses of samples solved each on its own (``continuity="none"``), for
+    :func:`forcealloc.walkable_mu`: the fast path's verdict on every sample; then, only when
+    none of those is a failure, the samples it handed back, on the declarative path in order
+    up to the first failure.  ``""`` where a sample was not decided."""
+    from .batch import FALLBACK
+    from .registry import get_method
+
+    spec = get_method(method)
+    stances, _times, _legs, support, _gc = _as_cycle(cycle)
+    plan = _plan(spec, None, solver, "none", "auto", False, True, options)
+    out = np.full(len(stances), "", dtype=object)
+    todo = np.arange(len(stances))
+    if plan.use_fast:
+        _, status, _, _, _ = _fast(stances, support, spec, plan.options)
+        known = status != FALLBACK
+        out[known] = status[known]
+        if np.any(known & (status != "optimal")):
+            return out
+        todo = np.flatnonzero(~known)
+    for k in todo:
+        sol = solve(stances[k], method=spec.name, solver=plan.solver, diagnose=False, **plan.options)
+        out[k] = sol.status
+        if sol.status != "optimal":
+            break
+    return out
+
+
 def _cut_arrays(stances, support, n: int) -> _StanceArrays:
     """The stance arrays of the first n samples."""
     a = _stance_arrays(stances, support)

@@ -28,6 +28,7 @@ The definitions are in :data:`METRICS`; ``fa.metrics.describe()`` prints them as
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from . import _args
-from .cycle import CycleSolution, solve_cycle
+from .cycle import CycleSolution, _verdicts, solve_cycle
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
@@ -221,6 +222,45 @@ def _takes_mu(spec) -> bool:
     return "friction" in spec.enforces and spec.friction != "none"
 
 
+class _PerSample:
+    """``works(μ)`` of :func:`walkable_mu` for a cycle whose samples are solved each on its
+    own (no δ blend, no chaining: each sample's verdict depends on μ and that sample only).
+    A sample solved at μ stays solved at every larger μ and fails at every smaller one (the
+    feasible set grows with μ — the assumption the bisection makes of the whole cycle), so
+    each step solves only the samples no earlier step has settled: a step at μ fails at once
+    when some sample failed at μ' ≥ μ, and solves only those not yet solved at some μ' ≤ μ
+    (after the first steps, the few samples whose friction need is near the bracket)."""
+
+    def __init__(self, cycle, method, solver, options):
+        from .batch import StanceBatch
+
+        self.cycle, self.method, self.solver, self.options = cycle, method, solver, options
+        self.batch = isinstance(cycle, StanceBatch)
+        self.stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
+        T = len(self.stances)
+        self.solved_at = np.full(T, math.inf)     # the least μ each sample was solved at
+        self.failed_at = np.full(T, -math.inf)    # the largest μ it failed at
+
+    def __call__(self, mu: float) -> bool:
+        if np.any(self.failed_at >= mu):
+            return False
+        todo = np.flatnonzero(self.solved_at > mu)
+        if todo.size == 0:
+            return True
+        if self.batch:                    # an array batch of these samples, μ replaced
+            sub = dataclasses.replace(self.cycle.take(todo), index=np.arange(todo.size))
+            if getattr(self.stances, "batch", None) is self.cycle:
+                sub.stances.batch = sub           # its stances stay lazy (one group)
+            sub = sub.with_mu(mu)
+        else:
+            sub = [self.stances[k].with_mu(mu) for k in todo]
+        verdict = _verdicts(sub, self.method, self.solver, self.options)
+        ok = verdict == "optimal"
+        self.solved_at[todo[ok]] = mu
+        self.failed_at[todo[~ok & (verdict != "")]] = mu
+        return bool(ok.all())
+
+
 def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 1e-3,
                 solution: CycleSolution | None = None, **options) -> float:
     """Smallest ground μ at which ``method`` solves every sample of ``cycle`` (:data:`METRICS`).
@@ -229,7 +269,10 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     :data:`MU_FLOOR` and :data:`MU_CAP`, re-solving the whole cycle (continuity schemes
     included) at each step, to relative width ``rtol``; the reported value is the smallest
     μ found to work (on the fast path each step is one batched solve; an array batch is
-    re-solved with μ replaced, no stance built or packed again).  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
+    re-solved with μ replaced, no stance built or packed again).  Where the samples are solved
+    each on its own (no δ blend, no chaining), a step solves only the samples earlier steps
+    have not settled (:class:`_PerSample`), and the answer is confirmed by one whole-cycle
+    solve.  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
     soft-equilibrium method (``MethodSpec.equilibrium``), which is optimal at every μ.  ``solution``: the method's CycleSolution on this cycle, if already
     computed (saves a solve for methods that ignore μ)."""
     spec = get_method(method)
@@ -244,10 +287,23 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     if not _takes_mu(spec):
         cs = solution if solution is not None else solve_cycle(cycle, method, solver, **options)
         return _required_mu(_CycleData(cs, True)) if cs.ok else math.inf
-    def works(mu: float) -> bool:
+    def whole(mu: float) -> bool:
         return _all_optimal(_with_mu(cycle, mu), method, solver, options)
 
-    hi = min(_cycle_mu(cycle), MU_CAP)
+    independent = not (isinstance(cycle, GaitCycle) and cycle.blend == "delta") \
+        and not spec.uses_previous(options)
+    if independent:
+        mu = _bisect(_PerSample(cycle, method, solver, options), _cycle_mu(cycle), rtol)
+        # the answer is one whole-cycle solve, as without the shortcut (a cycle whose verdicts
+        # are not monotone in μ gets the plain bisection)
+        if mu == math.inf or whole(mu):
+            return mu
+    return _bisect(whole, _cycle_mu(cycle), rtol)
+
+
+def _bisect(works: Callable[[float], bool], mu0: float, rtol: float) -> float:
+    """The walkable-μ bisection of ``works`` (:func:`walkable_mu`), starting at ``mu0``."""
+    hi = min(mu0, MU_CAP)
     while not works(hi):
         if hi >= MU_CAP:
             return math.inf
