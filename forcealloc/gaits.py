@@ -198,8 +198,19 @@ class _CrawlStanceAt:
     landing_heights: Any
     mu: float
     load: Callable[[float], Wrench]
+    _memo: dict = field(default_factory=dict, repr=False)
 
     def __call__(self, t: float, mask=None) -> Stance:
+        # the δ blend asks for the same few stances at every step of a walkable-μ search (as μ
+        # variants, ``_WithMu``): stances are immutable, so each is built once
+        key = (float(t), None if mask is None else tuple(bool(b) for b in mask))
+        if key not in self._memo:
+            if len(self._memo) > 256:
+                self._memo.clear()
+            self._memo[key] = self._build(t, mask)
+        return self._memo[key]
+
+    def _build(self, t: float, mask) -> Stance:
         sup, pp, _, _, _ = schedule(self.feet0, self.lift, swing_time=self.swing_time,
                                     period=self.period, speed=self.speed, direction=self.direction,
                                     stride_world=self.stride, times=[t],

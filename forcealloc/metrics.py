@@ -37,7 +37,8 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from . import _args
-from .cycle import CycleSolution, _verdicts, solve_cycle
+from . import cycle as _cycle
+from .cycle import CycleSolution, solve_cycle
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
@@ -223,41 +224,55 @@ def _takes_mu(spec) -> bool:
 
 
 class _PerSample:
-    """``works(μ)`` of :func:`walkable_mu` for a cycle whose samples are solved each on its
-    own (no δ blend, no chaining: each sample's verdict depends on μ and that sample only).
-    A sample solved at μ stays solved at every larger μ and fails at every smaller one (the
-    feasible set grows with μ — the assumption the bisection makes of the whole cycle), so
-    each step solves only the samples no earlier step has settled: a step at μ fails at once
-    when some sample failed at μ' ≥ μ, and solves only those not yet solved at some μ' ≤ μ
-    (after the first steps, the few samples whose friction need is near the bracket)."""
+    """``works(μ)`` of :func:`walkable_mu` for a cycle whose samples, once Chen's δ blend (if
+    any) has imposed its forces, are solved each on its own (no chaining).  An unblended
+    sample's verdict depends on μ and that sample only, and a sample solved at μ stays solved
+    at every larger μ and fails at every smaller one (the feasible set grows with μ — the
+    assumption the bisection makes of the whole cycle), so each step solves only the samples
+    no earlier step has settled: it fails at once when some sample failed at μ' ≥ μ and solves
+    only those not yet solved at some μ' ≤ μ (after the first steps, the few samples whose
+    friction need is near the bracket).  Blended samples — their imposed force is the blend
+    target's answer at this μ — and the blend targets are solved at every step."""
 
-    def __init__(self, cycle, method, solver, options):
+    def __init__(self, cycle, spec, solver, options):
         from .batch import StanceBatch
 
-        self.cycle, self.method, self.solver, self.options = cycle, method, solver, options
+        self.cycle, self.spec, self.solver, self.options = cycle, spec, solver, options
         self.batch = isinstance(cycle, StanceBatch)
         self.stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
+        self.blend = isinstance(cycle, GaitCycle) and cycle.blend == "delta"
         T = len(self.stances)
         self.solved_at = np.full(T, math.inf)     # the least μ each sample was solved at
         self.failed_at = np.full(T, -math.inf)    # the largest μ it failed at
 
     def __call__(self, mu: float) -> bool:
-        if np.any(self.failed_at >= mu):
+        blended = np.zeros(len(self.stances), dtype=bool)
+        if self.blend:
+            plan = _cycle._plan(self.spec, self.cycle, self.solver, "auto", "auto", False, True,
+                                self.options)
+            gc_mu = self.cycle.with_mu(mu)
+            fixed, stances = _cycle._blended(gc_mu, list(gc_mu.stances), self.spec, plan.solver,
+                                             plan.options, plan.use_fast)
+            blended[[k for k, (_, f) in fixed.items() if np.all(np.isfinite(f))]] = True
+        if np.any(~blended & (self.failed_at >= mu)):
             return False
-        todo = np.flatnonzero(self.solved_at > mu)
+        todo = np.flatnonzero(blended | (self.solved_at > mu))
         if todo.size == 0:
             return True
-        if self.batch:                    # an array batch of these samples, μ replaced
+        if self.blend:
+            sub = [stances[k] for k in todo]
+        elif self.batch:                  # an array batch of these samples, μ replaced
             sub = dataclasses.replace(self.cycle.take(todo), index=np.arange(todo.size))
             if getattr(self.stances, "batch", None) is self.cycle:
                 sub.stances.batch = sub           # its stances stay lazy (one group)
             sub = sub.with_mu(mu)
         else:
             sub = [self.stances[k].with_mu(mu) for k in todo]
-        verdict = _verdicts(sub, self.method, self.solver, self.options)
+        verdict = _cycle._verdicts(sub, self.spec.name, self.solver, self.options)
         ok = verdict == "optimal"
-        self.solved_at[todo[ok]] = mu
-        self.failed_at[todo[~ok & (verdict != "")]] = mu
+        own = ~blended[todo]                      # what a blended verdict says is about μ only
+        self.solved_at[todo[ok & own]] = mu
+        self.failed_at[todo[~ok & (verdict != "") & own]] = mu
         return bool(ok.all())
 
 
@@ -269,8 +284,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     :data:`MU_FLOOR` and :data:`MU_CAP`, re-solving the whole cycle (continuity schemes
     included) at each step, to relative width ``rtol``; the reported value is the smallest
     μ found to work (on the fast path each step is one batched solve; an array batch is
-    re-solved with μ replaced, no stance built or packed again).  Where the samples are solved
-    each on its own (no δ blend, no chaining), a step solves only the samples earlier steps
+    re-solved with μ replaced, no stance built or packed again).  Where the samples are not
+    chained (δ blend or none), a step solves only the blended samples and those earlier steps
     have not settled (:class:`_PerSample`), and the answer is confirmed by one whole-cycle
     solve.  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
     soft-equilibrium method (``MethodSpec.equilibrium``), which is optimal at every μ.  ``solution``: the method's CycleSolution on this cycle, if already
@@ -290,10 +305,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     def whole(mu: float) -> bool:
         return _all_optimal(_with_mu(cycle, mu), method, solver, options)
 
-    independent = not (isinstance(cycle, GaitCycle) and cycle.blend == "delta") \
-        and not spec.uses_previous(options)
-    if independent:
-        mu = _bisect(_PerSample(cycle, method, solver, options), _cycle_mu(cycle), rtol)
+    if not spec.uses_previous(options):          # samples not chained: settled one by one
+        mu = _bisect(_PerSample(cycle, spec, solver, options), _cycle_mu(cycle), rtol)
         # the answer is one whole-cycle solve, as without the shortcut (a cycle whose verdicts
         # are not monotone in μ gets the plain bisection)
         if mu == math.inf or whole(mu):

@@ -419,10 +419,11 @@ class Stance(_Frozen):
     @property
     def n(self) -> int:
         """Number of contacts."""
-        return len(self.contacts)
+        d = self.__dict__
+        return len(d["contacts"] if "contacts" in d else d["_mu_of"][0])   # a with_mu copy: lazy
 
     def __len__(self) -> int:
-        return len(self.contacts)
+        return self.n
 
     @cached_property
     def positions(self) -> np.ndarray:

@@ -119,18 +119,20 @@ def test_objective_gap_has_the_sign_and_size_of_the_extra_effort():
 
 @pytest.mark.parametrize("method", ["lp_pyramid", "qp_pyramid", "socp_cone", "chen_reduced_qp",
                                     "min_torque"])
-@pytest.mark.parametrize("cycle", ["wave", "stances", "arrays"])
+@pytest.mark.parametrize("cycle", ["wave", "stances", "arrays", "crawl"])
 def test_walkable_mu_settling_samples_once_equals_the_plain_bisection(method, cycle):
-    """Where samples are solved each on its own, the walkable-μ search solves at each step only
-    the samples earlier steps left open; every verdict is the whole cycle's, so the bisection
-    takes the same steps and returns the same μ, bit for bit, as solving the whole cycle at
-    every step (the plain bisection, run here as the reference)."""
+    """Where samples are not chained, the walkable-μ search solves at each step only the
+    samples earlier steps left open (and, on Chen's δ-blended crawl, the blended samples and
+    their targets); every verdict is the whole cycle's, so the bisection takes the same steps
+    and returns the same μ, bit for bit, as solving the whole cycle at every step (the plain
+    bisection, run here as the reference)."""
     from forcealloc import metrics as M
 
     c = {"wave": lambda: fa.examples.jung_baek_wave(1.6, 2 / 3, samples=48),
          "stances": lambda: fa.examples.random_sequence(40, seed=5, mu=(0.2, 0.8),
                                                         level=method == "chen_reduced_qp"),
-         "arrays": lambda: fa.StanceBatch.from_arrays(**fa.examples.random_arrays(40, feet=4, seed=2))}[cycle]()
+         "arrays": lambda: fa.StanceBatch.from_arrays(**fa.examples.random_arrays(40, feet=4, seed=2)),
+         "crawl": lambda: fa.examples.chen_crawl("II", samples=40)}[cycle]()
     steps = []
     whole = lambda mu: steps.append(mu) or M._all_optimal(M._with_mu(c, mu), method, None, {})  # noqa: E731
     plain = M._bisect(whole, M._cycle_mu(c), 1e-3)

@@ -88,7 +88,7 @@ def test_with_mu_copies_make_their_contacts_on_first_use_and_equal_a_fresh_stanc
     fa.solve(s, "socp_cone")                             # packs the stance's batch arrays
     for mu in (0.3, [0.2, 0.4, 0.5, 0.7]):
         v = s.with_mu(0.9).with_mu(mu)                   # a copy of a copy
-        assert "contacts" not in v.__dict__
+        assert v.n == len(v) == 4 and "contacts" not in v.__dict__
         np.testing.assert_array_equal(v.mu, np.broadcast_to(mu, (4,)))
         assert not v.mu.flags.writeable
         fresh = fa.Stance(contacts=[c.replace(mu=m) for c, m in zip(feet, np.broadcast_to(mu, (4,)))],
