@@ -110,13 +110,27 @@ def _cmd_solve_demo(args: argparse.Namespace) -> int:
     return worst
 
 
+def _freeze_imports() -> None:
+    """Import every method's module (CVXPY, CasADi, the compiled kernels), then move what the
+    process holds into the collector's permanent generation (``gc.freeze``): the ≈ 400 000
+    objects of the imported libraries are no longer scanned by each full collection of a long
+    run (measured: 2.8 s of 38 s of ``forcealloc reproduce`` in the collector, 1.9 s of it in
+    full collections).  A command-line process only; the library never touches the collector."""
+    import gc
+
+    import forcealloc as fa
+
+    fa.method_names()
+    gc.freeze()
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from forcealloc.benchmarks.reproduce import reproduce
 
     _writable_folder(args.out)
-
+    _freeze_imports()
     df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only)
     with pd.option_context("display.max_colwidth", 60, "display.width", 220):
         print(df[["figure", "quantity", "paper", "ours", "verdict"]].to_string(index=False))
