@@ -244,6 +244,7 @@ class _PerSample:
         T = len(self.stances)
         self.solved_at = np.full(T, math.inf)     # the least μ each sample was solved at
         self.failed_at = np.full(T, -math.inf)    # the largest μ it failed at
+        self.blended_at: dict[float, np.ndarray] = {}      # per μ that worked: the blended
 
     def __call__(self, mu: float) -> bool:
         blended = np.zeros(len(self.stances), dtype=bool)
@@ -257,9 +258,15 @@ class _PerSample:
         if np.any(~blended & (self.failed_at >= mu)):
             return False
         todo = np.flatnonzero(blended | (self.solved_at > mu))
+        ok = self._solve(mu, todo, blended, stances if self.blend else None)
+        if ok:
+            self.blended_at[mu] = blended
+        return ok
+
+    def _solve(self, mu, todo, blended, stances) -> bool:
         if todo.size == 0:
             return True
-        if self.blend:
+        if stances is not None:
             sub = [stances[k] for k in todo]
         elif self.batch:                  # an array batch of these samples, μ replaced
             sub = dataclasses.replace(self.cycle.take(todo), index=np.arange(todo.size))
@@ -275,6 +282,15 @@ class _PerSample:
         self.failed_at[todo[~ok & (verdict != "") & own]] = mu
         return bool(ok.all())
 
+    def confirm(self, mu: float) -> bool:
+        """Every sample solved at ``mu`` itself, where a step that worked there had solved an
+        unblended sample at a smaller μ only (the blended ones it solved at ``mu``)."""
+        blended = self.blended_at.get(mu)
+        if blended is None:                       # not a μ a step worked at: check it whole
+            return False
+        todo = np.flatnonzero(~blended & (self.solved_at < mu))
+        return self._solve(mu, todo, blended, None)
+
 
 def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 1e-3,
                 solution: CycleSolution | None = None, **options) -> float:
@@ -286,8 +302,8 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
     μ found to work (on the fast path each step is one batched solve; an array batch is
     re-solved with μ replaced, no stance built or packed again).  Where the samples are not
     chained (δ blend or none), a step solves only the blended samples and those earlier steps
-    have not settled (:class:`_PerSample`), and the answer is confirmed by one whole-cycle
-    solve.  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
+    have not settled (:class:`_PerSample`), and every sample is then checked at the answer
+    itself.  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
     soft-equilibrium method (``MethodSpec.equilibrium``), which is optimal at every μ.  ``solution``: the method's CycleSolution on this cycle, if already
     computed (saves a solve for methods that ignore μ)."""
     spec = get_method(method)
@@ -306,10 +322,11 @@ def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 
         return _all_optimal(_with_mu(cycle, mu), method, solver, options)
 
     if not spec.uses_previous(options):          # samples not chained: settled one by one
-        mu = _bisect(_PerSample(cycle, spec, solver, options), _cycle_mu(cycle), rtol)
-        # the answer is one whole-cycle solve, as without the shortcut (a cycle whose verdicts
-        # are not monotone in μ gets the plain bisection)
-        if mu == math.inf or whole(mu):
+        settle = _PerSample(cycle, spec, solver, options)
+        mu = _bisect(settle, _cycle_mu(cycle), rtol)
+        # the answer is checked at itself for every sample, as without the shortcut (a cycle
+        # whose verdicts are not monotone in μ gets the plain bisection)
+        if mu == math.inf or settle.confirm(mu):
             return mu
     return _bisect(whole, _cycle_mu(cycle), rtol)
 
