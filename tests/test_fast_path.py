@@ -203,11 +203,14 @@ def test_chen_crawl_batches_across_fixed_legs():
 
 
 # --- the batched IPM itself, against Clarabel ----------------------------------------------
-def _random_cone_qps(seed, B_=40, k=5, l=6, q=3, infeasible=10):
+def _random_cone_qps(seed, B_=40, k=5, l=6, q=3, infeasible=10, rank=None):
+    """Random cone QPs, the first ``infeasible`` of them infeasible; with ``rank`` < k, P has
+    that rank and c lies in range(P): the objective is constant along null(P), and with few
+    rows active at the optimum the minimiser is not unique."""
     rng = np.random.default_rng(seed)
-    A = rng.normal(size=(B_, k, k))
+    A = rng.normal(size=(B_, k, k if rank is None else rank))
     P = A @ np.swapaxes(A, 1, 2) * 0.1
-    c = rng.normal(size=(B_, k))
+    c = rng.normal(size=(B_, k)) if rank is None else (P @ (3.0 * rng.normal(size=(B_, k, 1))))[..., 0]
     G = rng.normal(size=(B_, l + 3 * q, k))
     u0 = rng.normal(size=(B_, k)) * 0.3
     sl = rng.uniform(0.1, 1, (B_, l))
@@ -262,29 +265,13 @@ def test_ipm_optimum_is_a_kkt_point():
     assert res.polished.sum() >= 0.9 * prob.B
 
 
-def _singular_cone_qps(seed, rank, l, q, B_=40, k=5):
-    """Cone QPs whose P has rank < k and whose c lies in range(P): the objective is constant
-    along null(P), and with few rows active at the optimum the minimiser is not unique."""
-    rng = np.random.default_rng(seed)
-    A = rng.normal(size=(B_, k, rank))
-    P = A @ np.swapaxes(A, 1, 2) * 0.1
-    c = (P @ (3.0 * rng.normal(size=(B_, k, 1))))[..., 0]
-    G = rng.normal(size=(B_, l + 3 * q, k))
-    u0 = rng.normal(size=(B_, k)) * 0.3
-    sl = rng.uniform(0.1, 1, (B_, l))
-    sc = rng.normal(size=(B_, q, 3))
-    sc[..., 0] = np.linalg.norm(sc[..., 1:], axis=-1) + rng.uniform(0.1, 1, (B_, q))
-    h = (G @ u0[..., None])[..., 0] + np.concatenate([sl, sc.reshape(B_, -1)], 1)
-    return _ipm.BatchConeQP(P, c, G, h, l, q)
-
-
 @pytest.mark.parametrize("rank, l, q", [(2, 4, 1), (3, 6, 0)])
 def test_polish_certifies_non_unique_minimisers(rank, l, q):
     """A singular P whose null space the active rows do not fix (min_torque on a leg at a
     singularity): the polish's Newton matrix is singular there.  Every stance is still
     polished to a KKT point of the whole problem, at Clarabel's optimal value (without the
     polish's proximal term fewer than half were, measured)."""
-    prob = _singular_cone_qps(0, rank, l, q)
+    prob = _random_cone_qps(0, l=l, q=q, infeasible=0, rank=rank)
     res = _ipm.solve_batch(prob)
     assert np.all(res.status == _ipm.OPTIMAL) and np.all(res.polished)
     for b in range(prob.B):
