@@ -256,13 +256,19 @@ def test_ipm_optimum_is_a_kkt_point():
     prob = _random_cone_qps(5, infeasible=0)
     res = _ipm.solve_batch(prob)
     for b in np.flatnonzero(res.polished):
-        u, z = res.u[b], res.z[b]
-        s = prob.h[b] - prob.G[b] @ u
-        assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
-        assert _ipm._cone_violation(s[None], prob.n_lin, prob.n_soc)[0] < 1e-10
-        assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] < 1e-10
-        assert abs(s @ z) < 1e-10
+        _assert_kkt(prob, res, b)
     assert res.polished.sum() >= 0.9 * prob.B
+
+
+def _assert_kkt(prob, res, b):
+    """Problem b's KKT conditions at the IPM result to 1e-10 (stationarity, s and z in the
+    cones, complementarity)."""
+    u, z = res.u[b], res.z[b]
+    s = prob.h[b] - prob.G[b] @ u
+    assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
+    assert _ipm._cone_violation(s[None], prob.n_lin, prob.n_soc)[0] < 1e-10
+    assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] < 1e-10
+    assert abs(s @ z) < 1e-10
 
 
 @pytest.mark.parametrize("rank, l, q", [(2, 4, 1), (3, 6, 0)])
@@ -275,12 +281,8 @@ def test_polish_certifies_non_unique_minimisers(rank, l, q):
     res = _ipm.solve_batch(prob)
     assert np.all(res.status == _ipm.OPTIMAL) and np.all(res.polished)
     for b in range(prob.B):
-        u, z = res.u[b], res.z[b]
-        s = prob.h[b] - prob.G[b] @ u
-        assert np.abs(prob.P[b] @ u + prob.c[b] + prob.G[b].T @ z).max() < 1e-10
-        assert _ipm._cone_violation(s[None], prob.n_lin, prob.n_soc)[0] < 1e-10
-        assert _ipm._cone_violation(z[None], prob.n_lin, prob.n_soc)[0] < 1e-10
-        assert abs(s @ z) < 1e-10
+        _assert_kkt(prob, res, b)
+        u = res.u[b]
         status, _u, val = _clarabel(prob, b)
         assert status == "optimal"
         assert 0.5 * u @ prob.P[b] @ u + prob.c[b] @ u == pytest.approx(val, rel=1e-7, abs=1e-8)
