@@ -586,6 +586,15 @@ def jb_sensitivity(out, quick, files):
                     "reading, W, tangential split, ε and the target's rescaling, one at a time")]
 
 
+def _best_alpha(g):
+    """(row of the least μ, least and largest α within round-off (1e-9) of it): the least μ
+    is often reached on a plateau of α (the worst sample is one α does not change), and every
+    α on it is a best α — not the one ``idxmin`` happens to land on after round-off."""
+    best = g.loc[g.mu.idxmin()]
+    flat = g[g.mu <= best.mu * (1 + 1e-9)].alpha
+    return best, float(flat.min()), float(flat.max())
+
+
 def jb_fig10_11(out, quick, files):
     """Jung–Baek Figs. 10–11: the target vector's weight α and the duty factor."""
     import pandas as pd
@@ -624,20 +633,21 @@ def jb_fig10_11(out, quick, files):
     _save(fig, out, "jung_baek_fig10_fig11", files)
     verdicts = []
     for v, g in df10.groupby("speed"):
-        best = g.loc[g.mu.idxmin()]
+        best, lo_a, hi_a = _best_alpha(g)
         base = g[g.alpha == 0].mu.iloc[0]
         helps = best.mu < base * (1 - 1e-3)            # a gain of 0.1 %, not round-off
-        good = helps and 0.15 <= best.alpha <= 0.55
+        good = helps and lo_a <= 0.55 and hi_a >= 0.15
+        where = f"α = {lo_a:.2g}" if lo_a == hi_a else f"α ∈ [{lo_a:.2g}, {hi_a:.2g}]"
         if good:
             why = ""
         elif helps:
-            why = (f"the target vector helps, but most at α = {best.alpha:.2g}: with the legs' momentum "
+            why = (f"the target vector helps, but most at {where}: with the legs' momentum "
                    "rates in the load the tangential demands differ from the paper's actuator forces")
         else:
             why = ("no α lowers the required μ: the worst sample is one where a foot with little "
                    "tangential demand is unloaded by the target, or where A has no null space")
         verdicts.append(Verdict("Jung–Baek Fig. 10", f"best α at v = {v} m/s, β = 3/4", "0.2–0.5 (a suitable α exists)",
-                                f"α = {best.alpha:.2g} (μ {_fmt(best.mu, 3)} vs {_fmt(g[g.alpha == 0].mu.iloc[0], 3)} at α = 0)",
+                                f"{where} (μ {_fmt(best.mu, 3)} vs {_fmt(g[g.alpha == 0].mu.iloc[0], 3)} at α = 0)",
                                 "matches" if good else "deviates", why))
     gain = (df11.pseudo_inverse - df11["target_alpha_0.5"]).values
     gain = np.where(np.abs(gain) < 1e-6, 0.0, gain)      # round-off is no gain

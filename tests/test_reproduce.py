@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -44,3 +45,17 @@ def test_every_verdict_has_the_paper_value_and_a_reason_when_it_deviates(run):
     # Jung–Baek Fig. 12: our three numbers beside the paper's three
     f12 = df[df.figure == "Jung–Baek Fig. 12"]
     assert {"0.763", "0.537", "0.561"} <= set(f12.paper)
+
+
+def test_fig10_best_alpha_is_the_plateau_not_a_round_off_argmin():
+    """Jung–Baek's Fig. 10: the required μ is flat over a range of α (the worst sample is one
+    α does not change); the verdict must read the whole plateau, so 1e-15 of round-off (a
+    different compilation, another BLAS) cannot move the "best α" from 0.3 to 0.7."""
+    from forcealloc.benchmarks.reproduce import _best_alpha
+
+    mu = np.array([0.48, 0.41, 0.36] + [0.342468010517266] * 7 + [1.26])
+    for noise in (0.0, 1e-16, -1e-16):
+        g = pd.DataFrame({"alpha": np.round(np.linspace(0, 1, 11), 1),
+                          "mu": mu * (1 + noise * np.arange(11))})
+        best, lo, hi = _best_alpha(g)
+        assert (lo, hi) == (0.3, 0.9) and best.mu == pytest.approx(0.342468010517266, rel=1e-12)
