@@ -102,13 +102,15 @@ def row_reduce(A: np.ndarray, b: np.ndarray, *, rtol: float = 1e-10) -> RowReduc
 
 def horizontal_matrix(positions: np.ndarray) -> np.ndarray:
     """(3, 2n) map from level-ground tangential forces [f_x1, f_y1, …] to (Σ f_x, Σ f_y,
-    Σ x f_y − y f_x): the horizontal subsystem (F_x, F_y, M_z) of Chen's eq. (1)."""
-    P = np.asarray(positions, dtype=float).reshape(-1, 3)
-    H = np.zeros((3, 2 * len(P)))
-    H[0, 0::2] = 1.0
-    H[1, 1::2] = 1.0
-    H[2, 0::2] = -P[:, 1]
-    H[2, 1::2] = P[:, 0]
+    Σ x f_y − y f_x): the horizontal subsystem (F_x, F_y, M_z) of Chen's eq. (1); batched,
+    (…, n, 3) positions → (…, 3, 2n)."""
+    P = np.asarray(positions, dtype=float)
+    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)
+    H = np.zeros(P.shape[:-2] + (3, 2 * P.shape[-2]))
+    H[..., 0, 0::2] = 1.0
+    H[..., 1, 1::2] = 1.0
+    H[..., 2, 0::2] = -P[..., 1]
+    H[..., 2, 1::2] = P[..., 0]
     return H
 
 
@@ -121,7 +123,7 @@ def _min_norm(H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 def _feet(positions, wrench, support):
     P = np.asarray(positions, dtype=float)
-    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)
+    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)   # as (…, n, 3)
     W = np.asarray(wrench, dtype=float)
     on = np.ones(P.shape[:-1]) if support is None else np.asarray(support, dtype=float)
     return P, W, on
@@ -132,12 +134,7 @@ def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None)
     batched: positions (…, n, 3), wrench (…, 6), ``support`` (…, n) bool (a foot not in
     contact gets zero) → (…, n, 2)."""
     P, W, on = _feet(positions, wrench, support)
-    n = P.shape[-2]
-    H = np.zeros(P.shape[:-2] + (3, 2 * n))
-    H[..., 0, 0::2] = on
-    H[..., 1, 1::2] = on
-    H[..., 2, 0::2] = -P[..., 1] * on
-    H[..., 2, 1::2] = P[..., 0] * on
+    H = horizontal_matrix(P) * np.repeat(on, 2, axis=-1)[..., None, :]    # no column off-ground
     rhs = -np.stack([W[..., 0], W[..., 1], W[..., 5]], axis=-1)
     return _min_norm(H, rhs).reshape(P.shape[:-1] + (2,)) * on[..., None]
 

@@ -245,12 +245,14 @@ class _PerSample:
         self.solved_at = np.full(T, math.inf)     # the least μ each sample was solved at
         self.failed_at = np.full(T, -math.inf)    # the largest μ it failed at
         self.blended_at: dict[float, np.ndarray] = {}      # per μ that worked: the blended
+        # how solve_cycle blends this cycle (solver, options, fast targets): the same every step
+        self.plan = (_cycle._plan(spec, cycle, solver, "auto", "auto", False, True, options)
+                     if self.blend else None)
 
     def __call__(self, mu: float) -> bool:
         blended = np.zeros(len(self.stances), dtype=bool)
         if self.blend:
-            plan = _cycle._plan(self.spec, self.cycle, self.solver, "auto", "auto", False, True,
-                                self.options)
+            plan = self.plan
             gc_mu = self.cycle.with_mu(mu)
             fixed, stances = _cycle._blended(gc_mu, list(gc_mu.stances), self.spec, plan.solver,
                                              plan.options, plan.use_fast)

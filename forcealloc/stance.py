@@ -517,7 +517,7 @@ class Stance(_Frozen):
         W = np.array(self.wrench, dtype=float)
         for k, f in (self.fixed or {}).items():          # A_k f_k = [f_k; p_k × f_k]
             W[:3] += f
-            x, y, z = self.contacts[k].position
+            x, y, z = self.positions[k]
             W[3:] += (y * f[2] - z * f[1], z * f[0] - x * f[2], x * f[1] - y * f[0])
         return W
 

@@ -378,3 +378,20 @@ def test_previous_sample_continuity_for_jung_baek_opt():
         both = w.support[k] & w.support[k - 1]
         jump = np.abs(cs.forces[k, both, 2] - cs.forces[k - 1, both, 2])
         assert np.all(jump <= 40.0 + 1e-6)
+
+
+def test_batched_tangential_splits_equal_the_per_stance_ones():
+    """The wave's tangential split over all samples at once (a swinging leg: a zero column)
+    equals the split of each stance's supporting feet alone, and gives swinging legs zero."""
+    from forcealloc import linalg as L
+
+    rng = np.random.default_rng(0)
+    P, W = rng.normal(size=(6, 6, 3)), rng.normal(size=(6, 6))
+    support = rng.random((6, 6)) > 0.3
+    for split in (L.driving_min_norm, L.horizontal_min_norm):
+        batched = split(P, W, support)
+        for k in range(6):
+            legs = np.flatnonzero(support[k])
+            np.testing.assert_allclose(batched[k, legs], split(P[k, legs], W[k]), atol=1e-13)
+            assert np.all(batched[k, ~support[k]] == 0.0)
+    np.testing.assert_array_equal(L.horizontal_matrix(P)[2], L.horizontal_matrix(P[2]))
