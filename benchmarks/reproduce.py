@@ -15,6 +15,7 @@ cross-method table: all methods on both robots' cycles.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -661,22 +662,55 @@ def jb_fig10_11(out, quick, files):
     return verdicts
 
 
-def cross_method(out, quick, files):
-    """The cross-method table: every method on Chen's crawl, Jung–Baek's wave and Go1's crawl."""
+#: Options of the cross-method table (Jung–Baek's α and ε as in their figures).
+CROSS_OPTIONS = {"jung_baek_target": {"alpha": 0.5},
+                 "jung_baek_opt": {"alpha": 0.5, "epsilon_weight": JB_EPSILON_WEIGHT}}
+
+
+@functools.lru_cache(maxsize=2)
+def _cross_cycles(quick: bool) -> tuple:
+    """The cross-method table's cycles (built once per process; forked workers inherit them)."""
     n_c, n_w = (20, 24) if quick else (200, 240)
-    cycles = [("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
-              ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w)),
-              ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_c))]
+    return (("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
+            ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w)),
+            ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_c)))
+
+
+def _cross_rtol(quick: bool) -> float:
+    return 1e-2 if quick else 1e-3
+
+
+def _cross_searches(quick: bool) -> list[tuple[int, str]]:
+    """(cycle index, method) of every walkable-μ bisection the table needs (methods that take
+    μ and balance the load exactly; the others' value comes from their own solution)."""
+    from forcealloc.metrics import _takes_mu
+
+    specs = [fa.get_method(m) for m in fa.method_names()]
+    return [(k, s.name) for k in range(len(_cross_cycles(quick)))
+            for s in specs if _takes_mu(s) and s.equilibrium != "soft"]
+
+
+def _cross_walkable(quick: bool, k: int, method: str) -> float | None:
+    """One walkable-μ search of the cross-method table (None: the method does not apply)."""
+    _, c = _cross_cycles(quick)[k]
+    try:
+        return fa.walkable_mu(c, method, rtol=_cross_rtol(quick), **CROSS_OPTIONS.get(method, {}))
+    except fa.NotApplicable:
+        return None
+
+
+def cross_method(out, quick, files, walkable=None):
+    """The cross-method table: every method on Chen's crawl, Jung–Baek's wave and Go1's crawl.
+    ``walkable``: {cycle index: {method: μ}} already searched (:func:`_cross_walkable`)."""
     import pandas as pd
 
     frames = []
-    for name, c in cycles:
-        opts = {"jung_baek_target": {"alpha": 0.5},
-                "jung_baek_opt": {"alpha": 0.5, "epsilon_weight": JB_EPSILON_WEIGHT}}
+    for k, (name, c) in enumerate(_cross_cycles(quick)):
         # one timed repeat (after the untimed warm-up): the table's times are per-stance
         # medians over the cycle's samples, and three repeats of the CVXPY-path methods cost
         # a sixth of the whole reproduction
-        df = fa.compare(c, method_options=opts, rtol=1e-2 if quick else 1e-3, repeats=1)
+        df = fa.compare(c, method_options=CROSS_OPTIONS, rtol=_cross_rtol(quick), repeats=1,
+                        walkable=(walkable or {}).get(k, True))
         df.insert(0, "cycle", name)
         frames.append(df)
     tab = pd.concat(frames, ignore_index=True)
@@ -735,14 +769,64 @@ def _reasons_once(df):
     return df.assign(reason=col), reasons
 
 
+def _run_one(name: str, fn: Callable, out: Path, quick: bool, **kw) -> tuple[list, list]:
+    """One reproduction: (its verdicts, the files it wrote); one that cannot run says so."""
+    files: list[Path] = []
+    try:
+        return fn(out, quick, files, **kw), files
+    except fa.ForceAllocError as exc:
+        return [Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}")], files
+
+
+def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
+    """Every reproduction of ``todo`` but the cross-method table, and the table's walkable-μ
+    searches, in ``jobs`` worker processes; then the table itself here, alone, so that its
+    solve times are not measured beside the workers' load.  {name: (verdicts, files)}."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    cross = [(n, f) for n, f in todo if f is cross_method]
+    rest = [(n, f) for n, f in todo if f is not cross_method]
+    searches = _cross_searches(quick) if cross else []
+    # fork where the platform has it: the workers inherit the imported libraries, the loaded
+    # kernels and the table's cycles (built here first) instead of building them again
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    results, walkable = {}, {}
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(_run_one, n, f, out, quick): n for n, f in rest}
+        futures.update({pool.submit(_cross_walkable, quick, k, m): (k, m) for k, m in searches})
+        try:
+            for fut in as_completed(futures):
+                key = futures[fut]
+                if isinstance(key, str):
+                    results[key] = fut.result()
+                    bar.step(key)
+                elif (mu := fut.result()) is not None:
+                    walkable.setdefault(key[0], {})[key[1]] = mu
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    for n, f in cross:
+        results[n] = _run_one(n, f, out, quick, walkable=walkable)
+        bar.step(n)
+    return results
+
+
 def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progress: bool = True,
-              only: list[str] | None = None):
+              only: list[str] | None = None, jobs: int = 1):
     """Run the reproductions; write figures, tables and ``REPORT.md`` under ``out``.
+
+    ``jobs`` > 1: the reproductions (and the cross-method table's walkable-μ searches) run in
+    that many worker processes, the table's timed solves afterwards in this one, alone; the
+    verdicts, tables and figures are those of ``jobs=1`` (only measured times differ).
 
     Returns (verdicts DataFrame, list of written files).
     """
     import pandas as pd
 
+    from forcealloc import _args
+
+    jobs = _args.integer(jobs, "jobs", "reproduce", lo=1)
     todo = [(n, f) for n, f in REPRODUCTIONS if not only or any(o.lower() in n.lower() for o in only)]
     if not todo:
         names = "; ".join(n for n, _ in REPRODUCTIONS)
@@ -751,15 +835,19 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bar = Progress(len(todo), "reproduce", enabled=progress)
-    files: list[Path] = []
-    verdicts: list[Verdict] = []
-    for name, fn in todo:
-        bar.step(name)
-        try:
-            verdicts.extend(fn(out, quick, files))
-        except fa.ForceAllocError as exc:   # a reproduction that cannot run says so
-            verdicts.append(Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}"))
+    if jobs > 1 and (len(todo) > 1 or todo[0][1] is cross_method):
+        results = _in_parallel(todo, out, quick, jobs, bar)
+    else:
+        results = {}
+        for name, fn in todo:
+            bar.step(name)
+            results[name] = _run_one(name, fn, out, quick)
     bar.close()
+    verdicts: list[Verdict] = []
+    files: list[Path] = []
+    for name, _ in todo:                      # in the order of REPRODUCTIONS, however run
+        verdicts.extend(results[name][0])
+        files.extend(results[name][1])
     df = pd.DataFrame([asdict(v) for v in verdicts])
     files += write_table(df, out, "verdicts")
     env = environment()

@@ -17,6 +17,7 @@ Sub-commands:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 __all__ = ["main"]
@@ -115,13 +116,54 @@ def _freeze_imports() -> None:
     process holds into the collector's permanent generation (``gc.freeze``): the ≈ 400 000
     objects of the imported libraries are no longer scanned by each full collection of a long
     run (measured: 2.8 s of 38 s of ``forcealloc reproduce`` in the collector, 1.9 s of it in
-    full collections).  A command-line process only; the library never touches the collector."""
+    full collections), and forked workers share them instead of copying the pages a
+    collection touches.  A command-line process only; the library never touches the
+    collector."""
     import gc
 
     import forcealloc as fa
 
+    _import_cvxpy_without_jax()
     fa.method_names()
     gc.freeze()
+
+
+class _RefuseJax:
+    """A meta-path finder that refuses ``jax`` (see :func:`_import_cvxpy_without_jax`)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "jax" or name.startswith("jax."):
+            raise ModuleNotFoundError(f"{name} is not imported while CVXPY probes its solvers "
+                                      "(mpax is not installed)", name=name)
+        return None
+
+
+def _import_cvxpy_without_jax() -> None:
+    """``import cvxpy`` asks every solver interface whether it is installed; the MPAX one
+    imports jax first (≈ 2 s of a 3.7 s import here; jax is in our ``[dev]`` extra for
+    ``forcealloc.jax``) and only then finds mpax missing.  Where mpax is not installed that
+    answer is known, so jax is refused for the duration of the import — CVXPY's list of
+    installed solvers is the same, and jax stays importable afterwards."""
+    import importlib.util
+
+    if "cvxpy" in sys.modules or "jax" in sys.modules or importlib.util.find_spec("mpax"):
+        return
+    finder = _RefuseJax()
+    sys.meta_path.insert(0, finder)
+    try:
+        import cvxpy  # noqa: F401  (imported for its side effect: the solver probe)
+    except ImportError:            # pragma: no cover - no CVXPY: the registry says so later
+        pass
+    finally:
+        sys.meta_path.remove(finder)
+
+
+def _usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:          # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -131,7 +173,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     _writable_folder(args.out)
     _freeze_imports()
-    df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only)
+    df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only,
+                          jobs=args.jobs or _usable_cores())
     with pd.option_context("display.max_colwidth", 60, "display.width", 220):
         print(df[["figure", "quantity", "paper", "ours", "verdict"]].to_string(index=False))
     from pathlib import Path
@@ -284,6 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="coarse samples and sweeps (about a minute)")
     p.add_argument("--only", nargs="*", help="run only reproductions whose name contains these")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--jobs", type=_number(1, integer=True), default=None,
+                   help="worker processes (default: the cores this process may use); the "
+                        "cross-method table's timed solves run alone afterwards either way")
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle", description='The comparison table (optimality, continuity, friction, time) of the methods over one gait cycle of a built-in robot.',
                        epilog='Example: forcealloc compare --robot jung_baek --speed 1.2 --methods qp_pyramid socp_cone')

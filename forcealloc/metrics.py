@@ -378,8 +378,8 @@ def _notes(spec, row, mu0: float) -> str:
 
 
 def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None = None,
-            method_options: Mapping[str, Mapping[str, Any]] | None = None, walkable: bool = True,
-            rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False,
+            method_options: Mapping[str, Mapping[str, Any]] | None = None,
+            walkable: bool | Mapping[str, float] = True, rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False,
             progress: bool = False):
     """The comparison table: one row per method over one gait cycle.
 
@@ -406,7 +406,10 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     method_options:
         {method: options} passed to that method (e.g. ``{"jung_baek_opt": {"epsilon": 20}}``).
     walkable:
-        Compute ``walkable_mu`` (a bisection of whole-cycle solves per μ-taking method).
+        Compute ``walkable_mu`` (a bisection of whole-cycle solves per μ-taking method).  A
+        dict {method: μ} gives the values already computed by :func:`walkable_mu` on this
+        cycle with the same ``rtol``, solver and options (e.g. in other processes, as
+        ``forcealloc reproduce --jobs`` does); the methods it leaves out are searched here.
     repeats:
         Timed repeats per method (≥ 1).
     return_solutions:
@@ -440,6 +443,12 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     for m in methods:
         get_method(m)
     solver = _args.solver_name(solver, "compare")
+    given: dict[str, float] = {}
+    if isinstance(walkable, Mapping):
+        given = {k: (math.nan if isinstance(v, float) and math.isnan(v) else   # soft methods
+                     _args.number(v, f"walkable[{k!r}]", "compare", lo=0.0, finite=False))
+                 for k, v in walkable.items()}
+        walkable = True
     walkable = _args.boolean(walkable, "walkable", "compare")
     return_solutions = _args.boolean(return_solutions, "return_solutions", "compare")
     rtol = _args.number(rtol, "rtol", "compare", lo=0.0, hi=0.5, lo_open=True)
@@ -452,6 +461,9 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     unknown = set(method_options) - set(methods)
     if unknown:
         raise ProblemError(f"compare: method_options for methods not compared: {sorted(unknown)}")
+    unknown = set(given) - set(methods)
+    if unknown:
+        raise ProblemError(f"compare: walkable values for methods not compared: {sorted(unknown)}")
     periodic = isinstance(cycle, GaitCycle)
     mu0 = _cycle_mu(cycle) if stances else math.nan
     progress = _args.boolean(progress, "progress", "compare")
@@ -476,8 +488,8 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
         for metric in METRICS:
             if metric.fn is not None:
                 row[metric.name] = metric.fn(d)
-        row["walkable_mu"] = (walkable_mu(cycle, m, solver=solver, rtol=rtol, solution=cs, **opts)
-                              if walkable else math.nan)
+        row["walkable_mu"] = (math.nan if not walkable else given[m] if m in given else
+                              walkable_mu(cycle, m, solver=solver, rtol=rtol, solution=cs, **opts))
         row.update(_timing(timed))
         efforts[m] = effort_per_sample(cs)
         rows.append(row)

@@ -124,6 +124,7 @@ def plot_compare(table, metrics: Sequence[str] = ("walkable_mu", "required_mu", 
                 ax.text(lo, yi, " 0", va="center", fontsize=7)
         if log:
             ax.set_xscale("log")
+            _decade_labels(ax.xaxis)
         ax.set_xlim(lo if log else 0.0, edge)
         unit = units.get(m, "")
         ax.set_title(m + (f" [{unit}]" if unit and unit not in ("–", "count") else ""), fontsize=9)
@@ -132,6 +133,23 @@ def plot_compare(table, metrics: Sequence[str] = ("walkable_mu", "required_mu", 
     axes[0].invert_yaxis()
     fig.tight_layout()
     return fig
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _decade_labels(axis) -> None:
+    """Label a log axis's decades as 10ⁿ in plain text and leave its minor ticks unlabelled:
+    matplotlib's default labels are mathtext, which parses each label (≈ 0.3 s per panel of a
+    12-method table, most of drawing it)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    def label(x, _pos):
+        n = round(math.log10(x)) if x > 0 else None
+        return "" if n is None or not math.isclose(x, 10.0 ** n) else "10" + str(n).translate(_SUPERSCRIPT)
+
+    axis.set_major_formatter(FuncFormatter(label))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def plot_stance(stance, forces: Any = None, *, view: str = "top", ax=None, scale: float | None = None):

@@ -404,9 +404,15 @@ def _swallow() -> None:
 
 @functools.lru_cache(maxsize=1)
 def installed_solvers() -> frozenset[str]:
-    """CVXPY's installed solvers, looked up once per process: ``cp.installed_solvers()``
-    probes every solver's import on each call (≈ 4 ms, as long as the solve itself)."""
-    return frozenset(cp.installed_solvers())
+    """CVXPY's installed solvers, as it found them when imported (the list its own solving
+    chain consults): ``cp.installed_solvers()`` probes every solver's import again on each
+    call (≈ 4 ms, as long as the solve itself — and 2 s the first time where its MPAX probe
+    imports jax)."""
+    try:
+        from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS
+    except ImportError:                  # pragma: no cover - a CVXPY without the constant
+        return frozenset(cp.installed_solvers())
+    return frozenset(INSTALLED_SOLVERS)
 
 
 def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]) -> str:

@@ -146,3 +146,25 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["forcealloc: interrupted"]
+
+
+def test_reproduce_imports_cvxpy_without_jax_and_loses_no_solver():
+    """The CLI imports CVXPY with jax refused where mpax (the only solver that needs it) is
+    absent: the same installed solvers as a plain ``import cvxpy``, no jax loaded — also not
+    later, at the first solve through CVXPY — and jax still importable afterwards."""
+    pytest.importorskip("jax")
+    import importlib.util
+
+    if importlib.util.find_spec("mpax") is not None:
+        pytest.skip("mpax is installed: CVXPY's probe needs jax, nothing is refused")
+    plain = subprocess.run([sys.executable, "-c", "import cvxpy.reductions.solvers.defines as d; "
+                            "print(sorted(d.INSTALLED_SOLVERS))"], capture_output=True, text=True)
+    code = ("import sys; from forcealloc.cli import _freeze_imports; _freeze_imports(); "
+            "import cvxpy.reductions.solvers.defines as d; print(sorted(d.INSTALLED_SOLVERS)); "
+            "import forcealloc as fa; s = fa.solve(fa.examples.random_sequence(1, seed=3)[0], 'compact_dual_lp'); "
+            "print(s.status, 'jax' in sys.modules); import jax; print(jax.numpy.ones(2).sum())")
+    ours = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert plain.returncode == 0 and ours.returncode == 0, ours.stderr
+    lines = ours.stdout.splitlines()
+    assert lines[0] == plain.stdout.strip() and "HIGHS" in lines[0]
+    assert lines[1] == "optimal False" and lines[2] == "2.0"

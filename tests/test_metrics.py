@@ -85,6 +85,29 @@ def test_compare_table_columns_and_gap():
         fa.compare(stances, methods=["socp_cone"], method_options={"qp_pyramid": {}})
 
 
+def test_compare_takes_walkable_values_searched_elsewhere():
+    """``walkable={method: μ}`` (what ``reproduce --jobs`` passes from its workers): the table
+    equals the one that searched itself, the value given is the value shown (notes follow
+    it), the methods left out are still searched, and wrong keys or values are refused."""
+    c = fa.examples.chen_crawl("II", samples=20)
+    methods = ["socp_cone", "qp_pyramid", "pseudo_inverse"]
+    kept = ["method", "solved", "required_mu", "walkable_mu", "objective_gap", "notes"]
+    full = fa.compare(c, methods=methods, repeats=1, rtol=1e-2)
+    given = {"socp_cone": fa.walkable_mu(c, "socp_cone", rtol=1e-2)}
+    part = fa.compare(c, methods=methods, repeats=1, rtol=1e-2, walkable=given)
+    assert full[kept].equals(part[kept])
+    floor = fa.compare(c, methods=methods, repeats=1, walkable={"socp_cone": fa.metrics.MU_FLOOR,
+                                                                 "qp_pyramid": math.inf})
+    row = floor.set_index("method")
+    assert row.walkable_mu["socp_cone"] == fa.metrics.MU_FLOOR and "search floor" in row.notes["socp_cone"]
+    assert row.walkable_mu["qp_pyramid"] == math.inf and "fails at some sample" in row.notes["qp_pyramid"]
+    assert row.walkable_mu["pseudo_inverse"] == full.set_index("method").walkable_mu["pseudo_inverse"]
+    for bad, words in [({"lp_pyramid": 0.1}, "not compared"), ({"socp_cone": -1.0}, "walkable"),
+                       ({"socp_cone": "0.1"}, "must be a number")]:
+        with pytest.raises(fa.ProblemError, match=words):
+            fa.compare(c, methods=methods, repeats=1, walkable=bad)
+
+
 def test_compare_skips_level_only_methods_on_tilted_ground():
     s = equal_ratio_stance(0.1)
     tilted = s.replace(contacts=[c.replace(normal=(0.05, 0, 1)) for c in s.contacts])

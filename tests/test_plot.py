@@ -39,6 +39,26 @@ def test_plot_compare_marks_inf_and_nan_and_uses_log_axes():
         fa.plot.plot_compare(table, metrics=("effort",))
 
 
+def test_log_axes_label_their_decades_in_plain_text():
+    """Decades as 10ⁿ (Unicode superscripts, no mathtext to parse), minor ticks unlabelled,
+    and every decade of the axis labelled once it is drawn."""
+    table = pd.DataFrame({"method": ["a", "b", "c"], "time_median": [2e-6, 3e-4, 5e-3]})
+    fig = fa.plot.plot_compare(table, metrics=("time_median",))
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    lo, hi = ax.get_xlim()
+    major = {t.get_text() for t in ax.get_xticklabels()
+             if t.get_text() and lo <= t.get_position()[0] <= hi}
+    decades = {n for n in range(-12, 3) if lo <= 10.0 ** n <= hi}
+    expected = {"10" + str(n).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")) for n in decades}
+    assert decades and major == expected, (major, expected)
+    assert all("$" not in t for t in major)
+    assert not [t.get_text() for t in ax.get_xminorticklabels() if t.get_text()]
+    fmt = ax.xaxis.get_major_formatter()
+    assert fmt(1e-3, 0) == "10⁻³" and fmt(1.0, 0) == "10⁰" and fmt(100.0, 0) == "10²"
+    assert fmt(3e-3, 0) == "" and fmt(0.0, 0) == ""
+
+
 def test_cycle_and_stance_plots():
     c = fa.examples.chen_crawl("II", samples=20)
     cs = fa.solve_cycle(c, "socp_cone")

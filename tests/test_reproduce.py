@@ -13,7 +13,7 @@ import pytest
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    proc = subprocess.run([sys.executable, "-m", "forcealloc.cli", "reproduce", "--quick",
+    proc = subprocess.run([sys.executable, "-m", "forcealloc.cli", "reproduce", "--quick", "--jobs", "2",
                            "--no-progress", "--out", str(out)], capture_output=True, text=True, timeout=900)
     return proc, out
 
@@ -45,6 +45,29 @@ def test_every_verdict_has_the_paper_value_and_a_reason_when_it_deviates(run):
     # Jung–Baek Fig. 12: our three numbers beside the paper's three
     f12 = df[df.figure == "Jung–Baek Fig. 12"]
     assert {"0.763", "0.537", "0.561"} <= set(f12.paper)
+
+
+def test_worker_processes_change_nothing_but_measured_times(run, tmp_path):
+    """``--jobs 2`` (the fixture: reproductions and the cross-method table's walkable-μ
+    searches in worker processes, the table's timed solves afterwards) writes the verdicts,
+    tables and report of one process; only solve times differ."""
+    from forcealloc.benchmarks.reproduce import reproduce
+
+    _, par = run
+    only = ["cross-method", "Jung–Baek Fig. 6", "walkable-μ floor"]
+    df, files = reproduce(tmp_path, quick=True, progress=False, only=only, jobs=1)
+    pv = pd.read_csv(par / "verdicts.csv", keep_default_na=False)
+    sv = pd.read_csv(tmp_path / "verdicts.csv", keep_default_na=False)
+    pv = pv.merge(sv[["figure", "quantity"]]).reset_index(drop=True)   # the rows of `only`
+    assert len(sv) >= 3
+    pd.testing.assert_frame_equal(sv, pv)
+    assert {p.name for p in files if p.suffix == ".png"} <= {p.name for p in par.glob("*.png")}
+    for name in ["cross_method.csv", "jung_baek_fig6_actuator.csv"]:
+        a, b = pd.read_csv(tmp_path / name), pd.read_csv(par / name)
+        timed = [c for c in a.columns if c.startswith(("time_", "wall_"))]
+        assert len(a) > 0
+        pd.testing.assert_frame_equal(a.drop(columns=timed), b.drop(columns=timed))
+    assert np.isfinite(pd.read_csv(par / "cross_method.csv")["time_median [µs]"]).all()
 
 
 def test_fig10_best_alpha_is_the_plateau_not_a_round_off_argmin():
