@@ -699,9 +699,22 @@ def _cross_walkable(quick: bool, k: int, method: str) -> float | None:
         return None
 
 
-def cross_method(out, quick, files, walkable=None):
+def _cross_figure(g, name: str, out: Path) -> Path:
+    """One cycle's panels of the cross-method table (its rows ``g``)."""
+    fig = fa.plot.plot_compare(g, metrics=("walkable_mu", "required_mu", "residual_max",
+                                           "time_median"))
+    fig.suptitle(f"all methods — {name}", y=1.02)
+    slug = "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
+    files: list[Path] = []
+    _save(fig, out, f"cross_method_{slug}", files)
+    return files[0]
+
+
+def cross_method(out, quick, files, walkable=None, draw=None):
     """The cross-method table: every method on Chen's crawl, Jung–Baek's wave and Go1's crawl.
-    ``walkable``: {cycle index: {method: μ}} already searched (:func:`_cross_walkable`)."""
+    ``walkable``: {cycle index: {method: μ}} already searched (:func:`_cross_walkable`);
+    ``draw(jobs)``: the paths of :func:`_cross_figure` of each (rows, name, out) job, in
+    order (default: drawn here, one after the other)."""
     import pandas as pd
 
     frames = []
@@ -722,14 +735,12 @@ def cross_method(out, quick, files, walkable=None):
                                   if c in shown.columns and u not in ("–", "count", "s")})
     write_table(shown, out, "cross_method")
     _plt()
+    jobs = []
     for name, g in tab.groupby("cycle", sort=False):
         g = g.reset_index(drop=True)
         g.attrs["units"] = frames[0].attrs.get("units", {})
-        fig = fa.plot.plot_compare(g, metrics=("walkable_mu", "required_mu", "residual_max",
-                                               "time_median"))
-        fig.suptitle(f"all methods — {name}", y=1.02)
-        slug = "".join(ch if ch.isalnum() else "_" for ch in name).strip("_")
-        _save(fig, out, f"cross_method_{slug}", files)
+        jobs.append((g, name, out))
+    files += draw(jobs) if draw is not None else [_cross_figure(*job) for job in jobs]
     return [Verdict("cross-method", "all methods on both robots and Go1", "—", f"{len(tab)} rows", "table",
                     "cross_method.md")]
 
@@ -778,6 +789,20 @@ def _run_one(name: str, fn: Callable, out: Path, quick: bool, **kw) -> tuple[lis
         return [Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}")], files
 
 
+def _warm(quick: bool) -> None:
+    """Solve every method once on the cross-method table's cycles before the workers fork
+    (the table's own untimed warm-up, moved ahead): the kernels loaded from numba's cache,
+    the CasADi functions and CVXPY problems built and the stances packed are inherited by
+    every worker instead of being made again in each — and the table's warm-up afterwards
+    is cheap.  Its times are measured after a warm-up either way."""
+    for _, c in _cross_cycles(quick):
+        for m in fa.method_names():
+            try:
+                fa.solve_cycle(c, m, **CROSS_OPTIONS.get(m, {}))
+            except fa.ForceAllocError:        # a method that does not apply: compare says so
+                pass
+
+
 def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
     """Every reproduction of ``todo`` but the cross-method table, and the table's walkable-μ
     searches, in ``jobs`` worker processes; then the table itself here, alone, so that its
@@ -791,8 +816,14 @@ def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
     # fork where the platform has it: the workers inherit the imported libraries, the loaded
     # kernels and the table's cycles (built here first) instead of building them again
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    if cross and ctx is not None:
+        _warm(quick)
     results, walkable = {}, {}
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        def draw(figures):           # the table's figures: one here, the others in the workers
+            later = [pool.submit(_cross_figure, *fig) for fig in figures[1:]]
+            return ([_cross_figure(*figures[0])] if figures else []) + [f.result() for f in later]
+
         futures = {pool.submit(_run_one, n, f, out, quick): n for n, f in rest}
         futures.update({pool.submit(_cross_walkable, quick, k, m): (k, m) for k, m in searches})
         try:
@@ -803,12 +834,12 @@ def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
                     bar.step(key)
                 elif (mu := fut.result()) is not None:
                     walkable.setdefault(key[0], {})[key[1]] = mu
+            for n, f in cross:       # the workers are idle: the table's times are its own
+                results[n] = _run_one(n, f, out, quick, walkable=walkable, draw=draw)
+                bar.step(n)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
-    for n, f in cross:
-        results[n] = _run_one(n, f, out, quick, walkable=walkable)
-        bar.step(n)
     return results
 
 
