@@ -383,6 +383,43 @@ def measure(problem: str, m: int, B: int, *, repeats: int = 5, peers=None, seed:
     return rows
 
 
+#: Solver label of the scaling rows timed with the sizes interleaved (:func:`interleaved`).
+INTERLEAVED = "forcealloc (sizes interleaved)"
+
+
+def interleaved(problem: str, feet=(4, 16), B: int = 1000, *, rounds: int = 9, seed: int = 0,
+                ipm_path: bool = False) -> list:
+    """Our raw-array time per stance at each m of ``feet``, timed in ``rounds`` rounds that
+    each time every m once, one after the other (medians over the rounds): the load of a
+    shared machine comes in phases of seconds to minutes, which the rows of :func:`measure`
+    — timed minutes apart — do not share, so their ratio can be off by 2× either way; here
+    every size sees the same phases.  ``ipm_path``: the LP with the simplex switched off."""
+    from forcealloc.formulations import _fast
+
+    sets = {m: fa.examples.random_arrays(B, feet=m, seed=seed) for m in feet}
+    keep = _fast.SIMPLEX_MAX_FEET
+    if ipm_path:
+        _fast.SIMPLEX_MAX_FEET = 0
+    try:
+        for m in feet:                                   # warm: kernels, second tries
+            _ours(fa.examples.random_arrays(B, feet=m, seed=seed + 1), problem)
+            _warm_second_tries(problem, m)
+        times = {m: [] for m in feet}
+        with _no_gc():                                   # one collection before, none inside
+            for _ in range(rounds):
+                for m in feet:
+                    t0 = time.perf_counter()
+                    _ours(sets[m], problem)
+                    times[m].append(time.perf_counter() - t0)
+    finally:
+        _fast.SIMPLEX_MAX_FEET = keep
+    label = INTERLEAVED + (" IPM path" if ipm_path else "")
+    return [{"problem": problem, "m": m, "B": B, "solver": label,
+             "raw_us": 1e6 * float(np.median(times[m])) / B, "packed_us": np.nan,
+             "max_force_diff": np.nan, "statuses_agree": True, "fresh_over_repeated": np.nan,
+             "fallback": 0} for m in feet]
+
+
 def run(*, feet=(4, 6, 8, 16, 32), batches=(10, 100, 1000, 10000), B: int = 1000,
         repeats: int = 5, progress: bool = True):
     """The long-form table: every problem at m = 4 and 8 (B stances) with every peer; then
@@ -405,11 +442,16 @@ def run(*, feet=(4, 6, 8, 16, 32), batches=(10, 100, 1000, 10000), B: int = 1000
         rows += r
         bar.step(f"{p} m={m} B={b}: " + ", ".join(f"{x['solver']} {x['raw_us']:.1f}" for x in r))
     bar.close()
+    if {4, 16} <= set(feet):                 # the linear-scaling target, sizes interleaved
+        for p in PROBLEMS:
+            rows += interleaved(p, (4, 16), B)
+            if p == "lp_pyramid":
+                rows += interleaved(p, (4, 16), B, ipm_path=True)
     return pd.DataFrame(rows)
 
 
 def _best_peer(df, problem, m, B):
-    sub = df[(df.problem == problem) & (df.m == m) & (df.B == B) & (df.solver != "forcealloc")]
+    sub = df[(df.problem == problem) & (df.m == m) & (df.B == B) & ~df.solver.str.startswith("forcealloc")]
     sub = sub[sub.statuses_agree & (sub.max_force_diff <= 1e-4)]
     return None if sub.empty else sub.loc[sub.raw_us.idxmin()]
 
@@ -443,16 +485,22 @@ def write(df, out: str | Path = "benchmarks/results") -> list[Path]:
             lines.append(f"- {p}, {m} feet, from raw arrays: forcealloc {mine:.1f} µs vs {peer} "
                          f"{theirs:.1f} µs — ×{theirs / mine:.2f} ({'meets' if mine <= theirs else 'misses'} "
                          "'no slower')")
+    def ratio(solver, p):
+        sub = df[(df.problem == p) & (df.B == B) & (df.solver == solver)].set_index("m").raw_us
+        return float(sub[16] / sub[4]) if {4, 16} <= set(sub.index) else None
+
     for p in PROBLEMS:
-        if (p, 4, B) in ours.index and (p, 16, B) in ours.index:
-            r = ours.loc[(p, 16, B), "raw_us"] / ours.loc[(p, 4, B), "raw_us"]
-            lines.append(f"- {p}: 16 feet / 4 feet = {r:.2f} ({'meets' if r <= 5 else 'misses'} ≤ 5)")
-            ipm = df[(df.problem == p) & (df.B == B) & (df.solver == "forcealloc (IPM path)")]
-            i4, i16 = ipm[ipm.m == 4].raw_us, ipm[ipm.m == 16].raw_us
-            if len(i4) and len(i16):
-                lines.append(f"  - its interior-point path alone (up to five feet the compact-dual "
-                             f"simplex answers, ×{float(i4.iloc[0]) / ours.loc[(p, 4, B), 'raw_us']:.1f} "
-                             f"faster at 4 feet): 16 feet / 4 feet = {float(i16.iloc[0]) / float(i4.iloc[0]):.2f}")
+        table, inter = ratio("forcealloc", p), ratio(INTERLEAVED, p)
+        if table is None:
+            continue
+        r = inter if inter is not None else table
+        how = (f"timed with the sizes interleaved; the table's rows, timed minutes apart, give "
+               f"{table:.2f}" if inter is not None else "from the table's rows")
+        lines.append(f"- {p}: 16 feet / 4 feet = {r:.2f} ({'meets' if r <= 5 else 'misses'} ≤ 5; {how})")
+        ipm = ratio(INTERLEAVED + " IPM path", p) or ratio("forcealloc (IPM path)", p)
+        if ipm is not None:
+            lines.append(f"  - its interior-point path alone (up to five feet the compact-dual "
+                         f"simplex answers): 16 feet / 4 feet = {ipm:.2f}")
     fr = ours.reset_index()
     fr = fr[fr.B == B]
     lines.append(f"- fresh sequence / repeated: at most {fr.fresh_over_repeated.max():.2f} "

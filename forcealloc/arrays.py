@@ -201,6 +201,8 @@ def _torques(torque_map, tau_max, B: int, m: int):
                            "others; one batch has one structure — split it")
     keep = fin[0]                                        # (m, k)
     ci, ki = np.nonzero(keep)
+    if keep.all():                   # every joint limited: the rows in order, no gather
+        return T.reshape(B, m * k, 3), tm.reshape(B, m * k), ci.astype(int), T, tm
     return T[:, ci, ki], tm[:, ci, ki], ci.astype(int), T, tm
 
 

@@ -55,7 +55,7 @@ from forcealloc.conic import active_set as _aset
 from forcealloc.conic import simplex as _simplex
 from forcealloc.conic import contact_ipm as _cipm
 from forcealloc.conic import ipm as _ipm
-from forcealloc.conic.build import equilibrium, inequality_rows, nullspace, reduce
+from forcealloc.conic.build import equilibrium, equilibrium_rhs, inequality_rows, nullspace, reduce
 from forcealloc.objective import batch_physical_quadratic, free_quadratic
 
 SOLVER = "forcealloc-ipm"
@@ -139,7 +139,7 @@ def build_contact(batch: StanceBatch, friction: str, objective: str, options, bl
     ``prob.take``, without copying them (row j of the problem is row ``take[j]`` of
     :func:`forcealloc.conic.build.inequality_rows`, −1 for the margin's own row)."""
     B, m = batch.B, batch.m
-    b = equilibrium(batch)[1]
+    b = equilibrium_rhs(batch)
     margin = objective == "margin"
     rows = inequality_rows(batch, friction, normalize=not margin)
     plus, minus, rest = _pairs(rows)

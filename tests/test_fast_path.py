@@ -335,6 +335,38 @@ def test_bench_writes_its_tables(tmp_path, monkeypatch):
     assert "cpu" in (tmp_path / "SOLVE_TIME.md").read_text()
 
 
+def test_bench_peers_states_the_scaling_ratio_of_interleaved_timings(tmp_path, monkeypatch):
+    """The 16-foot / 4-foot ratio of `bench --peers` comes from rows timed with the two sizes
+    interleaved (the rows of the table are timed minutes apart); numbers measured, not
+    asserted on."""
+    import re
+
+    from forcealloc.benchmarks import peers
+
+    def table_row(problem, m, B, **_):      # the table's rows: a ratio of 100, not to be used
+        return [{"problem": problem, "m": m, "B": B, "solver": "forcealloc", "raw_us": float(m ** 2),
+                 "packed_us": 1.0, "max_force_diff": 0.0, "statuses_agree": True,
+                 "fresh_over_repeated": 1.0, "fallback": 0}]
+
+    monkeypatch.setattr(peers, "available", lambda: {})
+    monkeypatch.setattr(peers, "measure", table_row)
+    df = peers.run(feet=(4, 16), batches=(), B=12, repeats=1, progress=False)
+    inter = df[df.solver.str.startswith(peers.INTERLEAVED)]
+    assert set(inter.solver) == {peers.INTERLEAVED, peers.INTERLEAVED + " IPM path"}
+    assert set(zip(inter.problem, inter.m)) >= {(p, m) for p in peers.PROBLEMS for m in (4, 16)}
+    assert (inter.raw_us > 0).all()
+    peers.write(df, tmp_path)
+    text = (tmp_path / "PEERS.md").read_text()
+    for p in peers.PROBLEMS:
+        sub = inter[inter.solver == peers.INTERLEAVED].set_index(["problem", "m"]).raw_us
+        r = sub[(p, 16)] / sub[(p, 4)]
+        line = re.search(rf"- {p}: 16 feet / 4 feet = ([0-9.]+) \((meets|misses) ≤ 5; timed with the "
+                         r"sizes interleaved; the table's rows, timed minutes apart, give 16.00\)", text)
+        assert line and float(line.group(1)) == pytest.approx(r, abs=0.006), p
+        assert line.group(2) == ("meets" if r <= 5 else "misses")
+    assert "interior-point path alone" in text
+
+
 def test_naming_the_fast_solver_runs_the_fast_path():
     st_ = fa.examples.random_sequence(10, seed=4)
     cs = fa.solve_cycle(st_, "socp_cone", solver="forcealloc-ipm", continuity="none")

@@ -82,7 +82,12 @@ class Rows:
 
 def equilibrium(batch) -> tuple[np.ndarray, np.ndarray]:
     """(A (B, 6, 3m), b (B, 6)): A g = b with g = G_free/σ and b = −W̃/σ."""
-    return batch.grasp(), -batch.load / batch.sigma[:, None]
+    return batch.grasp(), equilibrium_rhs(batch)
+
+
+def equilibrium_rhs(batch) -> np.ndarray:
+    """b (B, 6) of :func:`equilibrium` alone (the structured IPM builds A from the positions)."""
+    return -batch.load / batch.sigma[:, None]
 
 
 def _coef(value, shape) -> np.ndarray | float:
@@ -144,13 +149,13 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
             o += m
         kinds += ["friction"] * (4 * m)
     if lo.size:
-        np.negative(nrm[:, lo], out=V[:, o:o + lo.size])
+        np.negative(nrm if lo.size == m else nrm[:, lo], out=V[:, o:o + lo.size])
         h[:, o:o + lo.size] = (-batch.fz_min / sig)[:, lo]
         who.append(lo)
         kinds += ["normal_min"] * lo.size
         o += lo.size
     if hi.size:
-        V[:, o:o + hi.size] = nrm[:, hi]
+        V[:, o:o + hi.size] = nrm if hi.size == m else nrm[:, hi]
         h[:, o:o + hi.size] = (batch.fz_max / sig)[:, hi]
         who.append(hi)
         kinds += ["normal_max"] * hi.size

@@ -40,7 +40,7 @@ system with z kept (:func:`_direction`) — refining the normal equations stalls
 Algorithm: the same Mehrotra predictor–corrector with Nesterov–Todd scaling as :mod:`.ipm`
 (CVXOPT ``coneqp``, L. Vandenberghe 2010 §§ 7–8), with the equalities kept: static
 regularisation δᵢ = ``reg`` × max(1, max diag Dᵢ) of each block, removed again by the
-refinement; step 0.99 × the step to the boundary.  Start (CVXOPT): minimise ½gᵀPg + qᵀg +
+refinement; step 0.99 × the step to the boundary (0.999 for the LP: ``STEP``).  Start (CVXOPT): minimise ½gᵀPg + qᵀg +
 ½‖Gx − h‖² subject to A g = b (the same block solve with W = I), s = h − Gx, z = −s, both
 shifted into the cone.
 
@@ -95,8 +95,19 @@ LANES = 64
 
 #: Most iterative-refinement steps per Newton solve (corrector and start) …
 REFINE = 4
-#: … taken once some running lane's gap sᵀz is below this (earlier steps do not need them).
+#: … taken once some running lane's gap sᵀz is below this (earlier steps do not need them) …
 REFINE_GAP = 1e-5
+#: … until every block row's residual is below this, relative to its right-hand side (1e-14
+#: took the same IPM iterations on 1000 random LPs at 4 and 16 feet, its extra refinement
+#: steps ≈ 15–30 % of the kernel's time).
+REFINED = 1e-13
+
+#: The step taken, as a fraction of the step to the cone's boundary: 0.99 (CVXOPT, Clarabel)
+#: for the QPs and SOCPs — nearer the boundary, the iterates of infeasible pyramid QPs break
+#: down before their Farkas test holds (4 of 40 random stances left unknown instead of none) —
+#: and 0.999 (ECOS's cap) for the margin LP: measured on 1000 random stances, its iterations
+#: 10.0 → 8.7 at 4 feet and 13.3 → 12.4 at 16, no stance lost.
+STEP, STEP_MARGIN = 0.99, 0.999
 
 #: Reassociation and contraction only (fused multiply-add, SIMD); IEEE infinities and NaNs
 #: keep their meaning (a failed lane's NaNs stay in that lane), and float errors are numpy's
@@ -767,20 +778,20 @@ def _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, 
                     ex[k, l] = v
                     big = max(big, abs(v))
                     scale = max(scale, 1.0 + abs(rx[k, l]))
-            need |= big > 1e-14 * scale
+            need |= big > REFINED * scale
         _ax(pos, dx, m, cy)
         for k in range(6):
             for l in range(LANES):
                 v = ry[k, l] - cy[k, l]
                 ey[k, l] = v
-                need |= abs(v) > 1e-14 * (1.0 + abs(ry[k, l]))
+                need |= abs(v) > REFINED * (1.0 + abs(ry[k, l]))
         _gx(V, contact, e, n_pair, dx, m, cz)
         _apply(cz, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
         for r in range(n):
             for l in range(LANES):
                 v = dz[r, l] - tr[r, l] - tr2[r, l]
                 ez[r, l] = v
-                need |= abs(v) > 1e-14 * (1.0 + abs(tr[r, l]))
+                need |= abs(v) > REFINED * (1.0 + abs(tr[r, l]))
         if not need:
             break
         # the same system with right-hand side (ex, ey, ez)
@@ -909,11 +920,11 @@ def _corrector_rhs(lam, ds_a, dz_a, a2, gap, nu, n_lin, n_soc, rs, tr, tr2):
 
 
 @njit(**_JIT)
-def _update(alpha, act, s, z, x, y, tr, tr2, dx, dy):
-    """Take the step α on the running lanes; a finished lane keeps its iterates (its direction
-    may be NaN, and 0 × NaN is NaN)."""
+def _update(alpha, act, s, z, x, y, tr, tr2, dx, dy, step):
+    """Take ``step`` × the step α to the boundary on the running lanes; a finished lane keeps
+    its iterates (its direction may be NaN, and 0 × NaN is NaN)."""
     for l in range(LANES):
-        al = min(1.0, 0.99 * alpha[l]) if alpha[l] < np.inf else 1.0
+        al = min(1.0, step * alpha[l]) if alpha[l] < np.inf else 1.0
         alpha[l] = al if act[l] else 0.0
     for r in range(s.shape[0]):
         for l in range(LANES):
@@ -1086,7 +1097,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
                 status[l], iters[l], act[l] = UNKNOWN, it, False
         _apply(ds_t, tr, n_lin, n_soc, w, wi, w0, w1, eta, False)
         _apply(dz_t, tr2, n_lin, n_soc, w, wi, w0, w1, eta, True)
-        _update(alpha, act, s, z, x, y, tr, tr2, dx, dy)
+        _update(alpha, act, s, z, x, y, tr, tr2, dx, dy, STEP_MARGIN if margin else STEP)
         _lost(x, s, z, n_lin, n_soc, it, act, status, iters)
         it += 1
     for l in range(L):
