@@ -691,11 +691,13 @@ def _cross_searches(quick: bool) -> list[tuple[int, str]]:
 
 
 def _cross_walkable(quick: bool, k: int, method: str) -> float | None:
-    """One walkable-μ search of the cross-method table (None: the method does not apply)."""
+    """One walkable-μ search of the cross-method table; None where it raises (the method
+    does not apply, or fails): the table then searches it itself and fails as one process
+    would — its reproduction reported as an error, not the whole run."""
     _, c = _cross_cycles(quick)[k]
     try:
         return fa.walkable_mu(c, method, rtol=_cross_rtol(quick), **CROSS_OPTIONS.get(method, {}))
-    except fa.NotApplicable:
+    except fa.ForceAllocError:
         return None
 
 

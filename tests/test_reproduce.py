@@ -70,6 +70,29 @@ def test_worker_processes_change_nothing_but_measured_times(run, tmp_path):
     assert np.isfinite(pd.read_csv(par / "cross_method.csv")["time_median [µs]"]).all()
 
 
+def test_a_failing_search_in_a_worker_fails_its_reproduction_not_the_run(tmp_path, monkeypatch):
+    """A walkable-μ search that raises in a worker is searched again by the table, which then
+    fails as one process would: that reproduction is reported as an error, the run goes on."""
+    import forcealloc as fa
+    from forcealloc import metrics
+    from forcealloc.benchmarks.reproduce import reproduce
+
+    real = metrics.walkable_mu
+
+    def broken(cycle, method, **kw):
+        if method == "jung_baek_opt":
+            raise fa.SolverError("injected failure")
+        return real(cycle, method, **kw)
+
+    monkeypatch.setattr(metrics, "walkable_mu", broken)     # the workers fork with it
+    monkeypatch.setattr(fa, "walkable_mu", broken)
+    df, _ = reproduce(tmp_path, quick=True, progress=False, jobs=2,
+                      only=["cross-method", "walkable-μ floor"])
+    row = df[df.figure == "cross-method table"].iloc[0]
+    assert row.verdict == "cannot match" and "SolverError: injected failure" in row.reason
+    assert (df.figure == "Jung–Baek Fig. 12").any()            # the other reproduction ran
+
+
 def test_fig10_best_alpha_is_the_plateau_not_a_round_off_argmin():
     """Jung–Baek's Fig. 10: the required μ is flat over a range of α (the worst sample is one
     α does not change); the verdict must read the whole plateau, so 1e-15 of round-off (a
