@@ -28,6 +28,7 @@ are compared with ours (max |ΔG| / max |G|, and statuses); the LP compares the 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import math
 import time
@@ -319,18 +320,26 @@ def _timed(fn, repeats):
     return np.array(times), out
 
 
-def _ipm_path_row(arrays, problem, repeats) -> dict:
-    """Our LP on its interior-point path alone (the compact-dual simplex switched off): the
-    path whose cost per stance is linear in m, for the scaling comparison."""
+@contextlib.contextmanager
+def _simplex_off(off: bool = True):
+    """The LP on its interior-point path alone (the compact-dual simplex switched off)."""
     from forcealloc.formulations import _fast
 
     keep = _fast.SIMPLEX_MAX_FEET
-    _fast.SIMPLEX_MAX_FEET = 0
+    if off:
+        _fast.SIMPLEX_MAX_FEET = 0
     try:
-        _ours(arrays, problem)
-        t_raw, _ = _timed(lambda: _ours(arrays, problem), repeats)
+        yield
     finally:
         _fast.SIMPLEX_MAX_FEET = keep
+
+
+def _ipm_path_row(arrays, problem, repeats) -> dict:
+    """Our LP on its interior-point path alone: the path whose cost per stance is linear in
+    m, for the scaling comparison."""
+    with _simplex_off():
+        _ours(arrays, problem)
+        t_raw, _ = _timed(lambda: _ours(arrays, problem), repeats)
     B = len(arrays["load"])
     return {"solver": "forcealloc (IPM path)", "raw_us": 1e6 * np.median(t_raw) / B,
             "packed_us": np.nan, "max_force_diff": np.nan, "statuses_agree": True,
@@ -394,13 +403,8 @@ def interleaved(problem: str, feet=(4, 16), B: int = 1000, *, rounds: int = 9, s
     shared machine comes in phases of seconds to minutes, which the rows of :func:`measure`
     — timed minutes apart — do not share, so their ratio can be off by 2× either way; here
     every size sees the same phases.  ``ipm_path``: the LP with the simplex switched off."""
-    from forcealloc.formulations import _fast
-
     sets = {m: fa.examples.random_arrays(B, feet=m, seed=seed) for m in feet}
-    keep = _fast.SIMPLEX_MAX_FEET
-    if ipm_path:
-        _fast.SIMPLEX_MAX_FEET = 0
-    try:
+    with _simplex_off(ipm_path):
         for m in feet:                                   # warm: kernels, second tries
             _ours(fa.examples.random_arrays(B, feet=m, seed=seed + 1), problem)
             _warm_second_tries(problem, m)
@@ -411,8 +415,6 @@ def interleaved(problem: str, feet=(4, 16), B: int = 1000, *, rounds: int = 9, s
                     t0 = time.perf_counter()
                     _ours(sets[m], problem)
                     times[m].append(time.perf_counter() - t0)
-    finally:
-        _fast.SIMPLEX_MAX_FEET = keep
     label = INTERLEAVED + (" IPM path" if ipm_path else "")
     return [{"problem": problem, "m": m, "B": B, "solver": label,
              "raw_us": 1e6 * float(np.median(times[m])) / B, "packed_us": np.nan,

@@ -648,7 +648,7 @@ def jb_fig10_11(out, quick, files):
             why = ("no α lowers the required μ: the worst sample is one where a foot with little "
                    "tangential demand is unloaded by the target, or where A has no null space")
         verdicts.append(Verdict("Jung–Baek Fig. 10", f"best α at v = {v} m/s, β = 3/4", "0.2–0.5 (a suitable α exists)",
-                                f"{where} (μ {_fmt(best.mu, 3)} vs {_fmt(g[g.alpha == 0].mu.iloc[0], 3)} at α = 0)",
+                                f"{where} (μ {_fmt(best.mu, 3)} vs {_fmt(base, 3)} at α = 0)",
                                 "matches" if good else "deviates", why))
     gain = (df11.pseudo_inverse - df11["target_alpha_0.5"]).values
     gain = np.where(np.abs(gain) < 1e-6, 0.0, gain)      # round-off is no gain

@@ -104,8 +104,7 @@ def horizontal_matrix(positions: np.ndarray) -> np.ndarray:
     """(3, 2n) map from level-ground tangential forces [f_x1, f_y1, …] to (Σ f_x, Σ f_y,
     Σ x f_y − y f_x): the horizontal subsystem (F_x, F_y, M_z) of Chen's eq. (1); batched,
     (…, n, 3) positions → (…, 3, 2n)."""
-    P = np.asarray(positions, dtype=float)
-    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)
+    P = _points(positions)
     H = np.zeros(P.shape[:-2] + (3, 2 * P.shape[-2]))
     H[..., 0, 0::2] = 1.0
     H[..., 1, 1::2] = 1.0
@@ -121,9 +120,14 @@ def _min_norm(H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return (np.linalg.pinv(H) @ rhs[..., None])[..., 0]
 
 
-def _feet(positions, wrench, support):
+def _points(positions) -> np.ndarray:
+    """Positions as a float (…, n, 3) array (a flat [x1, y1, z1, …] as (n, 3))."""
     P = np.asarray(positions, dtype=float)
-    P = P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)   # as (…, n, 3)
+    return P.reshape(P.shape[:-2] + (-1, 3)) if P.ndim >= 2 else P.reshape(-1, 3)
+
+
+def _feet(positions, wrench, support):
+    P = _points(positions)
     W = np.asarray(wrench, dtype=float)
     on = np.ones(P.shape[:-1]) if support is None else np.asarray(support, dtype=float)
     return P, W, on

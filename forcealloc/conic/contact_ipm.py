@@ -40,9 +40,9 @@ system with z kept (:func:`_direction`) — refining the normal equations stalls
 Algorithm: the same Mehrotra predictor–corrector with Nesterov–Todd scaling as :mod:`.ipm`
 (CVXOPT ``coneqp``, L. Vandenberghe 2010 §§ 7–8), with the equalities kept: static
 regularisation δᵢ = ``reg`` × max(1, max diag Dᵢ) of each block, removed again by the
-refinement; step 0.99 × the step to the boundary (0.999 for the LP: ``STEP``).  Start (CVXOPT): minimise ½gᵀPg + qᵀg +
-½‖Gx − h‖² subject to A g = b (the same block solve with W = I), s = h − Gx, z = −s, both
-shifted into the cone.
+refinement; step 0.99 × the step to the boundary (0.999 for the LP: ``STEP``,
+``STEP_MARGIN``).  Start (CVXOPT): minimise ½gᵀPg + qᵀg + ½‖Gx − h‖² subject to A g = b
+(the same block solve with W = I), s = h − Gx, z = −s, both shifted into the cone.
 
 Layout: the problems of a batch advance ``LANES`` at a time, the lane index last in every
 array so that each inner loop is one SIMD loop; the kernel packs each group from the
