@@ -18,7 +18,12 @@ from __future__ import annotations
 from .errors import (ForceAllocError, MethodNotFound, NoSolutionFound, NotApplicable,
                      ProblemError, SolverError)
 from .friction import FrictionRequirement, required_friction
-from .registry import MethodSpec, cache_info, clear_caches, get_method, method_names, methods, register
+from .friction_models import (EXACT_CONE, INSCRIBED_PYRAMID, NO_FRICTION, OUTER_PYRAMID, SMOOTH_CONE,
+                              ExactCone, FrictionModel, NoFriction, Polyhedral, SmoothCone,
+                              friction_model, friction_models, register_friction_model,
+                              unregister_friction_model)
+from .registry import (MethodSpec, cache_info, clear_caches, get_method, method_names, methods,
+                       register, unregister)
 from .solution import Solution
 from .solve import solve
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
@@ -43,7 +48,10 @@ __all__ = [
     "robots", "examples", "compare", "cycle_metrics", "walkable_mu", "sweep", "StanceBatch",
     "codegen", "plot", "sensitivity", "Sensitivity", "NotDifferentiable", "required_mu_gradient",
     "cycle_sensitivity", "CycleSensitivity",
-    "RequiredMuGradient", "walkable_mu_gradient",
+    "RequiredMuGradient", "walkable_mu_gradient", "unregister",
+    "FrictionModel", "Polyhedral", "ExactCone", "SmoothCone", "NoFriction", "EXACT_CONE",
+    "INSCRIBED_PYRAMID", "OUTER_PYRAMID", "SMOOTH_CONE", "NO_FRICTION", "friction_model",
+    "friction_models", "register_friction_model", "unregister_friction_model",
 ]
 
 

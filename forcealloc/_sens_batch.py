@@ -33,9 +33,9 @@ decides it, so refusals are the same and worded the same.  The tests hold this p
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from .friction_models import friction_model
 
 __all__ = ["vectorised", "take"]
 
@@ -84,38 +84,21 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     fn = np.einsum("tla,tla->tl", nn, Fo)
     f1, f2 = np.einsum("tla,tla->tl", t1, Fo), np.einsum("tla,tla->tl", t2, Fo)
     # candidate rows per slot: friction block (nf per leg), then bounds and torque (nb per leg)
-    fric = "friction" in enforces and friction in ("pyramid", "outer_pyramid", "cone")
-    cone = friction == "cone"
-    nf = (1 if cone else 4) if fric else 0
+    model = friction_model(friction)
+    fric = "friction" in enforces and model.conic
+    curved = fric and model.cone_blocks > 0
     kmax = 0
     if "torque" in enforces and A.tq_sample.size:
         cnt = np.zeros((T, L), dtype=int)
         np.add.at(cnt, (A.tq_sample, A.tq_leg), 1)
         kmax = int(cnt.max())
     nb = 2 + 2 * kmax
-    grad_f = np.zeros((T, L, nf, 3))
-    rv_f = np.full((T, L, nf), -np.inf)
-    dmu_f = np.zeros((T, L, nf))                       # ∂row/∂μ
-    mix_f = np.zeros((T, L, nf, 3))                    # ∂(∇row)/∂μ
-    hess = np.zeros((T, L, 3, 3))
-    if fric and not cone:
-        cf = 1.0 / math.sqrt(2.0) if friction == "pyramid" else 1.0
-        for j, (a, sgn) in enumerate(((t1, 1.0), (t1, -1.0), (t2, 1.0), (t2, -1.0))):
-            grad_f[:, :, j] = sgn * a - cf * mu[..., None] * nn
-            rv_f[:, :, j] = np.einsum("tla,tla->tl", grad_f[:, :, j], Fo)
-            dmu_f[:, :, j] = -cf * fn
-            mix_f[:, :, j] = -cf * nn
-    elif fric:
-        nt = np.hypot(f1, f2)
-        safe = np.where(nt > 0, nt, 1.0)
-        u1, u2 = f1 / safe, f2 / safe
-        grad_f[:, :, 0] = u1[..., None] * t1 + u2[..., None] * t2 - mu[..., None] * nn
-        rv_f[:, :, 0] = nt - mu * fn
-        dmu_f[:, :, 0] = -fn
-        mix_f[:, :, 0] = -nn
-        # Tᵀ(I − uuᵀ)T/‖Tf‖ = v vᵀ/‖Tf‖ with v = −u₂ t₁ + u₁ t₂ (the unit normal of u in the plane)
-        v = -u2[..., None] * t1 + u1[..., None] * t2
-        hess = np.einsum("tla,tlb->tlab", v, v) / safe[..., None, None]
+    if fric:
+        grad_f, rv_f, dmu_f, mix_f, hess = model.gradients(t1, t2, nn, f1, f2, fn, mu)
+    else:
+        grad_f, rv_f = np.zeros((T, L, 0, 3)), np.full((T, L, 0), -np.inf)
+        dmu_f, mix_f, hess = np.zeros((T, L, 0)), np.zeros((T, L, 0, 3)), np.zeros((T, L, 0, 3, 3))
+    nf = grad_f.shape[2]
     grad_b = np.zeros((T, L, nb, 3))
     rv_b = np.full((T, L, nb), -np.inf)
     lo, hi = A.fz_min, A.fz_max
@@ -226,11 +209,7 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
         k = np.flatnonzero(hit)
         rows = pos_in[k, 6 + 3 * l][:, None] + np.arange(3)[None, :]
         y = np.einsum("tab,ta->tb", R[k, l], -np.take_along_axis(nu[k], rows, axis=1))
-        if cone:
-            room = y[:, 2] - mu[k, l] * np.hypot(y[:, 0], y[:, 1])
-        else:
-            c = mu[k, l] / (math.sqrt(2.0) if friction == "pyramid" else 1.0)
-            room = y[:, 2] - c * (np.abs(y[:, 0]) + np.abs(y[:, 1]))
+        room = model.dual_room(y[:, 0], y[:, 1], y[:, 2], mu[k, l])
         bad[k] |= ~(room > MARGIN * strict_tol * scale[k])
     # strict complementarity of the active inequality rows
     is_ineq = np.take_along_axis(np.concatenate([np.zeros((T, 6 + 3 * L), bool),
@@ -251,8 +230,9 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
         mixed = np.einsum("tlj,tlja->tla", nu_f, mix_f)
         for l in range(L):
             Lxt[:, 3 * l:3 * l + 3, o_mu + l] += mixed[:, l]
-            if cone:
-                H[:, 3 * l:3 * l + 3, 3 * l:3 * l + 3] += nu_f[:, l, 0, None, None] * hess[:, l]
+            if curved:
+                H[:, 3 * l:3 * l + 3, 3 * l:3 * l + 3] += np.einsum("tj,tjab->tab", nu_f[:, l],
+                                                                    hess[:, l])
     N = m3 + rmax
     K = np.zeros((T, N, N))
     K[:, :m3, :m3] = H

@@ -15,12 +15,12 @@ reported ``optimal`` when it passes exactly the check the declarative path appli
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .friction_models import FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
 from .stance import Stance
 
@@ -203,8 +203,11 @@ class BatchResult:
     method's physical units, ``solver`` the name of what ran, ``message(row)`` why a row is
     not optimal (called only when its Solution is built, so a cycle of infeasible samples
     formats no text it does not show), ``extras`` {name: (B, …) array} per-sample method data,
-    ``certified`` how its ``infeasible`` rows are proved (they are reported as such, without
-    the confirmation :func:`forcealloc.solve` gives a solver's unproved verdict).
+    ``certified`` how its ``infeasible`` rows are proved (they are then reported as such,
+    without the confirmation :func:`forcealloc.solve` gives a solver's unproved verdict).
+    Left ``None`` (the default) the verdicts are unproved: ``solve_cycle`` hands those rows to
+    the declarative path, which confirms them — a fast path that forgets to say how it proves
+    infeasibility fails closed, not open.
     """
 
     forces: np.ndarray
@@ -213,7 +216,7 @@ class BatchResult:
     solver: str
     message: Callable[[int], str] = field(default=lambda row: "")
     extras: dict[str, Any] = field(default_factory=dict)
-    certified: str = "exact (closed form)"
+    certified: str | None = None
 
     @classmethod
     def empty(cls, batch: "StanceBatch", solver: str) -> "BatchResult":
@@ -279,7 +282,7 @@ def residual(batch: StanceBatch, F: np.ndarray) -> np.ndarray:
     return np.abs(r + batch.load).max(axis=1)
 
 
-def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
+def verify(batch: StanceBatch, F: np.ndarray, friction: "FrictionModel | str | None",
            enforces: Sequence[str], *, rtol: float = FEASIBILITY_RTOL,
            equilibrium: bool = True) -> np.ndarray:
     """(B,) True where (B, m, 3) free-contact forces pass :func:`forcealloc.solve`'s check: finite, the
@@ -296,12 +299,9 @@ def verify(batch: StanceBatch, F: np.ndarray, friction: str | None,
         if not {"friction", "normal_min", "normal_max", "torque"} & set(enforces):
             return ok
         ft1, ft2, fn = local_forces(batch, F)
-        if "friction" in enforces:
-            if friction in ("pyramid", "outer_pyramid"):
-                c = batch.mu / math.sqrt(2.0) if friction == "pyramid" else batch.mu
-                v = np.maximum(np.abs(ft1), np.abs(ft2)) - c * fn
-            else:
-                v = np.hypot(ft1, ft2) - batch.mu * fn
+        model = friction_model(friction)
+        if "friction" in enforces and model.constrains:
+            v = model.violation(ft1, ft2, fn, batch.mu)
             worst = np.maximum(worst, v.max(axis=1))
         if "normal_min" in enforces and batch.lo.any():
             worst = np.maximum(worst, (batch.fz_min - fn)[:, batch.lo].max(axis=1))

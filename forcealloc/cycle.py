@@ -464,6 +464,8 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None, ch
     enforced, exact = spec.enforced(options), spec.equilibrium == "exact"
     for grp, res in zip(groups, results):
         st = np.asarray(res.status, dtype=object).copy()
+        if res.certified is None:          # unproved infeasible verdicts: confirmed by solve
+            st[st == "infeasible"] = B.FALLBACK
         opt = st == "optimal"
         if opt.any():
             st[opt & ~B.verify(grp, res.forces, spec.friction, enforced,

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ProblemError
+from .friction_models import EXACT_CONE, INSCRIBED_PYRAMID, FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
 from .stance import Stance, _Frozen
 
@@ -93,7 +94,7 @@ class FrictionRequirement(_Frozen):
         ``"optimal"``, ``"inaccurate"`` (bracket not closed; ``bracket`` says where it is)
         or ``"infeasible"``.
     cone:
-        ``"exact"`` or ``"pyramid"``.
+        ``"exact"``, ``"pyramid"``, or the registry name of the friction model asked for.
     message:
         Why, when not optimal.
     iterations:
@@ -140,20 +141,24 @@ class Feasibility:
     how: str
 
 
-def feasible_radius(batch, lam: float, friction: str) -> float:
+def feasible_radius(batch, lam: float, friction: "FrictionModel | str") -> float:
     """A proven bound on ‖g‖₁ (σ-scaled forces of the free contacts) over every distribution
     feasible with friction scale ``lam`` — inf when none is known (then certificates use the
     10⁹ convention of :mod:`forcealloc.conic.certify`).  Per contact, a force inside its cone
     of half-angle α = atan(λμ) has ‖f‖ ≤ f_n / cos α, so a finite fz_max bounds it, and a torque
     map of rank 3 bounds it by ‖τ_max‖ / σ_min(T); for all contacts together, when every cone
     lies within 90° of a direction e (e = +z, or against the load), e·fᵢ ≥ cos(βᵢ + αᵢ)‖fᵢ‖
-    and Σ e·fᵢ = −e·F̃ (equilibrium).  The pyramid lies inside the cone of the same μ."""
+    and Σ e·fᵢ = −e·F̃ (equilibrium).  A friction model lies inside the cone of
+    ``spread`` × μ (the inscribed pyramid inside the cone of the same μ, the outer pyramid
+    inside that of √2 μ)."""
     b = batch
+    spread = friction_model(friction).spread
     sig = float(b.sigma[0])
     m = b.m
     nrm = b.frames[0, :, :, 2]
     mu = b.mu[0]
-    alpha = np.arctan(lam * mu) if math.isfinite(lam) else np.full(m, math.pi / 2)
+    alpha = (np.arctan(lam * mu * spread) if math.isfinite(lam) and math.isfinite(spread)
+             else np.full(m, math.pi / 2))
     per = np.full(m, np.inf)
     cos_a = np.cos(alpha)
     cap = b.hi & (alpha < math.pi / 2 - 1e-9)
@@ -183,7 +188,7 @@ class _Family:
     its optimal point is a distribution, whose own need is an upper bound on λ* whenever its
     other constraints hold; when t* < 0 its dual is a Farkas certificate that λ < λ*."""
 
-    def __init__(self, stance: Stance, friction: str):
+    def __init__(self, stance: Stance, friction: FrictionModel):
         from .batch import group
         from .conic.build import equilibrium, nullspace_svd
 
@@ -206,14 +211,8 @@ class _Family:
 
         b = self.batch
         ft1, ft2, fn = local_forces(b.take(np.zeros(len(free_forces), int)), free_forces)
-        if self.friction == "cone":
-            ft, coef = np.hypot(ft1, ft2), b.mu
-        else:
-            ft, coef = np.maximum(np.abs(ft1), np.abs(ft2)), b.mu / math.sqrt(2.0)
         loaded = np.sqrt(ft1 ** 2 + ft2 ** 2 + fn ** 2) > FEASIBILITY_RTOL * self.sigma
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(fn > 0, ft / (coef * np.where(fn > 0, fn, 1.0)), np.inf)
-        r = np.where(loaded, r, 0.0)
+        r = np.where(loaded, self.friction.need(ft1, ft2, fn, b.mu), 0.0)
         return r.max(axis=1) if r.shape[1] else np.zeros(len(free_forces))
 
     def weights(self, free_forces: np.ndarray) -> np.ndarray:
@@ -246,7 +245,8 @@ class _Family:
         W = np.ones((K, self.batch.m)) if weights is None else np.asarray(weights, dtype=float)
         ev = _Evaluation(self, lams)
         inf = np.isinf(lams)
-        for sel, friction in ((np.flatnonzero(~inf), self.friction), (np.flatnonzero(inf), "pyramid")):
+        for sel, friction in ((np.flatnonzero(~inf), self.friction),
+                              (np.flatnonzero(inf), INSCRIBED_PYRAMID)):
             if sel.size:
                 ev.fill(sel, *self._solve(lams[sel], W[sel], friction))
         return ev
@@ -351,11 +351,27 @@ class _Evaluation:
         return r.certified
 
 
+def _model(cone) -> FrictionModel:
+    """The conic friction model ``cone`` names (``"exact"`` is the exact cone)."""
+    try:
+        model = friction_model(cone) if isinstance(cone, (str, FrictionModel)) else None
+    except ProblemError:
+        model = None
+    if model is None or not model.conic:
+        raise ProblemError(f"cone must be 'exact', 'pyramid' or a conic friction model (one the "
+                           f"constraint builder states, e.g. 'outer_pyramid'), got {cone!r}")
+    return model
+
+
+def _label(model: FrictionModel) -> str:
+    """``FrictionRequirement.cone``: "exact" for the exact cone, else the model's name."""
+    return "exact" if model == EXACT_CONE else model.name
+
+
 def _check_args(stance, cone, rtol, max_iter):
     if not isinstance(stance, Stance):
         raise ProblemError(f"required_friction() takes an fa.Stance, got {type(stance).__name__}")
-    if not isinstance(cone, str) or cone not in ("exact", "pyramid"):
-        raise ProblemError(f"cone must be 'exact' or 'pyramid', got {cone!r}")
+    _model(cone)
     if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
         raise ProblemError(f"rtol must be a number in [1e-12, 0.5], got {rtol!r}")
     if not (1e-12 <= float(rtol) <= 0.5):
@@ -366,13 +382,15 @@ def _check_args(stance, cone, rtol, max_iter):
                            f">= 1, got {max_iter!r}")
 
 
-def feasibility(stance: Stance, cone: str = "exact", scale: float = 1.0) -> Feasibility:
-    """Is the stance feasible with friction ``scale`` × each contact's μ (``cone``: exact or
-    pyramid), within the normal bounds and torque limits?  Certified either way (module
+def feasibility(stance: Stance, cone: "str | FrictionModel" = "exact",
+                scale: float = 1.0) -> Feasibility:
+    """Is the stance feasible with friction ``scale`` × each contact's μ (``cone``: ``"exact"``,
+    ``"pyramid"`` or any conic :class:`~forcealloc.FrictionModel`), within the normal bounds and
+    torque limits?  Certified either way (module
     docstring); ``"unknown"`` when neither a verified distribution nor a verified
     certificate was found."""
     _check_args(stance, cone, 1e-7, 1)
-    fam = _Family(stance, "cone" if cone == "exact" else "pyramid")
+    fam = _Family(stance, _model(cone))
     if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
         return Feasibility("infeasible", None, math.nan, "equilibrium has no solution")
     lam = float(scale) * fam.mu_max                     # in the family's units (largest μ = 1)
@@ -385,7 +403,7 @@ def feasibility(stance: Stance, cone: str = "exact", scale: float = 1.0) -> Feas
     return Feasibility("unknown", None, math.nan, "no solver settled it")
 
 
-def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6,
+def required_friction(stance: Stance, cone: "str | FrictionModel" = "exact", *, rtol: float = 1e-6,
                       max_iter: int = 400) -> FrictionRequirement:
     """The smallest friction (common scale λ on every μᵢ) with a feasible distribution.
 
@@ -394,7 +412,9 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
     stance:
         The stance; fixed contacts are imposed, normal bounds and torque limits honoured.
     cone:
-        ``"exact"`` (Coulomb cone) or ``"pyramid"`` (inscribed pyramid, μ/√2 per axis).
+        ``"exact"`` (Coulomb cone), ``"pyramid"`` (inscribed pyramid, μ/√2 per axis), or any
+        conic friction model (a :class:`~forcealloc.FrictionModel` or its registry name, e.g.
+        ``"outer_pyramid"``).
     rtol:
         Relative width of the final certified bracket, in [1e-12, 0.5].  The default 1e-6
         matches the truthfulness tolerance the distributions are verified to (a bracket
@@ -420,7 +440,8 @@ def required_friction(stance: Stance, cone: str = "exact", *, rtol: float = 1e-6
     """
     _check_args(stance, cone, rtol, max_iter)
     rtol = float(rtol)
-    friction = "cone" if cone == "exact" else "pyramid"
+    friction = _model(cone)
+    cone = _label(friction)
     fam = _Family(stance, friction)
     mus = stance.mu
     mmax = fam.mu_max                     # the largest μ of the free contacts

@@ -220,7 +220,7 @@ def _all_optimal(cycle, method, solver, options) -> bool:
 
 
 def _takes_mu(spec) -> bool:
-    return "friction" in spec.enforces and spec.friction != "none"
+    return "friction" in spec.enforces and spec.friction.constrains
 
 
 class _PerSample:
@@ -356,12 +356,8 @@ def _notes(spec, row, mu0: float) -> str:
     notes = []
     if row["solved"] < row["samples"]:
         notes.append(f"solved {row['solved']}/{row['samples']} at the cycle's mu = {mu0:.3g}")
-    if spec.friction == "pyramid":
-        notes.append("inscribed pyramid: mu/sqrt(2) per tangential axis, so up to sqrt(2) x the "
-                     "friction of the exact cone")
-    elif spec.friction == "outer_pyramid":
-        notes.append("outer pyramid: mu per tangential axis, its corners need up to sqrt(2) mu "
-                     "on the exact cone (counted in violations)")
+    if spec.friction.note:
+        notes.append(spec.friction.note)
     if spec.equilibrium == "soft":
         notes.append("soft equilibrium: the load is tracked, not balanced (residual_max is the "
                      "wrench error); walkable_mu is not defined")
@@ -482,7 +478,7 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
             continue
         timed = [solve_cycle(cycle, m, solver, **opts) for _ in range(repeats)]
         sols[m] = cs
-        row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction,
+        row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction.name,
                                "equilibrium": spec.equilibrium, "backend": cs.backend, "fallback": len(cs.extras.get("fallback", ()))}
         d = _CycleData(cs, periodic)
         for metric in METRICS:

@@ -15,9 +15,18 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 from .errors import MethodNotFound, ProblemError
+from .friction_models import FrictionModel, friction_model
 
-__all__ = ["MethodSpec", "RawResult", "register", "get_method", "methods", "method_names",
-           "register_caches", "cache_info", "clear_caches"]
+#: The constraint families a method may enforce besides equilibrium (docs/conventions.md).
+FAMILIES = ("friction", "normal_min", "normal_max", "torque")
+#: What ``MethodSpec.kind`` may say.
+KINDS = ("LP", "QP", "SOCP", "NLP", "reduced QP", "closed-form")
+#: What ``MethodSpec.backend`` may say.
+BACKENDS = ("cvxpy", "casadi", "numpy", "numpy+cvxpy")
+
+__all__ = ["MethodSpec", "RawResult", "register", "unregister", "get_method", "methods",
+           "method_names", "register_caches", "cache_info", "clear_caches", "KINDS", "BACKENDS",
+           "FAMILIES", "PLUGIN_ERRORS"]
 
 
 @dataclass
@@ -52,9 +61,11 @@ class MethodSpec:
     reference:
         Paper and equation numbers.
     friction:
-        Friction model the method enforces (``"cone"``, ``"pyramid"`` — inscribed, μ/√2 per
-        axis —, ``"outer_pyramid"`` — circumscribed, μ per axis) or ``"none"``; an
-        ``optimal`` claim is checked against it.
+        The :class:`~forcealloc.FrictionModel` the method enforces — given as a model or its
+        registry name (``"cone"``, ``"pyramid"`` — inscribed, μ/√2 per axis —,
+        ``"outer_pyramid"`` — circumscribed, μ per axis —, ``"none"``;
+        :func:`forcealloc.friction_models`), stored as the model; an ``optimal`` claim is
+        checked against it.  An unknown name is refused when the spec is made.
     solve:
         ``solve(stance, solver, options) -> RawResult``.
     default_solver:
@@ -135,7 +146,7 @@ class MethodSpec:
     kind: str
     backend: str
     reference: str
-    friction: str
+    friction: FrictionModel
     solve: Callable[..., RawResult]
     default_solver: str | None = None
     solvers: tuple[str, ...] = ()
@@ -159,6 +170,26 @@ class MethodSpec:
     symbolic: Callable[..., Any] | None = None
 
     def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ProblemError(f"MethodSpec name must be a non-empty string, got {self.name!r}")
+        try:
+            object.__setattr__(self, "friction", friction_model(self.friction))
+        except ProblemError as exc:
+            raise ProblemError(f"MethodSpec {self.name!r}: friction: {exc}") from None
+        for attr, allowed in (("kind", KINDS), ("backend", BACKENDS)):
+            if getattr(self, attr) not in allowed:
+                raise ProblemError(f"MethodSpec {self.name!r}: {attr} must be one of "
+                                   f"{', '.join(map(repr, allowed))}, got {getattr(self, attr)!r}")
+        bad = [f for f in self.enforces if f not in FAMILIES]
+        if bad:
+            raise ProblemError(f"MethodSpec {self.name!r}: enforces names unknown families {bad}; "
+                               f"the families are {', '.join(FAMILIES)}")
+        if not callable(self.solve):
+            raise ProblemError(f"MethodSpec {self.name!r}: solve must be callable")
+        if not (self.confirm_infeasible is None or callable(self.confirm_infeasible)
+                or self.confirm_infeasible == "families"):
+            raise ProblemError(f"MethodSpec {self.name!r}: confirm_infeasible must be 'families', "
+                               f"a callable or None, got {self.confirm_infeasible!r}")
         if self.equilibrium not in ("exact", "soft"):
             raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
                                f"got {self.equilibrium!r}")
@@ -223,6 +254,8 @@ class MethodSpec:
 
 
 _REGISTRY: dict[str, MethodSpec] = {}
+#: Entry points of the ``forcealloc.formulations`` group that failed to load: {name: error}.
+PLUGIN_ERRORS: dict[str, str] = {}
 _LOADED = False
 _LOCK = threading.RLock()
 
@@ -230,9 +263,18 @@ _LOCK = threading.RLock()
 def register(spec: MethodSpec) -> MethodSpec:
     """Add a method to the registry (replacing a previous registration of the same name)."""
     if not isinstance(spec, MethodSpec):
-        raise TypeError("register() takes a MethodSpec")
+        raise ProblemError(f"register() takes a MethodSpec, got {type(spec).__name__}")
     with _LOCK:
         _REGISTRY[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> MethodSpec:
+    """Remove the method registered as ``name`` and return its spec (unknown names raise
+    :class:`~forcealloc.MethodNotFound`, listing the known ones)."""
+    spec = get_method(name)
+    with _LOCK:
+        _REGISTRY.pop(spec.name, None)
     return spec
 
 
@@ -244,16 +286,28 @@ def _ensure_loaded() -> None:
         if _LOADED:
             return
         importlib.import_module("forcealloc.formulations")
-        try:
-            from importlib.metadata import entry_points
-
-            for ep in entry_points(group="forcealloc.formulations"):
-                ep.load()
-        except Exception:  # pragma: no cover - a broken third-party plugin must not break us
-            import warnings
-
-            warnings.warn("a forcealloc.formulations entry point failed to load", stacklevel=2)
+        _load_plugins()
         _LOADED = True
+
+
+def _load_plugins() -> None:
+    """Import every ``forcealloc.formulations`` entry point, each on its own: one that fails
+    is recorded in :data:`PLUGIN_ERRORS` and named in a warning, and the others still load."""
+    import warnings
+    from importlib.metadata import entry_points
+
+    try:
+        eps = list(entry_points(group="forcealloc.formulations"))
+    except Exception as exc:  # pragma: no cover - a broken environment's metadata
+        warnings.warn(f"forcealloc: the entry points could not be listed ({exc!r})", stacklevel=3)
+        return
+    for ep in eps:
+        try:
+            ep.load()
+        except Exception as exc:  # a broken third-party plugin must not break the others
+            PLUGIN_ERRORS[ep.name] = f"{type(exc).__name__}: {exc}"
+            warnings.warn(f"forcealloc: the method plugin {ep.name!r} ({ep.value}) failed to "
+                          f"load and is skipped: {type(exc).__name__}: {exc}", stacklevel=3)
 
 
 _CACHE_HOOKS: list[tuple[Callable[[], Mapping[str, Any]], Callable[[], None]]] = []
@@ -325,7 +379,7 @@ def methods():
             "backend": s.backend,
             "default_solver": s.default_solver or "",
             "solvers": ", ".join(s.solvers),
-            "friction": s.friction,
+            "friction": s.friction.name,
             "level_ground_only": s.level_ground_only,
             "equilibrium": s.equilibrium,
             "fast_path": s.batch_solver if s.batch is not None else "",

@@ -50,6 +50,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .errors import ForceAllocError, NotApplicable, ProblemError
+from .friction_models import FrictionModel, friction_model
 
 __all__ = ["sensitivity", "Sensitivity", "NotDifferentiable", "PARAMETERS",
            "required_mu_gradient", "RequiredMuGradient", "walkable_mu_gradient",
@@ -118,8 +119,8 @@ class Program:
     ≤ 0, each with ``kinds[j] = (family, contact name, "linear" | "cone")``; all functions of
     ``x`` and the parameter symbols ``theta`` (:func:`symbols`, vector ``theta_vec``).
     ``value``: "objective" (the optimal value is f), "margin" (it is s = −f) or
-    "threshold" (λ = f).  ``apex``: the friction model ("cone", "pyramid",
-    "outer_pyramid") whose apex an unloaded foot may sit at — its rows are then replaced by
+    "threshold" (λ = f).  ``apex``: the :class:`~forcealloc.FrictionModel` (or its name)
+    whose apex an unloaded foot may sit at — its rows are then replaced by
     f = 0, valid while its multiplier lies strictly inside the dual cone (checked) — or None
     (no such special case: the active rows must satisfy LICQ as they are)."""
 
@@ -132,7 +133,7 @@ class Program:
     theta: dict
     theta_vec: Any
     value: str = "objective"
-    apex: str | None = None
+    apex: "FrictionModel | str | None" = None
     #: {parameter: why} — parameters with respect to which the answer has no derivative here
     #: (e.g. a discrete choice that a change of the load switches); asking for one raises
     not_wrt: dict = field(default_factory=dict)
@@ -251,20 +252,19 @@ def shared_program(stance, friction: str, objective: str, enforces, options) -> 
     forces, eq = shared_forces(stance, G, theta)
     rows, kinds = [], []                                # g ≤ 0, with (family, contact)
     R = stance.frames
-    sq2 = math.sqrt(2.0)
+    model = friction_model(friction)
+    fric = "friction" in enforces and model.constrains
     for i in free:
         name = stance.contacts[i].name or f"c{i}"
         f = forces[i]
         t1, t2, nn = (ca.DM(R[i][:, a]) for a in range(3))
         fn, ft1, ft2 = ca.dot(nn, f), ca.dot(t1, f), ca.dot(t2, f)
-        if "friction" in enforces and friction in ("pyramid", "outer_pyramid"):
-            cf = mu[i] / sq2 if friction == "pyramid" else mu[i]
-            for v in (ft1 - cf * fn, -ft1 - cf * fn, ft2 - cf * fn, -ft2 - cf * fn):
-                rows.append(v + s if margin else v)
-                kinds.append(("friction", name, "linear"))
-        elif "friction" in enforces and friction == "cone":
-            rows.append(ca.sqrt(ft1 ** 2 + ft2 ** 2) - mu[i] * fn)
-            kinds.append(("friction", name, "cone"))
+        for v, shape in (model.symbolic(ft1, ft2, fn, mu[i]) if fric else ()):
+            if margin and shape != "linear":
+                raise NotApplicable(f"sensitivity: the friction margin is defined on linear "
+                                    f"friction rows, not {model.name!r}'s")
+            rows.append(v + s if margin else v)
+            kinds.append(("friction", name, shape))
     more, more_kinds = bound_rows(stance, forces, theta, enforces)
     rows += more
     kinds += more_kinds
@@ -279,7 +279,7 @@ def shared_program(stance, friction: str, objective: str, enforces, options) -> 
     return Program(x=x, f=f_obj, eq=eq, rows=ca.vertcat(*rows) if rows else ca.SX(0, 1),
                    kinds=kinds, free=free, theta=theta, theta_vec=theta_vec,
                    value="margin" if margin else ("threshold" if threshold else "objective"),
-                   apex=friction if "friction" in enforces and friction != "none" else None)
+                   apex=model if fric else None)
 
 
 def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
@@ -543,11 +543,7 @@ def _kkt_point(stance, free, kinds, apex_model, lam, forces, rv, Jr, ev, Je, gra
     n_e = Je.shape[0]
     for a, (k, i) in enumerate(apex):              # −ν ∈ int K*: the foot stays unloaded
         y = stance.frames[i].T @ (-nu[n_e + 3 * a:n_e + 3 * a + 3])
-        if apex_model == "cone":
-            room = y[2] - lam * stance.mu[i] * math.hypot(y[0], y[1])
-        else:
-            c = lam * stance.mu[i] / (math.sqrt(2.0) if apex_model == "pyramid" else 1.0)
-            room = y[2] - c * (abs(y[0]) + abs(y[1]))
+        room = float(friction_model(apex_model).dual_room(y[0], y[1], y[2], lam * stance.mu[i]))
         if not room > strict_tol * scale:
             raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no force and "
                                     "is about to take some (its multiplier is on the dual cone's "
@@ -1028,14 +1024,13 @@ def walkable_mu_gradient(cycle, method: str = "socp_cone", *, gait=None,
     spec = get_method(method)
     kind = getattr(spec, "differentiable", "")
     if kind not in ("quadratic", "margin") or spec.equilibrium != "exact" or spec.uses_previous(options) \
-            or spec.friction not in ("cone", "pyramid"):
+            or not spec.friction.conic:
         raise NotApplicable(f"walkable_mu_gradient: {spec.name!r} is not a convex method whose walkable μ "
                             "is its samples' friction threshold (one that takes μ, with exact "
                             "equilibrium and unchained samples); for a method whose answer does not "
                             "depend on μ its walkable μ is its required μ: use required_mu_gradient")
     stances = list(cycle.stances) if isinstance(cycle, GaitCycle) else list(cycle)
-    cone = "exact" if spec.friction == "cone" else "pyramid"
-    reqs = [required_friction(s, cone) for s in stances]
+    reqs = [required_friction(s, spec.friction) for s in stances]
     mus = np.array([r.mu if r.status == "optimal" else (np.inf if r.status == "infeasible" else np.nan)
                     for r in reqs])
     if not np.all(np.isfinite(mus)):

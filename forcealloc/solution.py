@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .friction_models import FrictionModel, friction_model
 from .stance import Stance, _Frozen
 
 __all__ = ["Solution", "STATUSES", "friction_ratio", "violations"]
@@ -45,14 +46,16 @@ def friction_ratio(stance: Stance, forces: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(ft) | np.isnan(fn), np.nan, r)
 
 
-def violations(stance: Stance, forces: np.ndarray, *, friction: str = "cone",
+def violations(stance: Stance, forces: np.ndarray, *, friction: "FrictionModel | str" = "cone",
                contacts: list[int] | None = None) -> dict[str, float]:
     """Largest violation of each constraint family by (n, 3) forces (0 when satisfied).
 
-    Keys: ``equilibrium`` (‖A G + W‖∞, N or N·m), ``friction`` (cone: ‖f_t‖ − μ f_n;
-    pyramid: |f_tk| − μ/√2 f_n; outer_pyramid: |f_tk| − μ f_n; N), ``normal_min``/``normal_max`` (N), ``torque`` (N·m),
+    Keys: ``equilibrium`` (‖A G + W‖∞, N or N·m), ``friction`` (the friction model's
+    :meth:`~forcealloc.FrictionModel.violation` — cone: ‖f_t‖ − μ f_n; pyramid:
+    |f_tk| − μ/√2 f_n; outer_pyramid: |f_tk| − μ f_n; N), ``normal_min``/``normal_max`` (N), ``torque`` (N·m),
     and ``count``: the number of (contact, family) pairs violated by more than 1e-9 of the
-    stance's force scale.  ``friction="none"`` skips friction.  ``contacts`` restricts the
+    stance's force scale.  ``friction`` is a :class:`~forcealloc.FrictionModel` or its
+    registry name; ``"none"`` skips friction.  ``contacts`` restricts the
     per-contact checks (e.g. to the free contacts).
     """
     F = np.asarray(forces, dtype=float).reshape(stance.n, 3)
@@ -62,14 +65,9 @@ def violations(stance: Stance, forces: np.ndarray, *, friction: str = "cone",
     mu = stance.mu
     out = {"equilibrium": stance.residual(F)}
     per: dict[str, np.ndarray] = {}
-    if friction == "cone":
-        per["friction"] = np.hypot(ft1, ft2) - mu * fn
-    elif friction in ("pyramid", "outer_pyramid"):
-        c = mu / math.sqrt(2.0) if friction == "pyramid" else mu
-        per["friction"] = np.maximum(np.abs(ft1), np.abs(ft2)) - c * fn
-    elif friction != "none":
-        raise ValueError("friction must be 'cone', 'pyramid', 'outer_pyramid' or 'none', got "
-                         f"{friction!r}")
+    model = friction_model(friction)
+    if model.constrains:
+        per["friction"] = model.violation(ft1, ft2, fn, mu)
     lo = np.array([c.fz_min for c in stance.contacts])
     hi = np.array([c.fz_max for c in stance.contacts])
     with np.errstate(invalid="ignore"):
@@ -170,7 +168,7 @@ class Solution(_Frozen):
             raise AttributeError("torques needs the solution's stance")
         return self.stance.torques(self.forces)
 
-    def violations(self, friction: str = "cone") -> dict[str, float]:
+    def violations(self, friction: "FrictionModel | str" = "cone") -> dict[str, float]:
         """Constraint violations of these forces, see :func:`forcealloc.solution.violations`."""
         if self.stance is None:
             raise AttributeError("violations needs the solution's stance")

@@ -157,15 +157,19 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
     try:
         if callable(how):
             verdict, by = how(stance, options), "the method's own feasibility check"
-        elif how == "families" and spec.friction in ("cone", "pyramid"):
+        elif how == "families" and spec.friction.conic and spec.equilibrium == "exact":
             from .friction import feasibility
 
-            f = feasibility(stance, cone="exact" if spec.friction == "cone" else "pyramid")
+            f = feasibility(stance, cone=spec.friction)
             verdict, by = f.status, f.how
             if f.status == "feasible":
                 extras["feasible_forces"] = f.forces
         else:
-            return "infeasible", ""
+            # nothing can decide this method's feasible set: an unproved verdict stays unproved
+            verdict, by = "unknown", (f"no certificate exists for the families of "
+                                      f"{spec.name!r} (friction model {spec.friction.name!r}, "
+                                      f"{spec.equilibrium} equilibrium); give its MethodSpec a "
+                                      "confirm_infeasible callable")
     except ForceAllocError as exc:        # the confirmation itself could not run
         verdict, by = "unknown", f"{type(exc).__name__}: {exc}"
     if verdict == "infeasible":
@@ -224,11 +228,11 @@ def _explain(stance: Stance, spec, status: str, raw: RawResult, extras: dict, di
     problem with ``diagnose``, the friction it would need)."""
     if status == "infeasible":
         message = f"no force distribution satisfies the {spec.name} constraints"
-        if diagnose and spec.friction in ("cone", "pyramid") and spec.confirm_infeasible == "families":
+        if diagnose and spec.friction.conic and spec.confirm_infeasible == "families":
             from .friction import required_friction
 
             try:
-                req = required_friction(stance, cone="exact" if spec.friction == "cone" else "pyramid")
+                req = required_friction(stance, cone=spec.friction)
             except ForceAllocError:  # pragma: no cover - diagnosis must never mask the result
                 req = None
             if req is not None:

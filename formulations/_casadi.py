@@ -38,8 +38,9 @@ import numpy as np
 import casadi as ca
 
 from forcealloc.errors import ProblemError, SolverError
+from forcealloc.friction_models import FrictionModel, friction_model
 
-__all__ = ["Statement", "Compiled", "compiled", "pack", "bounds", "solve_one", "certify", "kkt_ok",
+__all__ = ["Statement", "friction_rows", "Compiled", "compiled", "pack", "bounds", "solve_one", "certify", "kkt_ok",
            "codegen_function", "write_c", "PLUGINS"]
 
 #: forcealloc solver name → CasADi plugin, and whether it is a QP (conic) or NLP (nlpsol).
@@ -47,10 +48,13 @@ PLUGINS = {"QPOASES": ("qpoases", "conic"), "DAQP": ("daqp", "conic"), "OSQP": (
            "QRQP": ("qrqp", "conic"), "IPOPT": ("ipopt", "nlpsol"),
            "SQPMETHOD": ("sqpmethod", "nlpsol")}
 
-#: Friction rows per slot: the outer pyramid's four faces ±t_k·x − μ n·x ≤ 0; the smooth
-#: cone μ n·x − sqrt(‖t·x‖² + ε/σ²) ≥ 0; the exact cone written μ²(n·x)² − ‖t·x‖² ≥ 0 (with
-#: n·x ≥ 0 from the normal row); none for a friction penalty in the objective.
-FRICTION_ROWS = {"outer_pyramid": 4, "smooth": 1, "cone": 1, "barrier": 0}
+def friction_rows(st: "Statement") -> int:
+    """Friction rows per slot, from the statement's friction model
+    (:meth:`forcealloc.FrictionModel.casadi`): the outer pyramid's four faces
+    ±t_k·x − μ n·x ≤ 0; the smooth cone μ n·x − sqrt(‖t·x‖² + ε/σ²) ≥ 0; the exact cone
+    written μ²(n·x)² − ‖t·x‖² ≥ 0 (with n·x ≥ 0 from the normal row); none when the friction
+    is a penalty in the objective (``barrier``)."""
+    return 0 if st.barrier else st.friction.casadi_rows
 
 #: Default solver settings: silent, and tight enough for the 1e-6 σ truthfulness check.
 DEFAULT_OPTIONS = {
@@ -78,14 +82,20 @@ DEFAULT_OPTIONS = {
 class Statement:
     """What a method solves (the structure, not the numbers).
 
-    friction: a key of :data:`FRICTION_ROWS`; objective: ``"balance"`` (‖A x + w‖²_S +
-    α‖x − x_prev‖² + ε‖x‖²), ``"min_norm"`` (½‖x‖², plus the relaxed barrier of the smooth
-    cone when friction is ``"barrier"``) or ``"torque"`` (Σ xᵢᵀ Hᵢ xᵢ, Hᵢ = Tᵢᵀ qᵢ Tᵢ);
-    equilibrium: ``"exact"`` (rows A x = −w) or ``"soft"`` (in the objective)."""
+    friction: a :class:`~forcealloc.FrictionModel` (or its registry name) whose CasADi rows
+    are stated; objective: ``"balance"`` (‖A x + w‖²_S + α‖x − x_prev‖² + ε‖x‖²),
+    ``"min_norm"`` (½‖x‖²) or ``"torque"`` (Σ xᵢᵀ Hᵢ xᵢ, Hᵢ = Tᵢᵀ qᵢ Tᵢ); equilibrium:
+    ``"exact"`` (rows A x = −w) or ``"soft"`` (in the objective); ``barrier``: the friction
+    model is not stated as rows but as OCS2's relaxed log barrier in the objective (the
+    smooth cone's)."""
 
-    friction: str
+    friction: FrictionModel
     objective: str
     equilibrium: str
+    barrier: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "friction", friction_model(self.friction))
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -141,7 +151,7 @@ def bounds(batch, st: Statement, active: np.ndarray | None = None):
     ``active`` False slots (legs not in contact) fixed at 0 with every row free."""
     B, m = batch.B, batch.m
     K = len(batch.torque_row)
-    nf = FRICTION_ROWS[st.friction]
+    nf = friction_rows(st)
     act = np.ones((B, m), dtype=bool) if active is None else active
     inf = math.inf
     lbx = np.where(np.repeat(act, 3, axis=1), -inf, 0.0).T
@@ -149,11 +159,11 @@ def bounds(batch, st: Statement, active: np.ndarray | None = None):
     sig = batch.sigma[:, None]
     rows_lo, rows_hi = [], []
     if nf:
-        lo_f, hi_f = (-inf, 0.0) if st.friction == "outer_pyramid" else (0.0, inf)
+        lo_f, hi_f = st.friction.casadi_bounds
         rows_lo.append(np.where(act[:, :, None], lo_f, -inf) * np.ones((B, m, nf)))
         rows_hi.append(np.where(act[:, :, None], hi_f, inf) * np.ones((B, m, nf)))
     lo_n = batch.fz_min / sig
-    if st.friction == "cone":
+    if nf and st.friction.casadi_nonneg_normal:
         lo_n = np.maximum(lo_n, 0.0)           # the squared cone needs n·x ≥ 0 stated
     rows_lo.append(np.where(act, lo_n, -inf)[:, :, None])
     rows_hi.append(np.where(act, batch.fz_max / sig, inf)[:, :, None])
@@ -197,13 +207,8 @@ def _expressions(st: Statement, m: int, torque_row: tuple[int, ...]):
         pi = p[3 * i:3 * i + 3]
         force = force + f
         moment = moment + ca.cross(pi, f)
-        mui = mu[i]
-        if st.friction == "outer_pyramid":
-            rows += [t1 - mui * fn, -t1 - mui * fn, t2 - mui * fn, -t2 - mui * fn]
-        elif st.friction == "smooth":
-            rows.append(mui * fn - ca.sqrt(t1 ** 2 + t2 ** 2 + eps_s))
-        elif st.friction == "cone":
-            rows.append((mui * fn) ** 2 - t1 ** 2 - t2 ** 2)
+        if not st.barrier:
+            rows += [e for e, _, _ in st.friction.casadi(t1, t2, fn, mu[i], eps_s)]
         rows.append(fn)
     for k, c in enumerate(torque_row):
         rows.append(ca.dot(T[3 * k:3 * k + 3], x[3 * c:3 * c + 3]))
@@ -215,7 +220,7 @@ def _expressions(st: Statement, m: int, torque_row: tuple[int, ...]):
         obj = ca.sum1(S * r ** 2) + alpha * ca.sumsqr(x - xp) + eps * ca.sumsqr(x)
     elif st.objective == "min_norm":
         obj = 0.5 * ca.sumsqr(x)
-        if st.friction == "barrier":
+        if st.barrier:
             # OCS2's relaxed log barrier on h = μ f_n − sqrt(‖f_t‖² + ε) in newtons, over σ²
             for i, (t1, t2, fn) in enumerate(local):
                 h = sigma * (mu[i] * fn - ca.sqrt(t1 ** 2 + t2 ** 2 + eps_s))
@@ -566,14 +571,16 @@ def codegen_function(st: Statement, n: int, weights: Mapping[str, Any], name: st
     P = ca.vertcat(*[parts[k] for k in order])
     assert P.shape[0] == lay["size"][0]
     xp = Gp / sig
-    nf = FRICTION_ROWS[st.friction]
+    nf = friction_rows(st)
+    lo_f, hi_f = st.friction.casadi_bounds
+    nonneg = nf and st.friction.casadi_nonneg_normal
     inf = ca.inf
     lbg, ubg = [], []
     for i in range(n):
         if nf:
-            lbg += [-inf if st.friction == "outer_pyramid" else 0.0] * nf
-            ubg += [0.0 if st.friction == "outer_pyramid" else inf] * nf
-        lbg.append(ca.fmax(lo[i] / sig, 0.0) if st.friction == "cone" else lo[i] / sig)
+            lbg += [lo_f] * nf
+            ubg += [hi_f] * nf
+        lbg.append(ca.fmax(lo[i] / sig, 0.0) if nonneg else lo[i] / sig)
         ubg.append(hi[i] / sig)
     if st.equilibrium == "exact":
         lbg += [-W[j] / sig for j in range(6)]

@@ -172,7 +172,7 @@ class CasadiMethod:
                 else ca.DM(XP[0]))
         gs = ca.substitute([f, g], [x, P, xp], [G / sigma, Pe, prev])
         f_phys, g_phys = sigma ** 2 * gs[0], gs[1]
-        nf = K.FRICTION_ROWS[st.friction]
+        nf = K.friction_rows(st)
         lo_e, hi_e = [ca.SX(ca.DM(lbg))[j] for j in range(len(lbg))], \
             [ca.SX(ca.DM(ubg))[j] for j in range(len(ubg))]
         kind_of = []
@@ -181,7 +181,8 @@ class CasadiMethod:
             name = c.name or f"c{i}"
             kind_of += [("friction", name)] * nf + [("normal", name)]
             j = k * (nf + 1) + nf                                     # the normal row
-            if math.isfinite(c.fz_min) and (st.friction != "cone" or c.fz_min > 0):
+            if math.isfinite(c.fz_min) and (not (nf and st.friction.casadi_nonneg_normal)
+                                            or c.fz_min > 0):
                 lo_e[j] = theta["fz_min"][i] / sigma
             if math.isfinite(c.fz_max):
                 hi_e[j] = theta["fz_max"][i] / sigma
@@ -197,7 +198,7 @@ class CasadiMethod:
             if lbg[j] == ubg[j]:
                 eq.append(sigma * (gj - lo_e[j]))
                 continue
-            shape = "cone" if fam == "friction" and st.friction != "outer_pyramid" else "linear"
+            shape = "cone" if fam == "friction" and st.friction.curved else "linear"
             if math.isfinite(lbg[j]):
                 rows.append(sigma * (lo_e[j] - gj))
                 kinds.append(("normal_min" if fam == "normal" else fam, name, shape))
@@ -207,7 +208,7 @@ class CasadiMethod:
         return Program(x=G, f=f_phys, eq=ca.vertcat(*eq) if eq else ca.SX(0, 1),
                        rows=ca.vertcat(*rows) if rows else ca.SX(0, 1), kinds=kinds, free=free,
                        theta=theta, theta_vec=theta_vec,
-                       apex=st.friction if st.friction in ("cone", "outer_pyramid") else None)
+                       apex=st.friction if nf and st.friction.conic else None)
 
     # ------------------------------------------------------------------ C code
 

@@ -39,6 +39,7 @@ import numpy as np
 import cvxpy as cp
 
 from forcealloc.errors import ProblemError, SolverError
+from forcealloc.friction_models import FrictionModel, friction_model
 from forcealloc.objective import physical_quadratic, quadratic_objective, scaled_quadratic
 from forcealloc.registry import RawResult
 from forcealloc.stance import Stance
@@ -98,17 +99,18 @@ class Shape:
     lo: tuple[bool, ...]                # contact has a finite fz_min
     hi: tuple[bool, ...]                # contact has a finite fz_max
     torque_rows: tuple[int, ...]        # finite torque-limit rows per contact
-    friction: str | None                # "cone" | "pyramid" | None
+    friction: FrictionModel             # forcealloc.friction_models (NO_FRICTION for none)
     objective: str                      # "quad" | "margin"
 
     @classmethod
-    def of(cls, stance: Stance, friction: str | None, objective: str) -> "Shape":
+    def of(cls, stance: Stance, friction: "FrictionModel | str | None", objective: str) -> "Shape":
         """The shape of a stance's problem: the structure key of its packed batch data
         (:attr:`forcealloc.Stance._batch_data` — free contacts, finite bounds, finite torque
         rows), so the CVXPY problem and every other path agree on the structure."""
         (m, lo, hi, rows, _level, _tang), _, _ = stance._batch_data
         counts = tuple(int(np.sum(np.asarray(rows, dtype=int) == j)) for j in range(m))
-        return cls(m=m, lo=tuple(lo), hi=tuple(hi), torque_rows=counts, friction=friction,
+        return cls(m=m, lo=tuple(lo), hi=tuple(hi), torque_rows=counts,
+                   friction=friction_model(friction),
                    objective=objective)
 
 
@@ -126,7 +128,8 @@ class ParametricProblem:
         self.N = cp.Parameter((m, 3), name="normals")
         cons = [self.A @ G == self.b]
         fn = cp.sum(cp.multiply(self.N, f), axis=1)
-        if shape.friction is not None:
+        model = shape.friction
+        if model.constrains:
             self.T1 = cp.Parameter((m, 3), name="t1")
             self.T2 = cp.Parameter((m, 3), name="t2")
             self.MuN = cp.Parameter((m, 3), name="mu_n")
@@ -135,14 +138,11 @@ class ParametricProblem:
             mfn = cp.sum(cp.multiply(self.MuN, f), axis=1)
         if shape.objective == "margin":
             self.s = cp.Variable(name="s")
-            if shape.friction != "pyramid":
-                raise ValueError("the margin objective is defined for the pyramid")
-            cons += [ft1 <= mfn - self.s, -ft1 <= mfn - self.s,
-                     ft2 <= mfn - self.s, -ft2 <= mfn - self.s, self.s >= 0]
-        elif shape.friction == "pyramid":
-            cons += [ft1 <= mfn, -ft1 <= mfn, ft2 <= mfn, -ft2 <= mfn]
-        elif shape.friction == "cone":
-            cons += [cp.SOC(mfn, cp.vstack([ft1, ft2]), axis=0)]
+            if not model.constrains:
+                raise ProblemError("the friction-margin objective needs a friction model")
+            cons += model.cvxpy(ft1, ft2, mfn, margin=self.s) + [self.s >= 0]
+        elif model.constrains:
+            cons += model.cvxpy(ft1, ft2, mfn)
         lo_idx = [i for i, v in enumerate(shape.lo) if v]
         hi_idx = [i for i, v in enumerate(shape.hi) if v]
         self.lo = cp.Parameter(len(lo_idx), name="fz_min") if lo_idx else None
@@ -183,7 +183,7 @@ class ParametricProblem:
         self.A.value, self.b.value = A[0], rhs[0]
         R = b.frames[0]                                     # (m, 3, 3), columns t1 t2 n
         self.N.value = R[:, :, 2]
-        if shape.friction is not None:
+        if shape.friction.constrains:
             # the margin LP measures its margin in force units on the rows as written
             kn, kt = friction_coefficients(b, shape.friction, normalize=shape.objective != "margin")
             self.T1.value = kt[0][:, None] * R[:, :, 0]

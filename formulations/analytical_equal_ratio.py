@@ -114,6 +114,7 @@ def batch(stance_batch, options):
         else f"no distribution with every foot at the global ratio balances the load "
              f"(least-squares residual {res[r]:.3g}); use a method that lets the ratios differ")
     out.extras = {"k_x": kx, "k_y": ky}
+    out.certified = "exact algebra (the equal-ratio least squares has no exact solution)"
     return out
 
 

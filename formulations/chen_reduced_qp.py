@@ -346,6 +346,7 @@ def batch(stance_batch, options):
     out.message = message
     out.extras = {"axis": np.where(use_y, "y", "x").astype(object), "k": k, "mu_star": mus,
                   "dim": np.full(B, 1)}
+    out.certified = "exact algebra (eqs. 6–15, 28: the closed form's interval is empty)"
     return out
 
 

@@ -68,6 +68,7 @@ def batch(stance_batch, options):
     obj[~bad] = 0.5 * np.sum((fz - p) ** 2, axis=1)[~bad]
     res.message = lambda r: unbalanced_message(source, hres[r])
     res.extras = {"tangential": np.full(b.B, source, dtype=object), "target": p, "F_act": F_act}
+    res.certified = "exact algebra (eq. 4: the horizontal subsystem has no solution)"
     return res
 
 

@@ -66,6 +66,7 @@ def batch(stance_batch, options):
     obj[~bad] = 0.5 * np.sum(fz ** 2, axis=1)[~bad]
     res.message = lambda r: unbalanced_message(source, hres[r])
     res.extras = {"tangential": np.full(b.B, source, dtype=object)}
+    res.certified = "exact algebra (eq. 4: the horizontal subsystem has no solution)"
     return res
 
 

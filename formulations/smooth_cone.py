@@ -58,7 +58,8 @@ from ._casadi_method import CasadiMethod
 NAME = "smooth_cone"
 SOLVERS = ("IPOPT", "SQPMETHOD")
 HARD = K.Statement(friction="smooth", objective="min_norm", equilibrium="exact")
-BARRIER = K.Statement(friction="barrier", objective="min_norm", equilibrium="exact")
+BARRIER = K.Statement(friction="smooth", objective="min_norm", equilibrium="exact",
+                      barrier=True)
 DEFAULTS = {"epsilon": 25.0, "barrier_mu": 0.1, "barrier_delta": 5.0}
 
 

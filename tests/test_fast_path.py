@@ -402,11 +402,19 @@ def test_nesterov_todd_scaling_identities():
     np.testing.assert_allclose(W.gram(G, JG), np.swapaxes(WiG, 1, 2) @ WiG, atol=1e-12)
 
 
+#: Iterations two roundings of one interior-point algorithm may differ by on one stance.
+ITERATION_SLACK = 3
+
+
 @pytest.mark.parametrize("friction,objective", [("pyramid", "margin"), ("pyramid", "quad"), ("cone", "quad")])
 @pytest.mark.parametrize("level", [True, False])
 def test_compiled_kernel_equals_numpy_loop(friction, objective, level):
     """The numba kernel and the lock-step numpy loop are two implementations of one
-    algorithm: same statuses, same iteration counts, same iterates to round-off."""
+    algorithm: same statuses, the same answers to the tolerance, and iteration counts within
+    a stated slack — never identical counts: the two paths round differently (LLVM may
+    reassociate and fuse the kernel's sums, and how depends on the CPU), and near the stopping
+    tolerance one rounding can cost a stance a step or two (seen: 20 against 18 on one CPU,
+    equal on another)."""
     from forcealloc.formulations import _fast
 
     st_ = fa.examples.random_sequence(80, level=level, seed=11, mu=(0.2, 0.9))
@@ -415,7 +423,9 @@ def test_compiled_kernel_equals_numpy_loop(friction, objective, level):
     a = _ipm.solve_batch(prob, compiled=False, polish=False)
     b = _ipm.solve_batch(prob, compiled=True, polish=False)
     np.testing.assert_array_equal(a.status, b.status)
-    np.testing.assert_array_equal(a.iterations, b.iterations)
+    diff = np.abs(np.asarray(a.iterations) - np.asarray(b.iterations))
+    assert diff.max() <= ITERATION_SLACK, diff
+    assert np.mean(diff == 0) >= 0.9, diff           # a different algorithm would differ often
     ok = a.status == _ipm.OPTIMAL
     np.testing.assert_allclose(a.u[ok], b.u[ok], atol=1e-8 * max(1.0, np.abs(a.u[ok]).max()))
 

@@ -77,7 +77,7 @@ def plugin():
         batch=_batch, batch_solver="plugin-ipm",
         previous="chained", chain_options=("w",)))
     yield spec
-    fa.registry._REGISTRY.pop(NAME, None)
+    fa.unregister(NAME)
 
 
 def test_solve_treats_the_plugin_like_a_built_in(plugin):

@@ -384,7 +384,7 @@ def _given_forces_method(friction):
     def solve(stance, solver, options):
         return fa.registry.RawResult(np.asarray(options["forces"], float), "optimal", 0.0, "given")
 
-    fa.register(fa.MethodSpec(name=name, kind="test", backend="numpy", reference="tests",
+    fa.register(fa.MethodSpec(name=name, kind="QP", backend="numpy", reference="tests",
                               friction=friction, solve=solve, options={"forces": "(n, 3)"},
                               confirm_infeasible=None))
     return name
@@ -440,4 +440,4 @@ def test_a_violation_of_a_few_tolerances_is_downgraded(family, factor, expect):
         if expect == "inaccurate":
             assert "violate" in sol.message
     finally:
-        fa.registry._REGISTRY.pop(method, None)
+        fa.unregister(method)

@@ -6,8 +6,10 @@ Chen eq. 14).  The families (``docs/conventions.md``):
 
 =============  ==========================================================================
 equilibrium    A g = b,  A = Chen's grasp matrix of the free contacts (6 × 3m), b = −W̃/σ
-friction       cone:     (a μᵢ nᵢ·gᵢ, c t1ᵢ·gᵢ, c t2ᵢ·gᵢ) ∈ Q³
-               pyramid:  ±c t_kᵢ·gᵢ − a (μᵢ/√2) nᵢ·gᵢ ≤ 0,  k = 1, 2
+friction       the contact's friction model (:mod:`forcealloc.friction_models`):
+               cone:     (a μᵢ nᵢ·gᵢ, c t1ᵢ·gᵢ, c t2ᵢ·gᵢ) ∈ Q³
+               pyramids: c d_k·(t1ᵢ·gᵢ, t2ᵢ·gᵢ) − a (μᵢ/δ) nᵢ·gᵢ ≤ 0 (inscribed: ±t1, ±t2,
+               δ = √2; outer: δ = 1; any polyhedral model: its faces d_k)
 normal_min     −nᵢ·gᵢ ≤ −fz_minᵢ/σ                 (finite bounds only)
 normal_max     nᵢ·gᵢ ≤ fz_maxᵢ/σ                   (finite bounds only)
 torque         ±T_kᵢ gᵢ ≤ τ_kᵢ/σ                   (finite limits only)
@@ -16,7 +18,7 @@ torque         ±T_kᵢ gᵢ ≤ τ_kᵢ/σ                   (finite limits onl
 The coefficients a, c (default 1) scale the friction model without ill-conditioning:
 :func:`forcealloc.required_friction` tests the friction scale λ with a = λ/(1 + λ),
 c = 1/(1 + λ), which stays O(1) from λ = 0 (no friction) to λ = ∞ (f_n ≥ 0 only).  Each
-contact's friction rows are divided by c + aμᵢ (cone) or c + aμᵢ/√2 (pyramid) — the same
+contact's friction rows are divided by c + aμᵢ (cone) or c + aμᵢ/δ (polyhedral) — the same
 constraint, with O(1) coefficients whatever μ (10⁻⁶ or 10³⁰⁰).
 
 Null spaces of the equalities, two ways for two jobs: :func:`nullspace` (complete QR, batched,
@@ -37,17 +39,17 @@ same families from the same :class:`~forcealloc.batch.StanceBatch` numbers.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ProblemError
+from ..friction_models import friction_model
 from .polish import ConicData
 
 __all__ = ["Rows", "equilibrium", "friction_coefficients", "inequality_rows", "nullspace",
            "nullspace_svd", "reduce", "to_conic", "FAMILIES"]
 
-SQRT2 = math.sqrt(2.0)
 #: The constraint families besides equilibrium, in row order.
 FAMILIES = ("friction", "normal_min", "normal_max", "torque")
 
@@ -96,16 +98,17 @@ def _coef(value, shape) -> np.ndarray | float:
     return np.broadcast_to(np.asarray(value, dtype=float), shape)
 
 
-def friction_coefficients(batch, friction: str, *, normal_coef=None, tangent_coef=None,
+def friction_coefficients(batch, friction, *, normal_coef=None, tangent_coef=None,
                           normalize: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(kn, kt), each (B, m): the friction model of every contact as
-    ``kt ‖(t1·g, t2·g)‖ ≤ kn n·g`` (cone) or ``kt |t_k·g| ≤ kn n·g`` (pyramid), i.e.
-    kn = a μ (a μ/√2 for the pyramid) and kt = c, both divided by kt + kn when ``normalize``
-    (the same constraint, O(1) coefficients for any μ)."""
+    """(kn, kt), each (B, m): the friction model of every contact as its rows
+    ``kt · (tangential part) ≤ kn n·g`` (:mod:`forcealloc.friction_models`), i.e.
+    kn = a κ(μ) (κ = μ for the cone, μ/δ for a polyhedral model) and kt = c, both divided by
+    kt + kn when ``normalize`` (the same constraint, O(1) coefficients for any μ)."""
+    model = friction_model(friction)
     B, m = batch.B, batch.m
     a = _coef(normal_coef, (B, m))
     c = _coef(tangent_coef, (B, m))
-    kn = a * batch.mu / (SQRT2 if friction == "pyramid" else 1.0)
+    kn = a * model.normal_coefficient(batch.mu)
     kt = np.broadcast_to(c, (B, m)).astype(float)
     if normalize:
         s = 1.0 / (kt + kn)
@@ -113,41 +116,40 @@ def friction_coefficients(batch, friction: str, *, normal_coef=None, tangent_coe
     return np.asarray(kn, dtype=float), np.asarray(kt, dtype=float)
 
 
-def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_coef=None,
+def inequality_rows(batch, friction, *, normal_coef=None, tangent_coef=None,
                     normalize: bool = True) -> Rows:
-    """The friction (``"cone"``, ``"pyramid"`` or None), bound and torque rows of the batch
+    """The friction rows of the model ``friction`` (a :class:`~forcealloc.FrictionModel`,
+    its registry name, or None for none), then the bound and torque rows of the batch
     (module docstring); ``normal_coef`` a and ``tangent_coef`` c broadcast to (B, m).
     ``normalize=False`` keeps the friction rows unscaled — for the friction-margin LP, whose
     margin is measured in force units on the rows as written."""
+    model = friction_model(friction)
+    if model.constrains and not model.conic:
+        raise ProblemError(f"friction model {model.name!r} is not conic: the constraint builder "
+                           "cannot state it (use its CasADi statement)")
     B, m = batch.B, batch.m
     sig = batch.sigma[:, None]
     R = batch.frames
     t1, t2, nrm = R[..., 0], R[..., 1], R[..., 2]             # (B, m, 3)
-    if friction not in (None, "cone", "pyramid", "none"):
-        raise ValueError(f"friction must be 'cone', 'pyramid' or None, got {friction!r}")
     ar = np.arange(m)
     lo, hi, K = ar[batch.lo], ar[batch.hi], batch.torque_row.size
-    n_fric = {"pyramid": 4 * m, "cone": 3 * m}.get(friction, 0)
-    n_rows = n_fric + lo.size + hi.size + 2 * K
+    n_fl = model.linear_rows * m
+    n_rows = n_fl + lo.size + hi.size + 2 * K + 3 * model.cone_blocks * m
     # every family written in place into one (B, R, 3) array (the concatenation of the pieces
     # was most of this function's time at 16 feet: measured)
     V = np.empty((B, n_rows, 3))
     h = np.zeros((B, n_rows))
     who, kinds = [], []
     o = 0
-    if friction in ("cone", "pyramid"):
-        kn, kt = friction_coefficients(batch, friction, normal_coef=normal_coef,
+    if model.conic:
+        kn, kt = friction_coefficients(batch, model, normal_coef=normal_coef,
                                        tangent_coef=tangent_coef, normalize=normalize)
-    if friction == "pyramid":
-        kmu = kn[..., None] * nrm
-        ct1, ct2 = kt[..., None] * t1, kt[..., None] * t2
-        for ct, sign in ((ct1, 1.0), (ct1, -1.0), (ct2, 1.0), (ct2, -1.0)):
-            blk = V[:, o:o + m]
-            np.multiply(ct, sign, out=blk)
-            blk -= kmu
-            who.append(ar)
-            o += m
-        kinds += ["friction"] * (4 * m)
+        n_lin_total = n_rows - 3 * model.cone_blocks * m
+        model.write_rows(V[:, :n_fl], V[:, n_lin_total:].reshape(B, m * model.cone_blocks, 3, 3),
+                         kn, kt, t1, t2, nrm)
+        who += [ar] * model.linear_rows
+        kinds += ["friction"] * n_fl
+        o = n_fl
     if lo.size:
         np.negative(nrm if lo.size == m else nrm[:, lo], out=V[:, o:o + lo.size])
         h[:, o:o + lo.size] = (-batch.fz_min / sig)[:, lo]
@@ -170,15 +172,10 @@ def inequality_rows(batch, friction: str | None, *, normal_coef=None, tangent_co
         kinds += ["torque"] * (2 * K)
         o += 2 * K
     n_lin = o
-    n_soc = 0
-    if friction == "cone":
-        C = V[:, o:].reshape(B, m, 3, 3)
-        np.multiply(-kn[..., None], nrm, out=C[:, :, 0])          # s₀ = kn n·g
-        np.multiply(-kt[..., None], t1, out=C[:, :, 1])
-        np.multiply(-kt[..., None], t2, out=C[:, :, 2])
+    n_soc = model.cone_blocks * m
+    if n_soc:
         who.append(np.repeat(ar, 3))
         kinds += ["friction"] * (3 * m)
-        n_soc = m
     contact = np.concatenate(who).astype(int) if who else np.zeros(0, dtype=int)
     return Rows(V=V, contact=contact, h=h, kinds=tuple(kinds), n_lin=n_lin, n_soc=n_soc)
 
