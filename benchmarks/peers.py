@@ -302,12 +302,12 @@ def _warm_second_tries(problem: str, m: int) -> None:
     """Load the kernels of the paths a few stances take (the dense IPM and its polish), which
     a warm-up set need not have touched: their first load is a cost of the process, not of
     a fresh sequence."""
-    from forcealloc.formulations import _fast
+    from forcealloc.conic import dispatch
 
     friction, objective = {"qp_pyramid": ("pyramid", "quad"), "socp_cone": ("cone", "quad"),
                            "lp_pyramid": ("pyramid", "margin")}[problem]
     batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(4, feet=m, seed=99))
-    _fast._solve_reduced(batch, friction, objective, {})
+    dispatch._solve_reduced(batch, friction, objective, {})
 
 
 def _timed(fn, repeats):
@@ -322,16 +322,12 @@ def _timed(fn, repeats):
 
 @contextlib.contextmanager
 def _simplex_off(off: bool = True):
-    """The LP on its interior-point path alone (the compact-dual simplex switched off)."""
-    from forcealloc.formulations import _fast
+    """The LP on its interior-point path alone (the compact-dual simplex switched off: the
+    dispatcher's settings for this block, :func:`forcealloc.conic.dispatch.using`)."""
+    from forcealloc.conic import dispatch
 
-    keep = _fast.SIMPLEX_MAX_FEET
-    if off:
-        _fast.SIMPLEX_MAX_FEET = 0
-    try:
+    with dispatch.using(simplex_max_feet=0) if off else contextlib.nullcontext():
         yield
-    finally:
-        _fast.SIMPLEX_MAX_FEET = keep
 
 
 def _ipm_path_row(arrays, problem, repeats) -> dict:

@@ -159,7 +159,8 @@ _DERIVATIVES = {"quadratic": "forces and value (the shared quadratic statement's
 #: The public sub-namespaces of ``forcealloc`` documented name by name (their ``__all__``).
 API_MODULES = ("forcealloc.robots", "forcealloc.gaits", "forcealloc.examples",
                "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot", "forcealloc.jax",
-               "forcealloc.sensitivity")
+               "forcealloc.sensitivity", "forcealloc.friction_models", "forcealloc.registry",
+               "forcealloc.declarative", "forcealloc.conic.dispatch")
 
 
 def _api_pages(gen: Path) -> None:

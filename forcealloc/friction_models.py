@@ -48,7 +48,7 @@ from __future__ import annotations
 import difflib
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Sequence
 
 import numpy as np
@@ -67,7 +67,7 @@ class UnknownFrictionModel(ProblemError):
     """A friction-model name that is not registered (the message lists the known ones)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FrictionModel:
     """Base of every friction model (module docstring).
 
@@ -107,6 +107,21 @@ class FrictionModel:
 
     def __str__(self) -> str:
         return self.name
+
+    def _key(self) -> tuple:
+        return (type(self),) + tuple(getattr(self, f.name) for f in fields(self))
+
+    def __eq__(self, other) -> bool:
+        """Equal to a model of the same type and parameters, and to its own registry name (so
+        ``spec.friction == "cone"`` reads as it did when models were strings)."""
+        if isinstance(other, str):
+            return other == self.name
+        if isinstance(other, FrictionModel):
+            return self._key() == other._key()
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.name)
 
     # ------------------------------------------------------------------ numbers
     def violation(self, ft1, ft2, fn, mu):
@@ -177,7 +192,7 @@ class FrictionModel:
         raise ProblemError(f"friction model {self.name!r} has no batched KKT pieces")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Polyhedral(FrictionModel):
     """Faces d_k · (f_t1, f_t2) ≤ (μ/δ) f_n for unit directions ``directions`` d_k (K, 2) of
     the tangent plane and the divisor ``divisor`` δ (module docstring).  The directions must
@@ -331,7 +346,7 @@ def _lin(a: float, b: float, x, y):
     return term(a, x) + term(b, y)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ExactCone(FrictionModel):
     """‖(f_t1, f_t2)‖ ≤ μ f_n: one Q³ block per contact."""
 
@@ -395,7 +410,7 @@ class ExactCone(FrictionModel):
         return grad, val, dmu, mix, hess.reshape(shp + (1, 3, 3))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SmoothCone(FrictionModel):
     """μ f_n ≥ sqrt(‖f_t‖² + ε): OCS2's smooth cone (``epsilon`` ε in N² for the numeric
     checks; the CasADi statement takes ε as a parameter of the method).  Not conic: the
@@ -438,7 +453,7 @@ class SmoothCone(FrictionModel):
         return [(mu * fn - ca.sqrt(t1 ** 2 + t2 ** 2 + eps), 0.0, math.inf)]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NoFriction(FrictionModel):
     """No friction constraint: every force passes (methods that ignore μ)."""
 

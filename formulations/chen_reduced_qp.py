@@ -64,7 +64,7 @@ from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
 from forcealloc.stance import grasp_matrix
 
-from . import _cvxpy as C
+from forcealloc import declarative as C
 from forcealloc.conic.polish import ConicData, polish
 
 NAME = "chen_reduced_qp"

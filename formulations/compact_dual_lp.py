@@ -46,7 +46,7 @@ Householder QR, an orthonormal Z in place of their structural pivots — the sam
 y are its simplex multipliers, and optimal answers are certified by LP duality (primal and
 dual feasible, zero gap), infeasible ones by the ray along which (D) is unbounded.  From six
 feet a primal–dual interior-point method (the structured IPM of ``lp_pyramid``'s fast path,
-:mod:`._fast`) solves (P) and (D) together — its iterates carry the dual u of every row;
+:mod:`forcealloc.conic.dispatch`) solves (P) and (D) together — its iterates carry the dual u of every row;
 it returns the centre of the optimal face where the optimum is not unique, the simplex a
 vertex: the margin is the same.  ``extras["dual_objective"]`` is cᵀu at the multipliers
 (= s* to the gap).
@@ -68,8 +68,8 @@ import cvxpy as cp
 from forcealloc.linalg import row_reduce
 from forcealloc.registry import MethodSpec, RawResult, register
 
-from . import _cvxpy as C
-from . import _fast
+from forcealloc import declarative as C
+from forcealloc.conic import dispatch
 
 NAME = "compact_dual_lp"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
@@ -160,7 +160,7 @@ def solve(stance, solver, options):
 def batch(stance_batch, options):
     """Fast path: (P) and (D) of every stance at once by the primal–dual interior-point method
     of ``lp_pyramid``'s fast path (module docstring, "Fast path")."""
-    out = _fast.solve_batch(stance_batch, "pyramid", "margin", options)
+    out = dispatch.solve_batch(stance_batch, "pyramid", "margin", options)
     if stance_batch.B:                                   # one structure: the same sizes for all
         s0 = stance_batch.stances[0]
         _, _, rr, sizes = reduced_primal(s0, s0.scale())
@@ -175,6 +175,6 @@ SPEC = register(MethodSpec(
     reference="Cheng & Orin 1990 (compact-dual LP); Chen et al. 2000 eqs. (20)-(24)",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,
     options={"solver_options": "dict of solver options"},
-    batch=batch, batch_solver=_fast.SOLVER, batch_options=(),
+    batch=batch, batch_solver=dispatch.SOLVER, batch_options=(),
     summary="lp_pyramid's LP, equalities eliminated (G = G0 + N x), solved as its compact dual",
 ))

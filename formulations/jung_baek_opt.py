@@ -62,7 +62,7 @@ import cvxpy as cp
 from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
 
-from . import _cvxpy as C
+from forcealloc import declarative as C
 from . import _level
 from ._level import horizontal_check, target_normals
 

@@ -30,8 +30,8 @@ from __future__ import annotations
 
 from forcealloc.registry import MethodSpec, register
 
-from . import _cvxpy as C
-from . import _fast
+from forcealloc import declarative as C
+from forcealloc.conic import dispatch
 
 NAME = "lp_pyramid"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
@@ -47,8 +47,8 @@ def solve(stance, solver, options):
 
 
 def batch(stance_batch, options):
-    """Fast path: the same problem for a whole batch (:mod:`._fast`)."""
-    return _fast.solve_batch(stance_batch, "pyramid", "margin", options)
+    """Fast path: the same problem for a whole batch (:mod:`forcealloc.conic.dispatch`)."""
+    return dispatch.solve_batch(stance_batch, "pyramid", "margin", options)
 
 
 SPEC = register(MethodSpec(
@@ -57,6 +57,6 @@ SPEC = register(MethodSpec(
     reference="Klein & Kittivatcharapong 1990",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,
     options={"solver_options": "dict of solver options"},
-    batch=batch, batch_solver=_fast.SOLVER, batch_options=(),
+    batch=batch, batch_solver=dispatch.SOLVER, batch_options=(),
     summary="maximise the smallest friction margin s >= 0 inside the inscribed pyramid",
 ))

@@ -41,7 +41,7 @@ from forcealloc.errors import NotApplicable, ProblemError
 from forcealloc.registry import MethodSpec, register
 
 from . import _casadi as K
-from . import _fast
+from forcealloc.conic import dispatch
 from ._casadi_method import CasadiMethod
 
 NAME = "min_torque"
@@ -171,7 +171,7 @@ def batch(stance_batch, options):
     """The batch on the structured IPM (cone form, per-stance contact blocks); the stances it
     hands back (an ill-conditioned TᵀqT, an uncertified polish) go to the per-stance path."""
     H = blocks(stance_batch, options, normalise=False)
-    res = _fast.solve_batch(stance_batch, "cone", "quad", {}, blocks=normalised(H))
+    res = dispatch.solve_batch(stance_batch, "cone", "quad", {}, blocks=normalised(H))
     ok = res.status == "optimal"
     res.objective[ok] = torque_objective(H, res.forces)[ok]
     return res
@@ -189,7 +189,7 @@ SPEC = register(MethodSpec(
     friction="cone", solve=solve, default_solver="IPOPT", solvers=SOLVERS,
     options={"q": "joint weights: scalar, (k,) or (k, k) (default 1)",
              "solver_options": "dict of CasADi nlpsol options"},
-    batch=batch, batch_solver=_fast.SOLVER, batch_options=("q",),
+    batch=batch, batch_solver=dispatch.SOLVER, batch_options=("q",),
     codegen=codegen,
     differentiable="program", symbolic=METHOD.program,
     summary="min Σ τᵢᵀ qᵢ τᵢ (τᵢ = Tᵢ fᵢ) inside the exact friction cone",

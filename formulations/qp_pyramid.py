@@ -26,8 +26,8 @@ from __future__ import annotations
 
 from forcealloc.registry import MethodSpec, register
 
-from . import _cvxpy as C
-from . import _fast
+from forcealloc import declarative as C
+from forcealloc.conic import dispatch
 
 NAME = "qp_pyramid"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
@@ -39,8 +39,8 @@ def solve(stance, solver, options):
 
 
 def batch(stance_batch, options):
-    """Fast path: the same problem for a whole batch (:mod:`._fast`)."""
-    return _fast.solve_batch(stance_batch, "pyramid", "quad", options)
+    """Fast path: the same problem for a whole batch (:mod:`forcealloc.conic.dispatch`)."""
+    return dispatch.solve_batch(stance_batch, "pyramid", "quad", options)
 
 
 SPEC = register(MethodSpec(
@@ -51,7 +51,7 @@ SPEC = register(MethodSpec(
     options={"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
              "w_c": "continuity weight against Stance.previous (default 0)",
              "solver_options": "dict of solver options"},
-    batch=batch, batch_solver=_fast.SOLVER, batch_options=("Q", "p"),
+    batch=batch, batch_solver=dispatch.SOLVER, batch_options=("Q", "p"),
     previous="chained", chain_options=("w_c",), batch_couples=("Q", "p"),
     summary="min ½GᵀQG + pᵀG (+ ½w_c‖G − G_prev‖²) inside the inscribed friction pyramid",
 ))

@@ -121,11 +121,11 @@ def _relaxation_infeasible(sub, epsilon: float) -> np.ndarray:
     infeasible for the smooth cone too."""
     import dataclasses
 
-    from . import _fast
+    from forcealloc.conic import dispatch
 
     lifted = dataclasses.replace(sub, fz_min=np.maximum(sub.fz_min, math.sqrt(epsilon) / sub.mu),
                                  lo=np.ones(sub.m, dtype=bool))
-    return _fast.solve_batch(lifted, "cone", "quad", {}).status == "infeasible"
+    return dispatch.solve_batch(lifted, "cone", "quad", {}).status == "infeasible"
 
 
 _FEAS: dict = {}

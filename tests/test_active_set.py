@@ -20,7 +20,7 @@ import forcealloc as fa
 from forcealloc import batch as B
 from forcealloc.conic import active_set as AS
 from forcealloc.conic.build import inequality_rows
-from forcealloc.formulations import _fast
+from forcealloc.conic import dispatch as _fast
 
 from conftest import adversarial_stances, random_stance
 

@@ -108,7 +108,7 @@ def test_no_function_of_cyclomatic_grade_f():
 def test_every_cached_cvxpy_problem_is_dpp():
     """A cached problem that is not DPP is recompiled by CVXPY at every solve (jung_baek_opt's
     objective once was: 10 ms instead of 2 ms per stance, a third of `forcealloc reproduce`)."""
-    from forcealloc.formulations._cvxpy import ProblemCache
+    from forcealloc.declarative import ProblemCache
 
     wave = fa.examples.jung_baek_wave(samples=12)
     crawl = fa.examples.chen_crawl("fig5", samples=12)

@@ -13,7 +13,7 @@ from hypothesis import strategies as hst
 import forcealloc as fa
 from forcealloc import batch as B
 from forcealloc.conic import contact_ipm as C
-from forcealloc.formulations import _fast
+from forcealloc.conic import dispatch as _fast
 
 CASES = [("pyramid", "quad"), ("cone", "quad"), ("pyramid", "margin")]
 

@@ -415,7 +415,7 @@ def test_compiled_kernel_equals_numpy_loop(friction, objective, level):
     reassociate and fuse the kernel's sums, and how depends on the CPU), and near the stopping
     tolerance one rounding can cost a stance a step or two (seen: 20 against 18 on one CPU,
     equal on another)."""
-    from forcealloc.formulations import _fast
+    from forcealloc.conic import dispatch as _fast
 
     st_ = fa.examples.random_sequence(80, level=level, seed=11, mu=(0.2, 0.9))
     grp = B.group(st_)[0]
@@ -479,7 +479,7 @@ def test_random_gait_cycles_agree(method, seed):
     ref = _reference(c, method)
     fast = fa.solve_cycle(c, method, backend="fast")
     _agree(ref, fast, method)
-    if fa.registry.get_method(method).friction != "none":   # the case the test is about
+    if fa.registry.get_method(method).friction.constrains:   # the case the test is about
         assert (ref.status == "infeasible").any() and (ref.status == "optimal").any()
 
 
@@ -641,7 +641,7 @@ def test_stalled_lp_stances_are_tried_again_before_the_dense_path(monkeypatch):
     first attempt is made to leave stances 0 and 7 UNKNOWN; they must come back optimal from
     the retry, with the margin of an untouched solve and all attempts' iterations counted."""
     from forcealloc.conic import contact_ipm as cipm
-    from forcealloc.formulations import _fast
+    from forcealloc.conic import dispatch as _fast
 
     batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(40, feet=7, seed=4))
     clean = _fast.solve_batch(batch, "pyramid", "margin", {})
@@ -666,7 +666,7 @@ def test_lps_of_many_feet_need_no_dense_path():
     """32-foot random LPs: the stances that stall at the first regularisation (4 of these
     1000 did before the retry, and went to the declarative path at ≈ 1000× a lane's cost)
     are solved by the retry; each margin equals HiGHS's."""
-    from forcealloc.formulations import _fast
+    from forcealloc.conic import dispatch as _fast
 
     arrays = fa.examples.random_arrays(1000, feet=32, seed=0)
     batch = fa.StanceBatch.from_arrays(**arrays)

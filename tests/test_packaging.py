@@ -71,3 +71,4 @@ def test_install_gives_forcealloc_formulations(tmp_path, editable):
     else:
         assert env_dir.resolve() in core.parents, core
         assert core.parent / "formulations" / "__init__.py" == forms
+        assert (core.parent / "py.typed").is_file(), "the wheel lacks the PEP 561 marker"

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 import forcealloc as fa
 from forcealloc import batch as B
 from forcealloc.conic import simplex as SX
-from forcealloc.formulations import _fast
+from forcealloc.conic import dispatch as _fast
 
 from conftest import adversarial_stances
 

@@ -120,7 +120,7 @@ def test_nearly_collinear_feet_just_above_the_required_friction(spread, method, 
 def test_an_unconfirmed_solver_verdict_is_not_reported_as_infeasible(monkeypatch):
     """When the solver says infeasible but a distribution exists, the answer is 'inaccurate'
     with the distribution found, not 'infeasible'."""
-    from forcealloc.formulations import _cvxpy
+    from forcealloc import declarative as _cvxpy
 
     s = fa.Stance(contacts=four_feet(mu=0.8), load=fa.Wrench(force=(10, 0, -200)))
     real = _cvxpy.solve_parametric

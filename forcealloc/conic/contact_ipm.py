@@ -73,7 +73,7 @@ Termination per problem:
 At the default tolerance 1e-11 the forces are within ~1e-9 σ of the optimum where the
 solution is strictly complementary; where a row is weakly active or a friction cone is
 active on its boundary they converge only as √(sᵀz) (≈ 1e-6 σ) — the fast path polishes those
-stances (:mod:`forcealloc.formulations._fast`).
+stances (:mod:`forcealloc.conic.dispatch`).
 """
 
 from __future__ import annotations

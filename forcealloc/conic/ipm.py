@@ -9,7 +9,7 @@ which bounds and torque limits are finite) as one batch: B independent problems
 
 with u ∈ ℝ^k, P ⪰ 0, Q³ = {(s₀, s₁, s₂): s₀ ≥ ‖(s₁, s₂)‖} the three-dimensional
 second-order cone (one per contact for the exact friction cone).  Equality constraints are
-eliminated before (x = x₀ + Z u, see :mod:`._fast`), so (P) has none, and every iteration
+eliminated before (x = x₀ + Z u, see :mod:`.dispatch`), so (P) has none, and every iteration
 only factors a k × k matrix per problem, k = 3m − 6 (+1 for the LP margin).  All B problems
 advance in lock-step with vectorised numpy: the Python overhead is paid once per iteration
 for the whole batch, not once per stance.  This is the structure-exploiting approach of
@@ -36,7 +36,7 @@ with one step of iterative refinement of the combined direction:
   the second-order correction r_s = −λ∘λ − Δs̃_aff∘Δz̃_aff + σ μ e (μ = sᵀz/ν: ``gap_mean``),
   step 0.99 × the step to the boundary.
 
-Termination per problem (scaled units, see :mod:`._fast`):
+Termination per problem (scaled units, see :mod:`.dispatch`):
 
 * **optimal** — ‖G u + s − h‖∞ ≤ tol (1 + ‖h‖∞), ‖P u + c + Gᵀz‖∞ ≤ tol (1 + ‖c‖∞) and
   sᵀz ≤ tol;

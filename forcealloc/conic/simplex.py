@@ -3,7 +3,7 @@ r"""Cheng & Orin's compact-dual LP by a compiled revised simplex method, many st
 The friction-margin LP of ``lp_pyramid`` / ``compact_dual_lp``, with the equalities eliminated
 (g = g₀ + Z x, :func:`forcealloc.conic.build.nullspace`) and y = (x, s), is the reduced primal
 
-    (P)  maximise wᵀy   s.t.  G y ≤ h          (w = e_s; the rows of :func:`._fast.build`)
+    (P)  maximise wᵀy   s.t.  G y ≤ h          (w = e_s; the rows of :func:`.dispatch.build`)
 
 whose LP dual is the *compact dual* of F.-T. Cheng, D. E. Orin, "Efficient algorithm for
 optimal force distribution — the compact-dual LP method", IEEE T-RA 6(2) (1990):

@@ -1,17 +1,25 @@
-r"""Fast path of ``lp_pyramid``, ``qp_pyramid``, ``socp_cone`` (and ``min_torque``'s blocks):
-a whole batch at once.
+r"""The solver layer's dispatcher: the shared statement of a :class:`~forcealloc.StanceBatch`,
+solved by the fastest of the core's solvers that can certify it.
 
-The declarative CVXPY statement in :mod:`._cvxpy` stays the single source of truth; this
-module writes *the same problem* — same variables g = G/σ over the free contacts, same
-constraint families (the rows of :func:`forcealloc.conic.build.inequality_rows`), same σ —
-for a :class:`~forcealloc.batch.StanceBatch` of B stances as stacked arrays:
+``solve_batch(batch, friction, objective, options)`` is the fast path of ``lp_pyramid``,
+``qp_pyramid``, ``socp_cone`` (and ``min_torque``'s per-contact blocks, ``smooth_cone``'s
+relaxation, any plugin's): *the same problem* as the declarative CVXPY statement
+(:mod:`forcealloc.declarative`) — same variables g = G/σ over the free contacts, same
+constraint families (the rows of :func:`forcealloc.conic.build.inequality_rows`, from the
+friction model's own rows, :mod:`forcealloc.friction_models`), same σ — for B stances as
+stacked arrays:
 
-* ``pyramid`` (per contact i, k = 1, 2):  ±t_kᵢ·gᵢ − (μᵢ/√2) nᵢ·gᵢ (+ t) ≤ 0
-* ``cone``:  (μᵢ nᵢ·gᵢ, t1ᵢ·gᵢ, t2ᵢ·gᵢ) ∈ Q³
+* friction: the model's rows — polyhedral ``c d_k·(t1ᵢ·gᵢ, t2ᵢ·gᵢ) − (μᵢ/δ) nᵢ·gᵢ (+ t) ≤ 0``
+  (the pyramids), or the exact cone ``(μᵢ nᵢ·gᵢ, t1ᵢ·gᵢ, t2ᵢ·gᵢ) ∈ Q³``;
 * bounds  −nᵢ·gᵢ ≤ −fz_minᵢ/σ,  nᵢ·gᵢ ≤ fz_maxᵢ/σ (finite ones);  torque  ±T_k gᵢ ≤ τ_k/σ;
 * equilibrium A g = b (A: 6 × 3m grasp matrix of the free contacts, b = −W̃/σ);
 * objective ``quad``: ½ gᵀQ_ff g + qᵀg, q = (p_f + Q_f,fixed G_fixed)/σ  (Q, p options as in
-  :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise t ≥ 0.
+  :func:`forcealloc.objective.quadratic_objective`); ``margin``: maximise t ≥ 0 (linear
+  friction rows only).
+
+Its thresholds and tolerances are one :class:`Settings` value: the defaults below, another
+for one call (``settings=``), or for a block of code with :func:`using` (a context variable:
+per thread, never a module global to patch).
 
 Four solvers, one statement:
 
@@ -45,18 +53,25 @@ samples and is never batched.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from forcealloc.batch import BatchResult, StanceBatch
+from ..batch import BatchResult, StanceBatch
+from ..errors import ProblemError
+from ..objective import batch_physical_quadratic, free_quadratic
+from . import active_set as _aset
+from . import contact_ipm as _cipm
+from . import ipm as _ipm
+from . import simplex as _simplex
+from .build import equilibrium, equilibrium_rhs, inequality_rows, nullspace, reduce
 
-from forcealloc.conic import active_set as _aset
-from forcealloc.conic import simplex as _simplex
-from forcealloc.conic import contact_ipm as _cipm
-from forcealloc.conic import ipm as _ipm
-from forcealloc.conic.build import equilibrium, equilibrium_rhs, inequality_rows, nullspace, reduce
-from forcealloc.objective import batch_physical_quadratic, free_quadratic
+__all__ = ["solve_batch", "Settings", "DEFAULT_SETTINGS", "current_settings", "using",
+           "build", "build_contact", "spans_equilibrium", "SOLVER"]
 
 SOLVER = "forcealloc-ipm"
 SQRT2 = math.sqrt(2.0)
@@ -85,6 +100,60 @@ MAX_ITER = 30
 #: Free contacts whose positions lie within this fraction of their spread from one line
 #: leave A rank-deficient (the fast path hands them to the declarative one).
 COLLINEAR_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The dispatcher's thresholds and tolerances (the module constants are the defaults and
+    say why each is what it is): ``tol_quad``/``tol_margin`` the structured IPM's stopping
+    tolerances, ``reg_quad``/``reg_margin`` its regularisations and ``reg_margin_retry`` what
+    a stalled LP is tried again with, ``max_iter`` its iteration cap, ``tol_active_set`` and
+    ``tol_simplex`` the certificates' tolerances of the active-set and simplex answers, and
+    ``simplex_max_feet`` the most free feet the margin LP is given to the simplex method
+    (0: never — the interior-point path alone)."""
+
+    tol_quad: float = TOL_QUAD
+    tol_margin: float = TOL_MARGIN
+    tol_active_set: float = TOL_ACTIVE_SET
+    tol_simplex: float = TOL_SIMPLEX
+    simplex_max_feet: int = SIMPLEX_MAX_FEET
+    reg_quad: float = REG_QUAD
+    reg_margin: float = REG_MARGIN
+    reg_margin_retry: tuple[float, ...] = REG_MARGIN_RETRY
+    max_iter: int = MAX_ITER
+
+    def replace(self, **changes) -> "Settings":
+        """A copy with ``changes``."""
+        return dataclasses.replace(self, **changes)
+
+
+#: The settings every call uses unless told otherwise.
+DEFAULT_SETTINGS = Settings()
+_CURRENT: contextvars.ContextVar[Settings] = contextvars.ContextVar("forcealloc_dispatch",
+                                                                   default=DEFAULT_SETTINGS)
+
+
+def current_settings() -> Settings:
+    """The settings in force here (:func:`using`), the defaults otherwise."""
+    return _CURRENT.get()
+
+
+@contextlib.contextmanager
+def using(settings: Settings | None = None, **changes):
+    """Run a block with other dispatcher settings (``settings``, or the current ones with
+    ``changes``), e.g. the margin LP on its interior-point path alone::
+
+        with dispatch.using(simplex_max_feet=0):
+            fa.solve_cycle(batch, "lp_pyramid")
+
+    A context variable: other threads (and tasks) keep theirs."""
+    new = (settings or current_settings()).replace(**changes) if changes else \
+        (settings or current_settings())
+    token = _CURRENT.set(new)
+    try:
+        yield new
+    finally:
+        _CURRENT.reset(token)
 
 
 def spans_equilibrium(positions: np.ndarray) -> np.ndarray:
@@ -132,7 +201,7 @@ def _pairs(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(plus, dtype=int), np.array(minus, dtype=int), np.array(rest, dtype=int)
 
 
-def build_contact(batch: StanceBatch, friction: str, objective: str, options, blocks=None):
+def build_contact(batch: StanceBatch, friction, objective: str, options, blocks=None):
     """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
     objective couples contacts (then :func:`build`).  The linear rows are reordered — ± pairs
     first (``n_pair``: the kernel treats each pair as one row vector), then the rest — by
@@ -180,7 +249,7 @@ def _block_diag(blocks: np.ndarray) -> np.ndarray:
     return H.reshape(B, 3 * m, 3 * m)
 
 
-def build(batch: StanceBatch, friction: str, objective: str, options, blocks=None) -> dict:
+def build(batch: StanceBatch, friction, objective: str, options, blocks=None) -> dict:
     """The reduced cone QPs of the batch (module docstring) and what maps u back to forces:
     the constraint rows of :mod:`forcealloc.conic.build` (the builder every path shares), the
     equalities eliminated by its complete-QR null space."""
@@ -220,28 +289,37 @@ def build(batch: StanceBatch, friction: str, objective: str, options, blocks=Non
             "rank_ok": rank_ok, "k": k}
 
 
-def solve_batch(batch: StanceBatch, friction: str, objective: str, options,
-                blocks: np.ndarray | None = None) -> BatchResult:
-    """Solve the batch; rows the IPM cannot certify come back as ``fallback``.  ``blocks``:
-    (B, m, 3, 3) per-stance contact blocks of the objective ½ gᵀ blockdiag(blocks) g, in
-    place of the ``Q``/``p`` options (the objective is then the caller's to report)."""
+def solve_batch(batch: StanceBatch, friction, objective: str, options,
+                blocks: np.ndarray | None = None, *, settings: Settings | None = None) -> BatchResult:
+    """Solve the shared statement for every stance of ``batch`` (module docstring).
+
+    ``friction``: a conic :class:`~forcealloc.FrictionModel` or its registry name;
+    ``objective``: ``"quad"`` or ``"margin"``; ``options``: the objective's ``Q``/``p``;
+    ``blocks``: (B, m, 3, 3) per-stance contact blocks of the objective ½ gᵀ blockdiag(blocks) g,
+    in place of ``Q``/``p`` (the objective is then the caller's to report); ``settings``: this
+    call's :class:`Settings` (default :func:`current_settings`).  Rows no solver certifies come
+    back as :data:`~forcealloc.batch.FALLBACK`; every infeasible row is proved (a Farkas
+    certificate, ``BatchResult.certified``)."""
+    cfg = settings or current_settings()
+    if objective not in ("quad", "margin"):
+        raise ProblemError(f"objective must be 'quad' or 'margin', got {objective!r}")
     if 3 * batch.m <= 6:                                     # no freedom left: the reference path
         return BatchResult.empty(batch, SOLVER)
     prob = build_contact(batch, friction, objective, options, blocks)
     if prob is None:
         return _solve_reduced(batch, friction, objective, options)
     if not prob.margin and prob.n_soc == 0:
-        return _solve_active_set(batch, prob, friction, objective, options, blocks)
-    if prob.margin and prob.n_soc == 0 and batch.m <= SIMPLEX_MAX_FEET:
-        return _solve_simplex(batch, prob, friction, objective, options)
-    return _solve_ipm(batch, prob, friction, objective, options, blocks)
+        return _solve_active_set(batch, prob, friction, objective, options, blocks, cfg)
+    if prob.margin and prob.n_soc == 0 and batch.m <= cfg.simplex_max_feet:
+        return _solve_simplex(batch, prob, friction, objective, options, cfg)
+    return _solve_ipm(batch, prob, friction, objective, options, blocks, cfg)
 
 
-def _solve_simplex(batch: StanceBatch, prob, friction, objective, options) -> BatchResult:
+def _solve_simplex(batch: StanceBatch, prob, friction, objective, options, cfg) -> BatchResult:
     """The margin LP of a few feet: Cheng & Orin's compact dual by the compiled revised simplex
     method of :mod:`forcealloc.conic.simplex` (optimal and infeasible answers certified by LP
     duality / a Farkas ray); what it leaves open goes to the interior-point method."""
-    g, t, z, st, pivots = _simplex.solve(prob, tol=TOL_SIMPLEX)
+    g, t, z, st, pivots = _simplex.solve(prob, tol=cfg.tol_simplex)
     spans = spans_equilibrium(batch.positions)
     opt = (st == _simplex.OPTIMAL) & spans
     inf = (st == _simplex.INFEASIBLE) & spans
@@ -259,15 +337,17 @@ def _solve_simplex(batch: StanceBatch, prob, friction, objective, options) -> Ba
               "dense_path": np.zeros(B, dtype=bool), "dual_objective": dual,
               "simplex": opt | inf}
     out.certified = f"Farkas certificate ({SOLVER})"
-    _rest_to_ipm(batch, out, extras, np.flatnonzero(~(opt | inf)), friction, objective, options, None)
+    _rest_to_ipm(batch, out, extras, np.flatnonzero(~(opt | inf)), friction, objective, options,
+                 None, cfg)
     return out
 
 
-def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:
+def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, blocks,
+                      cfg) -> BatchResult:
     """QPs with linear rows only (the pyramid): the compiled dual active-set method of
     :mod:`forcealloc.conic.active_set` (KKT-checked answers); what it does not certify —
     infeasible or degenerate stances — goes to the interior-point method (:func:`_solve_ipm`)."""
-    g, _y, _z, st, steps = _aset.solve(prob, tol=TOL_ACTIVE_SET)
+    g, _y, _z, st, steps = _aset.solve(prob, tol=cfg.tol_active_set)
     done = (st == _aset.OPTIMAL) & spans_equilibrium(batch.positions)
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
@@ -279,18 +359,19 @@ def _solve_active_set(batch: StanceBatch, prob, friction, objective, options, bl
     extras = {"iterations": steps.copy(), "polished": np.zeros(B, dtype=bool),
               "dense_path": np.zeros(B, dtype=bool), "active_set": done.copy()}
     out.certified = f"Farkas certificate ({SOLVER})"
-    _rest_to_ipm(batch, out, extras, np.flatnonzero(~done), friction, objective, options, blocks)
+    _rest_to_ipm(batch, out, extras, np.flatnonzero(~done), friction, objective, options, blocks,
+                 cfg)
     return out
 
 
-def _rest_to_ipm(batch, out, extras, rest, friction, objective, options, blocks) -> None:
+def _rest_to_ipm(batch, out, extras, rest, friction, objective, options, blocks, cfg) -> None:
     """Solve the stances ``rest`` that a first solver left open with :func:`_solve_ipm` and
     merge its answers and per-stance extras into ``out`` (which then carries ``extras``)."""
     if rest.size:
         sub_batch = batch.take(rest)
         sub_blocks = None if blocks is None else blocks[rest]
         sub = _solve_ipm(sub_batch, build_contact(sub_batch, friction, objective, options, sub_blocks),
-                         friction, objective, options, sub_blocks)
+                         friction, objective, options, sub_blocks, cfg)
         out.status[rest], out.forces[rest], out.objective[rest] = sub.status, sub.forces, sub.objective
         for k in extras:
             if k in sub.extras:
@@ -298,19 +379,20 @@ def _rest_to_ipm(batch, out, extras, rest, friction, objective, options, blocks)
     out.extras = extras
 
 
-def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks) -> BatchResult:
+def _solve_ipm(batch: StanceBatch, prob, friction, objective, options, blocks, cfg) -> BatchResult:
     """The structured interior-point method (module docstring) on the batch's problems."""
     B = batch.B
     out = BatchResult.empty(batch, SOLVER)
     status, forces, obj = out.status, out.forces, out.objective
-    tol = TOL_MARGIN if prob.margin else TOL_QUAD
-    res = _cipm.solve(prob, tol=tol, reg=REG_MARGIN if prob.margin else REG_QUAD, max_iter=MAX_ITER)
+    tol = cfg.tol_margin if prob.margin else cfg.tol_quad
+    res = _cipm.solve(prob, tol=tol, reg=cfg.reg_margin if prob.margin else cfg.reg_quad,
+                      max_iter=cfg.max_iter)
     rank_ok = spans_equilibrium(batch.positions)
-    for reg in REG_MARGIN_RETRY if prob.margin else ():
+    for reg in cfg.reg_margin_retry if prob.margin else ():
         stuck = np.flatnonzero((res.status == _cipm.UNKNOWN) & rank_ok)
         if not stuck.size:
             break
-        again = _cipm.solve(prob.subset(stuck), tol=tol, reg=reg, max_iter=MAX_ITER)
+        again = _cipm.solve(prob.subset(stuck), tol=tol, reg=reg, max_iter=cfg.max_iter)
         again.iterations += res.iterations[stuck]               # what the stance cost in all
         for name in ("g", "t", "y", "s", "z", "status", "iterations"):
             getattr(res, name)[stuck] = getattr(again, name)
@@ -397,7 +479,7 @@ def _polish_weak(sub: StanceBatch, friction, objective, options, res, rows, perm
     return r.polished & d["rank_ok"], gp.reshape(len(rows), sub.m, 3)
 
 
-def _solve_reduced(batch: StanceBatch, friction: str, objective: str, options,
+def _solve_reduced(batch: StanceBatch, friction, objective: str, options,
                    blocks=None) -> BatchResult:
     """The dense path (module docstring): a Q that couples contacts."""
     B = batch.B

@@ -1,12 +1,15 @@
-"""Shared machinery of the CVXPY formulations: one parametrised problem per *shape*.
+"""The declarative CVXPY statement of the shared problem: one parametrised problem per *shape*.
 
-The LP, QP and SOCP methods all state the same constraint families over the free contacts
-of a stance (fixed contacts are moved into the load, Chen eq. 14):
+The LP, QP and SOCP methods — and any plugin method that solves the shared statement — state
+the same constraint families over the free contacts of a stance (fixed contacts are moved
+into the load, Chen eq. 14):
 
     equilibrium      A_f g = b                    (A_f: Chen's A of the free contacts,
                                                    b = −(W + A_fixed G_fixed)/σ)
-    friction         cone     ‖(t1ᵢ·gᵢ, t2ᵢ·gᵢ)‖ ≤ μᵢ nᵢ·gᵢ
+    friction         the friction model's own CVXPY rows (:meth:`forcealloc.FrictionModel.cvxpy`):
+                     cone     ‖(t1ᵢ·gᵢ, t2ᵢ·gᵢ)‖ ≤ μᵢ nᵢ·gᵢ
                      pyramid  ±t_kᵢ·gᵢ ≤ (μᵢ/√2) nᵢ·gᵢ − s      (s = 0 unless maximised)
+                     any polyhedral model  d_k·(t1ᵢ·gᵢ, t2ᵢ·gᵢ) ≤ (μᵢ/δ) nᵢ·gᵢ − s
     normal bounds    fz_minᵢ/σ ≤ nᵢ·gᵢ ≤ fz_maxᵢ/σ   (finite bounds only)
     torque limits    |Tᵢ gᵢ| ≤ tau_maxᵢ/σ           (finite limits only)
 
@@ -47,9 +50,9 @@ from forcealloc.stance import Stance
 from forcealloc.conic.polish import ConicData, polish
 
 __all__ = ["Shape", "ParametricProblem", "ProblemCache", "get_problem", "cache_info", "clear_cache",
-           "solve_parametric", "quadratic_objective", "CVXPY_STATUS"]
+           "solve_parametric", "solve_quadratic", "conic_data", "quadratic_objective",
+           "CVXPY_STATUS"]
 
-SQRT2 = math.sqrt(2.0)
 
 #: CVXPY status → forcealloc status.
 CVXPY_STATUS = {
@@ -450,9 +453,12 @@ def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -
     return CVXPY_STATUS.get(problem.status, "error"), t
 
 
-def solve_quadratic(stance, solver, options, *, friction: str, solvers: tuple[str, ...]) -> RawResult:
-    """The whole solve of ``qp_pyramid`` / ``socp_cone``: parse Q, p, w_c; scale; solve the
-    cached problem of this shape; report the physical objective."""
+def solve_quadratic(stance, solver, options, *, friction, solvers: tuple[str, ...]) -> RawResult:
+    """The whole per-stance solve of the shared quadratic statement with friction model
+    ``friction`` (a :class:`~forcealloc.FrictionModel` or its name; the QP and SOCP methods,
+    or a plugin's): parse the objective's options Q, p, w_c; scale; solve the cached problem
+    of this shape with ``solver`` (default CLARABEL, one of ``solvers``); report the physical
+    objective.  Returns the method's :class:`~forcealloc.registry.RawResult`."""
     Q, p, w_c = quadratic_objective(stance, options)
     sigma = stance.scale()
     L, q = scaled_quadratic(stance, sigma, Q, p, w_c)
