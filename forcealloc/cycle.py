@@ -60,7 +60,8 @@ from .solution import Solution
 from .solve import solve
 from .stance import Stance
 
-__all__ = ["CycleSolution", "solve_cycle"]
+__all__ = ["CycleSolution", "solve_cycle", "plan_cycle", "CyclePlan", "blended_stances",
+           "sample_verdicts"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,7 +375,7 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options,
     return out
 
 
-def _blended(gc: GaitCycle, stances: list[Stance], spec, solver, options, fast: bool = False):
+def blended_stances(gc: GaitCycle, stances: list[Stance], spec, solver, options, fast: bool = False):
     """Chen's δ blend applied to the cycle's stances: ({sample: (leg, force)}, stances with the
     blended leg fixed).  Cached on the cycle per (method, solver, options) when the options
     are plain values, so re-solving a cycle does not re-solve the blend targets."""
@@ -510,8 +511,7 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list, optio
                 continue
             ext = {name: v[r] for name, v in res.extras.items()}
             ext["backend"] = "fast"
-            if st[r] == "infeasible":
-                ext["certified"] = f"infeasible: {res.certified}"
+            certified = f"infeasible: {res.certified}" if st[r] == "infeasible" else None
             stance = grp.stances[r]
             F = None
             if st[r] == "optimal":
@@ -519,7 +519,7 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list, optio
                 F[grp.free_index[r]] = res.forces[r]
             raw = RawResult(F, st[r],
                             float(res.objective[r]), res.solver, math.nan,
-                            res.message(r) if st[r] != "optimal" else "", ext)
+                            res.message(r) if st[r] != "optimal" else "", ext, certified)
             sol = solution_from_raw(stance, spec, raw, time.perf_counter(), strict=False,
                                     diagnose=diagnose, options=options)
             items[k] = replace(sol, wall_time=wall, solve_time=wall)
@@ -527,8 +527,8 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list, optio
 
 
 @dataclass
-class _Plan:
-    """How a cycle is solved (:func:`_plan`): the method, its checked options, the coupling
+class CyclePlan:
+    """How a cycle is solved (:func:`plan_cycle`): the method, its checked options, the coupling
     of consecutive samples and the backend."""
 
     spec: Any
@@ -573,7 +573,7 @@ class _Run:
         self.forces[k, legs] = sol.forces
 
 
-def _plan(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, options) -> _Plan:
+def plan_cycle(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, options) -> CyclePlan:
     """Check the arguments and decide continuity and backend (module docstring)."""
     solver, flags = _args.method_call(spec, solver, options, "solve_cycle", diagnose=diagnose,
                                       stop_on_failure=stop_on_failure)
@@ -591,11 +591,11 @@ def _plan(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, opti
     use_fast = not why_not
     if use_fast and solver is not None:
         solver = None            # named the fast path's own solver; fallbacks use the default
-    return _Plan(spec, solver, options, diagnose, stop_on_failure, use_prev, use_delta, use_fast,
+    return CyclePlan(spec, solver, options, diagnose, stop_on_failure, use_prev, use_delta, use_fast,
                  why_not, backend)
 
 
-def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
+def _solve_fast(plan: CyclePlan, stances, support, gc) -> _Run:
     """The method's batch function over the cycle; samples it hands back are solved on the
     declarative path, in order (``stop_on_failure`` stops at the first failure either way)."""
     from .batch import FALLBACK
@@ -632,7 +632,7 @@ def _solve_fast(plan: _Plan, stances, support, gc) -> _Run:
     return run
 
 
-def _chain_previous(plan: _Plan, run: _Run, k: int, s: Stance, support) -> np.ndarray:
+def _chain_previous(plan: CyclePlan, run: _Run, k: int, s: Stance, support) -> np.ndarray:
     """The forces sample k of a chained cycle reads as ``Stance.previous``: the last sample's,
     or — when that one failed — the one before it (zeros where there is none, or for a leg
     that was not in contact); the first sample gets its own answer without the continuity
@@ -648,7 +648,7 @@ def _chain_previous(plan: _Plan, run: _Run, k: int, s: Stance, support) -> np.nd
     return np.nan_to_num(run.forces[j][legs]) if j >= 0 else np.zeros((len(legs), 3))
 
 
-def _solve_sequential(plan: _Plan, stances, support) -> _Run:
+def _solve_sequential(plan: CyclePlan, stances, support) -> _Run:
     """Every sample through :func:`forcealloc.solve`, in order, each getting the previous
     sample's forces as ``Stance.previous`` when the samples are chained."""
     spec, options = plan.spec, plan.options
@@ -704,11 +704,11 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     from .registry import get_method
 
     stances, times, legs, support, gc = _as_cycle(cycle)
-    plan = _plan(get_method(method), gc, solver, continuity, backend, diagnose, stop_on_failure,
+    plan = plan_cycle(get_method(method), gc, solver, continuity, backend, diagnose, stop_on_failure,
                  options)
     fixed: dict = {}
     if plan.use_delta:
-        fixed, stances = _blended(gc, stances, plan.spec, plan.solver, plan.options, plan.use_fast)
+        fixed, stances = blended_stances(gc, stances, plan.spec, plan.solver, plan.options, plan.use_fast)
     run = _solve_fast(plan, stances, support, gc) if plan.use_fast else \
         _solve_sequential(plan, stances, support)
     n, Tn = run.n, len(stances)
@@ -729,7 +729,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     )
 
 
-def _verdicts(cycle, method: str, solver, options) -> np.ndarray:
+def sample_verdicts(cycle, method: str, solver, options) -> np.ndarray:
     """(T,) statuses of samples solved each on its own (``continuity="none"``), for
     :func:`forcealloc.walkable_mu`: the fast path's verdict on every sample; then, only when
     none of those is a failure, the samples it handed back, on the declarative path in order
@@ -739,7 +739,7 @@ def _verdicts(cycle, method: str, solver, options) -> np.ndarray:
 
     spec = get_method(method)
     stances, _times, _legs, support, _gc = _as_cycle(cycle)
-    plan = _plan(spec, None, solver, "none", "auto", False, True, options)
+    plan = plan_cycle(spec, None, solver, "none", "auto", False, True, options)
     out = np.full(len(stances), "", dtype=object)
     todo = np.arange(len(stances))
     if plan.use_fast:

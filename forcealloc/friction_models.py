@@ -196,7 +196,23 @@ class FrictionModel:
 class Polyhedral(FrictionModel):
     """Faces d_k · (f_t1, f_t2) ≤ (μ/δ) f_n for unit directions ``directions`` d_k (K, 2) of
     the tangent plane and the divisor ``divisor`` δ (module docstring).  The directions must
-    positively span the plane (the model is then a pointed cone)."""
+    positively span the plane (the model is then a pointed cone).
+
+    Examples
+    --------
+    The regular octagon inscribed in the cone (its vertices on it, faces at cos(π/8) μ):
+
+    >>> import math
+    >>> import forcealloc as fa
+    >>> octagon = fa.Polyhedral("octagon", "inscribed octagon",
+    ...                         directions=[(math.cos(k * math.pi / 4), math.sin(k * math.pi / 4))
+    ...                                     for k in range(8)],
+    ...                         divisor=1 / math.cos(math.pi / 8))
+    >>> round(octagon.spread, 12), len(octagon.vertices)      # inside the cone of the same μ
+    (1.0, 8)
+    >>> round(float(octagon.need(1.0, 0.0, 1.0, mu=1.0)), 6)   # f_t along a face normal
+    1.082392
+    """
 
     directions: tuple[tuple[float, float], ...] = ()
     divisor: float = 1.0
@@ -546,7 +562,20 @@ def _unknown(name: Any) -> str:
 def friction_model(model: "FrictionModel | str | None") -> FrictionModel:
     """The :class:`FrictionModel` for a registry name, a model (returned as is) or None (no
     friction).  ``"exact"`` is accepted for the exact cone (:func:`forcealloc.required_friction`'s
-    ``cone="exact"``)."""
+    ``cone="exact"``).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> fa.friction_model("pyramid") is fa.INSCRIBED_PYRAMID
+    True
+    >>> round(fa.OUTER_PYRAMID.spread, 6)        # its corners need √2 μ on the exact cone
+    1.414214
+    >>> fa.friction_model("piramid")
+    Traceback (most recent call last):
+    ...
+    forcealloc.friction_models.UnknownFrictionModel: unknown friction model 'piramid'. Did you mean 'pyramid'? ...
+    """
     if isinstance(model, FrictionModel):
         return model
     if model is None:

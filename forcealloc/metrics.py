@@ -246,7 +246,7 @@ class _PerSample:
         self.failed_at = np.full(T, -math.inf)    # the largest μ it failed at
         self.blended_at: dict[float, np.ndarray] = {}      # per μ that worked: the blended
         # how solve_cycle blends this cycle (solver, options, fast targets): the same every step
-        self.plan = (_cycle._plan(spec, cycle, solver, "auto", "auto", False, True, options)
+        self.plan = (_cycle.plan_cycle(spec, cycle, solver, "auto", "auto", False, True, options)
                      if self.blend else None)
 
     def __call__(self, mu: float) -> bool:
@@ -254,7 +254,7 @@ class _PerSample:
         if self.blend:
             plan = self.plan
             gc_mu = self.cycle.with_mu(mu)
-            fixed, stances = _cycle._blended(gc_mu, list(gc_mu.stances), self.spec, plan.solver,
+            fixed, stances = _cycle.blended_stances(gc_mu, list(gc_mu.stances), self.spec, plan.solver,
                                              plan.options, plan.use_fast)
             blended[[k for k, (_, f) in fixed.items() if np.all(np.isfinite(f))]] = True
         if np.any(~blended & (self.failed_at >= mu)):
@@ -277,7 +277,7 @@ class _PerSample:
             sub = sub.with_mu(mu)
         else:
             sub = [self.stances[k].with_mu(mu) for k in todo]
-        verdict = _cycle._verdicts(sub, self.spec.name, self.solver, self.options)
+        verdict = _cycle.sample_verdicts(sub, self.spec.name, self.solver, self.options)
         ok = verdict == "optimal"
         own = ~blended[todo]                      # what a blended verdict says is about μ only
         self.solved_at[todo[ok & own]] = mu

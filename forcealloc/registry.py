@@ -44,6 +44,11 @@ class RawResult:
     solve_time: float = float("nan")
     message: str = ""
     extras: dict[str, Any] = field(default_factory=dict)
+    #: How an ``infeasible`` status is proved (e.g. "exact (…)", "Farkas certificate (…)"):
+    #: set, the verdict is reported as it is; None (the default), :func:`forcealloc.solve`
+    #: confirms it first (``MethodSpec.confirm_infeasible``).  ``extras["certified"]`` is read
+    #: too, for methods written before this field.
+    certified: str | None = None
 
 
 @dataclass(frozen=True)
@@ -137,7 +142,7 @@ class MethodSpec:
         verified distribution that shows the solver wrong); a callable
         ``confirm(stance, options) -> "infeasible" | "feasible" | "unknown"`` for a method
         whose feasible set is its own; ``None`` when the method's infeasible verdicts are
-        exact by construction (closed forms).  A result whose ``extras["certified"]`` is set
+        exact by construction (closed forms).  A result whose ``RawResult.certified`` is set
         (e.g. by a Farkas certificate of the fast path) is not confirmed again.  What is not
         confirmed is reported ``inaccurate``, with the reason.
     """

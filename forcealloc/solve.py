@@ -259,6 +259,8 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     status = raw.status if raw.status in STATUSES else "error"
     message = raw.message
     extras = dict(raw.extras)
+    if raw.certified and status == "infeasible":
+        extras["certified"] = raw.certified
     if status == "infeasible" and not extras.get("certified"):
         status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         message = _join(message, note)

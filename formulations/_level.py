@@ -87,7 +87,7 @@ def horizontal_check(stance, ft, source):
     if res > tol:
         return RawResult(None, "infeasible", math.nan, "closed-form",
                          message=unbalanced_message(source, res),
-                         extras={"certified": "exact (unbalanced tangential forces)"})
+                         certified="exact (unbalanced tangential forces)")
     return None
 
 

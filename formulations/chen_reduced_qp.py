@@ -203,8 +203,8 @@ def solve(stance, solver, options):
     extras = {k: red[k] for k in ("axis", "k", "mu_star", "sizes") if k in red}
     name = "closed-form"
     if "infeasible" in red:
-        extras["certified"] = "exact (global ratio / equalities)"
-        return RawResult(None, "infeasible", math.nan, name, message=red["infeasible"], extras=extras)
+        return RawResult(None, "infeasible", math.nan, name, message=red["infeasible"], extras=extras,
+                         certified="exact (global ratio / equalities)")
     rr, sigma = red["rr"], red["sigma"]
     dim = rr.dim
     from forcealloc._args import optional_boolean
@@ -218,17 +218,17 @@ def solve(stance, solver, options):
     if dim == 0:
         x = np.zeros(0)
         if np.any(red["r"] < -1e-9):
-            extras["certified"] = "exact (no freedom left)"
             return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
-                "the equalities fix the forces completely and they violate the inequalities (26)"))
+                "the equalities fix the forces completely and they violate the inequalities (26)"),
+                certified="exact (no freedom left)")
     elif use_closed:
         b1, b2 = interval(red["BN"], red["r"])
         extras["interval"] = (b1 * sigma, b2 * sigma)
         if b1 > b2:
-            extras["certified"] = "exact (empty interval, eq. 28)"
             return RawResult(None, "infeasible", math.nan, name, extras=extras, message=(
                 f"the constraints (26) leave an empty interval [b1, b2] = [{b1 * sigma:.4g}, "
-                f"{b2 * sigma:.4g}] N for the design variable (eq. 28)"))
+                f"{b2 * sigma:.4g}] N for the design variable (eq. 28)"),
+                certified="exact (empty interval, eq. 28)")
         a0, a1 = 0.5 * float(red["Hr"][0, 0]), float(red["gr"][0])
         if a0 > 1e-14:
             xv = -a1 / (2.0 * a0)

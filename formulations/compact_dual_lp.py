@@ -124,10 +124,10 @@ def solve(stance, solver, options):
     B, c, rr, sizes = reduced_primal(stance, sigma)
     extras = {"sizes": sizes, "rank": rr.rank}
     if rr.inconsistency > 0:
-        extras["certified"] = "exact (inconsistent equilibrium equations)"
         return RawResult(None, "infeasible", math.nan, name, message=(
             "the equilibrium equations have no solution (rank-deficient contact geometry, "
-            f"inconsistency {rr.inconsistency * sigma:.3g}): add or spread the contacts"), extras=extras)
+            f"inconsistency {rr.inconsistency * sigma:.3g}): add or spread the contacts"), extras=extras,
+            certified="exact (inconsistent equilibrium equations)")
     dual = _PROBLEMS.get(B.shape)
     with dual.lock:
         dual.B.value, dual.c.value = B, c

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 MODULES = ["forcealloc.solve", "forcealloc.friction", "forcealloc.stance", "forcealloc.cycle",
-           "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity", "forcealloc.jax"]
+           "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity.kkt",
+           "forcealloc.sensitivity.cycle", "forcealloc.sensitivity.gradients", "forcealloc.jax",
+           "forcealloc.friction_models", "forcealloc.conic.dispatch"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -192,7 +192,7 @@ def test_chen_crawl_batches_across_fixed_legs():
     """δ-blended four-leg stances (one leg fixed) and three-leg stances all have three free
     feet: one batch for the closed forms instead of one per fixed leg."""
     c = fa.examples.chen_crawl("II", samples=40)
-    from forcealloc.cycle import _blended
+    from forcealloc.cycle import blended_stances as _blended
 
     spec = fa.registry.get_method("chen_reduced_qp")
     _, blended = _blended(c, list(c.stances), spec, None, {})

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import forcealloc as fa
-from forcealloc.sensitivity import _Solved
+from forcealloc.sensitivity.cycle import _Solved
 
 from conftest import adversarial_stances, central_differences, perturbed, random_stance
 
@@ -233,7 +233,7 @@ def test_the_chain_matters():
                        solution=cs.solutions[k])
     plus, minus = _wave(**{**params, "speed": 1.2 + 1e-6}), _wave(**{**params, "speed": 1.2 - 1e-6})
     sp, sm = plus.stances[k], minus.stances[k]
-    from forcealloc.sensitivity import _ratio_gradient
+    from forcealloc.sensitivity.gradients import _ratio_gradient
 
     _, dr = _ratio_gradient(solved.stances[k], d.forces, i)
     local = (np.tensordot(d["load"][i], (sp.wrench - sm.wrench) / 2e-6, axes=1)

@@ -299,7 +299,21 @@ def solve_batch(batch: StanceBatch, friction, objective: str, options,
     in place of ``Q``/``p`` (the objective is then the caller's to report); ``settings``: this
     call's :class:`Settings` (default :func:`current_settings`).  Rows no solver certifies come
     back as :data:`~forcealloc.batch.FALLBACK`; every infeasible row is proved (a Farkas
-    certificate, ``BatchResult.certified``)."""
+    certificate, ``BatchResult.certified``).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> from forcealloc.conic import dispatch
+    >>> batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(5, feet=4, seed=1))
+    >>> res = dispatch.solve_batch(batch, fa.EXACT_CONE, "quad", {})
+    >>> res.forces.shape, list(res.status)
+    ((5, 4, 3), ['optimal', 'optimal', 'optimal', 'optimal', 'optimal'])
+    >>> with dispatch.using(simplex_max_feet=0):         # the margin LP on the IPM alone
+    ...     lp = dispatch.solve_batch(batch, "pyramid", "margin", {})
+    >>> bool(abs(lp.objective - dispatch.solve_batch(batch, "pyramid", "margin", {}).objective).max() < 1e-6)
+    True
+    """
     cfg = settings or current_settings()
     if objective not in ("quad", "margin"):
         raise ProblemError(f"objective must be 'quad' or 'margin', got {objective!r}")

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .friction_models import friction_model
+from ..friction_models import friction_model
 
 __all__ = ["vectorised", "take"]
 
@@ -58,7 +58,7 @@ MARGIN = 10.0
 
 def take(A, idx):
     """The samples ``idx`` of a cycle's stance arrays (``CycleSolution.stance_arrays``)."""
-    from .cycle import _StanceArrays
+    from ..cycle import _StanceArrays
 
     where = np.full(len(A.scale), -1)
     where[idx] = np.arange(len(idx))

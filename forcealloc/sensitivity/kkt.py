@@ -1,0 +1,316 @@
+"""One stance: the KKT system of the active set at a method's answer, and its solve
+(:func:`sensitivity`; the mathematics in :mod:`forcealloc.sensitivity`).
+
+The active set and its multipliers are recovered from the answer itself (least squares on
+stationarity, its residual checked); the conditions of the implicit-function theorem — LICQ,
+strict complementarity, an unloaded foot's multiplier strictly inside the friction model's
+dual cone (:meth:`forcealloc.FrictionModel.dual_room`) — are checked before one linear solve
+gives every derivative.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import NotApplicable, ProblemError
+from ..friction_models import friction_model
+from .program import (PARAMETERS, NotDifferentiable, Program, _split, _theta0, _wrt, shared_program,
+                      symbols)
+
+__all__ = ['sensitivity', 'Sensitivity']
+
+
+@dataclass
+class Sensitivity:
+    """Derivatives of a method's optimum at one stance (:func:`sensitivity`).
+
+    ``derivatives[name]`` has shape ``forces.shape + parameter.shape``: ∂G_ij/∂θ_… (zero rows
+    for fixed contacts, whose forces are imposed); ``value_gradient[name]`` is the optimal
+    value's gradient (the objective of the Solution: ½GᵀQG + pᵀG, or the LP's margin [N]).
+    ``active`` lists the active inequality rows (family, contact name, multiplier)."""
+
+    method: str
+    forces: np.ndarray
+    objective: float
+    derivatives: dict[str, np.ndarray] | None
+    value_gradient: dict[str, np.ndarray]
+    active: list[tuple[str, str, float]] = field(default_factory=list)
+    note: str = ""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if self.derivatives is None:
+            raise NotDifferentiable(self.note)
+        return self.derivatives[name]
+
+    def __repr__(self) -> str:
+        what = "forces and value" if self.derivatives is not None else "value only"
+        return (f"Sensitivity({self.method}, {what}, wrt {sorted(self.value_gradient)}, "
+                f"{len(self.active)} active rows)")
+
+
+def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
+                solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
+                **options: Any) -> Sensitivity:
+    """Derivatives of ``method``'s optimal forces (and optimal value) at ``stance`` with
+    respect to ``wrt`` (module docstring).
+
+    Parameters
+    ----------
+    stance:
+        A :class:`~forcealloc.Stance`.
+    method:
+        A method whose ``MethodSpec.differentiable`` is ``"quadratic"`` or ``"margin"``.
+    wrt:
+        Some of :data:`PARAMETERS`.
+    solution:
+        The method's :class:`~forcealloc.Solution` at this stance, if already solved (else
+        it is solved — by the method's fast path where it has one: exact KKT points).
+    act_tol, strict_tol:
+        A row is active when its slack is below ``act_tol`` σ; an active row's multiplier
+        must exceed ``strict_tol`` (scaled) — else :class:`NotDifferentiable`.
+    **options:
+        The method's options (for "quadratic" methods ``Q``, ``p``, ``w_c``; for "program"
+        and "formula" methods all of theirs; ``solver_options`` everywhere — it changes the
+        accuracy of the answer differentiated, not the problem).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> s = fa.examples.chen_crawl("II", samples=4).stances[1]      # three legs, μ = 0.05
+    >>> d = fa.sensitivity(s, "socp_cone", wrt="load")
+    >>> d["load"].shape                       # forces (n, 3) × load (6,)
+    (3, 3, 6)
+    >>> d.active                              # leg 4 on its cone: the curvature is in d
+    [('friction', 'leg 4', 3.39...)]
+    >>> round(float(d["load"][0, 2, 2]), 4)   # ∂f_z of leg 1 / ∂F_z: it takes 37.5 % of the weight
+    -0.375
+    """
+    from ..registry import get_method
+
+    spec = get_method(method)
+    kind = getattr(spec, "differentiable", "")
+    if not kind:
+        from ..registry import methods
+
+        ok = [r.name for r in methods().itertuples() if getattr(get_method(r.name), "differentiable", "")]
+        raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
+                            f"{', '.join(ok)}")
+    wrt = _wrt(wrt)
+    from ..objective import OPTIONS
+
+    allowed = (set(OPTIONS) if kind == "quadratic" else set() if kind == "margin"
+               else set(spec.options)) | {"solver_options"}      # accuracy, not the problem
+    unknown = set(options) - allowed
+    if unknown:
+        raise ProblemError(f"sensitivity: options {sorted(unknown)} are not differentiated "
+                           f"({', '.join(sorted(allowed)) or 'none'} are)")
+    sol = solution if solution is not None else _answer(stance, method, options)
+    if sol.status != "optimal":
+        raise NotDifferentiable(f"sensitivity: {spec.name} is {sol.status} at this stance: there is "
+                                "no optimum to differentiate")
+    if kind == "formula":
+        return _differentiate_formula(stance, spec, sol, wrt, options)
+    if kind == "program":
+        st = spec.symbolic(stance, options)
+    else:
+        st = shared_program(stance, spec.friction, kind, spec.enforced(options), options)
+    return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
+
+
+def _answer(stance, method, options):
+    """The method's answer at one stance, from its fast path where it has one (its answers are
+    KKT points to ~1e-12, which the active-set detection needs; a declarative solver at its
+    default accuracy may leave an active row 1e-7 σ open) — else :func:`forcealloc.solve`."""
+    from ..cycle import solve_cycle
+
+    return solve_cycle([stance], method, continuity="none", **options).solutions[0]
+
+
+def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
+    """A closed form's derivatives: the method's own formula in symbols (``spec.symbolic``),
+    checked to give the method's answer at θ, differentiated exactly."""
+    import casadi as ca
+
+    theta, vec = symbols(stance.n)
+    forces, objective, *note = spec.symbolic(stance, theta, options)
+    th0 = _theta0(stance)
+    f = ca.Function("formula", [vec], [forces, ca.jacobian(forces, vec), objective,
+                                           ca.gradient(objective, vec)])
+    F0, J, _, g = (np.asarray(a) for a in f(th0))
+    scale = max(1.0, float(np.abs(sol.forces).max()))
+    if np.abs(F0.reshape(-1) - np.asarray(sol.forces).reshape(-1)).max() > 1e-7 * scale:
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s symbolic form does not reproduce its "
+                                "answer here (rank-deficient contact geometry?)")
+    if not np.all(np.isfinite(J)):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s formula is not differentiable here "
+                                "(a foot with no tangential force, collinear feet)")
+    n = stance.n
+    note = note[0] if note else ""
+    if not np.all(np.isfinite(g)):
+        note = (note + "; " if note else "") + (f"{spec.name}'s objective is not differentiable here (e.g. a ratio √(k_x²+k_y²) "
+                "at k = 0): its gradient is NaN; the forces' derivatives stand")
+        g = np.full(g.shape, np.nan)
+    return Sensitivity(method=spec.name, forces=np.asarray(sol.forces), objective=float(sol.objective),
+                       derivatives=_split(stance, J, (n, 3), wrt),
+                       value_gradient=_split(stance, g.reshape(-1), (), wrt), note=note)
+
+
+def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
+    import casadi as ca
+
+    refused = [w for w in wrt if w in st.not_wrt]
+    if refused:
+        raise NotDifferentiable(f"sensitivity: no derivative with respect to {refused[0]!r} here: "
+                                f"{st.not_wrt[refused[0]]}")
+    theta = st.theta_vec
+    th0 = _theta0(stance)
+    G0 = np.asarray(sol.forces)[st.free].reshape(-1)
+    x0 = np.concatenate([G0, [sol.objective]]) if (st.margin or st.threshold) else G0
+    rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
+    eq_f = ca.Function("eq", [st.x, theta], [st.eq, ca.jacobian(st.eq, st.x)])
+    gr_f = ca.Function("grad", [st.x, theta], [ca.gradient(st.f, st.x)])
+    rv, Jr = (np.asarray(a) for a in rows_f(x0, th0))
+    ev, Je = (np.asarray(a) for a in eq_f(x0, th0))
+    grad = np.asarray(gr_f(x0, th0)).reshape(-1)
+    point = _kkt_point(stance, st.free, st.kinds, st.apex, sol.objective if st.threshold else 1.0,
+                       np.asarray(sol.forces), rv.reshape(-1), Jr, ev.reshape(-1), Je, grad,
+                       act_tol, strict_tol, spec.name)
+    # the KKT system of the active set and its θ-derivatives (exact, CasADi)
+    nu_s = ca.SX.sym("nu", point.J.shape[0])
+    parts = [st.eq] + [st.x[3 * k:3 * k + 3] for k, _ in point.apex]
+    if point.active.size:
+        parts.append(st.rows[list(point.active)])
+    g_act = ca.vertcat(*parts)
+    L = st.f + ca.dot(nu_s, g_act)
+    gx = ca.gradient(L, st.x)
+    kkt = ca.Function("kkt", [st.x, theta, nu_s],
+                      [ca.hessian(L, st.x)[0], ca.jacobian(gx, theta), ca.jacobian(g_act, theta),
+                       ca.gradient(L, theta)])
+    H, Lxt, Gt, Lt = (np.asarray(a) for a in kkt(x0, th0, point.nu))
+    if not all(np.all(np.isfinite(a)) for a in (H, Lxt, Gt, Lt)):
+        raise NotDifferentiable(f"sensitivity: {spec.name}'s problem is not smooth at this answer "
+                                "(a norm at zero: a foot with no tangential force?)")
+    J = point.J
+    K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
+    rhs = -np.vstack([Lxt, Gt])                         # −[∂²L/∂x∂θ; ∂g_act/∂θ]
+    # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
+    value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
+    dx = None
+    svk = np.linalg.svd(K, compute_uv=False)
+    if svk[-1] > 1e-12 * svk[0]:
+        dx = np.linalg.solve(K, rhs)[:len(x0)]
+    elif not st.margin:
+        raise NotDifferentiable("sensitivity: " + _NOT_UNIQUE)
+    return _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol)
+
+
+_NOT_UNIQUE = ("the optimum is not unique here (the KKT matrix of the active set is singular): only "
+               "the optimal value is differentiable")
+
+
+@dataclass
+class _Point:
+    """The active set at an answer: ``active`` inequality rows, ``apex`` [(slot, contact)]
+    feet held at f = 0, the active Jacobian ``J`` (equalities, apex rows, active rows), the
+    multipliers ``nu`` (in that order) and the active rows' multipliers ``mult``."""
+
+    active: np.ndarray
+    apex: list
+    J: np.ndarray
+    nu: np.ndarray
+    mult: np.ndarray
+
+
+def _kkt_point(stance, free, kinds, apex_model, lam, forces, rv, Jr, ev, Je, grad, act_tol,
+               strict_tol, name) -> _Point:
+    """The active set, its multipliers (least squares on stationarity ∇f + Jᵀν = 0) and the
+    conditions of the implicit-function theorem, checked (module docstring): equalities hold,
+    stationarity holds, LICQ, strict complementarity, an unloaded foot's multiplier strictly
+    inside the dual cone.  ``rv`` (rows ≤ 0) and ``Jr`` over the program's variables."""
+    sigma = stance.scale()
+    if np.abs(ev).max(initial=0.0) > 1e-6 * sigma:
+        raise NotDifferentiable("sensitivity: the answer does not satisfy the method's equality rows "
+                                "(equilibrium) to 1e-6 σ")
+    active = np.flatnonzero(rv >= -act_tol * sigma)
+    # a foot with no force sits at the apex of its friction cone (or pyramid), where the rows
+    # are not smooth (or outnumber its force): there it stays f = 0 — three equality rows —
+    # when its multiplier lies strictly inside the dual cone (checked below)
+    apex = []
+    for k, i in enumerate(free if apex_model else ()):
+        if np.linalg.norm(forces[i]) <= act_tol * sigma and any(
+                kinds[j][0] == "friction" and kinds[j][1] == stance.names[i] for j in active):
+            apex.append((k, i))
+    apex_names = {stance.names[i] for _, i in apex}
+    active = np.array([j for j in active if kinds[j][1] not in apex_names], dtype=int)
+    nx = Je.shape[1]
+    Ja = np.zeros((3 * len(apex), nx))
+    for a, (k, _) in enumerate(apex):
+        Ja[3 * a:3 * a + 3, 3 * k:3 * k + 3] = np.eye(3)
+    J = np.vstack([Je, Ja, Jr[active]]) if active.size else np.vstack([Je, Ja])
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(grad))):
+        raise NotDifferentiable(f"sensitivity: {name}'s problem is not smooth at this answer "
+                                "(an active row or the objective has no gradient here)")
+    nu, *_ = np.linalg.lstsq(J.T, -grad, rcond=None)
+    res = np.abs(J.T @ nu + grad).max(initial=0.0)
+    scale = max(1.0, np.abs(grad).max(initial=0.0))
+    if res > 1e-6 * scale:
+        raise NotDifferentiable(f"sensitivity: the answer is not a KKT point with its active rows "
+                                f"(stationarity residual {res:.3g}); solve more accurately")
+    sv = np.linalg.svd(J, compute_uv=False)
+    if sv.size and sv[-1] <= 1e-10 * max(sv[0], 1e-300) and J.shape[0] <= J.shape[1]:
+        raise NotDifferentiable("sensitivity: the active rows depend on each other (LICQ fails): "
+                                "their multipliers, and the derivative, are not unique")
+    if J.shape[0] > J.shape[1]:
+        raise NotDifferentiable("sensitivity: more active rows than unknowns (a degenerate vertex): "
+                                "the multipliers are not unique")
+    n_e = Je.shape[0]
+    for a, (k, i) in enumerate(apex):              # −ν ∈ int K*: the foot stays unloaded
+        y = stance.frames[i].T @ (-nu[n_e + 3 * a:n_e + 3 * a + 3])
+        room = float(friction_model(apex_model).dual_room(y[0], y[1], y[2], lam * stance.mu[i]))
+        if not room > strict_tol * scale:
+            raise NotDifferentiable(f"sensitivity: contact {stance.names[i]!r} carries no force and "
+                                    "is about to take some (its multiplier is on the dual cone's "
+                                    "boundary): the active set changes here")
+    mult = nu[n_e + 3 * len(apex):]
+    weak = [j for j, v in zip(active, mult) if v <= strict_tol * scale]
+    if weak:
+        fam, who, _ = kinds[weak[0]]
+        raise NotDifferentiable(f"sensitivity: the {fam} row of {who or 'the margin'} is weakly "
+                                "active (slack and multiplier both ~0): the active set changes here "
+                                "and only one-sided derivatives exist")
+    return _Point(active, apex, J, nu, mult)
+
+
+def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_tol) -> Sensitivity:
+    """The Sensitivity of one answer from the solved KKT system (``dx`` (nx, nθ) or None when
+    the KKT matrix is singular — only the value then)."""
+    sigma = stance.scale()
+    note = "" if dx is not None else _NOT_UNIQUE
+    out_val = _split(stance, value_grad, (), wrt)
+    derivs = None
+    if dx is not None:
+        m = len(free)
+        D = np.zeros((stance.n, 3, dx.shape[1]))
+        D[free] = dx[:3 * m].reshape(m, 3, -1)
+        derivs = _split(stance, D, (stance.n, 3), wrt)
+    # an unloaded foot whose lower normal bound is 0 sits where raising the bound makes it
+    # take load and lowering it changes nothing: that column is one-sided — NaN, said
+    kinked = [i for _, i in point.apex if math.isfinite(stance.contacts[i].fz_min)
+              and abs(stance.contacts[i].fz_min) <= act_tol * sigma]
+    if kinked:
+        for i in kinked:
+            if derivs is not None and "fz_min" in derivs:
+                derivs["fz_min"][..., i] = np.nan
+            if "fz_min" in out_val:
+                out_val["fz_min"][i] = np.nan
+        note = (note + "; " if note else "") + (
+            f"∂/∂fz_min of {', '.join(stance.names[i] for i in kinked)} is NaN: an unloaded foot "
+            "with fz_min = 0 takes load when the bound rises and not when it falls (one-sided only)")
+    act_list = [("apex", stance.names[i], math.nan) for _, i in point.apex]
+    act_list += [(kinds[j][0], kinds[j][1], float(v)) for j, v in zip(point.active, point.mult)]
+    return Sensitivity(method=method, forces=np.asarray(sol.forces), objective=float(sol.objective),
+                       derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
