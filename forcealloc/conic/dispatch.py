@@ -160,7 +160,7 @@ def spans_equilibrium(positions: np.ndarray) -> np.ndarray:
     """(B,) whether the grasp matrix of (B, m, 3) contact positions has rank 6, i.e. the points
     are not all on one line (Aᵀy = 0 needs y_m ∥ every pᵢ − pⱼ): O(m) per stance — the
     farthest point p_f from p₀ fixes the line, and some point must leave it by more than
-    ``COLLINEAR_RTOL`` × |p_f − p₀|."""
+    ``COLLINEAR_RTOL`` × ‖p_f − p₀‖."""
     d = positions - positions[:, :1]
     L = np.linalg.norm(d, axis=2)
     far = np.take_along_axis(d, np.argmax(L, axis=1)[:, None, None], axis=1)[:, 0]
