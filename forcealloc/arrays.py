@@ -2,9 +2,9 @@
 
 A user who has B stances as arrays (contact positions from a simulator, a sweep, a
 trajectory optimiser) should not pay for B × m Python objects to get forces.
-:func:`from_arrays` validates the arrays vectorised — the same checks, with the same error
+:func:`batch_fields` validates the arrays vectorised — the same checks, with the same error
 messages, as :class:`~forcealloc.Contact` and :class:`~forcealloc.Stance`, naming the
-offending stance and contact — and packs them straight into a
+offending stance and contact — and packs them straight into the fields of a
 :class:`~forcealloc.batch.StanceBatch` (contact frames, force scale σ and torque rows
 computed on the arrays).  The batch's ``stances`` is a :class:`ArrayStances`: a sequence
 whose :class:`~forcealloc.Stance` objects are made only when one is read (a fallback sample,
@@ -29,7 +29,7 @@ import numpy as np
 from .errors import ProblemError
 from .stance import FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, Contact, Stance, Wrench
 
-__all__ = ["from_arrays", "ArrayStances", "frames_of", "scale_of"]
+__all__ = ["batch_fields", "ArrayStances", "frames_of", "scale_of"]
 
 WHAT = "StanceBatch.from_arrays"
 
@@ -206,12 +206,13 @@ def _torques(torque_map, tau_max, B: int, m: int):
     return T[:, ci, ki], tm[:, ci, ki], ci.astype(int), T, tm
 
 
-def from_arrays(positions, mu, load, *, normals=None, fz_min=0.0, fz_max=math.inf,
-                torque_map=None, tau_max=None, time=None):
-    """B stances of m contacts as one :class:`~forcealloc.batch.StanceBatch` (module
-    docstring); accepted by :func:`forcealloc.solve_cycle` like a list of stances."""
-    from .batch import StanceBatch
-
+def batch_fields(positions, mu, load, *, normals=None, fz_min=0.0, fz_max=math.inf,
+                 torque_map=None, tau_max=None, time=None) -> dict[str, Any]:
+    """The keyword fields of a :class:`~forcealloc.batch.StanceBatch` of B stances of m
+    contacts, validated (module docstring); its ``stances`` an :class:`ArrayStances` whose
+    ``batch`` the caller sets (:meth:`StanceBatch.from_arrays
+    <forcealloc.StanceBatch.from_arrays>` does).  This module never imports the batch: the
+    batch imports it."""
     P, W = _positions_load(positions, load)
     B, m = P.shape[:2]
     N = _normals(normals, B, m)
@@ -225,7 +226,7 @@ def from_arrays(positions, mu, load, *, normals=None, fz_min=0.0, fz_max=math.in
                         & (N[..., 2] > 0)))
     data = {"positions": P, "normals": N, "mu": mu_, "fz_min": lo, "fz_max": hi,
             "torque_map": T_all, "tau_max": tm_all, "load": W, "time": times}
-    batch = StanceBatch(
+    return dict(
         index=np.arange(B), stances=ArrayStances(data, np.arange(B)),
         free_index=np.broadcast_to(np.arange(m), (B, m)).copy(), positions=P,
         frames=frames_of(N), mu=mu_, fz_min=lo, fz_max=hi, lo=lo_f, hi=hi_f,
@@ -233,15 +234,14 @@ def from_arrays(positions, mu, load, *, normals=None, fz_min=0.0, fz_max=math.in
         fixed_sq=np.zeros(B), fixed_rows=np.zeros(0, dtype=int),
         fixed_contacts=np.zeros(0, dtype=int), fixed_values=np.zeros((0, 3)),
         tangential=None, level=level, uniform=True)
-    batch.stances.batch = batch          # solve_cycle solves the batch itself, not its stances
-    return batch
 
 
 class ArrayStances(Sequence):
     """The stances of an array batch as a sequence of :class:`~forcealloc.Stance`, each made
     (and validated again, by its constructor) the first time it is read."""
 
-    #: The batch these are the stances of (set by :func:`from_arrays`; None for a subset).
+    #: The batch these are the stances of (set by :meth:`StanceBatch.from_arrays
+    #: <forcealloc.StanceBatch.from_arrays>`; None for a subset).
     batch = None
 
     def __init__(self, data: dict, rows: np.ndarray, cache: dict | None = None):

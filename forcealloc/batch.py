@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .arrays import ArrayStances, batch_fields
 from .friction_models import FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
 from .stance import Stance
@@ -147,15 +148,13 @@ class StanceBatch:
         load (B, 6); keywords ``normals``, ``fz_min``, ``fz_max``, ``torque_map``,
         ``tau_max``, ``time``): see :mod:`forcealloc.arrays`.  ``fa.solve_cycle`` takes the
         batch as it is; its Stance objects are made only when one is read."""
-        from .arrays import from_arrays
-
-        return from_arrays(positions, mu, load, **arrays)
+        batch = cls(**batch_fields(positions, mu, load, **arrays))
+        batch.stances.batch = batch      # solve_cycle solves the batch itself, not its stances
+        return batch
 
     def with_mu(self, mu: float) -> "StanceBatch":
         """The same batch on ground of friction ``mu`` (every contact; its stances too, made
         on demand for an array batch)."""
-        from .arrays import ArrayStances
-
         mu = float(mu)
         st = self.stances
         if isinstance(st, ArrayStances):

@@ -10,18 +10,39 @@
   projection (the origin) and, given forces, their arrows; top view or 3-D.
 
 Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when given one).
+This module is a leaf of the core: it reads its arguments by the attributes it draws
+(:data:`CYCLE_FIELDS`, :data:`STANCE_FIELDS`) and imports no other forcealloc module but
+the errors, so the objects' ``plot()`` methods import it without a circle.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from .errors import ProblemError
 
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from .cycle import CycleSolution
+    from .stance import Stance
+
 __all__ = ["plot_cycle", "plot_compare", "plot_stance"]
+
+#: What :func:`plot_cycle` reads of its argument (a :class:`~forcealloc.CycleSolution`).
+CYCLE_FIELDS = ("times", "normal_forces", "friction_ratio", "support", "legs", "status", "method",
+                "stance_arrays")
+#: What :func:`plot_stance` reads of its argument (a :class:`~forcealloc.Stance`).
+STANCE_FIELDS = ("n", "names", "positions")
+
+
+def _has(obj, fields: tuple[str, ...]) -> bool:
+    """Whether ``obj`` has every one of ``fields`` (looked up statically: no property runs)."""
+    missing = object()
+    return all(inspect.getattr_static(obj, f, missing) is not missing for f in fields)
+
 
 #: What an infinite value of a column means, for its panel's label.
 INF_LABEL = {"walkable_mu": "no μ ≤ 10 works", "required_mu": "a loaded foot pulls"}
@@ -33,12 +54,10 @@ def _plt():
     return plt
 
 
-def plot_cycle(cs, *, mu: float | None = None, axes=None):
+def plot_cycle(cs: CycleSolution, *, mu: float | None = None, axes=None):
     """Normal force per leg over the cycle (support phases shaded) and friction ratio per leg
     (the ground's μ dashed: ``mu``, default the cycle's largest μ)."""
-    from .cycle import CycleSolution
-
-    if not isinstance(cs, CycleSolution):
+    if not _has(cs, CYCLE_FIELDS):
         raise ProblemError(f"plot_cycle takes a CycleSolution (from fa.solve_cycle), got "
                            f"{type(cs).__name__}")
     plt = _plt()
@@ -152,12 +171,11 @@ def _decade_labels(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
-def plot_stance(stance, forces: Any = None, *, view: str = "top", ax=None, scale: float | None = None):
+def plot_stance(stance: Stance, forces: Any = None, *, view: str = "top", ax=None,
+                scale: float | None = None):
     """Feet, support polygon, the CoM's projection and force arrows (``forces`` (n, 3), e.g. a
     Solution's); ``view`` ``"top"`` (x–y) or ``"3d"``."""
-    from .stance import Stance
-
-    if not isinstance(stance, Stance):
+    if not _has(stance, STANCE_FIELDS):
         raise ProblemError(f"plot_stance takes an fa.Stance, got {type(stance).__name__}")
     if view not in ("top", "3d"):
         raise ProblemError(f"plot_stance: view must be 'top' or '3d', got {view!r}")
