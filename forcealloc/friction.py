@@ -441,121 +441,156 @@ def required_friction(stance: Stance, cone: "str | FrictionModel" = "exact", *, 
     _check_args(stance, cone, rtol, max_iter)
     rtol = float(rtol)
     friction = _model(cone)
-    cone = _label(friction)
     fam = _Family(stance, friction)
-    mus = stance.mu
-    mmax = fam.mu_max                     # the largest μ of the free contacts
-    nan = np.full((stance.n, 3), np.nan)
-
-    def result(lam, forces, status="optimal", message="", it=0, bracket=(0.0, math.inf)):
-        # λ is in units of the largest μ (see _Family): it is the ground μ asked for
-        return FrictionRequirement(mu=lam, scale=lam / mmax, mu_per_contact=lam * (mus / mmax),
-                                   forces=forces, status=status, cone=cone, message=message,
-                                   iterations=it, bracket=bracket, stance=stance)
-
+    out = _Outcome(stance, _label(friction), fam.mu_max)
     if fam.inconsistency > 1e-9 * (1.0 + float(np.max(np.abs(fam.b)))):
-        return result(math.inf, nan, "infeasible", (
+        return out.infeasible(0, (math.inf, math.inf), (
             f"infeasible for any friction: the contacts are collinear or too few (grasp matrix "
             f"rank {fam.rank} < 6) and the load has a component they cannot balance (e.g. a moment "
-            "about the line through the feet); add a contact off that line"), 0, (math.inf, math.inf))
-    lo, hi = 0.0, math.inf
-    best = None
-    it = 0
-    undecided = 0
-    tested: dict[float, float] = {}        # λ → margin t*(λ) (converged ones)
+            "about the line through the feet); add a contact off that line"))
+    search = _Search(fam)
+    search.run([0.0, math.inf, *FIRST_GRID])
+    if math.isinf(search.lo):                           # λ = ∞ certified infeasible
+        return out.infeasible(search.it + 1, (math.inf, math.inf),
+                              "infeasible for any friction: " + _why_infeasible(stance, friction))
+    if math.isinf(search.hi):
+        # no distribution with a finite need yet (λ = ∞ not certified infeasible either):
+        # larger finite scales, up to the physical limit
+        search.run(list(LARGE_GRID))
+    search.bisect(rtol, max_iter)
+    return out.of(search, rtol, max_iter)
 
-    def run(points) -> bool:
+
+class _Outcome:
+    """The :class:`FrictionRequirement` of a search on ``stance`` (λ in units of the largest
+    free μ ``mmax``: it is the ground μ asked for, see :class:`_Family`)."""
+
+    def __init__(self, stance: Stance, cone: str, mmax: float):
+        self.stance, self.cone, self.mmax = stance, cone, mmax
+        self.nan = np.full((stance.n, 3), np.nan)
+
+    def result(self, lam, forces, status="optimal", message="", it=0,
+               bracket=(0.0, math.inf)) -> FrictionRequirement:
+        mus = self.stance.mu
+        return FrictionRequirement(mu=lam, scale=lam / self.mmax,
+                                   mu_per_contact=lam * (mus / self.mmax), forces=forces,
+                                   status=status, cone=self.cone, message=message, iterations=it,
+                                   bracket=bracket, stance=self.stance)
+
+    def infeasible(self, it: int, bracket: tuple, message: str) -> FrictionRequirement:
+        return self.result(math.inf, self.nan, "infeasible", message, it, bracket)
+
+    def of(self, search: "_Search", rtol: float, max_iter: int) -> FrictionRequirement:
+        """The answer once the bisection has stopped: closed, infeasible, or inaccurate."""
+        lo, hi, it, best = search.lo, search.hi, search.it, search.best
+        if lo >= MU_LIMIT:
+            return self.infeasible(it, (lo, math.inf), (
+                f"no friction up to mu = {MU_LIMIT:.3g} holds the stance (certified infeasible "
+                "there): it could be held, if at all, only in the limit of infinite friction — "
+                "some foot must carry tangential force with (almost) no normal force"))
+        fam = search.fam
+        if best is None or math.isinf(hi):
+            return self.result(math.inf, self.nan if best is None else fam.full(best),
+                               "inaccurate", (
+                f"no verified distribution was found ({search.undecided} values of the friction "
+                f"scale were undecided by every solver); certified infeasible below {lo:.6g}"),
+                it, (lo, math.inf))
+        F = fam.full(best)
+        if hi <= 0.0 or hi - lo <= rtol * hi:
+            return self.result(hi, F, it=it, bracket=(lo, hi))
+        why = ("max_iter reached" if it >= max_iter else
+               "values of the friction scale near the threshold were not certified by any solver")
+        return self.result(hi, F, "inaccurate", f"bracket [{lo:.6g}, {hi:.6g}] not closed to "
+                           f"rtol={rtol:g}: {why}", it, (lo, hi))
+
+
+def _why_infeasible(stance: Stance, friction: FrictionModel) -> str:
+    """Why λ = ∞ is infeasible: the torque limits (feasible without them) or the geometry."""
+    untorqued = stance.replace(contacts=tuple(c.replace(tau_max=None) for c in stance.contacts))
+    loose = _Family(untorqued, friction).evaluate([math.inf])
+    if np.isfinite(loose.need[0]) or loose.t[0] >= 0:
+        return "the torque limits cannot deliver the load (it is feasible without them)"
+    return ("the contact geometry and normal bounds cannot carry the load (e.g. the load line "
+            "falls outside the support polygon, or the contacts are too few or collinear)")
+
+
+class _Search:
+    """The certified bracket [lo, hi] of :func:`required_friction` over a family: ``best`` the
+    distribution whose need is ``hi``, ``it`` values of λ tested, ``undecided`` those no solver
+    decided, ``tested`` λ → margin t*(λ) of the converged ones."""
+
+    def __init__(self, fam: "_Family"):
+        self.fam = fam
+        self.lo, self.hi = 0.0, math.inf
+        self.best = None
+        self.it = 0
+        self.undecided = 0
+        self.tested: dict[float, float] = {}
+
+    def run(self, points) -> bool:
         """Test the λ of ``points`` (and Dinkelbach's step from the best distribution so far);
         move the certified bracket; True when it moved."""
-        nonlocal lo, hi, best, it, undecided
-        points = sorted({float(p) for p in points if p not in tested and lo <= p})
+        fam = self.fam
+        points = sorted({float(p) for p in points if p not in self.tested and self.lo <= p})
         W = np.ones((len(points), fam.batch.m))
-        if best is not None and 0.0 < hi < math.inf:
-            points.append(hi)                       # λ ← need(argmax weighted margin at λ)
-            W = np.vstack([W, fam.weights(best)])
+        if self.best is not None and 0.0 < self.hi < math.inf:
+            points.append(self.hi)                  # λ ← need(argmax weighted margin at λ)
+            W = np.vstack([W, fam.weights(self.best)])
         if not points:
             return False
         ev = fam.evaluate(points, W)
-        it += len(points)
-        moved = False
-
-        def upper():
-            nonlocal hi, best, moved
-            j = int(np.argmin(ev.need))
-            if ev.need[j] < hi:
-                hi, best, moved = max(float(ev.need[j]), 0.0), ev.forces[j].copy(), True
-                if hi <= ZERO:
-                    hi = 0.0
-
-        def lower(candidates):
-            nonlocal lo, moved
-            for i in sorted(candidates, key=lambda i: -points[i]):
-                if points[i] <= lo:
-                    return
-                if ev.certified(i):
-                    lo, moved = points[i], True
-                    return
-
-        upper()
-        lower([i for i in range(len(points)) if not ev.t[i] >= 0])
+        self.it += len(points)
+        moved = self._upper(ev)
+        moved |= self._lower(ev, points, [i for i in range(len(points)) if not ev.t[i] >= 0])
         # where the IPM did not converge and the answer matters (inside the new bracket, or
         # λ = ∞ while nothing finite is known): the direct path
-        late = [i for i in range(len(points)) if not ev.conv[i] and lo < points[i]
-                and (points[i] < hi or math.isinf(hi))]
+        late = [i for i in range(len(points)) if not ev.conv[i] and self.lo < points[i]
+                and (points[i] < self.hi or math.isinf(self.hi))]
         for i in late:
-            if ev.settle(i) and points[i] > lo:
-                lo, moved = points[i], True
+            if ev.settle(i) and points[i] > self.lo:
+                self.lo, moved = points[i], True
             if not np.isfinite(ev.t[i]):
-                undecided += 1
+                self.undecided += 1
         if late:
-            upper()
+            moved |= self._upper(ev)
         for lam, tv, w in zip(points, ev.t, W):
             if np.isfinite(tv) and np.all(w == 1.0):
-                tested[lam] = float(tv)
-        lo = min(lo, hi)
+                self.tested[lam] = float(tv)
+        self.lo = min(self.lo, self.hi)
         return moved
 
-    run([0.0, math.inf, *FIRST_GRID])
-    if math.isinf(lo):                                  # λ = ∞ certified infeasible
-        untorqued = stance.replace(contacts=tuple(c.replace(tau_max=None) for c in stance.contacts))
-        loose = _Family(untorqued, friction).evaluate([math.inf])
-        why = ("the torque limits cannot deliver the load (it is feasible without them)"
-               if np.isfinite(loose.need[0]) or loose.t[0] >= 0 else
-               "the contact geometry and normal bounds cannot carry the load (e.g. the load "
-               "line falls outside the support polygon, or the contacts are too few or collinear)")
-        return result(math.inf, nan, "infeasible", "infeasible for any friction: " + why, it + 1,
-                      (math.inf, math.inf))
-    if math.isinf(hi):
-        # no distribution with a finite need yet (λ = ∞ not certified infeasible either):
-        # larger finite scales, up to the physical limit
-        run(list(LARGE_GRID))
-    stalls = 0
-    while math.isfinite(hi) and hi > 0.0 and hi - lo > rtol * hi and it < max_iter \
-            and lo < MU_LIMIT:
-        pts = _next_points(lo, hi, tested, stalls, rtol)
-        if run(pts[:max(1, max_iter - it)]):
-            stalls = 0
-        else:
-            stalls += 1
-            if stalls >= 3:
-                break
-    if lo >= MU_LIMIT:
-        return result(math.inf, nan, "infeasible", (
-            f"no friction up to mu = {MU_LIMIT:.3g} holds the stance (certified infeasible there): "
-            "it could be held, if at all, only in the limit of infinite friction — some foot must "
-            "carry tangential force with (almost) no normal force"), it, (lo, math.inf))
-    if best is None or math.isinf(hi):
-        return result(math.inf, nan if best is None else fam.full(best), "inaccurate", (
-            f"no verified distribution was found ({undecided} values of the friction scale were "
-            f"undecided by every solver); certified infeasible below {lo:.6g}"), it,
-            (lo, math.inf))
-    F = fam.full(best)
-    if hi <= 0.0 or hi - lo <= rtol * hi:
-        return result(hi, F, it=it, bracket=(lo, hi))
-    why = ("max_iter reached" if it >= max_iter else
-           "values of the friction scale near the threshold were not certified by any solver")
-    return result(hi, F, "inaccurate", f"bracket [{lo:.6g}, {hi:.6g}] not closed to "
-                  f"rtol={rtol:g}: {why}", it, (lo, hi))
+    def _upper(self, ev) -> bool:
+        """hi ← the smallest need of the distributions found; True when it moved."""
+        j = int(np.argmin(ev.need))
+        if ev.need[j] < self.hi:
+            self.hi, self.best = max(float(ev.need[j]), 0.0), ev.forces[j].copy()
+            if self.hi <= ZERO:
+                self.hi = 0.0
+            return True
+        return False
+
+    def _lower(self, ev, points, candidates) -> bool:
+        """lo ← the largest λ of ``candidates`` certified infeasible; True when it moved."""
+        for i in sorted(candidates, key=lambda i: -points[i]):
+            if points[i] <= self.lo:
+                return False
+            if ev.certified(i):
+                self.lo = points[i]
+                return True
+        return False
+
+    def bisect(self, rtol: float, max_iter: int) -> None:
+        """Close the bracket to ``rtol`` (three rounds without a move stop it)."""
+        stalls = 0
+        while math.isfinite(self.hi) and self.hi > 0.0 and self.hi - self.lo > rtol * self.hi \
+                and self.it < max_iter and self.lo < MU_LIMIT:
+            pts = _next_points(self.lo, self.hi, self.tested, stalls, rtol)
+            if self.run(pts[:max(1, max_iter - self.it)]):
+                stalls = 0
+            else:
+                stalls += 1
+                if stalls >= 3:
+                    break
 
 
 def _next_points(lo: float, hi: float, tested: dict[float, float], stalls: int,

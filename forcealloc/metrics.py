@@ -425,84 +425,125 @@ def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None =
     """
     import pandas as pd
 
-    from .batch import StanceBatch
-
-    stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
-    if methods is None:
-        methods = method_names()
-    if isinstance(methods, str) or not isinstance(methods, Iterable):
-        raise ProblemError(f"compare: methods must be a list of registry names or None, got {methods!r:.60}")
-    methods = list(methods)
-    if not methods:
-        raise ProblemError("compare: methods is empty; name at least one method, or pass None for "
-                           "every method that applies")
-    for m in methods:
-        get_method(m)
-    solver = _args.solver_name(solver, "compare")
-    given: dict[str, float] = {}
-    if isinstance(walkable, Mapping):
-        given = {k: (math.nan if isinstance(v, float) and math.isnan(v) else   # soft methods
-                     _args.number(v, f"walkable[{k!r}]", "compare", lo=0.0, finite=False))
-                 for k, v in walkable.items()}
-        walkable = True
-    walkable = _args.boolean(walkable, "walkable", "compare")
-    return_solutions = _args.boolean(return_solutions, "return_solutions", "compare")
-    rtol = _args.number(rtol, "rtol", "compare", lo=0.0, hi=0.5, lo_open=True)
-    repeats = _args.integer(repeats, "repeats", "compare", lo=1)
-    if method_options is not None and (not isinstance(method_options, Mapping) or not all(
-            isinstance(v, Mapping) for v in method_options.values())):
-        raise ProblemError("compare: method_options must be a dict {method: {option: value}}, "
-                           f"got {method_options!r:.60}")
-    method_options = dict(method_options or {})
-    unknown = set(method_options) - set(methods)
-    if unknown:
-        raise ProblemError(f"compare: method_options for methods not compared: {sorted(unknown)}")
-    unknown = set(given) - set(methods)
-    if unknown:
-        raise ProblemError(f"compare: walkable values for methods not compared: {sorted(unknown)}")
-    periodic = isinstance(cycle, GaitCycle)
-    mu0 = _cycle_mu(cycle) if stances else math.nan
-    progress = _args.boolean(progress, "progress", "compare")
     from ._progress import Progress
 
-    bar = Progress(len(methods), "compare", progress)
+    a = _CompareArgs.check(cycle, methods, solver, method_options, walkable, rtol, repeats,
+                           return_solutions, progress)
+    bar = Progress(len(a.methods), "compare", a.progress)
     rows, sols, efforts, skipped = [], {}, {}, {}
-    for m in methods:
+    for m in a.methods:
         bar.step(m)
-        spec = get_method(m)
-        opts = dict(method_options.get(m, {}))
+        opts = dict(a.method_options.get(m, {}))
         try:
-            cs = solve_cycle(cycle, m, solver, **opts)             # warm-up: untimed
+            cs = solve_cycle(cycle, m, a.solver, **opts)           # warm-up: untimed
         except NotApplicable as exc:
             skipped[m] = str(exc)
             continue
-        timed = [solve_cycle(cycle, m, solver, **opts) for _ in range(repeats)]
+        timed = [solve_cycle(cycle, m, a.solver, **opts) for _ in range(a.repeats)]
         sols[m] = cs
-        row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction.name,
-                               "equilibrium": spec.equilibrium, "backend": cs.backend, "fallback": len(cs.extras.get("fallback", ()))}
-        d = _CycleData(cs, periodic)
-        for metric in METRICS:
-            if metric.fn is not None:
-                row[metric.name] = metric.fn(d)
-        row["walkable_mu"] = (math.nan if not walkable else given[m] if m in given else
-                              walkable_mu(cycle, m, solver=solver, rtol=rtol, solution=cs, **opts))
-        row.update(_timing(timed))
+        rows.append(_method_row(cycle, m, cs, timed, a, opts))
         efforts[m] = effort_per_sample(cs)
-        rows.append(row)
     bar.close()
-    if efforts:
-        E = np.array([efforts[r["method"]] for r in rows])
-        with warnings.catch_warnings():   # samples no method solved are all-NaN columns
-            warnings.simplefilter("ignore", RuntimeWarning)
-            best = np.nanmin(E, axis=0)
-        for row, e in zip(rows, E):
-            solved = np.isfinite(e)
-            row["objective_gap"] = (float(np.mean((e[solved] - best[solved]) / np.maximum(best[solved], 1e-300)))
-                                    if solved.any() else math.nan)
+    _objective_gaps(rows, efforts)
     for row in rows:
-        row["notes"] = _notes(get_method(row["method"]), row, mu0)
+        row["notes"] = _notes(get_method(row["method"]), row, a.mu0)
     cols = list(ID_COLUMNS) + [m.name for m in METRICS] + ["notes"]
     df = pd.DataFrame(rows, columns=cols)
     df.attrs["skipped"] = skipped
     df.attrs["units"] = {m.name: m.unit for m in METRICS}
-    return (df, sols) if return_solutions else df
+    return (df, sols) if a.return_solutions else df
+
+
+@dataclass(frozen=True)
+class _CompareArgs:
+    """The arguments of :func:`compare`, checked (typed errors naming the argument)."""
+
+    methods: list[str]
+    solver: str | None
+    method_options: dict[str, Mapping[str, Any]]
+    walkable: bool
+    given: dict[str, float]          # walkable μ already searched, by method
+    rtol: float
+    repeats: int
+    return_solutions: bool
+    progress: bool
+    periodic: bool
+    mu0: float                       # the cycle's μ, for the notes
+
+    @classmethod
+    def check(cls, cycle, methods, solver, method_options, walkable, rtol, repeats,
+              return_solutions, progress) -> "_CompareArgs":
+        from .batch import StanceBatch
+
+        stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
+        if methods is None:
+            methods = method_names()
+        if isinstance(methods, str) or not isinstance(methods, Iterable):
+            raise ProblemError(f"compare: methods must be a list of registry names or None, got "
+                               f"{methods!r:.60}")
+        methods = list(methods)
+        if not methods:
+            raise ProblemError("compare: methods is empty; name at least one method, or pass None "
+                               "for every method that applies")
+        for m in methods:
+            get_method(m)
+        solver = _args.solver_name(solver, "compare")
+        given: dict[str, float] = {}
+        if isinstance(walkable, Mapping):
+            given = {k: (math.nan if isinstance(v, float) and math.isnan(v) else   # soft methods
+                         _args.number(v, f"walkable[{k!r}]", "compare", lo=0.0, finite=False))
+                     for k, v in walkable.items()}
+            walkable = True
+        walkable = _args.boolean(walkable, "walkable", "compare")
+        return_solutions = _args.boolean(return_solutions, "return_solutions", "compare")
+        rtol = _args.number(rtol, "rtol", "compare", lo=0.0, hi=0.5, lo_open=True)
+        repeats = _args.integer(repeats, "repeats", "compare", lo=1)
+        if method_options is not None and (not isinstance(method_options, Mapping) or not all(
+                isinstance(v, Mapping) for v in method_options.values())):
+            raise ProblemError("compare: method_options must be a dict {method: {option: value}}, "
+                               f"got {method_options!r:.60}")
+        method_options = dict(method_options or {})
+        unknown = set(method_options) - set(methods)
+        if unknown:
+            raise ProblemError(f"compare: method_options for methods not compared: {sorted(unknown)}")
+        unknown = set(given) - set(methods)
+        if unknown:
+            raise ProblemError(f"compare: walkable values for methods not compared: {sorted(unknown)}")
+        return cls(methods=methods, solver=solver, method_options=method_options,
+                   walkable=walkable, given=given, rtol=rtol, repeats=repeats,
+                   return_solutions=return_solutions,
+                   progress=_args.boolean(progress, "progress", "compare"),
+                   periodic=isinstance(cycle, GaitCycle),
+                   mu0=_cycle_mu(cycle) if stances else math.nan)
+
+
+def _method_row(cycle, m: str, cs, timed: list, a: _CompareArgs, opts: dict) -> dict[str, Any]:
+    """One method's row of :func:`compare` (its ``objective_gap`` and ``notes`` come later)."""
+    spec = get_method(m)
+    row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction.name,
+                           "equilibrium": spec.equilibrium, "backend": cs.backend,
+                           "fallback": len(cs.extras.get("fallback", ()))}
+    d = _CycleData(cs, a.periodic)
+    for metric in METRICS:
+        if metric.fn is not None:
+            row[metric.name] = metric.fn(d)
+    row["walkable_mu"] = (math.nan if not a.walkable else a.given[m] if m in a.given else
+                          walkable_mu(cycle, m, solver=a.solver, rtol=a.rtol, solution=cs, **opts))
+    row.update(_timing(timed))
+    return row
+
+
+def _objective_gaps(rows: list[dict], efforts: dict[str, np.ndarray]) -> None:
+    """Each row's ``objective_gap``: its mean relative excess effort over the best method's,
+    on the samples it solved."""
+    if not efforts:
+        return
+    E = np.array([efforts[r["method"]] for r in rows])
+    with warnings.catch_warnings():   # samples no method solved are all-NaN columns
+        warnings.simplefilter("ignore", RuntimeWarning)
+        best = np.nanmin(E, axis=0)
+    for row, e in zip(rows, E):
+        solved = np.isfinite(e)
+        row["objective_gap"] = (float(np.mean((e[solved] - best[solved])
+                                              / np.maximum(best[solved], 1e-300)))
+                                if solved.any() else math.nan)

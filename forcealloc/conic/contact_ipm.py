@@ -361,6 +361,60 @@ def _start(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, re
 
 
 @njit(**_JIT)
+def _spend_budget(act, before, it, max_iter, iters):
+    """A lane's budget is ``max_iter`` steps over all calls: stop the lanes that spent it."""
+    for l in range(act.shape[0]):
+        if act[l] and before[l] + it >= max_iter:
+            iters[l], act[l] = it, False
+
+
+@njit(**_JIT)
+def _farkas_if_in_sight(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far, act):
+    """The cleaned Farkas certificate (``far``), computed only once some running lane has
+    bᵀy + hᵀz < 0 or hᵀz < 0: a certificate in sight."""
+    far[0, :] = 0.0
+    for l in range(act.shape[0]):
+        hz = nrm[4, l]
+        for k in range(6):
+            hz -= b[k, l] * y[k, l]
+        if act[l] and (nrm[4, l] < 0.0 or hz < 0.0):
+            _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
+            return
+
+
+@njit(**_JIT)
+def _park(act, live, iters, it, stop_below):
+    """True (and the running lanes marked ``live``) once fewer than ``stop_below`` run."""
+    running = 0
+    for l in range(act.shape[0]):
+        running += act[l]
+    if running >= stop_below:
+        return False
+    for l in range(act.shape[0]):
+        if act[l]:
+            live[l], iters[l] = True, it
+    return True
+
+
+@njit(**_JIT)
+def _negate(src, dst):
+    """dst ← −src, (r, LANES) arrays."""
+    for r in range(src.shape[0]):
+        for l in range(src.shape[1]):
+            dst[r, l] = -src[r, l]
+
+
+@njit(**_JIT)
+def _smallest_gap(nrm, act):
+    """The smallest mean gap (row 3 of ``nrm``) of the running lanes (inf when none)."""
+    small = np.inf
+    for l in range(act.shape[0]):
+        if act[l]:
+            small = min(small, nrm[3, l])
+    return small
+
+
+@njit(**_JIT)
 def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, margin, t_sign, tol,
                  tol_inf, max_iter, reg, x, y, s, z, status, iters, resume, before, stop_below,
                  live):
@@ -408,46 +462,22 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
     act[:] = ok
     it = 0
     while True:
-        for l in range(L):                 # a lane's budget: max_iter steps over all calls
-            if act[l] and before[l] + it >= max_iter:
-                iters[l], act[l] = it, False
+        _spend_budget(act, before, it, max_iter, iters)
         _residuals(P, q, pos, b, V, h, contact, e, n_pair, c_t, t_sign, x, y, s, z, rx, req, rz, gz, tmp,
                    nrm)
-        # (only once some running lane has bᵀy + hᵀz < 0 or hᵀz < 0: a certificate in sight)
-        far[0, :] = 0.0
-        for l in range(L):
-            hz = nrm[4, l]
-            for k in range(6):
-                hz -= b[k, l] * y[k, l]
-            if act[l] and (nrm[4, l] < 0.0 or hz < 0.0):
-                _farkas_clean(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far)
-                break
+        _farkas_if_in_sight(pos, AA, b, y, gz, t_sign, nrm, yc, rho6, tmp, far, act)
         if not _terminate(nrm, far, yc, y, tol, tol_inf, bn, hn, cn, it, act, status, iters):
             break
-        if stop_below > 0:
-            running = 0
-            for l in range(L):
-                running += act[l]
-            if running < stop_below:
-                for l in range(L):
-                    if act[l]:
-                        live[l], iters[l] = True, it
-                break
+        if stop_below > 0 and _park(act, live, iters, it, stop_below):
+            break
         _scaling(s, z, n_lin, n_soc, w, wi, w0, w1, eta, lam, tr)
         ok[:] = True
         _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos, margin, D, Dinv, cc,
                 delta, M6, av, den, cu, ok)
-        for r in range(n):
-            for l in range(L):
-                tr[r, l] = -rz[r, l]
+        _negate(rz, tr)
         _apply(tr, wbz, n_lin, n_soc, w, wi, w0, w1, eta, True)          # W⁻¹ b_z, b_z = −r_z
-        for k in range(6):
-            for l in range(L):
-                ry[k, l] = -req[k, l]
-        # predictor (affine): t = λ ⧵ (−λ∘λ) = −λ
-        for r in range(n):
-            for l in range(L):
-                t[r, l] = -lam[r, l]
+        _negate(req, ry)
+        _negate(lam, t)                    # predictor (affine): t = λ ⧵ (−λ∘λ) = −λ
         _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, 0, dxa, dya, ds_a, dz_a, wsn)
         a2[:] = 1.0
@@ -455,11 +485,7 @@ def _solve_group(P, q, pos, b, V, h, contact, e, n_pair, n_lin, n_soc, c_t, marg
         _corrector_rhs(lam, ds_a, dz_a, a2, nrm[3], nu, n_lin, n_soc, rs, tr, tr2)
         _jdiv(lam, rs, t, n_lin, n_soc)
         # refinement is needed only at the end game, where the weights 1/wᵣ² spread widely
-        small = np.inf
-        for l in range(L):
-            if act[l]:
-                small = min(small, nrm[3, l])
-        refine = REFINE if small < REFINE_GAP else 0
+        refine = REFINE if _smallest_gap(nrm, act) < REFINE_GAP else 0
         _direction(V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, pos, P, Dinv, cc,
                    M6, av, den, margin, rx, ry, t, wbz, refine, dx, dy, ds_t, dz_t, wsn)
         alpha[:] = np.inf

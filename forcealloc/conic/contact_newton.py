@@ -70,6 +70,49 @@ def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos
     through their Cholesky factors; the t-coupling cᵢ; M₆ = Σ Aᵢ Dᵢ⁻¹ Aᵢᵀ; with the margin
     a = A D⁻¹ c, den = β (residual form) and M₆ + a aᵀ/β in place of M₆; its Cholesky factor
     (module docstring).  ok &= every factor exists."""
+    _blocks(P, V, contact, e, n_pair, n_lin, n_soc, wi, w0, w1, eta, D, cc)
+    M6[:] = 0.0
+    av[:] = 0.0
+    den[:] = 0.0                              # β accumulates here
+    for i in range(D.shape[0]):
+        for l in range(LANES):
+            x00, x01, x02, x11, x12, x22, dl = _invert_block(D, Dinv, i, l, reg, ok)
+            delta[i, l] = dl
+            px, py, pz = pos[i, 0, l], pos[i, 1, l], pos[i, 2, l]
+            _add_block_m6(M6, l, px, py, pz, x00, x01, x02, x11, x12, x22)
+            if margin:
+                c0, c1, c2 = cc[i, 0, l], cc[i, 1, l], cc[i, 2, l]
+                u0 = x00 * c0 + x01 * c1 + x02 * c2
+                u1 = x01 * c0 + x11 * c1 + x12 * c2
+                u2 = x02 * c0 + x12 * c1 + x22 * c2
+                _add_wrench(av, l, px, py, pz, u0, u1, u2)
+                cu[i, 0, l], cu[i, 1, l], cu[i, 2, l] = u0, u1, u2
+                # β's share of the regularisation and of Pᵢ (see _beta_rows)
+                pu0 = P[i, 0, 0, l] * u0 + P[i, 0, 1, l] * u1 + P[i, 0, 2, l] * u2
+                pu1 = P[i, 1, 0, l] * u0 + P[i, 1, 1, l] * u1 + P[i, 1, 2, l] * u2
+                pu2 = P[i, 2, 0, l] * u0 + P[i, 2, 1, l] * u1 + P[i, 2, 2, l] * u2
+                den[l] += u0 * pu0 + u1 * pu1 + u2 * pu2 + dl * (u0 * u0 + u1 * u1 + u2 * u2)
+    if margin:
+        _beta_rows(V, contact, e, n_pair, n_lin, wi, cu, den)
+        # t first (the 7 × 7 system in (Δy, Δt) is quasi-definite): S = M₆ + a aᵀ/β is the
+        # operator of Δy with t eliminated, well conditioned where M₆ alone is not
+        for l in range(LANES):
+            ok[l] &= den[l] > 0.0
+            rb = 1.0 / den[l]
+            for p in range(6):
+                for k in range(p + 1):
+                    M6[p, k, l] += av[p, l] * av[k, l] * rb
+    for l in range(LANES):
+        dm = max(1.0, M6[0, 0, l], M6[1, 1, l], M6[2, 2, l], M6[3, 3, l], M6[4, 4, l],
+                 M6[5, 5, l])
+        for k in range(6):
+            M6[k, k, l] += 1e-14 * dm
+    _chol6(M6, ok)
+
+
+@njit(**_JIT)
+def _blocks(P, V, contact, e, n_pair, n_lin, n_soc, wi, w0, w1, eta, D, cc):
+    """Dᵢ = Pᵢ + Σ_r VᵣVᵣᵀ/wᵣ² + Σ_j Vⱼᵀ Wⱼ⁻² Vⱼ (lower triangle) and the t-coupling cᵢ."""
     m = D.shape[0]
     for i in range(m):
         for a in range(3):
@@ -105,125 +148,107 @@ def _factor(P, V, contact, e, n_pair, n_lin, n_soc, w, wi, w0, w1, eta, reg, pos
                     jg = (V[o, a, l] * V[o, b, l] - V[o + 1, a, l] * V[o + 1, b, l]
                           - V[o + 2, a, l] * V[o + 2, b, l])
                     D[i, a, b, l] += ie2 * (2.0 * aa * ab - jg)
-    M6[:] = 0.0
-    av[:] = 0.0
-    den[:] = 0.0                              # β accumulates here
-    for i in range(m):
+
+
+@njit(**_JIT)
+def _invert_block(D, Dinv, i, l, reg, ok):
+    """Dᵢ + δᵢI (δᵢ = reg · max(1, diag)) written back symmetric and inverted as
+    Dᵢ⁻¹ = Lᵢ⁻ᵀLᵢ⁻¹ from its Cholesky factor — backward stable where the adjugate loses every
+    digit (LP end game: cond Dᵢ ≈ 1e10, cofactors cancel); returns the inverse's six entries
+    and δᵢ; ok[l] &= the factor exists."""
+    a00 = D[i, 0, 0, l]
+    a11 = D[i, 1, 1, l]
+    a22 = D[i, 2, 2, l]
+    dl = reg * max(1.0, a00, a11, a22)
+    a00 += dl
+    a11 += dl
+    a22 += dl
+    a10, a20, a21 = D[i, 1, 0, l], D[i, 2, 0, l], D[i, 2, 1, l]
+    D[i, 0, 0, l], D[i, 1, 1, l], D[i, 2, 2, l] = a00, a11, a22
+    D[i, 0, 1, l], D[i, 0, 2, l], D[i, 1, 2, l] = a10, a20, a21
+    d1 = a11 - a10 * a10 / a00
+    ok[l] &= a00 > 0.0 and d1 > 0.0
+    l00 = np.sqrt(a00)
+    r0 = 1.0 / l00
+    l10, l20 = a10 * r0, a20 * r0
+    l11 = np.sqrt(d1)
+    r1 = 1.0 / l11
+    l21 = (a21 - l20 * l10) * r1
+    d2 = a22 - l20 * l20 - l21 * l21
+    ok[l] &= d2 > 0.0
+    r2 = 1.0 / np.sqrt(d2)
+    i10 = -l10 * r0 * r1
+    i21 = -l21 * r1 * r2
+    i20 = (l10 * l21 - l11 * l20) * r0 * r1 * r2
+    x00 = r0 * r0 + i10 * i10 + i20 * i20
+    x01 = i10 * r1 + i20 * i21
+    x02 = i20 * r2
+    x11 = r1 * r1 + i21 * i21
+    x12 = i21 * r2
+    x22 = r2 * r2
+    Dinv[i, 0, 0, l], Dinv[i, 0, 1, l], Dinv[i, 0, 2, l] = x00, x01, x02
+    Dinv[i, 1, 0, l], Dinv[i, 1, 1, l], Dinv[i, 1, 2, l] = x01, x11, x12
+    Dinv[i, 2, 0, l], Dinv[i, 2, 1, l], Dinv[i, 2, 2, l] = x02, x12, x22
+    return x00, x01, x02, x11, x12, x22, dl
+
+
+@njit(**_JIT)
+def _add_block_m6(M6, l, px, py, pz, x00, x01, x02, x11, x12, x22):
+    """M₆ += Aᵢ X Aᵢᵀ (lower triangle) for the block inverse X at pᵢ: with Y = [p]ₓ X (rows),
+    [X, Yᵀ; Y, Y [p]ₓᵀ]."""
+    y00 = -pz * x01 + py * x02
+    y01 = -pz * x11 + py * x12
+    y02 = -pz * x12 + py * x22
+    y10 = pz * x00 - px * x02
+    y11 = pz * x01 - px * x12
+    y12 = pz * x02 - px * x22
+    y20 = -py * x00 + px * x01
+    y21 = -py * x01 + px * x11
+    y22 = -py * x02 + px * x12
+    M6[0, 0, l] += x00
+    M6[1, 0, l] += x01
+    M6[1, 1, l] += x11
+    M6[2, 0, l] += x02
+    M6[2, 1, l] += x12
+    M6[2, 2, l] += x22
+    M6[3, 0, l] += y00
+    M6[3, 1, l] += y01
+    M6[3, 2, l] += y02
+    M6[4, 0, l] += y10
+    M6[4, 1, l] += y11
+    M6[4, 2, l] += y12
+    M6[5, 0, l] += y20
+    M6[5, 1, l] += y21
+    M6[5, 2, l] += y22
+    M6[3, 3, l] += -pz * y01 + py * y02
+    M6[4, 3, l] += -pz * y11 + py * y12
+    M6[4, 4, l] += pz * y10 - px * y12
+    M6[5, 3, l] += -pz * y21 + py * y22
+    M6[5, 4, l] += pz * y20 - px * y22
+    M6[5, 5, l] += -py * y20 + px * y21
+
+
+@njit(**_JIT)
+def _beta_rows(V, contact, e, n_pair, n_lin, wi, cu, den):
+    """The rows' share of β = D_tt − cᵀD⁻¹c in its residual form Σ_r ωᵣ(eᵣ − Vᵣ·uᵢ₍ᵣ₎)² +
+    Σᵢ uᵢᵀ(Pᵢ + δᵢI)uᵢ, uᵢ = Dᵢ⁻¹cᵢ (the same number, as Dᵢuᵢ = cᵢ): a sum of squares, where
+    the difference loses every digit once active rows weigh 1e20 × the inactive ones (LP end
+    game); the blocks' share is added by :func:`_factor`."""
+    for k in range(n_pair):                   # ± pairs (no t): one residual, both weights
+        i = contact[k]
         for l in range(LANES):
-            a00 = D[i, 0, 0, l]
-            a11 = D[i, 1, 1, l]
-            a22 = D[i, 2, 2, l]
-            dl = reg * max(1.0, a00, a11, a22)
-            delta[i, l] = dl
-            a00 += dl
-            a11 += dl
-            a22 += dl
-            a10, a20, a21 = D[i, 1, 0, l], D[i, 2, 0, l], D[i, 2, 1, l]
-            D[i, 0, 0, l], D[i, 1, 1, l], D[i, 2, 2, l] = a00, a11, a22
-            D[i, 0, 1, l], D[i, 0, 2, l], D[i, 1, 2, l] = a10, a20, a21
-            # Dᵢ⁻¹ = Lᵢ⁻ᵀLᵢ⁻¹ from the Cholesky factor: backward stable where the adjugate
-            # loses every digit (LP end game: cond Dᵢ ≈ 1e10, cofactors cancel)
-            d1 = a11 - a10 * a10 / a00
-            ok[l] &= a00 > 0.0 and d1 > 0.0
-            l00 = np.sqrt(a00)
-            r0 = 1.0 / l00
-            l10, l20 = a10 * r0, a20 * r0
-            l11 = np.sqrt(d1)
-            r1 = 1.0 / l11
-            l21 = (a21 - l20 * l10) * r1
-            d2 = a22 - l20 * l20 - l21 * l21
-            ok[l] &= d2 > 0.0
-            r2 = 1.0 / np.sqrt(d2)
-            i10 = -l10 * r0 * r1
-            i21 = -l21 * r1 * r2
-            i20 = (l10 * l21 - l11 * l20) * r0 * r1 * r2
-            x00 = r0 * r0 + i10 * i10 + i20 * i20
-            x01 = i10 * r1 + i20 * i21
-            x02 = i20 * r2
-            x11 = r1 * r1 + i21 * i21
-            x12 = i21 * r2
-            x22 = r2 * r2
-            Dinv[i, 0, 0, l], Dinv[i, 0, 1, l], Dinv[i, 0, 2, l] = x00, x01, x02
-            Dinv[i, 1, 0, l], Dinv[i, 1, 1, l], Dinv[i, 1, 2, l] = x01, x11, x12
-            Dinv[i, 2, 0, l], Dinv[i, 2, 1, l], Dinv[i, 2, 2, l] = x02, x12, x22
-            px, py, pz = pos[i, 0, l], pos[i, 1, l], pos[i, 2, l]
-            # Y = [p]ₓ X (rows), M₆ += [X, Yᵀ; Y, Y [p]ₓᵀ]
-            y00 = -pz * x01 + py * x02
-            y01 = -pz * x11 + py * x12
-            y02 = -pz * x12 + py * x22
-            y10 = pz * x00 - px * x02
-            y11 = pz * x01 - px * x12
-            y12 = pz * x02 - px * x22
-            y20 = -py * x00 + px * x01
-            y21 = -py * x01 + px * x11
-            y22 = -py * x02 + px * x12
-            M6[0, 0, l] += x00
-            M6[1, 0, l] += x01
-            M6[1, 1, l] += x11
-            M6[2, 0, l] += x02
-            M6[2, 1, l] += x12
-            M6[2, 2, l] += x22
-            M6[3, 0, l] += y00
-            M6[3, 1, l] += y01
-            M6[3, 2, l] += y02
-            M6[4, 0, l] += y10
-            M6[4, 1, l] += y11
-            M6[4, 2, l] += y12
-            M6[5, 0, l] += y20
-            M6[5, 1, l] += y21
-            M6[5, 2, l] += y22
-            M6[3, 3, l] += -pz * y01 + py * y02
-            M6[4, 3, l] += -pz * y11 + py * y12
-            M6[4, 4, l] += pz * y10 - px * y12
-            M6[5, 3, l] += -pz * y21 + py * y22
-            M6[5, 4, l] += pz * y20 - px * y22
-            M6[5, 5, l] += -py * y20 + px * y21
-            if margin:
-                c0, c1, c2 = cc[i, 0, l], cc[i, 1, l], cc[i, 2, l]
-                u0 = x00 * c0 + x01 * c1 + x02 * c2
-                u1 = x01 * c0 + x11 * c1 + x12 * c2
-                u2 = x02 * c0 + x12 * c1 + x22 * c2
-                _add_wrench(av, l, px, py, pz, u0, u1, u2)
-                cu[i, 0, l], cu[i, 1, l], cu[i, 2, l] = u0, u1, u2
-                # β's share of the regularisation and of Pᵢ (see below)
-                pu0 = P[i, 0, 0, l] * u0 + P[i, 0, 1, l] * u1 + P[i, 0, 2, l] * u2
-                pu1 = P[i, 1, 0, l] * u0 + P[i, 1, 1, l] * u1 + P[i, 1, 2, l] * u2
-                pu2 = P[i, 2, 0, l] * u0 + P[i, 2, 1, l] * u1 + P[i, 2, 2, l] * u2
-                den[l] += u0 * pu0 + u1 * pu1 + u2 * pu2 + dl * (u0 * u0 + u1 * u1 + u2 * u2)
-    if margin:
-        # β = D_tt − cᵀD⁻¹c in its residual form Σ_r ωᵣ(eᵣ − Vᵣ·uᵢ₍ᵣ₎)² + Σᵢ uᵢᵀ(Pᵢ + δᵢI)uᵢ,
-        # uᵢ = Dᵢ⁻¹cᵢ (the same number, as Dᵢuᵢ = cᵢ): a sum of squares, where the difference
-        # loses every digit once active rows weigh 1e20 × the inactive ones (LP end game)
-        for k in range(n_pair):               # ± pairs (no t): one residual, both weights
-            i = contact[k]
+            res = V[k, 0, l] * cu[i, 0, l] + V[k, 1, l] * cu[i, 1, l] + V[k, 2, l] * cu[i, 2, l]
+            den[l] += res * res * (wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l])
+    for r in range(2 * n_pair, n_lin):
+        i, er = contact[r], e[r]
+        if i >= 0:
             for l in range(LANES):
-                res = V[k, 0, l] * cu[i, 0, l] + V[k, 1, l] * cu[i, 1, l] + V[k, 2, l] * cu[i, 2, l]
-                den[l] += res * res * (wi[k, l] * wi[k, l] + wi[n_pair + k, l] * wi[n_pair + k, l])
-        for r in range(2 * n_pair, n_lin):
-            i, er = contact[r], e[r]
-            if i >= 0:
-                for l in range(LANES):
-                    res = er - (V[r, 0, l] * cu[i, 0, l] + V[r, 1, l] * cu[i, 1, l]
-                                + V[r, 2, l] * cu[i, 2, l])
-                    den[l] += res * res * (wi[r, l] * wi[r, l])
-            else:
-                for l in range(LANES):
-                    den[l] += er * er * (wi[r, l] * wi[r, l])
-    if margin:
-        # t first (the 7 × 7 system in (Δy, Δt) is quasi-definite): S = M₆ + a aᵀ/β is the
-        # operator of Δy with t eliminated, well conditioned where M₆ alone is not
-        for l in range(LANES):
-            ok[l] &= den[l] > 0.0
-            rb = 1.0 / den[l]
-            for p in range(6):
-                for k in range(p + 1):
-                    M6[p, k, l] += av[p, l] * av[k, l] * rb
-    for l in range(LANES):
-        dm = max(1.0, M6[0, 0, l], M6[1, 1, l], M6[2, 2, l], M6[3, 3, l], M6[4, 4, l],
-                 M6[5, 5, l])
-        for k in range(6):
-            M6[k, k, l] += 1e-14 * dm
-    _chol6(M6, ok)
+                res = er - (V[r, 0, l] * cu[i, 0, l] + V[r, 1, l] * cu[i, 1, l]
+                            + V[r, 2, l] * cu[i, 2, l])
+                den[l] += res * res * (wi[r, l] * wi[r, l])
+        else:
+            for l in range(LANES):
+                den[l] += er * er * (wi[r, l] * wi[r, l])
 
 
 @njit(**_JIT)

@@ -289,18 +289,32 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     if compiled and kern is None:  # pragma: no cover
         raise ImportError("compiled=True needs numba")
     if kern is not None:
-        U, S, Z = np.zeros((B, k)), np.zeros((B, m)), np.zeros((B, m))
-        status, iters = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
-        c64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-        kern.solve_all(c64(prob.P), c64(prob.c), c64(prob.G), c64(prob.h), n_lin, n_soc, tol, tol_inf,
-                       max_iter, reg, U, S, Z, status, iters)
-        res = IPMResult(u=U, s=S, z=Z, status=status, iterations=iters,
-                        polished=np.zeros(B, dtype=bool))
-        if polish and np.any(status == OPTIMAL):
-            _polish(prob, res)
-        return res
-    nu = n_lin + n_soc                                   # degree of K
-    # --- starting point (CVXOPT): min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted
+        res = _solve_compiled(kern, prob, tol, tol_inf, max_iter, reg)
+    else:
+        res = _solve_lockstep(prob, tol, tol_inf, max_iter, reg)
+    if polish and np.any(res.status == OPTIMAL):
+        _polish(prob, res)
+    return res
+
+
+def _solve_compiled(kern, prob: BatchConeQP, tol, tol_inf, max_iter, reg) -> IPMResult:
+    """The numba kernel of :mod:`.ipm_kernel`, one problem at a time."""
+    B, m, k = prob.G.shape
+    U, S, Z = np.zeros((B, k)), np.zeros((B, m)), np.zeros((B, m))
+    status, iters = np.full(B, UNKNOWN, dtype=np.int64), np.zeros(B, dtype=np.int64)
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    kern.solve_all(c64(prob.P), c64(prob.c), c64(prob.G), c64(prob.h), prob.n_lin, prob.n_soc,
+                   tol, tol_inf, max_iter, reg, U, S, Z, status, iters)
+    return IPMResult(u=U, s=S, z=Z, status=status, iterations=iters,
+                     polished=np.zeros(B, dtype=bool))
+
+
+def _start(prob: BatchConeQP):
+    """CVXOPT's starting point: min ½uᵀPu + cᵀu + ½‖Gu − h‖², s = h − Gu, z = −s, shifted into
+    the cone; and per Q³ block g₀g₀ᵀ − g₁g₁ᵀ − g₂g₂ᵀ = Gᵀ J G of its three rows (constant),
+    for M = P + Gᵀ W⁻² G without forming W⁻¹G (module docstring)."""
+    n_lin, n_soc = prob.n_lin, prob.n_soc
+    B, m, k = prob.G.shape
     Gt_all = np.swapaxes(prob.G, 1, 2)
     try:
         u_all = np.linalg.solve(prob.P + Gt_all @ prob.G,
@@ -310,11 +324,17 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
     s0 = prob.h - (prob.G @ u_all[..., None])[..., 0]
     s_all = _shift_into_cone(s0, n_lin, n_soc)
     z_all = _shift_into_cone(-s0, n_lin, n_soc)
-    # per Q³ block: g₀g₀ᵀ − g₁g₁ᵀ − g₂g₂ᵀ = Gᵀ J G of its three rows (constant), and the
-    # linear rows, for M = P + Gᵀ W⁻² G without forming W⁻¹G (module docstring)
     Gc_all = prob.G[:, n_lin:, :].reshape(B, n_soc, 3, k)
     JG_all = (np.einsum("bqi,bqj->bqij", Gc_all[:, :, 0], Gc_all[:, :, 0])
               - np.einsum("bqri,bqrj->bqij", Gc_all[:, :, 1:], Gc_all[:, :, 1:])) if n_soc else None
+    return u_all, s_all, z_all, JG_all
+
+
+def _solve_lockstep(prob: BatchConeQP, tol, tol_inf, max_iter, reg) -> IPMResult:
+    """The numpy loop: every problem still iterating takes its step together."""
+    n_lin, n_soc = prob.n_lin, prob.n_soc
+    B, m, k = prob.G.shape
+    u_all, s_all, z_all, JG_all = _start(prob)
     status = np.full(B, UNKNOWN)
     iters = np.zeros(B, dtype=int)
     idx = np.flatnonzero(np.all(np.isfinite(u_all), axis=1) & _interior(s_all, n_lin, n_soc)
@@ -349,68 +369,73 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
         if idx.size == 0:
             break
         iters[idx] = it + 1
-        gap_mean = gap / nu
-        e = _identity(idx.size, n_lin, n_soc)
-        with np.errstate(all="ignore"):
-            W = _Scaling(s, z, n_lin, n_soc)
-            lam = W.lam
-            M = P + W.gram(G, JG)                      # P + Gᵀ W⁻² G
-            Wi_bz = W.apply(-rz, inverse=True)       # W⁻¹ b_z with b_z = −r_z
-            ok = np.all(np.isfinite(M), axis=(1, 2))
-            M[~ok] = np.eye(k)
-            # static regularisation (as Clarabel's): M is nearly singular near a degenerate
-            # optimum (LPs with a face of optima); the refinement step corrects the direction
-            diag = np.einsum("bii->bi", M)
-            diag += (reg * np.maximum(1.0, diag.max(axis=1)))[:, None]
-            try:
-                Minv = np.linalg.inv(M)
-            except np.linalg.LinAlgError:           # an exactly singular M: drop those problems
-                ok &= np.array([np.linalg.matrix_rank(Mi) == k for Mi in M])
-                M[~ok] = np.eye(k)
-                Minv = np.linalg.inv(M)
-
-            def GsT(v):                                # (W⁻¹G)ᵀ v = Gᵀ (W⁻¹ v)
-                return (Gt @ W.apply(v, inverse=True)[..., None])[..., 0]
-
-            def Gs_(v):                                # (W⁻¹G) v = W⁻¹ (G v)
-                return W.apply((G @ v[..., None])[..., 0], inverse=True)
-
-            def kkt(bx, wbz, t):
-                du = (Minv @ (bx - GsT(t - wbz))[..., None])[..., 0]
-                dz_ = Gs_(du) + t - wbz
-                return du, t - dz_, dz_
-
-            def direction(t, refine=True):
-                """Newton direction for complementarity right-hand side λ∘t, with one step of
-                iterative refinement (M is ill-conditioned near the optimum)."""
-                du, ds_, dz_ = kkt(-rx, Wi_bz, t)
-                if not refine:
-                    return du, ds_, dz_
-                # only the first block has a residual: the other two hold by construction
-                r1 = -rx - (P @ du[..., None])[..., 0] - GsT(dz_)
-                cu = (Minv @ r1[..., None])[..., 0]
-                cz = Gs_(cu)
-                return du + cu, ds_ - cz, dz_ + cz
-
-            du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ
-            a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, n_lin, n_soc))
-            centering = np.clip(1.0 - a_aff, 0.0, 1.0) ** 3
-            rs = -_jprod(lam, lam, n_lin, n_soc) - _jprod(ds_a, dz_a, n_lin, n_soc) + (centering * gap_mean)[:, None] * e
-            du, ds_t, dz_t = direction(_jdiv(lam, rs, n_lin, n_soc))
-            amax = _max_step2(lam, ds_t, dz_t, n_lin, n_soc)
-            alpha = np.where(np.isfinite(amax), np.minimum(1.0, 0.99 * amax), 1.0)
-            u_new = u + alpha[:, None] * du
-            s_new = s + alpha[:, None] * W.apply(ds_t)
-            z_new = z + alpha[:, None] * W.apply(dz_t, inverse=True)
+        u_new, s_new, z_new, ok = _step(P, G, Gt, JG, u, s, z, rx, rz, gap / (n_lin + n_soc),
+                                        reg, n_lin, n_soc)
         ok &= np.all(np.isfinite(u_new), axis=1) & _interior(s_new, n_lin, n_soc) & _interior(z_new, n_lin, n_soc)
         keep = idx[ok]
         u_all[keep], s_all[keep], z_all[keep] = u_new[ok], s_new[ok], z_new[ok]
         idx = keep                                   # numerical breakdown: stays UNKNOWN
-    res = IPMResult(u=u_all, s=s_all, z=z_all, status=status, iterations=iters,
-                    polished=np.zeros(B, dtype=bool))
-    if polish and np.any(status == OPTIMAL):
-        _polish(prob, res)
-    return res
+    return IPMResult(u=u_all, s=s_all, z=z_all, status=status, iterations=iters,
+                     polished=np.zeros(B, dtype=bool))
+
+
+def _step(P, G, Gt, JG, u, s, z, rx, rz, gap_mean, reg, n_lin, n_soc):
+    """One Mehrotra predictor–corrector step of the problems still iterating (module
+    docstring): the new (u, s, z) and whether their Newton matrix was usable."""
+    k = u.shape[1]
+    e = _identity(u.shape[0], n_lin, n_soc)
+    with np.errstate(all="ignore"):
+        W = _Scaling(s, z, n_lin, n_soc)
+        lam = W.lam
+        M = P + W.gram(G, JG)                      # P + Gᵀ W⁻² G
+        Wi_bz = W.apply(-rz, inverse=True)       # W⁻¹ b_z with b_z = −r_z
+        ok = np.all(np.isfinite(M), axis=(1, 2))
+        M[~ok] = np.eye(k)
+        # static regularisation (as Clarabel's): M is nearly singular near a degenerate
+        # optimum (LPs with a face of optima); the refinement step corrects the direction
+        diag = np.einsum("bii->bi", M)
+        diag += (reg * np.maximum(1.0, diag.max(axis=1)))[:, None]
+        try:
+            Minv = np.linalg.inv(M)
+        except np.linalg.LinAlgError:           # an exactly singular M: drop those problems
+            ok &= np.array([np.linalg.matrix_rank(Mi) == k for Mi in M])
+            M[~ok] = np.eye(k)
+            Minv = np.linalg.inv(M)
+
+        def GsT(v):                                # (W⁻¹G)ᵀ v = Gᵀ (W⁻¹ v)
+            return (Gt @ W.apply(v, inverse=True)[..., None])[..., 0]
+
+        def Gs_(v):                                # (W⁻¹G) v = W⁻¹ (G v)
+            return W.apply((G @ v[..., None])[..., 0], inverse=True)
+
+        def kkt(bx, wbz, t):
+            du = (Minv @ (bx - GsT(t - wbz))[..., None])[..., 0]
+            dz_ = Gs_(du) + t - wbz
+            return du, t - dz_, dz_
+
+        def direction(t, refine=True):
+            """Newton direction for complementarity right-hand side λ∘t, with one step of
+            iterative refinement (M is ill-conditioned near the optimum)."""
+            du, ds_, dz_ = kkt(-rx, Wi_bz, t)
+            if not refine:
+                return du, ds_, dz_
+            # only the first block has a residual: the other two hold by construction
+            r1 = -rx - (P @ du[..., None])[..., 0] - GsT(dz_)
+            cu = (Minv @ r1[..., None])[..., 0]
+            cz = Gs_(cu)
+            return du + cu, ds_ - cz, dz_ + cz
+
+        du_a, ds_a, dz_a = direction(-lam, refine=False)              # t = λ ⧵ (−λ∘λ) = −λ
+        a_aff = np.minimum(1.0, _max_step2(lam, ds_a, dz_a, n_lin, n_soc))
+        centering = np.clip(1.0 - a_aff, 0.0, 1.0) ** 3
+        rs = -_jprod(lam, lam, n_lin, n_soc) - _jprod(ds_a, dz_a, n_lin, n_soc) + (centering * gap_mean)[:, None] * e
+        du, ds_t, dz_t = direction(_jdiv(lam, rs, n_lin, n_soc))
+        amax = _max_step2(lam, ds_t, dz_t, n_lin, n_soc)
+        alpha = np.where(np.isfinite(amax), np.minimum(1.0, 0.99 * amax), 1.0)
+        u_new = u + alpha[:, None] * du
+        s_new = s + alpha[:, None] * W.apply(ds_t)
+        z_new = z + alpha[:, None] * W.apply(dz_t, inverse=True)
+    return u_new, s_new, z_new, ok
 
 
 def _cone_violation(x, n_lin, n_soc):
