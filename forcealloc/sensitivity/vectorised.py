@@ -78,100 +78,14 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     sigma = A.scale
     Fo = np.nan_to_num(np.asarray(forces, dtype=float))                  # (T, L, 3)
     free = support & ~A.fixed
-    R = np.nan_to_num(A.frames)
-    t1, t2, nn = R[..., 0], R[..., 1], R[..., 2]                           # (T, L, 3)
-    mu = np.nan_to_num(A.mu)
-    fn = np.einsum("tla,tla->tl", nn, Fo)
-    f1, f2 = np.einsum("tla,tla->tl", t1, Fo), np.einsum("tla,tla->tl", t2, Fo)
-    # candidate rows per slot: friction block (nf per leg), then bounds and torque (nb per leg)
     model = friction_model(friction)
-    fric = "friction" in enforces and model.conic
-    curved = fric and model.cone_blocks > 0
-    kmax = 0
-    if "torque" in enforces and A.tq_sample.size:
-        cnt = np.zeros((T, L), dtype=int)
-        np.add.at(cnt, (A.tq_sample, A.tq_leg), 1)
-        kmax = int(cnt.max())
-    nb = 2 + 2 * kmax
-    if fric:
-        grad_f, rv_f, dmu_f, mix_f, hess = model.gradients(t1, t2, nn, f1, f2, fn, mu)
-    else:
-        grad_f, rv_f = np.zeros((T, L, 0, 3)), np.full((T, L, 0), -np.inf)
-        dmu_f, mix_f, hess = np.zeros((T, L, 0)), np.zeros((T, L, 0, 3)), np.zeros((T, L, 0, 3, 3))
-    nf = grad_f.shape[2]
-    grad_b = np.zeros((T, L, nb, 3))
-    rv_b = np.full((T, L, nb), -np.inf)
-    lo, hi = A.fz_min, A.fz_max
-    if "normal_min" in enforces:
-        ok = np.isfinite(lo)
-        grad_b[:, :, 0] = -nn
-        rv_b[:, :, 0] = np.where(ok, np.where(ok, lo, 0.0) - fn, -np.inf)
-    if "normal_max" in enforces:
-        ok = np.isfinite(hi)
-        grad_b[:, :, 1] = nn
-        rv_b[:, :, 1] = np.where(ok, fn - np.where(ok, hi, 0.0), -np.inf)
-    if kmax:
-        # the rows of one (sample, leg) are contiguous and in the contact's order: j counts them
-        k, l = A.tq_sample, A.tq_leg
-        key = k * L + l
-        first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
-        j = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
-        g = A.tq_T
-        tau = np.einsum("ra,ra->r", g, Fo[k, l])
-        grad_b[k, l, 2 + 2 * j], grad_b[k, l, 3 + 2 * j] = g, -g
-        rv_b[k, l, 2 + 2 * j], rv_b[k, l, 3 + 2 * j] = tau - A.tq_tau, -tau - A.tq_tau
-    rv_f = np.where(free[..., None], rv_f, -np.inf)
-    rv_b = np.where(free[..., None], rv_b, -np.inf)
-    tol = act_tol * sigma[:, None, None]
-    act_f, act_b = rv_f >= -tol, rv_b >= -tol
-    # borderline slacks (near the activity threshold on either side): per sample
-    near = (np.any((rv_f >= -MARGIN * tol) & (rv_f <= -tol / MARGIN), axis=(1, 2))
-            | np.any((rv_b >= -MARGIN * tol) & (rv_b <= -tol / MARGIN), axis=(1, 2)))
-    # apex feet: no force, a friction row active — held at f = 0 (three rows)
-    fnorm = np.linalg.norm(Fo, axis=2)
-    apex = free & (fnorm <= act_tol * sigma[:, None]) & act_f.any(axis=2) if fric else \
-        np.zeros((T, L), bool)
-    near |= np.any(free & (fnorm > act_tol * sigma[:, None]) & (fnorm <= MARGIN * act_tol * sigma[:, None])
-                   & act_f.any(axis=2), axis=1)
-    act_f &= ~apex[..., None]
-    act_b &= ~apex[..., None]
-    # the candidate rows: 6 equalities, 3 per slot (apex), nf·L friction rows, nb·L others
-    m3 = 3 * L
-    n_th = 6 + 6 * L
-    o_pos, o_mu, o_lo, o_hi = 6, 6 + 3 * L, 6 + 4 * L, 6 + 5 * L
-    Rf, Rb = L * nf, L * nb
-    Rall = 6 + 3 * L + Rf + Rb
-    Jall = np.zeros((T, Rall, m3))
-    Gall = np.zeros((T, Rall, n_th))
-    P = A.positions
-    sk = _skew(P)
-    fr = free[..., None, None]
-    for l in range(L):
-        Jall[:, 0:3, 3 * l:3 * l + 3] = np.where(fr[:, l], np.eye(3), 0.0)
-        Jall[:, 3:6, 3 * l:3 * l + 3] = np.where(fr[:, l], sk[:, l], 0.0)
-        for a in range(3):
-            Jall[:, 6 + 3 * l + a, 3 * l + a] = 1.0
-    Gall[:, :6, :6] = np.eye(6)
-    skF = _skew(-Fo)                                    # −[F]× of every contact's force
-    for l in range(L):
-        Gall[:, 3:6, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(support[:, l, None, None], skF[:, l], 0.0)
-    base_f = 6 + 3 * L
-    slot_f = np.repeat(np.arange(L), nf)
-    slot_b = np.repeat(np.arange(L), nb)
-    for r in range(Rf):
-        l, j = slot_f[r], r % nf if nf else 0
-        Jall[:, base_f + r, 3 * l:3 * l + 3] = grad_f[:, l, j]
-        Gall[:, base_f + r, o_mu + l] = dmu_f[:, l, j]
-    base_b = base_f + Rf
-    for r in range(Rb):
-        l, j = slot_b[r], r % nb
-        Jall[:, base_b + r, 3 * l:3 * l + 3] = grad_b[:, l, j]
-        if j == 0:
-            Gall[:, base_b + r, o_lo + l] = 1.0
-        elif j == 1:
-            Gall[:, base_b + r, o_hi + l] = -1.0
+    rows = _Rows(A, Fo, free, model, enforces)
+    act_f, act_b, apex, near = _activity(rows, Fo, free, act_tol, sigma)
+    th = _Theta(L)
+    Jall, Gall = _stack(A, support, free, Fo, rows, th)
     use = np.concatenate([np.ones((T, 6), bool), np.repeat(apex, 3, axis=1),
-                          act_f.reshape(T, Rf), act_b.reshape(T, Rb)], axis=1)
+                          act_f.reshape(T, th.L * rows.nf), act_b.reshape(T, th.L * rows.nb)],
+                         axis=1)
     r_b = use.sum(axis=1)
     rmax = int(r_b.max())
     order = np.argsort(~use, axis=1, kind="stable")[:, :rmax]           # used rows first, in order
@@ -180,12 +94,176 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     J[pad] = 0.0
     Gt = np.take_along_axis(Gall, order[:, :, None], axis=1)
     Gt[pad] = 0.0
-    grad = np.where(np.repeat(free, 3, axis=1), Fo.reshape(T, m3), 0.0)   # Q = I, p = 0
-    ev = A.wrench + np.concatenate([Fo.sum(axis=1), np.cross(P, Fo).sum(axis=1)], axis=1)
-    bad = np.abs(ev).max(axis=1) > 1e-6 * sigma / MARGIN
-    m_free = free.sum(axis=1)
-    bad |= r_b > 3 * m_free                                # more active rows than unknowns
-    # multipliers: (J Jᵀ) ν = −J ∇f, padded rows an identity
+    grad = np.where(np.repeat(free, 3, axis=1), Fo.reshape(T, th.m3), 0.0)   # Q = I, p = 0
+    ev = A.wrench + np.concatenate([Fo.sum(axis=1), np.cross(A.positions, Fo).sum(axis=1)], axis=1)
+    bad = near | (np.abs(ev).max(axis=1) > 1e-6 * sigma / MARGIN)   # borderline: per sample
+    bad |= r_b > 3 * free.sum(axis=1)                      # more active rows than unknowns
+    nu, scale = _multipliers(J, grad, pad, r_b, bad)
+    # apex rooms: −ν of the foot's three rows strictly inside the dual cone (with margin)
+    pos_in = np.cumsum(use, axis=1) - 1                    # position of each used row in J
+    for l in range(L):
+        hit = apex[:, l]
+        if not hit.any():
+            continue
+        k = np.flatnonzero(hit)
+        at = pos_in[k, 6 + 3 * l][:, None] + np.arange(3)[None, :]
+        y = np.einsum("tab,ta->tb", rows.R[k, l], -np.take_along_axis(nu[k], at, axis=1))
+        room = model.dual_room(y[:, 0], y[:, 1], y[:, 2], rows.mu[k, l])
+        bad[k] |= ~(room > MARGIN * strict_tol * scale[k])
+    # strict complementarity of the active inequality rows
+    is_ineq = np.take_along_axis(np.concatenate([np.zeros((T, th.base_f), bool),
+                                                 np.ones((T, th.L * (rows.nf + rows.nb)), bool)],
+                                                axis=1), order, axis=1) & ~pad
+    bad |= np.any(is_ineq & ~(nu > MARGIN * strict_tol * scale[:, None]), axis=1)
+    good = ~bad
+    dG, Lt, good = _kkt(rows, th, free, J, Gt, nu, pad, order, good)
+    o_pos, o_mu, o_lo, o_hi = th.o_pos, th.o_mu, th.o_lo, th.o_hi
+    D = {"load": dG[..., :6], "positions": dG[..., o_pos:o_mu].reshape(T, L, 3, L, 3),
+         "mu": dG[..., o_mu:o_lo], "fz_min": dG[..., o_lo:o_hi], "fz_max": dG[..., o_hi:]}
+    V = {"load": Lt[:, :6], "positions": Lt[:, o_pos:o_mu].reshape(T, L, 3), "mu": Lt[:, o_mu:o_lo],
+         "fz_min": Lt[:, o_lo:o_hi], "fz_max": Lt[:, o_hi:]}
+    # an unloaded foot at fz_min = 0: its ∂/∂fz_min column is one-sided (NaN), as fa.sensitivity
+    lo = A.fz_min
+    kinked = apex & np.isfinite(lo) & (np.abs(np.where(np.isfinite(lo), lo, 0.0)) <= act_tol * sigma[:, None])
+    if kinked.any():
+        k, l = np.nonzero(kinked)
+        D["fz_min"][k, :, :, l] = np.nan
+        V["fz_min"][k, l] = np.nan
+    for name in D:                     # legs not in contact carry nothing; no θ of theirs moves
+        D[name][~support] = 0.0
+    return D, V, good
+
+
+class _Theta:
+    """Where things sit for L legs: θ = (load 6, positions 3L, μ L, fz_min L, fz_max L) and the
+    candidate rows (6 equalities, 3 per apex slot, then nf·L friction and nb·L other rows)."""
+
+    def __init__(self, L: int):
+        self.L = L
+        self.m3 = 3 * L
+        self.n_th = 6 + 6 * L
+        self.o_pos, self.o_mu, self.o_lo, self.o_hi = 6, 6 + 3 * L, 6 + 4 * L, 6 + 5 * L
+        self.base_f = 6 + 3 * L
+
+
+class _Rows:
+    """The candidate inequality rows of every (sample, leg) at the solved forces ``Fo``: the
+    friction model's block (``nf`` rows per leg: gradient, value, ∂/∂μ, ∂grad/∂μ, Hessian),
+    then the bounds and torque rows (``nb`` per leg: gradient, value); a row not enforced, not
+    finite or of a leg not free has value −inf."""
+
+    def __init__(self, A, Fo, free, model, enforces):
+        T, L = free.shape
+        R = np.nan_to_num(A.frames)
+        t1, t2, nn = R[..., 0], R[..., 1], R[..., 2]                       # (T, L, 3)
+        self.R, self.mu = R, np.nan_to_num(A.mu)
+        fn = np.einsum("tla,tla->tl", nn, Fo)
+        f1, f2 = np.einsum("tla,tla->tl", t1, Fo), np.einsum("tla,tla->tl", t2, Fo)
+        self.fric = "friction" in enforces and model.conic
+        self.curved = self.fric and model.cone_blocks > 0
+        kmax = 0
+        if "torque" in enforces and A.tq_sample.size:
+            cnt = np.zeros((T, L), dtype=int)
+            np.add.at(cnt, (A.tq_sample, A.tq_leg), 1)
+            kmax = int(cnt.max())
+        self.nb = nb = 2 + 2 * kmax
+        if self.fric:
+            grad_f, rv_f, dmu_f, mix_f, hess = model.gradients(t1, t2, nn, f1, f2, fn, self.mu)
+        else:
+            grad_f, rv_f = np.zeros((T, L, 0, 3)), np.full((T, L, 0), -np.inf)
+            dmu_f, mix_f, hess = (np.zeros((T, L, 0)), np.zeros((T, L, 0, 3)),
+                                  np.zeros((T, L, 0, 3, 3)))
+        self.nf = grad_f.shape[2]
+        grad_b = np.zeros((T, L, nb, 3))
+        rv_b = np.full((T, L, nb), -np.inf)
+        lo, hi = A.fz_min, A.fz_max
+        if "normal_min" in enforces:
+            ok = np.isfinite(lo)
+            grad_b[:, :, 0] = -nn
+            rv_b[:, :, 0] = np.where(ok, np.where(ok, lo, 0.0) - fn, -np.inf)
+        if "normal_max" in enforces:
+            ok = np.isfinite(hi)
+            grad_b[:, :, 1] = nn
+            rv_b[:, :, 1] = np.where(ok, fn - np.where(ok, hi, 0.0), -np.inf)
+        if kmax:
+            # the rows of one (sample, leg) are contiguous and in the contact's order: j counts them
+            k, l = A.tq_sample, A.tq_leg
+            key = k * L + l
+            first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
+            j = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
+            g = A.tq_T
+            tau = np.einsum("ra,ra->r", g, Fo[k, l])
+            grad_b[k, l, 2 + 2 * j], grad_b[k, l, 3 + 2 * j] = g, -g
+            rv_b[k, l, 2 + 2 * j], rv_b[k, l, 3 + 2 * j] = tau - A.tq_tau, -tau - A.tq_tau
+        self.grad_f, self.dmu_f, self.mix_f, self.hess = grad_f, dmu_f, mix_f, hess
+        self.grad_b = grad_b
+        self.rv_f = np.where(free[..., None], rv_f, -np.inf)
+        self.rv_b = np.where(free[..., None], rv_b, -np.inf)
+
+
+def _activity(rows: _Rows, Fo, free, act_tol, sigma):
+    """(act_f, act_b, apex, near): the active rows, the apex feet (no force, a friction row
+    active — held at f = 0 by three rows) and the samples with a borderline slack or force
+    (within :data:`MARGIN` of the activity threshold on either side)."""
+    T, L = free.shape
+    rv_f, rv_b = rows.rv_f, rows.rv_b
+    tol = act_tol * sigma[:, None, None]
+    act_f, act_b = rv_f >= -tol, rv_b >= -tol
+    near = (np.any((rv_f >= -MARGIN * tol) & (rv_f <= -tol / MARGIN), axis=(1, 2))
+            | np.any((rv_b >= -MARGIN * tol) & (rv_b <= -tol / MARGIN), axis=(1, 2)))
+    fnorm = np.linalg.norm(Fo, axis=2)
+    apex = free & (fnorm <= act_tol * sigma[:, None]) & act_f.any(axis=2) if rows.fric else \
+        np.zeros((T, L), bool)
+    near |= np.any(free & (fnorm > act_tol * sigma[:, None]) & (fnorm <= MARGIN * act_tol * sigma[:, None])
+                   & act_f.any(axis=2), axis=1)
+    act_f &= ~apex[..., None]
+    act_b &= ~apex[..., None]
+    return act_f, act_b, apex, near
+
+
+def _stack(A, support, free, Fo, rows: _Rows, th: _Theta):
+    """Every candidate row's Jacobian in the forces (T, R, 3L) and in θ (T, R, 6 + 6L)."""
+    T, L = free.shape
+    nf, nb = rows.nf, rows.nb
+    Rf, Rb = L * nf, L * nb
+    Rall = th.base_f + Rf + Rb
+    Jall = np.zeros((T, Rall, th.m3))
+    Gall = np.zeros((T, Rall, th.n_th))
+    sk = _skew(A.positions)
+    fr = free[..., None, None]
+    for l in range(L):
+        Jall[:, 0:3, 3 * l:3 * l + 3] = np.where(fr[:, l], np.eye(3), 0.0)
+        Jall[:, 3:6, 3 * l:3 * l + 3] = np.where(fr[:, l], sk[:, l], 0.0)
+        for a in range(3):
+            Jall[:, 6 + 3 * l + a, 3 * l + a] = 1.0
+    Gall[:, :6, :6] = np.eye(6)
+    skF = _skew(-Fo)                                    # −[F]× of every contact's force
+    o_pos = th.o_pos
+    for l in range(L):
+        Gall[:, 3:6, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(support[:, l, None, None], skF[:, l], 0.0)
+    base_f = th.base_f
+    slot_f = np.repeat(np.arange(L), nf)
+    slot_b = np.repeat(np.arange(L), nb)
+    for r in range(Rf):
+        l, j = slot_f[r], r % nf if nf else 0
+        Jall[:, base_f + r, 3 * l:3 * l + 3] = rows.grad_f[:, l, j]
+        Gall[:, base_f + r, th.o_mu + l] = rows.dmu_f[:, l, j]
+    base_b = base_f + Rf
+    for r in range(Rb):
+        l, j = slot_b[r], r % nb
+        Jall[:, base_b + r, 3 * l:3 * l + 3] = rows.grad_b[:, l, j]
+        if j == 0:
+            Gall[:, base_b + r, th.o_lo + l] = 1.0
+        elif j == 1:
+            Gall[:, base_b + r, th.o_hi + l] = -1.0
+    return Jall, Gall
+
+
+def _multipliers(J, grad, pad, r_b, bad):
+    """ν from (J Jᵀ) ν = −J ∇f (padded rows an identity), where LICQ holds (with a margin) and
+    the stationarity residual is small; ``bad`` |= the samples where either fails.  Returns
+    (ν (T, r), the gradient's scale (T,))."""
+    T, rmax = pad.shape
     JJ = J @ J.transpose(0, 2, 1)
     JJ[pad] = 0.0
     idx = np.arange(rmax)
@@ -200,39 +278,33 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
     res = np.abs(np.einsum("tr,trx->tx", nu, J) + grad).max(axis=1)
     scale = np.maximum(1.0, np.abs(grad).max(axis=1))
     bad |= ~(res <= 1e-6 * scale / MARGIN)
-    # apex rooms: −ν of the foot's three rows strictly inside the dual cone (with margin)
-    pos_in = np.cumsum(use, axis=1) - 1                    # position of each used row in J
-    for l in range(L):
-        hit = apex[:, l]
-        if not hit.any():
-            continue
-        k = np.flatnonzero(hit)
-        rows = pos_in[k, 6 + 3 * l][:, None] + np.arange(3)[None, :]
-        y = np.einsum("tab,ta->tb", R[k, l], -np.take_along_axis(nu[k], rows, axis=1))
-        room = model.dual_room(y[:, 0], y[:, 1], y[:, 2], mu[k, l])
-        bad[k] |= ~(room > MARGIN * strict_tol * scale[k])
-    # strict complementarity of the active inequality rows
-    is_ineq = np.take_along_axis(np.concatenate([np.zeros((T, 6 + 3 * L), bool),
-                                                 np.ones((T, Rf + Rb), bool)], axis=1), order, axis=1) & ~pad
-    bad |= np.any(is_ineq & ~(nu > MARGIN * strict_tol * scale[:, None]), axis=1)
-    good = ~bad
-    # the KKT system: H = I + Σ κ ∇²φ, mixed terms, one batched solve
+    return nu, scale
+
+
+def _kkt(rows: _Rows, th: _Theta, free, J, Gt, nu, pad, order, good):
+    """The KKT system, H = I + Σ κ ∇²φ with the mixed terms, in one batched solve of the
+    ``good`` samples: (∂G/∂θ (T, L, 3, n_θ), ∂L/∂θ (T, n_θ), good & finite)."""
+    T, L = free.shape
+    m3, n_th, nf = th.m3, th.n_th, rows.nf
+    rmax = pad.shape[1]
+    idx = np.arange(rmax)
+    fr = free[..., None, None]
     H = np.tile(np.eye(m3), (T, 1, 1))
     Lxt = np.zeros((T, m3, n_th))
-    nu_m = nu[:, 3:6]
-    skn = _skew(nu_m)
+    skn = _skew(nu[:, 3:6])
     for l in range(L):
-        Lxt[:, 3 * l:3 * l + 3, o_pos + 3 * l:o_pos + 3 * l + 3] = np.where(fr[:, l], skn, 0.0)
+        Lxt[:, 3 * l:3 * l + 3, th.o_pos + 3 * l:th.o_pos + 3 * l + 3] = np.where(fr[:, l], skn, 0.0)
     if nf:
-        nu_all = np.zeros((T, Rall))
+        Rf = L * nf
+        nu_all = np.zeros((T, th.base_f + Rf + L * rows.nb))
         np.put_along_axis(nu_all, order, np.where(pad, 0.0, nu), axis=1)
-        nu_f = nu_all[:, base_f:base_f + Rf].reshape(T, L, nf)          # 0 where inactive
-        mixed = np.einsum("tlj,tlja->tla", nu_f, mix_f)
+        nu_f = nu_all[:, th.base_f:th.base_f + Rf].reshape(T, L, nf)     # 0 where inactive
+        mixed = np.einsum("tlj,tlja->tla", nu_f, rows.mix_f)
         for l in range(L):
-            Lxt[:, 3 * l:3 * l + 3, o_mu + l] += mixed[:, l]
-            if curved:
+            Lxt[:, 3 * l:3 * l + 3, th.o_mu + l] += mixed[:, l]
+            if rows.curved:
                 H[:, 3 * l:3 * l + 3, 3 * l:3 * l + 3] += np.einsum("tj,tjab->tab", nu_f[:, l],
-                                                                    hess[:, l])
+                                                                    rows.hess[:, l])
     N = m3 + rmax
     K = np.zeros((T, N, N))
     K[:, :m3, :m3] = H
@@ -247,16 +319,4 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
         good &= np.isfinite(dx).all(axis=(1, 2))
     dG = dx[:, :m3].reshape(T, L, 3, n_th)
     Lt = np.einsum("tr,trc->tc", np.where(pad, 0.0, nu), Gt)
-    D = {"load": dG[..., :6], "positions": dG[..., o_pos:o_mu].reshape(T, L, 3, L, 3),
-         "mu": dG[..., o_mu:o_lo], "fz_min": dG[..., o_lo:o_hi], "fz_max": dG[..., o_hi:]}
-    V = {"load": Lt[:, :6], "positions": Lt[:, o_pos:o_mu].reshape(T, L, 3), "mu": Lt[:, o_mu:o_lo],
-         "fz_min": Lt[:, o_lo:o_hi], "fz_max": Lt[:, o_hi:]}
-    # an unloaded foot at fz_min = 0: its ∂/∂fz_min column is one-sided (NaN), as fa.sensitivity
-    kinked = apex & np.isfinite(lo) & (np.abs(np.where(np.isfinite(lo), lo, 0.0)) <= act_tol * sigma[:, None])
-    if kinked.any():
-        k, l = np.nonzero(kinked)
-        D["fz_min"][k, :, :, l] = np.nan
-        V["fz_min"][k, l] = np.nan
-    for name in D:                     # legs not in contact carry nothing; no θ of theirs moves
-        D[name][~support] = 0.0
-    return D, V, good
+    return dG, Lt, good
