@@ -97,7 +97,7 @@ def test_fig10_best_alpha_is_the_plateau_not_a_round_off_argmin():
     """Jung–Baek's Fig. 10: the required μ is flat over a range of α (the worst sample is one
     α does not change); the verdict must read the whole plateau, so 1e-15 of round-off (a
     different compilation, another BLAS) cannot move the "best α" from 0.3 to 0.7."""
-    from forcealloc.benchmarks.reproduce import _best_alpha
+    from forcealloc.benchmarks.reproduce_jung_baek import _best_alpha
 
     mu = np.array([0.48, 0.41, 0.36] + [0.342468010517266] * 7 + [1.26])
     for noise in (0.0, 1e-16, -1e-16):

@@ -283,8 +283,6 @@ def solve_batch(prob: BatchConeQP, *, tol: float = 1e-9, tol_inf: float = 1e-9,
 
     ``compiled``: run the numba kernel of :mod:`.ipm_kernel` (same algorithm, one problem at
     a time) instead of the lock-step numpy loop; default: when numba is importable."""
-    n_lin, n_soc = prob.n_lin, prob.n_soc
-    B, m, k = prob.G.shape
     kern = _kernel() if compiled in (None, True) else None
     if compiled and kern is None:  # pragma: no cover
         raise ImportError("compiled=True needs numba")
