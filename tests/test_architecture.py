@@ -1,7 +1,9 @@
 """The structure CONTRIBUTING.md promises, checked: the core knows no particular method and
 never imports a formulation at import time, no method module imports another, every module
 and public function has a docstring, the code cites the repository's conventions (not a
-document users do not have), and no function is of cyclomatic grade F."""
+document users do not have), no function is of cyclomatic grade F, no module is over 800
+lines or under maintainability B, no core function is over 100 lines, the core's imports
+form no circle (lazy ones included), and friction-model names are compared in one module."""
 
 from __future__ import annotations
 
@@ -128,3 +130,142 @@ def test_every_cached_cvxpy_problem_is_dpp():
                 seen += 1
                 assert problem.is_dpp(), (cache.name, key)
     assert seen >= 4
+
+
+# --- size, maintainability and the import graph ------------------------------------------
+CORE = ROOT / "forcealloc"
+#: The limits CONTRIBUTING.md states: lines per module (every package), per core function.
+MAX_MODULE_LINES, MAX_CORE_FUNCTION_LINES = 800, 100
+
+
+def _module_name(f: pathlib.Path) -> str:
+    parts = list(f.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(text: str, module: str, is_package: bool, modules: frozenset = frozenset()) -> set[str]:
+    """Every module the source ``text`` of ``module`` imports, at import time or inside a
+    function (those under ``if TYPE_CHECKING:`` aside: annotations only); ``from X import y``
+    is an edge to X.y when that is one of ``modules`` (a submodule), to X otherwise."""
+    tree = ast.parse(text)
+    hidden = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            hidden |= {id(x) for stmt in node.body for x in ast.walk(stmt)}
+    package = module.split(".") if is_package else module.split(".")[:-1]
+    out = set()
+    for node in ast.walk(tree):
+        if id(node) in hidden:
+            continue
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package[:len(package) - node.level + 1]
+                base = ".".join(up + ([node.module] if node.module else []))
+            subs = {f"{base}.{a.name}" for a in node.names}
+            out |= subs & modules
+            if subs - modules:
+                out.add(base)
+    return out
+
+
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                circles.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_no_circle_of_imports_in_the_core():
+    """The core's modules form a DAG, lazy (function-level) imports included: a module that
+    needs another's type at run time reads it by attribute or imports it for annotations only
+    — a circle hidden in a function is still a circle for whoever changes either module."""
+    files = {_module_name(f): f for f in CORE.rglob("*.py")}
+    known = frozenset(files)
+    graph = {name: (_imports(f.read_text(), name, f.name == "__init__.py", known) & known) - {name}
+             for name, f in files.items()}
+    assert not _circles(graph), f"modules that import each other in a circle: {_circles(graph)}"
+
+
+def test_the_import_check_sees_lazy_imports_and_circles():
+    """The check above is not vacuous: a function-level import is an edge, a TYPE_CHECKING one
+    is not, relative imports resolve, and a circle through a lazy import is found."""
+    text = ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .cycle import X\n"
+            "def g():\n    from .solve import solve\n    from . import stance\n")
+    got = _imports(text, "forcealloc.plot", False, frozenset({"forcealloc.stance"}))
+    assert {"forcealloc.solve", "forcealloc.stance"} <= got and "forcealloc" not in got
+    assert not any("cycle" in g for g in got)
+    assert _circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _circles({"a": {"b"}, "b": set()}) == []
+
+
+def test_module_size_and_maintainability():
+    """No module over MAX_MODULE_LINES lines, and radon's maintainability index at least B
+    (≥ 10) for every module of every package."""
+    metrics = pytest.importorskip("radon.metrics", reason="radon is not installed ([dev] has it)")
+    bad = []
+    for f in _modules():
+        text = f.read_text()
+        n = text.count("\n")
+        mi = metrics.mi_visit(text, True)
+        if n > MAX_MODULE_LINES or metrics.mi_rank(mi) not in ("A", "B"):
+            bad.append(f"{f.relative_to(ROOT)}: {n} lines, maintainability {mi:.1f}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_core_function_over_100_lines():
+    long = []
+    for f in CORE.rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_CORE_FUNCTION_LINES:
+                    long.append(f"{f.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
+    assert not long, "\n".join(long)
+
+
+def test_friction_model_names_are_compared_in_one_module():
+    """Only :mod:`forcealloc.friction_models` compares a value with a friction model's name:
+    every other module asks the model (its rows, checks, need, dual cone)."""
+    from forcealloc.friction_models import friction_models
+
+    # "exact" is also MethodSpec.equilibrium's value ("exact" / "soft"): not counted
+    names = set(friction_models()) | {"inscribed"}
+    hits = []
+    for f in _modules():
+        if f.name == "friction_models.py":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Compare):
+                for c in [node.left, *node.comparators]:
+                    elts = c.elts if isinstance(c, (ast.Tuple, ast.List, ast.Set)) else [c]
+                    if any(isinstance(e, ast.Constant) and e.value in names for e in elts):
+                        hits.append(f"{f.relative_to(ROOT)}:{node.lineno} {ast.unparse(node)}")
+    assert not hits, "\n".join(hits)
