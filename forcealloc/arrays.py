@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ProblemError
 from .stance import FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, Contact, Stance, Wrench
@@ -206,8 +207,10 @@ def _torques(torque_map, tau_max, B: int, m: int):
     return T[:, ci, ki], tm[:, ci, ki], ci.astype(int), T, tm
 
 
-def batch_fields(positions, mu, load, *, normals=None, fz_min=0.0, fz_max=math.inf,
-                 torque_map=None, tau_max=None, time=None) -> dict[str, Any]:
+def batch_fields(positions: ArrayLike, mu: ArrayLike, load: ArrayLike, *,
+                 normals: ArrayLike | None = None, fz_min: ArrayLike = 0.0,
+                 fz_max: ArrayLike = math.inf, torque_map: ArrayLike | None = None,
+                 tau_max: ArrayLike | None = None, time: ArrayLike | None = None) -> dict[str, Any]:
     """The keyword fields of a :class:`~forcealloc.batch.StanceBatch` of B stances of m
     contacts, validated (module docstring); its ``stances`` an :class:`ArrayStances` whose
     ``batch`` the caller sets (:meth:`StanceBatch.from_arrays
@@ -277,7 +280,7 @@ class ArrayStances(Sequence):
         T = self._data["torque_map"]
         return None if T is None else T[self._rows]
 
-    def take(self, rows) -> "ArrayStances":
+    def take(self, rows: ArrayLike) -> "ArrayStances":
         """The stances at ``rows`` (positions in this sequence)."""
         return ArrayStances(self._data, self._rows[np.asarray(rows, dtype=int)], self._cache)
 

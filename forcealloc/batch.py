@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arrays import ArrayStances, batch_fields
 from .friction_models import FrictionModel, friction_model
@@ -143,7 +144,8 @@ class StanceBatch:
         return A.reshape(B, 6, 3 * m)
 
     @classmethod
-    def from_arrays(cls, positions, mu, load, **arrays) -> "StanceBatch":
+    def from_arrays(cls, positions: ArrayLike, mu: ArrayLike, load: ArrayLike,
+                    **arrays: Any) -> "StanceBatch":
         """B stances straight from arrays, validated vectorised (positions (B, m, 3), mu,
         load (B, 6); keywords ``normals``, ``fz_min``, ``fz_max``, ``torque_map``,
         ``tau_max``, ``time``): see :mod:`forcealloc.arrays`.  ``fa.solve_cycle`` takes the
@@ -166,7 +168,7 @@ class StanceBatch:
             stances.batch = out
         return out
 
-    def take(self, rows) -> "StanceBatch":
+    def take(self, rows: ArrayLike) -> "StanceBatch":
         """The batch of stances ``rows`` (indices into this batch, repeats allowed): e.g.
         ``batch.take(np.zeros(K, int))`` is K copies of the first stance."""
         rows = np.asarray(rows, dtype=int)

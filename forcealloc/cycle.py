@@ -49,7 +49,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
@@ -59,6 +59,12 @@ from .gaits import GaitCycle
 from .solution import Solution
 from .solve import solve
 from .stance import Stance
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from .registry import MethodSpec
 
 __all__ = ["CycleSolution", "solve_cycle", "plan_cycle", "CyclePlan", "blended_stances",
            "sample_verdicts"]
@@ -112,7 +118,7 @@ class CycleSolution:
     def __len__(self) -> int:
         return len(self.status)
 
-    def plot(self, **kw):
+    def plot(self, **kw: Any) -> Figure:
         """Normal forces and friction ratios over the cycle (:func:`forcealloc.plot.plot_cycle`)."""
         from .plot import plot_cycle
 
@@ -238,7 +244,7 @@ class CycleSolution:
             count = sum(((v > tol) & self.support).sum(axis=1) for v in fam)
         return count
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """Long-form DataFrame: one row per (sample, leg in contact)."""
         import pandas as pd
 
@@ -375,7 +381,8 @@ def _delta_fixed(cycle: GaitCycle, method: str, solver, options,
     return out
 
 
-def blended_stances(gc: GaitCycle, stances: list[Stance], spec, solver, options, fast: bool = False):
+def blended_stances(gc: GaitCycle, stances: list[Stance], spec: MethodSpec, solver: str | None,
+                    options: dict[str, Any], fast: bool = False) -> tuple[dict, list[Stance]]:
     """Chen's δ blend applied to the cycle's stances: ({sample: (leg, force)}, stances with the
     blended leg fixed).  Cached on the cycle per (method, solver, options) when the options
     are plain values, so re-solving a cycle does not re-solve the blend targets."""
@@ -573,7 +580,9 @@ class _Run:
         self.forces[k, legs] = sol.forces
 
 
-def plan_cycle(spec, gc, solver, continuity, backend, diagnose, stop_on_failure, options) -> CyclePlan:
+def plan_cycle(spec: MethodSpec, gc: GaitCycle | None, solver: str | None, continuity: str,
+               backend: str, diagnose: bool, stop_on_failure: bool,
+               options: dict[str, Any]) -> CyclePlan:
     """Check the arguments and decide continuity and backend (module docstring)."""
     solver, flags = _args.method_call(spec, solver, options, "solve_cycle", diagnose=diagnose,
                                       stop_on_failure=stop_on_failure)
@@ -670,7 +679,7 @@ def _solve_sequential(plan: CyclePlan, stances, support) -> _Run:
 
 def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", solver: str | None = None,
                 *, continuity: str = "auto", backend: str = "auto", diagnose: bool = False,
-                stop_on_failure: bool = False, **options) -> CycleSolution:
+                stop_on_failure: bool = False, **options: Any) -> CycleSolution:
     """Solve every sample of a gait cycle (or a list of stances) with one method.
 
     Parameters
@@ -729,7 +738,8 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     )
 
 
-def sample_verdicts(cycle, method: str, solver, options) -> np.ndarray:
+def sample_verdicts(cycle: Any, method: str, solver: str | None,
+                    options: dict[str, Any]) -> np.ndarray:
     """(T,) statuses of samples solved each on its own (``continuity="none"``), for
     :func:`forcealloc.walkable_mu`: the fast path's verdict on every sample; then, only when
     none of those is a failure, the samples it handed back, on the declarative path in order

@@ -35,7 +35,7 @@ import threading
 import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
@@ -203,7 +203,7 @@ class ParametricProblem:
             self.L.value = L
             self.q.value = q
 
-    def solve(self, solver: str, solver_options: Mapping[str, Any] | None = None):
+    def solve(self, solver: str, solver_options: Mapping[str, Any] | None = None) -> float:
         """Solve with the current parameter values, from scratch (``warm_start=False``).
 
         The compiled problem (CVXPY's DPP canonicalisation) is re-used, but never a solver's
@@ -218,7 +218,7 @@ class ParametricProblem:
 
 
 @contextlib.contextmanager
-def quiet():
+def quiet() -> Iterator[None]:
     """Silence CVXPY's "solution may be inaccurate" warning and overflow warnings while it
     evaluates a diverged point: forcealloc reports statuses itself."""
     with warnings.catch_warnings():
@@ -244,7 +244,7 @@ class ProblemCache:
         self.builds = self.hits = 0
         ProblemCache.caches.append(self)
 
-    def get(self, key):
+    def get(self, key: Any) -> Any:
         """The problem of ``key``, built on first use."""
         with self._lock:
             prob = self._items.get(key)
@@ -312,8 +312,11 @@ def conic_data(stance: Stance, shape: Shape, *, L: np.ndarray | None = None,
 
 
 # --- one solve ------------------------------------------------------------------------
-def solve_parametric(stance: Stance, shape: Shape, solver: str, solver_options=None, *,
-                     L=None, q=None, sigma: float | None = None, polish_result: bool = True):
+def solve_parametric(stance: Stance, shape: Shape, solver: str,
+                     solver_options: Mapping[str, Any] | None = None, *,
+                     L: np.ndarray | None = None, q: np.ndarray | None = None,
+                     sigma: float | None = None,
+                     polish_result: bool = True) -> tuple[str, np.ndarray | None, dict]:
     """Update and solve the cached problem of ``shape``.
 
     Returns ``(status, forces (n, 3) or None, extras)`` with forces in newtons (fixed
@@ -432,7 +435,8 @@ def cvxpy_solver_name(solver: str | None, default: str, allowed: tuple[str, ...]
     return name
 
 
-def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -> tuple[str, float]:
+def run(problem: cp.Problem, solver: str, solver_options: Mapping[str, Any] | None = None,
+        what: str = "") -> tuple[str, float]:
     """Solve a (small, method-specific) CVXPY problem with forcealloc's defaults; return
     (forcealloc status, solver-reported time).  Backend exceptions become SolverError."""
     opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
@@ -453,7 +457,8 @@ def run(problem: cp.Problem, solver: str, solver_options=None, what: str = "") -
     return CVXPY_STATUS.get(problem.status, "error"), t
 
 
-def solve_quadratic(stance, solver, options, *, friction, solvers: tuple[str, ...]) -> RawResult:
+def solve_quadratic(stance: Stance, solver: str | None, options: Mapping[str, Any], *,
+                    friction: FrictionModel | str, solvers: tuple[str, ...]) -> RawResult:
     """The whole per-stance solve of the shared quadratic statement with friction model
     ``friction`` (a :class:`~forcealloc.FrictionModel` or its name; the QP and SOCP methods,
     or a plugin's): parse the objective's options Q, p, w_c; scale; solve the cached problem
@@ -470,7 +475,8 @@ def solve_quadratic(stance, solver, options, *, friction, solvers: tuple[str, ..
     return raw(status, forces, obj, name, extras)
 
 
-def raw(status, forces, objective, solver, extras, message="") -> RawResult:
+def raw(status: str, forces: np.ndarray | None, objective: float, solver: str, extras: dict,
+        message: str = "") -> RawResult:
     """A :class:`~forcealloc.registry.RawResult` with the solver's time taken from ``extras``."""
     return RawResult(forces=forces, status=status, objective=objective, solver=solver,
                      solve_time=extras.get("solver_time", math.nan), message=message,

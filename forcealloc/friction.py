@@ -45,6 +45,7 @@ import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from .errors import ProblemError
 from .friction_models import EXACT_CONE, INSCRIBED_PYRAMID, FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
 from .stance import Stance, _Frozen
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from .batch import StanceBatch
 
 __all__ = ["required_friction", "FrictionRequirement", "feasibility", "Feasibility"]
 
@@ -141,7 +145,7 @@ class Feasibility:
     how: str
 
 
-def feasible_radius(batch, lam: float, friction: "FrictionModel | str") -> float:
+def feasible_radius(batch: StanceBatch, lam: float, friction: "FrictionModel | str") -> float:
     """A proven bound on ‖g‖₁ (σ-scaled forces of the free contacts) over every distribution
     feasible with friction scale ``lam`` — inf when none is known (then certificates use the
     10⁹ convention of :mod:`forcealloc.conic.certify`).  Per contact, a force inside its cone

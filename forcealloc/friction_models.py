@@ -49,7 +49,7 @@ import difflib
 import math
 import threading
 from dataclasses import dataclass, field, fields
-from typing import Any, Sequence
+from typing import Any, Sequence, Union
 
 import numpy as np
 
@@ -59,6 +59,9 @@ __all__ = ["FrictionModel", "Polyhedral", "ExactCone", "SmoothCone", "NoFriction
            "EXACT_CONE", "INSCRIBED_PYRAMID", "OUTER_PYRAMID", "SMOOTH_CONE", "NO_FRICTION",
            "friction_model", "friction_models", "register_friction_model",
            "unregister_friction_model", "UnknownFrictionModel"]
+
+#: A float or an array of them (broadcast together).
+ArrayF = Union[float, np.ndarray]
 
 SQRT2 = math.sqrt(2.0)
 
@@ -124,28 +127,29 @@ class FrictionModel:
         return hash(self.name)
 
     # ------------------------------------------------------------------ numbers
-    def violation(self, ft1, ft2, fn, mu):
+    def violation(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """Largest violation [N] of the model by local forces (arrays broadcast): ≤ 0 inside."""
         raise NotImplementedError
 
-    def need(self, ft1, ft2, fn, mu):
+    def need(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """The friction scale λ each force needs: the smallest λ with the force inside the
         model at friction λ μ (``inf`` where f_n ≤ 0 and the force is not zero; the caller
         decides which forces count as unloaded)."""
         raise NotImplementedError
 
-    def normal_coefficient(self, mu):
+    def normal_coefficient(self, mu: ArrayF) -> ArrayF:
         """The coefficient κ(μ) of f_n in the model's rows ``kt · (tangential part) ≤ κ f_n``
         (μ/δ for a polyhedral model, μ for the cone)."""
         return mu
 
-    def dual_room(self, y1, y2, yn, mu):
+    def dual_room(self, y1: ArrayF, y2: ArrayF, yn: ArrayF, mu: ArrayF) -> np.ndarray:
         """How far y = (y1, y2, yn) (contact frame) lies inside the model's dual cone at
         friction μ (> 0: strictly inside) — the test that an unloaded foot stays unloaded."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ emitters
-    def write_rows(self, V_lin, V_soc, kn, kt, t1, t2, nrm) -> None:
+    def write_rows(self, V_lin: np.ndarray, V_soc: np.ndarray, kn: np.ndarray, kt: np.ndarray,
+                   t1: np.ndarray, t2: np.ndarray, nrm: np.ndarray) -> None:
         """Write the model's builder rows (:mod:`forcealloc.conic.build`): ``V_lin`` (B,
         linear_rows·m, 3) face-major blocks of m rows ``V · g ≤ 0``; ``V_soc`` (B, m, 3, 3)
         the Q³ blocks ``−V g ∈ Q³``; ``kn``/``kt`` (B, m) the normal and tangential
@@ -153,13 +157,14 @@ class FrictionModel:
         raise ProblemError(f"friction model {self.name!r} has no conic rows for the constraint "
                            "builder (it is stated in CasADi only)")
 
-    def cvxpy(self, ft1, ft2, mfn, margin=None) -> list:
+    def cvxpy(self, ft1: Any, ft2: Any, mfn: Any, margin: Any = None) -> list:
         """CVXPY constraints of the model on expressions of every contact's (scaled) tangential
         components and κ f_n; ``margin``: a variable s subtracted from every face (the
         friction-margin LP, polyhedral models only)."""
         raise ProblemError(f"friction model {self.name!r} has no CVXPY statement")
 
-    def casadi(self, t1, t2, fn, mu, eps):
+    def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
+               eps: Any) -> list[tuple[Any, float, float]]:
         """[(expression, lower, upper)]: the model's rows for one contact in CasADi symbols
         (``eps``: the smooth cone's ε in the statement's units)."""
         raise ProblemError(f"friction model {self.name!r} has no CasADi statement")
@@ -179,12 +184,13 @@ class FrictionModel:
         """True when the model's rows are not linear (a cone row: no gradient at its apex)."""
         return self.constrains and self.linear_rows == 0
 
-    def symbolic(self, ft1, ft2, fn, mu) -> list:
+    def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """[(g, shape)]: the model's rows g ≤ 0 for one contact as CasADi expressions, shape
         ``"linear"`` or ``"cone"`` (for :mod:`forcealloc.sensitivity`)."""
         raise ProblemError(f"friction model {self.name!r} has no symbolic statement")
 
-    def gradients(self, t1, t2, nn, f1, f2, fn, mu):
+    def gradients(self, t1: np.ndarray, t2: np.ndarray, nn: np.ndarray, f1: np.ndarray,
+                  f2: np.ndarray, fn: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, ...]:
         """Batched KKT pieces of the model's rows at forces with local components f1, f2, fn
         (arrays (…)) and axes t1, t2, nn (…, 3): (grad (…, r, 3), value (…, r), ∂value/∂μ
         (…, r), ∂grad/∂μ (…, r, 3), Hessian of each row (…, r, 3, 3) — zero for linear
@@ -266,7 +272,7 @@ class Polyhedral(FrictionModel):
         pyramid's touch it."""
         return float(np.max(np.hypot(self._vertices[:, 0], self._vertices[:, 1])))
 
-    def normal_coefficient(self, mu):
+    def normal_coefficient(self, mu: ArrayF) -> ArrayF:
         """μ/δ."""
         return mu / self.divisor
 
@@ -280,24 +286,25 @@ class Polyhedral(FrictionModel):
     def _axis_aligned(self) -> bool:
         return self.directions == _AXES
 
-    def violation(self, ft1, ft2, fn, mu):
+    def violation(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """max_k d_k·f_t − (μ/δ) f_n."""
         return self._faces(ft1, ft2) - self.normal_coefficient(mu) * fn
 
-    def need(self, ft1, ft2, fn, mu):
+    def need(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """max_k d_k·f_t / ((μ/δ) f_n)."""
         ft, coef = self._faces(ft1, ft2), self.normal_coefficient(mu)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(fn > 0, ft / (coef * np.where(fn > 0, fn, 1.0)), np.inf)
 
-    def dual_room(self, y1, y2, yn, mu):
+    def dual_room(self, y1: ArrayF, y2: ArrayF, yn: ArrayF, mu: ArrayF) -> np.ndarray:
         """y_n + μ min_j v_j·y_t (the extreme rays are (μ v_j, 1))."""
         v = self._vertices
         if self._axis_aligned():                 # the square: min_j v_j·y = −(|y1|+|y2|)/δ
             return yn - (mu / self.divisor) * (np.abs(y1) + np.abs(y2))
         return yn + mu * np.min([vj[0] * y1 + vj[1] * y2 for vj in v], axis=0)
 
-    def write_rows(self, V_lin, V_soc, kn, kt, t1, t2, nrm) -> None:
+    def write_rows(self, V_lin: np.ndarray, V_soc: np.ndarray, kn: np.ndarray, kt: np.ndarray,
+                   t1: np.ndarray, t2: np.ndarray, nrm: np.ndarray) -> None:
         """Face k, contact i: kt (d_k1 t1 + d_k2 t2) − kn n, face-major (all contacts' face 1,
         then face 2, …)."""
         m = kn.shape[1]
@@ -314,22 +321,24 @@ class Polyhedral(FrictionModel):
                 blk += b * ct2
             blk -= kmu
 
-    def cvxpy(self, ft1, ft2, mfn, margin=None) -> list:
+    def cvxpy(self, ft1: Any, ft2: Any, mfn: Any, margin: Any = None) -> list:
         """d_k1 ft1 + d_k2 ft2 ≤ κ f_n (− s)."""
         rhs = mfn if margin is None else mfn - margin
         return [_lin(a, b, ft1, ft2) <= rhs for a, b in self.directions]
 
-    def casadi(self, t1, t2, fn, mu, eps):
+    def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
+               eps: Any) -> list[tuple[Any, float, float]]:
         """d_k·t − (μ/δ) fn ≤ 0."""
         c = mu if self.divisor == 1.0 else mu / self.divisor
         return [(_lin(a, b, t1, t2) - c * fn, -math.inf, 0.0) for a, b in self.directions]
 
-    def symbolic(self, ft1, ft2, fn, mu) -> list:
+    def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """d_k·f_t − (μ/δ) f_n ≤ 0, linear."""
         cf = mu if self.divisor == 1.0 else mu / self.divisor
         return [(_lin(a, b, ft1, ft2) - cf * fn, "linear") for a, b in self.directions]
 
-    def gradients(self, t1, t2, nn, f1, f2, fn, mu):
+    def gradients(self, t1: np.ndarray, t2: np.ndarray, nn: np.ndarray, f1: np.ndarray,
+                  f2: np.ndarray, fn: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, ...]:
         """Linear faces: ∇ = d_k1 t1 + d_k2 t2 − (μ/δ) n, ∂/∂μ = −f_n/δ, no curvature."""
         K = self.linear_rows
         shp = fn.shape
@@ -370,28 +379,29 @@ class ExactCone(FrictionModel):
         object.__setattr__(self, "cone_blocks", 1)
         object.__setattr__(self, "casadi_nonneg_normal", True)
 
-    def violation(self, ft1, ft2, fn, mu):
+    def violation(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """‖f_t‖ − μ f_n."""
         return np.hypot(ft1, ft2) - mu * fn
 
-    def need(self, ft1, ft2, fn, mu):
+    def need(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """‖f_t‖ / (μ f_n)."""
         ft = np.hypot(ft1, ft2)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(fn > 0, ft / (mu * np.where(fn > 0, fn, 1.0)), np.inf)
 
-    def dual_room(self, y1, y2, yn, mu):
+    def dual_room(self, y1: ArrayF, y2: ArrayF, yn: ArrayF, mu: ArrayF) -> np.ndarray:
         """y_n − μ ‖y_t‖ (the cone of half-angle atan μ has the dual of half-angle atan 1/μ,
         in this scaling: y ∈ K* ⇔ y_n ≥ μ ‖y_t‖)."""
         return yn - mu * np.hypot(y1, y2)
 
-    def write_rows(self, V_lin, V_soc, kn, kt, t1, t2, nrm) -> None:
+    def write_rows(self, V_lin: np.ndarray, V_soc: np.ndarray, kn: np.ndarray, kt: np.ndarray,
+                   t1: np.ndarray, t2: np.ndarray, nrm: np.ndarray) -> None:
         """−V g = (kn n·g, kt t1·g, kt t2·g) ∈ Q³."""
         np.multiply(-kn[..., None], nrm, out=V_soc[:, :, 0])
         np.multiply(-kt[..., None], t1, out=V_soc[:, :, 1])
         np.multiply(-kt[..., None], t2, out=V_soc[:, :, 2])
 
-    def cvxpy(self, ft1, ft2, mfn, margin=None) -> list:
+    def cvxpy(self, ft1: Any, ft2: Any, mfn: Any, margin: Any = None) -> list:
         """SOC(κ f_n, (ft1, ft2)); no margin form."""
         import cvxpy as cp
 
@@ -400,17 +410,19 @@ class ExactCone(FrictionModel):
                                "models (linear faces), not the exact cone")
         return [cp.SOC(mfn, cp.vstack([ft1, ft2]), axis=0)]
 
-    def casadi(self, t1, t2, fn, mu, eps):
+    def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
+               eps: Any) -> list[tuple[Any, float, float]]:
         """(μ fn)² − ‖t‖² ≥ 0, with n·x ≥ 0 on the normal row (:attr:`casadi_nonneg_normal`)."""
         return [((mu * fn) ** 2 - t1 ** 2 - t2 ** 2, 0.0, math.inf)]
 
-    def symbolic(self, ft1, ft2, fn, mu) -> list:
+    def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """‖f_t‖ − μ f_n ≤ 0 (a cone row: not differentiable at the apex)."""
         import casadi as ca
 
         return [(ca.sqrt(ft1 ** 2 + ft2 ** 2) - mu * fn, "cone")]
 
-    def gradients(self, t1, t2, nn, f1, f2, fn, mu):
+    def gradients(self, t1: np.ndarray, t2: np.ndarray, nn: np.ndarray, f1: np.ndarray,
+                  f2: np.ndarray, fn: np.ndarray, mu: np.ndarray) -> tuple[np.ndarray, ...]:
         """∇ = u1 t1 + u2 t2 − μ n (u = f_t/‖f_t‖), ∂/∂μ = −f_n, Hessian Tᵀ(I − uuᵀ)T/‖Tf‖ =
         v vᵀ/‖f_t‖ with v = −u2 t1 + u1 t2."""
         shp = fn.shape
@@ -448,21 +460,22 @@ class SmoothCone(FrictionModel):
         """One row per contact."""
         return 1
 
-    def violation(self, ft1, ft2, fn, mu):
+    def violation(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """sqrt(‖f_t‖² + ε) − μ f_n."""
         return np.sqrt(ft1 ** 2 + ft2 ** 2 + self.epsilon) - mu * fn
 
-    def need(self, ft1, ft2, fn, mu):
+    def need(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """sqrt(‖f_t‖² + ε) / (μ f_n)."""
         ft = np.sqrt(ft1 ** 2 + ft2 ** 2 + self.epsilon)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(fn > 0, ft / (mu * np.where(fn > 0, fn, 1.0)), np.inf)
 
-    def dual_room(self, y1, y2, yn, mu):
+    def dual_room(self, y1: ArrayF, y2: ArrayF, yn: ArrayF, mu: ArrayF) -> np.ndarray:
         """As the exact cone's (the smooth cone is not a cone; at the apex it has none)."""
         return yn - mu * np.hypot(y1, y2)
 
-    def casadi(self, t1, t2, fn, mu, eps):
+    def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
+               eps: Any) -> list[tuple[Any, float, float]]:
         """μ fn − sqrt(‖t‖² + ε) ≥ 0."""
         import casadi as ca
 
@@ -481,30 +494,32 @@ class NoFriction(FrictionModel):
         """inf: no bound on the tangential force."""
         return math.inf
 
-    def violation(self, ft1, ft2, fn, mu):
+    def violation(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """−inf everywhere (nothing to violate)."""
         return np.full(np.broadcast(ft1, ft2, fn, mu).shape, -np.inf)
 
-    def need(self, ft1, ft2, fn, mu):
+    def need(self, ft1: ArrayF, ft2: ArrayF, fn: ArrayF, mu: ArrayF) -> np.ndarray:
         """0: no friction is asked for."""
         return np.zeros(np.broadcast(ft1, ft2, fn, mu).shape)
 
-    def dual_room(self, y1, y2, yn, mu):
+    def dual_room(self, y1: ArrayF, y2: ArrayF, yn: ArrayF, mu: ArrayF) -> np.ndarray:
         """inf."""
         return np.full(np.broadcast(y1, y2, yn).shape, np.inf)
 
-    def write_rows(self, V_lin, V_soc, kn, kt, t1, t2, nrm) -> None:
+    def write_rows(self, V_lin: np.ndarray, V_soc: np.ndarray, kn: np.ndarray, kt: np.ndarray,
+                   t1: np.ndarray, t2: np.ndarray, nrm: np.ndarray) -> None:
         """No rows."""
 
-    def cvxpy(self, ft1, ft2, mfn, margin=None) -> list:
+    def cvxpy(self, ft1: Any, ft2: Any, mfn: Any, margin: Any = None) -> list:
         """No constraints."""
         return []
 
-    def casadi(self, t1, t2, fn, mu, eps):
+    def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
+               eps: Any) -> list[tuple[Any, float, float]]:
         """No rows."""
         return []
 
-    def symbolic(self, ft1, ft2, fn, mu) -> list:
+    def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """No rows."""
         return []
 

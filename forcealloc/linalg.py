@@ -133,7 +133,8 @@ def _feet(positions, wrench, support):
     return P, W, on
 
 
-def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None) -> np.ndarray:
+def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray,
+                        support: np.ndarray | None = None) -> np.ndarray:
     """(n, 2) minimum-norm tangential forces balancing (F_x, F_y, M_z) of the load ``wrench``;
     batched: positions (…, n, 3), wrench (…, 6), ``support`` (…, n) bool (a foot not in
     contact gets zero) → (…, n, 2)."""
@@ -143,7 +144,8 @@ def horizontal_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None)
     return _min_norm(H, rhs).reshape(P.shape[:-1] + (2,)) * on[..., None]
 
 
-def driving_min_norm(positions: np.ndarray, wrench: np.ndarray, support=None) -> np.ndarray:
+def driving_min_norm(positions: np.ndarray, wrench: np.ndarray,
+                     support: np.ndarray | None = None) -> np.ndarray:
     """(n, 2) tangential forces along the body x axis only (f_y = 0): the minimum-norm f_x
     balancing (F_x, M_z) of the load — a pantograph that drives along x (Jung & Baek eq. 10's
     |f_x|).  F_y is left to the load: it is zero when every leg moves in a vertical x–z plane.

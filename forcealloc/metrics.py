@@ -32,7 +32,7 @@ import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from .cycle import CycleSolution, solve_cycle
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    import pandas as pd
 
 __all__ = ["Metric", "METRICS", "cycle_metrics", "walkable_mu", "compare", "effort_per_sample",
            "describe", "MU_FLOOR", "MU_CAP"]
@@ -168,7 +171,7 @@ METRICS: tuple[Metric, ...] = (
 ID_COLUMNS = ("method", "kind", "friction_model", "equilibrium", "backend", "fallback")
 
 
-def describe():
+def describe() -> pd.DataFrame:
     """The metrics as a DataFrame: name, unit, definition, scope."""
     import pandas as pd
 
@@ -294,8 +297,8 @@ class _PerSample:
         return self._solve(mu, todo, blended, None)
 
 
-def walkable_mu(cycle, method: str, *, solver: str | None = None, rtol: float = 1e-3,
-                solution: CycleSolution | None = None, **options) -> float:
+def walkable_mu(cycle: Any, method: str, *, solver: str | None = None, rtol: float = 1e-3,
+                solution: CycleSolution | None = None, **options: Any) -> float:
     """Smallest ground μ at which ``method`` solves every sample of ``cycle`` (:data:`METRICS`).
 
     For a method that takes μ: bisection on μ (every foot the same) between
@@ -373,10 +376,11 @@ def _notes(spec, row, mu0: float) -> str:
     return "; ".join(notes)
 
 
-def compare(cycle, methods: Iterable[str] | None = None, *, solver: str | None = None,
+def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | None = None,
             method_options: Mapping[str, Mapping[str, Any]] | None = None,
-            walkable: bool | Mapping[str, float] = True, rtol: float = 1e-3, repeats: int = 3, return_solutions: bool = False,
-            progress: bool = False):
+            walkable: bool | Mapping[str, float] = True, rtol: float = 1e-3, repeats: int = 3,
+            return_solutions: bool = False,
+            progress: bool = False) -> pd.DataFrame | tuple[pd.DataFrame, dict[str, CycleSolution]]:
     """The comparison table: one row per method over one gait cycle.
 
     Columns: ``method, kind, friction_model, equilibrium`` (``exact`` or ``soft``), ``backend,

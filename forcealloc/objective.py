@@ -14,13 +14,16 @@ LᵀL = Q_ff + w_c I and q = (p_f + Q_f,fixed G_fixed − w_c G_prev,f)/σ.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
 from ._args import number
 from .errors import ProblemError
 from .stance import Stance
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from .batch import StanceBatch
 
 __all__ = ["OPTIONS", "quadratic_objective", "physical_quadratic", "scaled_quadratic",
            "free_quadratic", "batch_physical_quadratic"]
@@ -55,7 +58,8 @@ def _square(value: Any, n3: int, name: str) -> np.ndarray:
     return a
 
 
-def quadratic_objective(stance: Stance, options: Mapping[str, Any]):
+def quadratic_objective(stance: Stance,
+                        options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
     """Parse the ``Q``, ``p``, ``w_c`` options into (Q, p, w_c) over all 3n components
     (module docstring); bad values raise :class:`~forcealloc.ProblemError` naming them."""
     n3 = 3 * stance.n
@@ -76,7 +80,8 @@ def quadratic_objective(stance: Stance, options: Mapping[str, Any]):
     return Q, p, w_c
 
 
-def physical_quadratic(stance: Stance, forces: np.ndarray, Q, p, w_c) -> float:
+def physical_quadratic(stance: Stance, forces: np.ndarray, Q: np.ndarray, p: np.ndarray,
+                       w_c: float) -> float:
     """½GᵀQG + pᵀG + ½w_c‖G − G_prev‖² of (n, 3) forces."""
     G = np.asarray(forces, dtype=float).reshape(-1)
     val = 0.5 * G @ Q @ G + p @ G
@@ -93,7 +98,8 @@ def _check_psd(H: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(lam, 0.0, None))[:, None] * V.T
 
 
-def scaled_quadratic(stance: Stance, sigma: float, Q, p, w_c):
+def scaled_quadratic(stance: Stance, sigma: float, Q: np.ndarray, p: np.ndarray,
+                     w_c: float) -> tuple[np.ndarray, np.ndarray]:
     """(L, q) of the scaled objective over the free contacts (module docstring)."""
     free = stance.free
     cols = np.array([3 * i + k for i in free for k in range(3)], dtype=int)
@@ -107,7 +113,8 @@ def scaled_quadratic(stance: Stance, sigma: float, Q, p, w_c):
     return _check_psd(Qf), q / sigma
 
 
-def free_quadratic(batch, options: Mapping[str, Any]):
+def free_quadratic(batch: StanceBatch,
+                   options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """(H (3m, 3m), q (B, 3m)) of ½gᵀHg + qᵀg over a batch's free contacts (σ-scaled), for
     the ``Q``/``p`` options (no ``w_c``: continuity chains samples and is never batched).
     The default Q = I, p = 0 couples nothing, so any batch will do; a given ``Q``/``p``
@@ -127,7 +134,8 @@ def free_quadratic(batch, options: Mapping[str, Any]):
     return Hf, q / batch.sigma[:, None]
 
 
-def batch_physical_quadratic(batch, free_forces: np.ndarray, options: Mapping[str, Any]) -> np.ndarray:
+def batch_physical_quadratic(batch: StanceBatch, free_forces: np.ndarray,
+                             options: Mapping[str, Any]) -> np.ndarray:
     """(B,) ½GᵀQG + pᵀG over *all* contacts (fixed ones included) of a batch's (B, m, 3) free
     forces, as the declarative path reports it; ½‖G‖² = ½(‖G_free‖² + ‖G_fixed‖²) for the
     default Q = I, p = 0."""

@@ -26,6 +26,9 @@ import numpy as np
 from .errors import ProblemError
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
+    import pandas as pd
+    from matplotlib.figure import Figure
+
     from .cycle import CycleSolution
     from .stance import Stance
 
@@ -54,7 +57,7 @@ def _plt():
     return plt
 
 
-def plot_cycle(cs: CycleSolution, *, mu: float | None = None, axes=None):
+def plot_cycle(cs: CycleSolution, *, mu: float | None = None, axes: Any = None) -> Figure:
     """Normal force per leg over the cycle (support phases shaded) and friction ratio per leg
     (the ground's μ dashed: ``mu``, default the cycle's largest μ)."""
     if not _has(cs, CYCLE_FIELDS):
@@ -103,8 +106,10 @@ def _span_decades(v: np.ndarray) -> float:
     return math.log10(pos.max() / pos.min()) if pos.size > 1 else 0.0
 
 
-def plot_compare(table, metrics: Sequence[str] = ("walkable_mu", "required_mu", "max_jump",
-                                                   "residual_max", "time_median"), *, axes=None):
+def plot_compare(table: pd.DataFrame, metrics: Sequence[str] = ("walkable_mu", "required_mu",
+                                                                 "max_jump", "residual_max",
+                                                                 "time_median"), *,
+                 axes: Any = None) -> Figure:
     """One horizontal-bar panel per metric of a comparison table (module docstring)."""
     import pandas as pd
 
@@ -171,8 +176,8 @@ def _decade_labels(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
-def plot_stance(stance: Stance, forces: Any = None, *, view: str = "top", ax=None,
-                scale: float | None = None):
+def plot_stance(stance: Stance, forces: Any = None, *, view: str = "top", ax: Any = None,
+                scale: float | None = None) -> Figure:
     """Feet, support polygon, the CoM's projection and force arrows (``forces`` (n, 3), e.g. a
     Solution's); ``view`` ``"top"`` (x–y) or ``"3d"``."""
     if not _has(stance, STANCE_FIELDS):

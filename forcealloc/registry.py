@@ -12,10 +12,13 @@ from __future__ import annotations
 import importlib
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 from .errors import MethodNotFound, ProblemError
 from .friction_models import FrictionModel, friction_model
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    import pandas as pd
 
 #: The constraint families a method may enforce besides equilibrium (docs/conventions.md).
 FAMILIES = ("friction", "normal_min", "normal_max", "torque")
@@ -366,7 +369,7 @@ def get_method(name: str) -> MethodSpec:
         ) from None
 
 
-def methods():
+def methods() -> pd.DataFrame:
     """All registered methods as a pandas DataFrame.
 
     Columns: ``name, kind, backend, default_solver, solvers, friction, level_ground_only,

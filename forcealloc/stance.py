@@ -27,11 +27,15 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ProblemError
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from matplotlib.figure import Figure
 
 __all__ = ["Contact", "Wrench", "Stance", "contact_frame", "skew", "grasp_matrix"]
 
@@ -241,7 +245,7 @@ class Contact(_Frozen):
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def at(self, position) -> "Contact":
+    def at(self, position: ArrayLike) -> "Contact":
         """A copy at ``position`` (only the position is validated again: the rest is known
         good, and the cached frame — which depends on the normal alone — stays valid).  Robot
         models make their gait's contacts this way from one validated contact per leg."""
@@ -537,7 +541,7 @@ class Stance(_Frozen):
         return [None if c.torque_map is None else c.torque_map @ F[i]
                 for i, c in enumerate(self.contacts)]
 
-    def memo(self, key, compute):
+    def memo(self, key: Any, compute: Callable[[], Any]) -> Any:
         """``compute()`` once per stance *and its μ variants*: a cache for derived data that does
         not depend on μ (``with_mu`` copies share it; ``replace`` starts a new one).  Keys are
         the caller's, e.g. ``("chen_reduced_qp", "equalities", axis)``."""
@@ -625,7 +629,7 @@ class Stance(_Frozen):
         return (f"Stance(n={self.n}, load={self.load!r}, fixed={sorted(self.fixed) if self.fixed else None}, "
                 f"level={self.is_level})")
 
-    def plot(self, forces=None, **kw):
+    def plot(self, forces: Any = None, **kw: Any) -> Figure:
         """Feet, support polygon, CoM and force arrows (:func:`forcealloc.plot.plot_stance`)."""
         from .plot import plot_stance
 

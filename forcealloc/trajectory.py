@@ -14,11 +14,13 @@ and returns position, velocity and acceleration.  Gaits convert them to the body
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["quintic", "quintic_eval", "swing"]
 
 
-def quintic(p0, v0, a0, p1, v1, a1, T: float) -> np.ndarray:
+def quintic(p0: ArrayLike, v0: ArrayLike, a0: ArrayLike, p1: ArrayLike, v1: ArrayLike,
+            a1: ArrayLike, T: float) -> np.ndarray:
     """Coefficients c[0..5] (ascending powers of t) of the quintic with the given boundary
     position/velocity/acceleration at t = 0 and t = T (arrays broadcast: shape (..., 6))."""
     p0, v0, a0, p1, v1, a1 = (np.asarray(v, dtype=float) for v in (p0, v0, a0, p1, v1, a1))
@@ -33,7 +35,7 @@ def quintic(p0, v0, a0, p1, v1, a1, T: float) -> np.ndarray:
     return np.stack(np.broadcast_arrays(c0, c1, c2, c3, c4, c5), axis=-1)
 
 
-def quintic_eval(c: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def quintic_eval(c: np.ndarray, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(position, velocity, acceleration) of coefficients ``c`` (..., 6) at times ``t``."""
     t = np.asarray(t, dtype=float)
     c = np.asarray(c, dtype=float)
@@ -44,7 +46,8 @@ def quintic_eval(c: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return (pw * c).sum(-1), (dp * c).sum(-1), (ddp * c).sum(-1)
 
 
-def swing(start, end, duration: float, t, *, height: float):
+def swing(start: ArrayLike, end: ArrayLike, duration: float, t: ArrayLike, *,
+          height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-frame swing from ``start`` to ``end`` (3-vectors) over ``duration``, sampled at
     times ``t`` ∈ [0, duration] since lift-off; returns (p, v, a) each (len(t), 3).
 

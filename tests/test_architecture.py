@@ -269,3 +269,38 @@ def test_friction_model_names_are_compared_in_one_module():
                     if any(isinstance(e, ast.Constant) and e.value in names for e in elts):
                         hits.append(f"{f.relative_to(ROOT)}:{node.lineno} {ast.unparse(node)}")
     assert not hits, "\n".join(hits)
+
+
+#: The least share of the package's public functions and methods whose every parameter and
+#: return is annotated (py.typed is shipped: type checkers read these).
+MIN_ANNOTATED = 0.85
+
+
+def test_the_public_api_is_annotated():
+    """Public functions and methods (not ``_``-prefixed, in modules not ``_``-prefixed) of
+    the core: at least MIN_ANNOTATED of them annotate every parameter and the return."""
+    total, bare = 0, []
+    for f in CORE.rglob("*.py"):
+        rel = f.relative_to(CORE)
+        if any(part.startswith("_") and part != "__init__.py" for part in rel.parts):
+            continue
+
+        def walk(node, in_class=False):
+            nonlocal total
+            for n in ast.iter_child_nodes(node):
+                if isinstance(n, ast.ClassDef) and not n.name.startswith("_"):
+                    walk(n, True)
+                elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                        and not n.name.startswith("_"):
+                    a = n.args
+                    params = a.posonlyargs + a.args + a.kwonlyargs
+                    if in_class and params and params[0].arg in ("self", "cls"):
+                        params = params[1:]
+                    params += [p for p in (a.vararg, a.kwarg) if p is not None]
+                    total += 1
+                    if n.returns is None or any(p.annotation is None for p in params):
+                        bare.append(f"{rel}:{n.lineno} {n.name}")
+        walk(ast.parse(f.read_text()))
+    share = 1.0 - len(bare) / total
+    assert share >= MIN_ANNOTATED, (f"{share:.0%} of {total} public definitions annotated; "
+                                    "not annotated:\n" + "\n".join(sorted(bare)))

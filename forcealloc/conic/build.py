@@ -40,12 +40,18 @@ same families from the same :class:`~forcealloc.batch.StanceBatch` numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ProblemError
 from ..friction_models import friction_model
 from .polish import ConicData
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from ..batch import StanceBatch
+    from ..friction_models import FrictionModel
 
 __all__ = ["Rows", "equilibrium", "friction_coefficients", "inequality_rows", "nullspace",
            "nullspace_svd", "reduce", "to_conic", "FAMILIES"]
@@ -82,12 +88,12 @@ class Rows:
         return out.reshape(B, R, 3 * m)
 
 
-def equilibrium(batch) -> tuple[np.ndarray, np.ndarray]:
+def equilibrium(batch: StanceBatch) -> tuple[np.ndarray, np.ndarray]:
     """(A (B, 6, 3m), b (B, 6)): A g = b with g = G_free/σ and b = −W̃/σ."""
     return batch.grasp(), equilibrium_rhs(batch)
 
 
-def equilibrium_rhs(batch) -> np.ndarray:
+def equilibrium_rhs(batch: StanceBatch) -> np.ndarray:
     """b (B, 6) of :func:`equilibrium` alone (the structured IPM builds A from the positions)."""
     return -batch.load / batch.sigma[:, None]
 
@@ -98,7 +104,9 @@ def _coef(value, shape) -> np.ndarray | float:
     return np.broadcast_to(np.asarray(value, dtype=float), shape)
 
 
-def friction_coefficients(batch, friction, *, normal_coef=None, tangent_coef=None,
+def friction_coefficients(batch: StanceBatch, friction: FrictionModel | str | None, *,
+                          normal_coef: ArrayLike | None = None,
+                          tangent_coef: ArrayLike | None = None,
                           normalize: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(kn, kt), each (B, m): the friction model of every contact as its rows
     ``kt · (tangential part) ≤ kn n·g`` (:mod:`forcealloc.friction_models`), i.e.
@@ -116,7 +124,8 @@ def friction_coefficients(batch, friction, *, normal_coef=None, tangent_coef=Non
     return np.asarray(kn, dtype=float), np.asarray(kt, dtype=float)
 
 
-def inequality_rows(batch, friction, *, normal_coef=None, tangent_coef=None,
+def inequality_rows(batch: StanceBatch, friction: FrictionModel | str | None, *,
+                    normal_coef: ArrayLike | None = None, tangent_coef: ArrayLike | None = None,
                     normalize: bool = True) -> Rows:
     """The friction rows of the model ``friction`` (a :class:`~forcealloc.FrictionModel`,
     its registry name, or None for none), then the bound and torque rows of the batch
@@ -180,7 +189,7 @@ def inequality_rows(batch, friction, *, normal_coef=None, tangent_coef=None,
     return Rows(V=V, contact=contact, h=h, kinds=tuple(kinds), n_lin=n_lin, n_soc=n_soc)
 
 
-def nullspace(A: np.ndarray, b: np.ndarray):
+def nullspace(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(g₀ (B, 3m), Z (B, 3m, 3m − 6), full_rank (B,)) with A g₀ = b (minimum norm) and Z an
     orthonormal basis of null(A), by the complete QR factorisation Aᵀ = [Q₁ Q₂][R; 0]:
     g₀ = Q₁R⁻ᵀb, Z = Q₂.  ``full_rank`` is False where A has rank < 6 (collinear feet,
@@ -194,7 +203,8 @@ def nullspace(A: np.ndarray, b: np.ndarray):
     return g0, Qf[:, :, 6:], full
 
 
-def nullspace_svd(A: np.ndarray, b: np.ndarray, *, rtol: float = 1e-9):
+def nullspace_svd(A: np.ndarray, b: np.ndarray, *,
+                  rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, int, float]:
     """(g₀, Z, rank, inconsistency) of one system A g = b of any rank, by the SVD: g₀ = A⁺b,
     Z an orthonormal basis of null(A) (singular values below ``rtol`` × the largest count as
     zero), inconsistency = ‖A g₀ − b‖∞ (> 0: no exact solution)."""

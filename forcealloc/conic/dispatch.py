@@ -58,6 +58,7 @@ import contextvars
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterator, Mapping
 
 import numpy as np
 
@@ -69,6 +70,9 @@ from . import contact_ipm as _cipm
 from . import ipm as _ipm
 from . import simplex as _simplex
 from .build import equilibrium, equilibrium_rhs, inequality_rows, nullspace, reduce
+
+if TYPE_CHECKING:  # pragma: no cover - annotations only
+    from ..friction_models import FrictionModel
 
 __all__ = ["solve_batch", "Settings", "DEFAULT_SETTINGS", "current_settings", "using",
            "build", "build_contact", "spans_equilibrium", "SOLVER"]
@@ -122,7 +126,7 @@ class Settings:
     reg_margin_retry: tuple[float, ...] = REG_MARGIN_RETRY
     max_iter: int = MAX_ITER
 
-    def replace(self, **changes) -> "Settings":
+    def replace(self, **changes: Any) -> "Settings":
         """A copy with ``changes``."""
         return dataclasses.replace(self, **changes)
 
@@ -139,7 +143,7 @@ def current_settings() -> Settings:
 
 
 @contextlib.contextmanager
-def using(settings: Settings | None = None, **changes):
+def using(settings: Settings | None = None, **changes: Any) -> Iterator[Settings]:
     """Run a block with other dispatcher settings (``settings``, or the current ones with
     ``changes``), e.g. the margin LP on its interior-point path alone::
 
@@ -201,7 +205,9 @@ def _pairs(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(plus, dtype=int), np.array(minus, dtype=int), np.array(rest, dtype=int)
 
 
-def build_contact(batch: StanceBatch, friction, objective: str, options, blocks=None):
+def build_contact(batch: StanceBatch, friction: FrictionModel | str | None, objective: str,
+                  options: Mapping[str, Any],
+                  blocks: np.ndarray | None = None) -> _cipm.ContactQP | None:
     """The problems of the batch for :mod:`forcealloc.conic.contact_ipm`, or None when the
     objective couples contacts (then :func:`build`).  The linear rows are reordered — ± pairs
     first (``n_pair``: the kernel treats each pair as one row vector), then the rest — by
@@ -249,7 +255,8 @@ def _block_diag(blocks: np.ndarray) -> np.ndarray:
     return H.reshape(B, 3 * m, 3 * m)
 
 
-def build(batch: StanceBatch, friction, objective: str, options, blocks=None) -> dict:
+def build(batch: StanceBatch, friction: FrictionModel | str | None, objective: str,
+          options: Mapping[str, Any], blocks: np.ndarray | None = None) -> dict:
     """The reduced cone QPs of the batch (module docstring) and what maps u back to forces:
     the constraint rows of :mod:`forcealloc.conic.build` (the builder every path shares), the
     equalities eliminated by its complete-QR null space."""
@@ -289,8 +296,9 @@ def build(batch: StanceBatch, friction, objective: str, options, blocks=None) ->
             "rank_ok": rank_ok, "k": k}
 
 
-def solve_batch(batch: StanceBatch, friction, objective: str, options,
-                blocks: np.ndarray | None = None, *, settings: Settings | None = None) -> BatchResult:
+def solve_batch(batch: StanceBatch, friction: FrictionModel | str | None, objective: str,
+                options: Mapping[str, Any], blocks: np.ndarray | None = None, *,
+                settings: Settings | None = None) -> BatchResult:
     """Solve the shared statement for every stance of ``batch`` (module docstring).
 
     ``friction``: a conic :class:`~forcealloc.FrictionModel` or its registry name;

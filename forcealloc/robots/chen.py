@@ -38,8 +38,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ProblemError
 from ..stance import Contact, Stance, Wrench
@@ -64,7 +66,7 @@ class ChenLeg:
     e: float = E
     name: str = ""
 
-    def fk(self, q) -> np.ndarray:
+    def fk(self, q: ArrayLike) -> np.ndarray:
         """Foot position (body frame) of joint angles q = (ϕ, φ, γ)."""
         phi, th, ga = q
         rho = self.e + self.d * math.cos(th) + self.b * math.cos(th + ga)
@@ -72,7 +74,7 @@ class ChenLeg:
         x_star = np.array([math.cos(phi), math.sin(phi), 0.0])
         return np.asarray(self.hip) + self.s * rho * x_star + np.array([0.0, 0.0, zf])
 
-    def ik(self, p) -> np.ndarray:
+    def ik(self, p: ArrayLike) -> np.ndarray:
         """Joint angles (ϕ, φ, γ) putting the foot at ``p`` (knee-down branch)."""
         v = np.asarray(p, dtype=float) - np.asarray(self.hip)
         rho = math.hypot(v[0], v[1])
@@ -90,12 +92,12 @@ class ChenLeg:
         th = math.atan2(z, x) - math.atan2(self.b * math.sin(ga), self.d + self.b * math.cos(ga))
         return np.array([phi, th, ga])
 
-    def rotation(self, q) -> np.ndarray:
+    def rotation(self, q: ArrayLike) -> np.ndarray:
         """R_i of eq. (30): body → leg frame Σ_si."""
         c, s = math.cos(q[0]), math.sin(q[0])
         return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
-    def jacobian_leg(self, q) -> np.ndarray:
+    def jacobian_leg(self, q: ArrayLike) -> np.ndarray:
         """J_i in the leg frame (rows x*, y*, z*; columns ϕ, φ, γ), see module docstring."""
         _, th, ga = q
         s = self.s
@@ -108,11 +110,11 @@ class ChenLeg:
             [0.0, -(self.d * C1 + self.b * C12), -self.b * C12],
         ])
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         """∂p/∂q in the body frame (= R_iᵀ J_i)."""
         return self.rotation(q).T @ self.jacobian_leg(q)
 
-    def torque_map(self, p) -> np.ndarray:
+    def torque_map(self, p: ArrayLike) -> np.ndarray:
         """T_i = J_iᵀ R_i (eq. 31) at the foot position ``p``: τ = T_i f."""
         q = self.ik(p)
         return self.jacobian_leg(q).T @ self.rotation(q)
@@ -135,13 +137,14 @@ class ChenQuadruped:
     def __repr__(self) -> str:
         return "ChenQuadruped(a=0.043, b=0.2, d=0.155, e=0.045, tau_max=%g)" % self.tau_max
 
-    def contact(self, leg: int, position, mu: float) -> Contact:
+    def contact(self, leg: int, position: ArrayLike, mu: float) -> Contact:
         """Level-ground contact of ``leg`` (0-based) at ``position`` with its torque map."""
         L = self.legs[leg]
         return Contact(position, mu=mu, torque_map=L.torque_map(position), tau_max=self.tau_max,
                        name=L.name)
 
-    def stance(self, feet, mu: float, load: Wrench, legs=None, **kw) -> Stance:
+    def stance(self, feet: ArrayLike, mu: float, load: Wrench, legs: Sequence[int] | None = None,
+               **kw: Any) -> Stance:
         """A stance with the given legs (default all) at ``feet`` ((4, 3) or per leg)."""
         feet = np.asarray(feet, dtype=float)
         legs = range(len(self.legs)) if legs is None else legs

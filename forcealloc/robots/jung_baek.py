@@ -65,8 +65,10 @@ paper's 0.537 / 0.561 cannot hold under it; its transfer force must have been sm
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ProblemError
 from ..stance import Contact, Stance, Wrench
@@ -166,7 +168,7 @@ class PantographLeg:
         """Total mass of the four links [kg]."""
         return float(sum(m for _, m, _ in self.links))
 
-    def inputs(self, foot_xz):
+    def inputs(self, foot_xz: ArrayLike) -> np.ndarray:
         """(x, y) putting the foot at (foot_x, foot_z) relative to the hip: F = 5A − 4B."""
         fx, fz = np.asarray(foot_xz, dtype=float)[..., 0], np.asarray(foot_xz, dtype=float)[..., 1]
         return np.stack([fx / self.ratio_x, -fz / self.ratio_y], axis=-1)
@@ -196,7 +198,7 @@ class PantographLeg:
         angles = [_Jet.atan2(e1[1] - e0[1], e1[0] - e0[0]) for e0, e1 in ends]
         return {"B": Bp, "A": Ap, "F": F, "K": K, "N": N, "M": M}, ends, angles
 
-    def evaluate(self, q, qd, qdd):
+    def evaluate(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> dict[str, np.ndarray]:
         """Vectorised over samples: dict of Q (k,2), c (k,4,2), cdd (k,4,2), thdd (k,4), foot
         (k,2), knee (k,2), lengths (k,4) — the module docstring's kinematics and Q, in numpy
         with exact (second-order forward) derivatives; the Jacobians J_c, J_θ are the
@@ -314,7 +316,7 @@ class JungBaekHexapod:
         return (f"JungBaekHexapod(body={self.body_mass} kg, pitch={self.pitch} m, hips on a "
                 f"{shape}, height {self.height:g} m, legs 6 × {self.leg.mass:.3f} kg)")
 
-    def contact(self, leg: int, position, mu: float) -> Contact:
+    def contact(self, leg: int, position: ArrayLike, mu: float) -> Contact:
         """Level contact; torque map = the static actuator forces (Q_x, Q_y) = (5 f_x, −4 f_z)
         that balance a ground reaction through the pantograph (no limits: Table 1 gives none)."""
         key = (leg, float(mu))
@@ -326,7 +328,8 @@ class JungBaekHexapod:
             cache[key] = Contact(position, mu=mu, torque_map=T, name=self.leg_names[leg])
         return cache[key].at(position)
 
-    def leg_states(self, feet, feet_v, feet_a):
+    def leg_states(self, feet: ArrayLike, feet_v: ArrayLike,
+                   feet_a: ArrayLike) -> dict[str, np.ndarray]:
         """Pantograph evaluation for every leg and sample: feet (k, 6, 3) body frame → dict of
         arrays with a leading (k, 6) shape."""
         feet, feet_v, feet_a = (np.asarray(v, dtype=float) for v in (feet, feet_v, feet_a))
@@ -343,8 +346,8 @@ class JungBaekHexapod:
         out["q"] = q.reshape(k, 6, 2)
         return out
 
-    def loads(self, feet, feet_v, feet_a, support, reaction: str = "momentum",
-              weight: str = "total"):
+    def loads(self, feet: ArrayLike, feet_v: ArrayLike, feet_a: ArrayLike, support: ArrayLike,
+              reaction: str = "momentum", weight: str = "total") -> tuple[list[Wrench], dict]:
         """Per-sample load on the body (list of Wrench) and the states used (vectorised).
 
         ``reaction`` — how the legs act on the body (module docstring): ``"momentum"`` (every
@@ -405,12 +408,13 @@ class JungBaekHexapod:
             M += np.cross(A, fa).sum(axis=1)
         return [Wrench(F[t], M[t]) for t in range(k)], st
 
-    def stance(self, feet, mu: float, load: Wrench, legs, **kw) -> Stance:
+    def stance(self, feet: ArrayLike, mu: float, load: Wrench, legs: Sequence[int],
+               **kw: Any) -> Stance:
         """The stance with ``legs`` supporting at ``feet`` (the :class:`~forcealloc.robots.Robot` protocol)."""
         feet = np.asarray(feet, dtype=float)
         return Stance(contacts=[self.contact(i, feet[i], mu) for i in legs], load=load, **kw)
 
 
-def jung_baek_hexapod(**kw) -> JungBaekHexapod:
+def jung_baek_hexapod(**kw: Any) -> JungBaekHexapod:
     """Jung & Baek's hexapod (see :class:`JungBaekHexapod` for the parameters chosen here)."""
     return JungBaekHexapod(**kw)
