@@ -16,7 +16,7 @@ import pytest
 
 import forcealloc as fa
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 PACKAGES = ["forcealloc", "formulations", "benchmarks"]
 METHOD_MODULES = sorted(p.stem for p in (ROOT / "formulations").glob("*.py")
                         if not p.stem.startswith("_"))

@@ -327,7 +327,7 @@ def test_actuator_hip_reading_of_the_load():
     assert w.extras["reaction"] == "actuator_hip"
     # hand-derived, sample by sample: body and leg weights (each leg's at its hip) plus, for a
     # transfer leg, −Q_x along x at A = hip + (x_A, 0, 0) (the eq. 2 reading "actuator", at the
-    # feet with −Q_y, is checked in tests/test_jung_baek_model.py)
+    # feet with −Q_y, is checked in tests/robots/test_jung_baek_model.py)
     robot = fa.robots.jung_baek_hexapod()
     g = np.array([0.0, 0.0, -9.81])
     Q = w.extras["actuator_forces"]
