@@ -89,8 +89,18 @@ class CycleSolution:
         (T,) per sample: the method's objective, the solver-reported time and the wall time
         [s] (on the fast path, the batch's wall time shared out over its samples).
     backend:
-        ``"cvxpy"`` or ``"fast"`` (the module docstring); ``extras["fallback"]`` lists the
-        samples the fast path handed to the reference path.
+        ``"cvxpy"`` or ``"fast"`` (the module docstring).
+    fallback:
+        The samples the fast path handed to the declarative path (it could not certify them).
+    fast_path_skipped:
+        With ``backend="auto"`` on the declarative path: why the fast path did not run.
+    stopped_at:
+        With ``stop_on_failure``: the sample it stopped at (None when it ran to the end).
+    blend:
+        {sample: (leg, force)} — the legs Chen's δ blend fixed, and their forces.
+    extras:
+        The same four under their names (``extras["fallback"]``, …), for code written before
+        they were fields; nothing is read from it.
     solvers:
         (T,) the solver that produced each sample.
     solutions:
@@ -112,6 +122,10 @@ class CycleSolution:
     backend: str = "cvxpy"
     extras: dict[str, Any] = field(default_factory=dict)
     solvers: np.ndarray | None = None
+    fallback: tuple[int, ...] = ()
+    fast_path_skipped: str = ""
+    stopped_at: int | None = None
+    blend: dict[int, tuple[str, np.ndarray]] = field(default_factory=dict)
     _items: Any = field(default=(), repr=False)   # Solutions, or a function building them
     _arrays: Any = field(default=None, repr=False)  # _StanceArrays, or a function making it
 
@@ -138,7 +152,7 @@ class CycleSolution:
             ("samples", len(self)), ("statuses", status_counts(self.status)),
             ("legs", ", ".join(self.legs)), ("backend", self.backend),
             ("continuity", self.continuity), ("required μ", f"{self.required_mu:.4g}"),
-            ("fallback samples", len(self.extras.get("fallback", ())))])
+            ("fallback samples", len(self.fallback))])
 
     def __getstate__(self):
         # a fast-path result builds its Solutions lazily from batch data that need not pickle:
@@ -699,7 +713,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
         infeasible sample).
     stop_on_failure:
         Stop at the first sample that is not ``optimal`` (feasibility searches); the result
-        then covers the samples up to and including it, and ``extras["stopped_at"]`` says where.
+        then covers the samples up to and including it, and ``stopped_at`` says where.
 
     Examples
     --------
@@ -721,19 +735,22 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     run = _solve_fast(plan, stances, support, gc) if plan.use_fast else \
         _solve_sequential(plan, stances, support)
     n, Tn = run.n, len(stances)
-    extras: dict[str, Any] = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
+    typed: dict[str, Any] = {"blend": {k: (legs[j], f) for k, (j, f) in fixed.items()}}
     if plan.use_fast:
-        extras["fallback"] = run.fallback
+        typed["fallback"] = tuple(run.fallback)
     elif plan.backend == "auto":
-        extras["fast_path_skipped"] = plan.why_not
+        typed["fast_path_skipped"] = plan.why_not
     if n < Tn:
-        extras["stopped_at"] = n - 1
+        typed["stopped_at"] = n - 1
+    # the same, under the names code before used (the samples as a list, as they were)
+    extras: dict[str, Any] = {k: (list(v) if k == "fallback" else v) for k, v in typed.items()}
     chained = [x for x, on in (("delta", plan.use_delta), ("previous", plan.use_prev)) if on]
     return CycleSolution(
         forces=run.forces[:n], status=run.status[:n].astype(str), times=times[:n], legs=legs,
         support=support[:n], method=plan.spec.name, continuity="+".join(chained) or "none",
         objective=run.objective[:n], solve_time=run.solve_time[:n], wall_time=run.wall_time[:n],
         backend="fast" if plan.use_fast else "cvxpy", extras=extras, solvers=run.solver[:n],
+        **typed,
         _items=run.items, _arrays=functools.partial(_cut_arrays, stances, support, n),
     )
 

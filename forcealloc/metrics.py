@@ -526,7 +526,7 @@ def _method_row(cycle, m: str, cs, timed: list, a: _CompareArgs, opts: dict) -> 
     spec = get_method(m)
     row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction.name,
                            "equilibrium": spec.equilibrium, "backend": cs.backend,
-                           "fallback": len(cs.extras.get("fallback", ()))}
+                           "fallback": len(cs.fallback)}
     d = _CycleData(cs, a.periodic)
     for metric in METRICS:
         if metric.fn is not None:

@@ -118,7 +118,7 @@ def test_compare_skips_level_only_methods_on_tilted_ground():
 def test_stop_on_failure_truncates_and_says_so():
     stances = [equal_ratio_stance(0.1), equal_ratio_stance(0.5, mu=0.2), equal_ratio_stance(0.1)]
     cs = fa.solve_cycle(stances, "socp_cone", stop_on_failure=True)
-    assert len(cs) == 2 and cs.extras["stopped_at"] == 1 and not cs.ok
+    assert len(cs) == 2 and cs.stopped_at == 1 == cs.extras["stopped_at"] and not cs.ok
 
 
 def test_objective_gap_has_the_sign_and_size_of_the_extra_effort():

@@ -200,7 +200,7 @@ class _Solved:
         self._raw = _as_cycle(cycle)[0]              # indexable; an array batch stays lazy
         self._memo: dict[int, Any] = {}
         self._first = None
-        self.blend = dict(cs.extras.get("blend", {}))
+        self.blend = dict(cs.blend)
         self.chained = "previous" in cs.continuity
         self.options = [dict(options)] * len(cs.status)
 

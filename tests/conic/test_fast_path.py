@@ -131,7 +131,7 @@ def test_stop_on_failure_on_the_fast_path():
     c = fa.examples.chen_crawl("fig5", samples=60)
     ref = fa.solve_cycle(c, "qp_pyramid", backend="cvxpy", stop_on_failure=True)
     fast = fa.solve_cycle(c, "qp_pyramid", backend="fast", stop_on_failure=True)
-    assert fast.extras["stopped_at"] == ref.extras["stopped_at"]
+    assert fast.stopped_at == ref.stopped_at is not None
     assert list(fast.status) == list(ref.status)
 
 
@@ -143,11 +143,11 @@ def test_auto_falls_back_to_cvxpy_and_says_why(monkeypatch):
     spec = dataclasses.replace(fa.registry.get_method("lp_pyramid"), name="lp_no_fast", batch=None)
     monkeypatch.setitem(fa.registry._REGISTRY, "lp_no_fast", spec)
     cs = fa.solve_cycle(c, "lp_no_fast")
-    assert cs.backend == "cvxpy" and "no fast path" in cs.extras["fast_path_skipped"]
+    assert cs.backend == "cvxpy" and "no fast path" in cs.fast_path_skipped
     cs = fa.solve_cycle(c, "socp_cone", w_c=0.5)
-    assert cs.backend == "cvxpy" and "previous" in cs.extras["fast_path_skipped"]
+    assert cs.backend == "cvxpy" and "previous" in cs.fast_path_skipped
     cs = fa.solve_cycle(c, "socp_cone", solver="SCS")
-    assert cs.backend == "cvxpy" and "solver" in cs.extras["fast_path_skipped"]
+    assert cs.backend == "cvxpy" and "solver" in cs.fast_path_skipped
     with pytest.raises(fa.NotApplicable, match="no fast path"):
         fa.solve_cycle(c, "lp_no_fast", backend="fast")
     with pytest.raises(fa.NotApplicable, match="option"):

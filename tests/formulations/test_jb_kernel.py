@@ -181,7 +181,7 @@ def test_a_chain_broken_by_a_handed_back_sample_is_finished_in_order(monkeypatch
                         dataclasses.replace(J.SPEC, batch_chain=broken))
     c = fa.examples.jung_baek_wave(samples=30)
     cs = fa.solve_cycle(c, "jung_baek_opt", epsilon_weight=0.3)
-    assert cs.extras["fallback"] == list(range(cut, len(cs)))
+    assert cs.fallback == tuple(range(cut, len(cs))) and cs.extras["fallback"] == list(cs.fallback)
     for k in range(cut, len(cs)):
         sol = cs.solutions[k]
         legs = np.flatnonzero(cs.support[k])

@@ -113,7 +113,7 @@ def test_solve_cycle_takes_the_fast_path(method):
     stances = [_stance((20.0 * math.cos(k), 30.0 * math.sin(k)), mu=0.4, tilt=0.1 * (k % 3))
                for k in range(12)]
     cs = fa.solve_cycle(stances, NAME)
-    assert cs.backend == "fast" and not cs.extras.get("fallback"), cs.extras
+    assert cs.backend == "fast" and not cs.fallback, cs.fallback
     for s, F, st in zip(stances, cs.forces, cs.status):
         status, G = _reference(s)
         assert st == status == "optimal"

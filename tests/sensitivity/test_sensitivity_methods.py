@@ -250,7 +250,7 @@ def test_blended_samples_are_differentiated_at_the_stance_solved():
     cyc = fa.examples.chen_crawl("I", samples=20, mu=0.6)
     cs = fa.solve_cycle(cyc, "socp_cone")
     solved = _Solved(cyc, cs, "socp_cone", {})
-    blended = sorted(cs.extras["blend"])
+    blended = sorted(cs.blend)
     assert blended
     for k in blended:
         assert solved.stances[k].fixed
