@@ -524,8 +524,8 @@ class _CompareArgs:
 def _method_row(cycle, m: str, cs, timed: list, a: _CompareArgs, opts: dict) -> dict[str, Any]:
     """One method's row of :func:`compare` (its ``objective_gap`` and ``notes`` come later)."""
     spec = get_method(m)
-    row: dict[str, Any] = {"method": m, "kind": spec.kind, "friction_model": spec.friction.name,
-                           "equilibrium": spec.equilibrium, "backend": cs.backend,
+    row: dict[str, Any] = {"method": m, "kind": str(spec.kind), "friction_model": spec.friction.name,
+                           "equilibrium": str(spec.equilibrium), "backend": cs.backend,
                            "fallback": len(cs.fallback)}
     d = _CycleData(cs, a.periodic)
     for metric in METRICS:

@@ -9,6 +9,7 @@ formulations package is imported lazily, the first time the registry is consulte
 
 from __future__ import annotations
 
+import enum
 import importlib
 import threading
 from dataclasses import dataclass, field
@@ -20,16 +21,91 @@ from .friction_models import FrictionModel, friction_model
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     import pandas as pd
 
+class Choice(str, enum.Enum):
+    """A closed set of strings: each member equals (and prints as) its value, so
+    ``spec.kind == "LP"`` and tables read as before, while a :class:`MethodSpec` refuses a value
+    outside the set when it is made (:meth:`parse`)."""
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    @classmethod
+    def parse(cls, value: Any, what: str) -> "Choice":
+        """The member ``value`` names; a :class:`~forcealloc.ProblemError` listing the members
+        otherwise (``what``: where, for the message)."""
+        try:
+            return cls(value)
+        except ValueError:
+            raise ProblemError(f"{what} must be one of {', '.join(repr(m.value) for m in cls)}, "
+                               f"got {value!r}") from None
+
+
+class Family(Choice):
+    """A constraint family a method may enforce besides equilibrium (docs/conventions.md)."""
+
+    FRICTION = "friction"
+    NORMAL_MIN = "normal_min"
+    NORMAL_MAX = "normal_max"
+    TORQUE = "torque"
+
+
+class Kind(Choice):
+    """What kind of problem a method solves (``MethodSpec.kind``)."""
+
+    LP = "LP"
+    QP = "QP"
+    SOCP = "SOCP"
+    NLP = "NLP"
+    REDUCED_QP = "reduced QP"
+    CLOSED_FORM = "closed-form"
+
+
+class Backend(Choice):
+    """What states a method's per-stance problem (``MethodSpec.backend``)."""
+
+    CVXPY = "cvxpy"
+    CASADI = "casadi"
+    NUMPY = "numpy"
+    NUMPY_CVXPY = "numpy+cvxpy"
+
+
+class Equilibrium(Choice):
+    """``MethodSpec.equilibrium``: A G + W = 0 a checked constraint, or a penalty."""
+
+    EXACT = "exact"
+    SOFT = "soft"
+
+
+class Previous(Choice):
+    """``MethodSpec.previous``: when a method reads ``Stance.previous`` in a cycle."""
+
+    NEVER = "never"
+    ALWAYS = "always"
+    CHAINED = "chained"
+
+
+class Differentiable(Choice):
+    """``MethodSpec.differentiable``: what :func:`forcealloc.sensitivity` differentiates (the
+    empty value — falsy — when it cannot)."""
+
+    NONE = ""
+    QUADRATIC = "quadratic"
+    MARGIN = "margin"
+    FORMULA = "formula"
+    PROGRAM = "program"
+
+
 #: The constraint families a method may enforce besides equilibrium (docs/conventions.md).
-FAMILIES = ("friction", "normal_min", "normal_max", "torque")
+FAMILIES = tuple(f.value for f in Family)
 #: What ``MethodSpec.kind`` may say.
-KINDS = ("LP", "QP", "SOCP", "NLP", "reduced QP", "closed-form")
+KINDS = tuple(k.value for k in Kind)
 #: What ``MethodSpec.backend`` may say.
-BACKENDS = ("cvxpy", "casadi", "numpy", "numpy+cvxpy")
+BACKENDS = tuple(b.value for b in Backend)
 
 __all__ = ["MethodSpec", "RawResult", "register", "unregister", "get_method", "methods",
            "method_names", "register_caches", "cache_info", "clear_caches", "KINDS", "BACKENDS",
-           "FAMILIES", "PLUGIN_ERRORS"]
+           "FAMILIES", "PLUGIN_ERRORS", "Choice", "Family", "Kind", "Backend", "Equilibrium",
+           "Previous", "Differentiable"]
 
 
 @dataclass
@@ -63,9 +139,13 @@ class MethodSpec:
     name:
         Registry name (docs/conventions.md, "Methods").
     kind:
-        ``"LP"``, ``"QP"``, ``"SOCP"``, ``"NLP"``, ``"reduced QP"`` or ``"closed-form"``.
+        A :class:`Kind`: ``"LP"``, ``"QP"``, ``"SOCP"``, ``"NLP"``, ``"reduced QP"`` or
+        ``"closed-form"``.  This field and ``backend``, ``enforces``, ``previous``,
+        ``equilibrium`` and ``differentiable`` are given as members or their strings and
+        stored as members (:class:`Choice`: each equals its string); a value outside the set is
+        refused when the spec is made, with the values it may take.
     backend:
-        ``"cvxpy"``, ``"casadi"`` or ``"numpy"``.
+        A :class:`Backend`: ``"cvxpy"``, ``"casadi"``, ``"numpy"`` or ``"numpy+cvxpy"``.
     reference:
         Paper and equation numbers.
     friction:
@@ -151,8 +231,8 @@ class MethodSpec:
     """
 
     name: str
-    kind: str
-    backend: str
+    kind: Kind | str
+    backend: Backend | str
     reference: str
     friction: FrictionModel
     solve: Callable[..., RawResult]
@@ -162,19 +242,19 @@ class MethodSpec:
     level_ground_only: bool = False
     min_contacts: int = 1
     summary: str = ""
-    enforces: tuple[str, ...] = ("friction", "normal_min", "normal_max", "torque")
+    enforces: tuple[Family | str, ...] = ("friction", "normal_min", "normal_max", "torque")
     batch: Callable[..., Any] | None = None
     batch_solver: str = ""
     batch_options: tuple[str, ...] = ()
     confirm_infeasible: str | Callable[..., str] | None = "families"
-    previous: str = "never"
+    previous: Previous | str = "never"
     chain_options: tuple[str, ...] = ()
     batch_couples: tuple[str, ...] = ()
     batch_chain: Callable[..., Any] | None = None
-    equilibrium: str = "exact"
+    equilibrium: Equilibrium | str = "exact"
     soft_options: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     codegen: Callable[..., Any] | None = None
-    differentiable: str = ""
+    differentiable: Differentiable | str = ""
     symbolic: Callable[..., Any] | None = None
 
     def __post_init__(self):
@@ -184,32 +264,24 @@ class MethodSpec:
             object.__setattr__(self, "friction", friction_model(self.friction))
         except ProblemError as exc:
             raise ProblemError(f"MethodSpec {self.name!r}: friction: {exc}") from None
-        for attr, allowed in (("kind", KINDS), ("backend", BACKENDS)):
-            if getattr(self, attr) not in allowed:
-                raise ProblemError(f"MethodSpec {self.name!r}: {attr} must be one of "
-                                   f"{', '.join(map(repr, allowed))}, got {getattr(self, attr)!r}")
+        for attr, choice in (("kind", Kind), ("backend", Backend), ("equilibrium", Equilibrium),
+                             ("previous", Previous), ("differentiable", Differentiable)):
+            object.__setattr__(self, attr, choice.parse(getattr(self, attr),
+                                                        f"MethodSpec {self.name!r}: {attr}"))
         bad = [f for f in self.enforces if f not in FAMILIES]
         if bad:
             raise ProblemError(f"MethodSpec {self.name!r}: enforces names unknown families {bad}; "
                                f"the families are {', '.join(FAMILIES)}")
+        object.__setattr__(self, "enforces", tuple(Family(f) for f in self.enforces))
         if not callable(self.solve):
             raise ProblemError(f"MethodSpec {self.name!r}: solve must be callable")
         if not (self.confirm_infeasible is None or callable(self.confirm_infeasible)
                 or self.confirm_infeasible == "families"):
             raise ProblemError(f"MethodSpec {self.name!r}: confirm_infeasible must be 'families', "
                                f"a callable or None, got {self.confirm_infeasible!r}")
-        if self.equilibrium not in ("exact", "soft"):
-            raise ProblemError(f"MethodSpec {self.name!r}: equilibrium must be 'exact' or 'soft', "
-                               f"got {self.equilibrium!r}")
-        if self.differentiable not in ("", "quadratic", "margin", "formula", "program"):
-            raise ProblemError(f"MethodSpec {self.name!r}: differentiable must be '', 'quadratic', "
-                               f"'margin', 'formula' or 'program', got {self.differentiable!r}")
         if self.differentiable in ("formula", "program") and self.symbolic is None:
             raise ProblemError(f"MethodSpec {self.name!r}: differentiable={self.differentiable!r} "
                                "needs symbolic=")
-        if self.previous not in ("never", "always", "chained"):
-            raise ProblemError(f"MethodSpec {self.name!r}: previous must be 'never', 'always' or "
-                               f"'chained', got {self.previous!r}")
         missing = [o for o in self.chain_options + self.batch_couples + self.batch_options
                    + tuple(self.soft_options) if o not in self.options]
         if missing:
@@ -383,15 +455,15 @@ def methods() -> pd.DataFrame:
     rows = [
         {
             "name": s.name,
-            "kind": s.kind,
-            "backend": s.backend,
+            "kind": str(s.kind),
+            "backend": str(s.backend),
             "default_solver": s.default_solver or "",
             "solvers": ", ".join(s.solvers),
             "friction": s.friction.name,
             "level_ground_only": s.level_ground_only,
-            "equilibrium": s.equilibrium,
+            "equilibrium": str(s.equilibrium),
             "fast_path": s.batch_solver if s.batch is not None else "",
-            "derivatives": s.differentiable,
+            "derivatives": str(s.differentiable),
             "reference": s.reference,
             "summary": s.summary,
         }
