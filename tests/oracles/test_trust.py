@@ -18,6 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 import forcealloc as fa
+from forcealloc.solution import violations
 import reference as R
 from conftest import adversarial_stances, four_feet, random_stance
 
@@ -87,7 +88,10 @@ def test_infeasible_means_no_distribution_exists(method, cone, s):
         inner = R.polygon_feasible(s, 1.0, cone=cone, sides=128, inner=True)
         assert inner is not True, "reported infeasible, but HiGHS finds a distribution"
     elif sol.status == "optimal":
-        v = sol.violations(friction="cone" if cone == "exact" else "pyramid")
+        # the free contacts' forces: a fixed contact's force is imposed (it may itself lie
+        # outside the friction model — an adversarial stance draws such), not the method's
+        v = violations(s, sol.forces, friction="cone" if cone == "exact" else "pyramid",
+                       contacts=s.free)
         assert all(v[k] <= 1e-6 * s.scale() for k in ("equilibrium", "friction", "normal_min",
                                                         "normal_max", "torque"))
 
