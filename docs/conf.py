@@ -160,7 +160,7 @@ _DERIVATIVES = {"quadratic": "forces and value (the shared quadratic statement's
 API_MODULES = ("forcealloc.robots", "forcealloc.gaits", "forcealloc.examples",
                "forcealloc.metrics", "forcealloc.batch", "forcealloc.plot", "forcealloc.jax",
                "forcealloc.sensitivity", "forcealloc.friction_models", "forcealloc.registry",
-               "forcealloc.declarative", "forcealloc.conic.dispatch")
+               "forcealloc.declarative", "forcealloc.conic.dispatch", "forcealloc.statement")
 
 
 def _api_pages(gen: Path) -> None:

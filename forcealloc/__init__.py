@@ -26,6 +26,7 @@ from .registry import (MethodSpec, cache_info, clear_caches, get_method, method_
                        register, unregister)
 from .solution import Solution
 from .solve import solve
+from .statement import Objective, Statement
 from .stance import Contact, Stance, Wrench, contact_frame, grasp_matrix
 from .gaits import GaitCycle
 from .batch import StanceBatch
@@ -40,6 +41,7 @@ from . import examples, gaits, plot, robots  # noqa: E402
 __version__ = "0.1.0.dev0"
 
 __all__ = [
+    "Statement", "Objective",
     "Contact", "Stance", "Wrench", "Solution", "FrictionRequirement",
     "solve", "required_friction", "methods", "method_names", "get_method", "register",
     "MethodSpec", "contact_frame", "grasp_matrix", "cache_info", "clear_caches",

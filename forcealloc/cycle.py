@@ -59,6 +59,7 @@ from .gaits import GaitCycle
 from .solution import Solution
 from .solve import solve
 from .stance import Stance
+from .statement import Statement
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     import pandas as pd
@@ -483,15 +484,14 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None, ch
     groups = _groups(stances, gc, by_contacts)
     results = (spec.batch_chain(groups, support, contact_leg, options) if chained
                else [spec.batch(grp, options) for grp in groups])
-    enforced, exact = spec.enforced(options), spec.equilibrium == "exact"
+    statement = Statement.of(spec, options)            # what every answer is checked against
     for grp, res in zip(groups, results):
         st = np.asarray(res.status, dtype=object).copy()
         if res.certified is None:          # unproved infeasible verdicts: confirmed by solve
             st[st == "infeasible"] = B.FALLBACK
         opt = st == "optimal"
         if opt.any():
-            st[opt & ~B.verify(grp, res.forces, spec.friction, enforced,
-                               equilibrium=exact)] = B.FALLBACK
+            st[opt & ~statement.verify(grp, res.forces)] = B.FALLBACK
         idx = grp.index
         done = st != B.FALLBACK
         rows = idx[done]

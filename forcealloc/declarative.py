@@ -458,16 +458,17 @@ def run(problem: cp.Problem, solver: str, solver_options: Mapping[str, Any] | No
 
 
 def solve_quadratic(stance: Stance, solver: str | None, options: Mapping[str, Any], *,
-                    friction: FrictionModel | str, solvers: tuple[str, ...]) -> RawResult:
+                    friction: FrictionModel | str, solvers: tuple[str, ...],
+                    default: str = "CLARABEL") -> RawResult:
     """The whole per-stance solve of the shared quadratic statement with friction model
     ``friction`` (a :class:`~forcealloc.FrictionModel` or its name; the QP and SOCP methods,
     or a plugin's): parse the objective's options Q, p, w_c; scale; solve the cached problem
-    of this shape with ``solver`` (default CLARABEL, one of ``solvers``); report the physical
+    of this shape with ``solver`` (default ``default``, one of ``solvers``); report the physical
     objective.  Returns the method's :class:`~forcealloc.registry.RawResult`."""
     Q, p, w_c = quadratic_objective(stance, options)
     sigma = stance.scale()
     L, q = scaled_quadratic(stance, sigma, Q, p, w_c)
-    name = cvxpy_solver_name(solver, "CLARABEL", solvers)
+    name = cvxpy_solver_name(solver, default, solvers)
     shape = Shape.of(stance, friction, "quad")
     status, forces, extras = solve_parametric(stance, shape, name, options.get("solver_options"),
                                               L=L, q=q, sigma=sigma)

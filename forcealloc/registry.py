@@ -217,6 +217,12 @@ class MethodSpec:
         :class:`forcealloc.sensitivity.Program` (the method's problem in those symbols).
     summary:
         What it solves, in one line.
+    statement:
+        The :class:`~forcealloc.Statement` of a method that solves the shared problem
+        (docs/conventions.md, "Methods"): its friction model must be ``friction``; then
+        ``differentiable`` defaults to its objective, and the truthfulness check, the fast
+        path's verification and :func:`forcealloc.sensitivity` read it
+        (:meth:`forcealloc.Statement.of`).  None for a method with its own problem.
     confirm_infeasible:
         How :func:`forcealloc.solve` confirms an ``infeasible`` answer before reporting it
         (a solver's word is not a proof): ``"families"`` — certify infeasibility of the
@@ -256,6 +262,7 @@ class MethodSpec:
     codegen: Callable[..., Any] | None = None
     differentiable: Differentiable | str = ""
     symbolic: Callable[..., Any] | None = None
+    statement: Any = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -264,6 +271,21 @@ class MethodSpec:
             object.__setattr__(self, "friction", friction_model(self.friction))
         except ProblemError as exc:
             raise ProblemError(f"MethodSpec {self.name!r}: friction: {exc}") from None
+        st = self.statement
+        if st is not None:
+            if not (hasattr(st, "objective") and hasattr(st, "program")):
+                raise ProblemError(f"MethodSpec {self.name!r}: statement must be a "
+                                   f"forcealloc.Statement, got {type(st).__name__}")
+            if st.friction != self.friction:
+                raise ProblemError(f"MethodSpec {self.name!r}: statement's friction model "
+                                   f"{st.friction.name!r} is not the method's "
+                                   f"{self.friction.name!r}")
+            if not self.differentiable:
+                object.__setattr__(self, "differentiable", str(st.objective))
+            elif str(self.differentiable) != str(st.objective):
+                raise ProblemError(f"MethodSpec {self.name!r}: differentiable="
+                                   f"{str(self.differentiable)!r} contradicts its statement's "
+                                   f"objective {str(st.objective)!r}")
         for attr, choice in (("kind", Kind), ("backend", Backend), ("equilibrium", Equilibrium),
                              ("previous", Previous), ("differentiable", Differentiable)):
             object.__setattr__(self, attr, choice.parse(getattr(self, attr),

@@ -21,6 +21,7 @@ from .errors import ForceAllocError, NoSolutionFound, NotApplicable, ProblemErro
 from .registry import RawResult, get_method
 from .solution import FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
 from .stance import Stance
+from .statement import Statement
 
 __all__ = ["solve", "solution_from_raw"]
 
@@ -196,13 +197,12 @@ def _check_optimal(stance: Stance, spec, forces: np.ndarray, extras: dict,
     status, message = "optimal", ""
     if not np.all(np.isfinite(forces)):
         return "inaccurate", "solver returned non-finite forces"
-    viol = violations(stance, forces, friction=spec.friction, contacts=stance.free)
+    st = Statement.of(spec, options)
+    viol = st.violations(stance, forces)
     extras["violations"] = viol
     tol = FEASIBILITY_RTOL * stance.scale()
-    enforced = spec.enforced(options)
-    exact = spec.equilibrium == "exact"
-    checked = (("equilibrium",) if exact else ()) + tuple(enforced)
-    bad = {k: v for k, v in viol.items() if k in checked and not v <= tol}
+    enforced, exact = st.enforces, st.exact
+    bad = st.violated(stance, forces, viol)
     if bad:
         status = "inaccurate"
         message = ("solver claimed optimal but the forces violate "

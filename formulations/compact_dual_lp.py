@@ -66,12 +66,17 @@ import numpy as np
 import cvxpy as cp
 
 from forcealloc.linalg import row_reduce
+from forcealloc.friction_models import INSCRIBED_PYRAMID
 from forcealloc.registry import MethodSpec, RawResult, register
+from forcealloc.statement import Statement
 
 from forcealloc import declarative as C
 from forcealloc.conic import dispatch
 
 NAME = "compact_dual_lp"
+#: lp_pyramid's problem: the shared statement with the inscribed pyramid and the margin
+#: objective (forcealloc.statement) — solved here through its compact dual.
+STATEMENT = Statement(INSCRIBED_PYRAMID, "margin")
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
 
 class _CompactDual:
@@ -93,7 +98,7 @@ _PROBLEMS = C.ProblemCache(NAME, _CompactDual)
 
 def reduced_primal(stance, sigma):
     """(B, c, G0, N, rank, inconsistency, sizes) of the reduced primal (P), scaled by σ."""
-    shape = C.Shape.of(stance, "pyramid", "margin")       # rows as written: s is in newtons
+    shape = STATEMENT.shape(stance)                       # rows as written: s is in newtons
     data = C.conic_data(stance, shape)
     rr = row_reduce(data.E, data.e)
     m3 = data.E.shape[1]
@@ -160,7 +165,7 @@ def solve(stance, solver, options):
 def batch(stance_batch, options):
     """Fast path: (P) and (D) of every stance at once by the primal–dual interior-point method
     of ``lp_pyramid``'s fast path (module docstring, "Fast path")."""
-    out = dispatch.solve_batch(stance_batch, "pyramid", "margin", options)
+    out = STATEMENT.solve_batch(stance_batch, options)
     if stance_batch.B:                                   # one structure: the same sizes for all
         s0 = stance_batch.stances[0]
         _, _, rr, sizes = reduced_primal(s0, s0.scale())
@@ -170,7 +175,7 @@ def batch(stance_batch, options):
 
 
 SPEC = register(MethodSpec(
-    differentiable="margin",
+    statement=STATEMENT,
     name=NAME, kind="LP", backend="cvxpy",
     reference="Cheng & Orin 1990 (compact-dual LP); Chen et al. 2000 eqs. (20)-(24)",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,

@@ -28,31 +28,31 @@ Options: ``solver_options``.
 
 from __future__ import annotations
 
-from forcealloc.registry import MethodSpec, register
-
-from forcealloc import declarative as C
 from forcealloc.conic import dispatch
+from forcealloc.friction_models import INSCRIBED_PYRAMID
+from forcealloc.registry import MethodSpec, register
+from forcealloc.statement import Statement
 
 NAME = "lp_pyramid"
 SOLVERS = ("HIGHS", "CLARABEL", "SCS")
 
 
+#: The shared problem with the inscribed pyramid and the margin objective (forcealloc.statement).
+STATEMENT = Statement(INSCRIBED_PYRAMID, "margin")
+
+
 def solve(stance, solver, options):
-    """The margin LP of one stance (module docstring)."""
-    name = C.cvxpy_solver_name(solver, "HIGHS", SOLVERS)
-    shape = C.Shape.of(stance, "pyramid", "margin")
-    status, forces, extras = C.solve_parametric(stance, shape, name, options.get("solver_options"))
-    obj = extras.get("s", float("nan"))
-    return C.raw(status, forces, obj, name, extras)
+    """The margin LP of one stance (module docstring), through CVXPY."""
+    return STATEMENT.solve_stance(stance, solver, options, solvers=SOLVERS)
 
 
 def batch(stance_batch, options):
     """Fast path: the same problem for a whole batch (:mod:`forcealloc.conic.dispatch`)."""
-    return dispatch.solve_batch(stance_batch, "pyramid", "margin", options)
+    return STATEMENT.solve_batch(stance_batch, options)
 
 
 SPEC = register(MethodSpec(
-    differentiable="margin",
+    statement=STATEMENT,
     name=NAME, kind="LP", backend="cvxpy",
     reference="Klein & Kittivatcharapong 1990",
     friction="pyramid", solve=solve, default_solver="HIGHS", solvers=SOLVERS,

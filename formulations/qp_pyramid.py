@@ -24,27 +24,31 @@ Options: ``Q``, ``p``, ``w_c``, ``solver_options`` as for ``socp_cone``.
 
 from __future__ import annotations
 
-from forcealloc.registry import MethodSpec, register
-
-from forcealloc import declarative as C
 from forcealloc.conic import dispatch
+from forcealloc.friction_models import INSCRIBED_PYRAMID
+from forcealloc.registry import MethodSpec, register
+from forcealloc.statement import Statement
 
 NAME = "qp_pyramid"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")
 
 
+#: The shared problem with the inscribed pyramid and the quadratic objective (forcealloc.statement).
+STATEMENT = Statement(INSCRIBED_PYRAMID)
+
+
 def solve(stance, solver, options):
-    """The pyramid QP of one stance (module docstring)."""
-    return C.solve_quadratic(stance, solver, options, friction="pyramid", solvers=SOLVERS)
+    """The pyramid QP of one stance (module docstring), through CVXPY."""
+    return STATEMENT.solve_stance(stance, solver, options, solvers=SOLVERS)
 
 
 def batch(stance_batch, options):
     """Fast path: the same problem for a whole batch (:mod:`forcealloc.conic.dispatch`)."""
-    return dispatch.solve_batch(stance_batch, "pyramid", "quad", options)
+    return STATEMENT.solve_batch(stance_batch, options)
 
 
 SPEC = register(MethodSpec(
-    differentiable="quadratic",
+    statement=STATEMENT,
     name=NAME, kind="QP", backend="cvxpy",
     reference="Nahon & Angeles 1992; Chen et al. 2000 eqs. (5), (16)-(19)",
     friction="pyramid", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,

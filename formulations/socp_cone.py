@@ -28,27 +28,31 @@ Options: ``Q`` (scalar, (3n,) or (3n, 3n) PSD), ``p`` ((3n,)), ``w_c`` (≥ 0, n
 
 from __future__ import annotations
 
-from forcealloc.registry import MethodSpec, register
-
-from forcealloc import declarative as C
 from forcealloc.conic import dispatch
+from forcealloc.friction_models import EXACT_CONE
+from forcealloc.registry import MethodSpec, register
+from forcealloc.statement import Statement
 
 NAME = "socp_cone"
 SOLVERS = ("CLARABEL", "SCS")
 
 
+#: The shared problem with the exact cone and the quadratic objective (forcealloc.statement).
+STATEMENT = Statement(EXACT_CONE)
+
+
 def solve(stance, solver, options):
-    """The cone SOCP of one stance (module docstring)."""
-    return C.solve_quadratic(stance, solver, options, friction="cone", solvers=SOLVERS)
+    """The cone SOCP of one stance (module docstring), through CVXPY."""
+    return STATEMENT.solve_stance(stance, solver, options, solvers=SOLVERS)
 
 
 def batch(stance_batch, options):
     """Fast path: the same problem for a whole batch (:mod:`forcealloc.conic.dispatch`)."""
-    return dispatch.solve_batch(stance_batch, "cone", "quad", options)
+    return STATEMENT.solve_batch(stance_batch, options)
 
 
 SPEC = register(MethodSpec(
-    differentiable="quadratic",
+    statement=STATEMENT,
     name=NAME, kind="SOCP", backend="cvxpy",
     reference="Lobo et al. 1998; Boyd & Wegbreit 2007; objective Chen et al. 2000 eq. (16)",
     friction="cone", solve=solve, default_solver="CLARABEL", solvers=SOLVERS,

@@ -12,6 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import NotApplicable
+from ..statement import Statement
 from .kkt import sensitivity
 from .program import PARAMETERS, NotDifferentiable, _wrt
 
@@ -117,8 +118,9 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
         # fa.sensitivity below, which decides (and words a refusal) as for one stance
         from .vectorised import take, vectorised
 
+        st = Statement.of(spec, options)
         Dv, Vv, good = vectorised(take(cs.stance_arrays, todo), cs.support[todo], cs.forces[todo],
-                                  spec.friction, spec.enforced(options), act_tol, strict_tol)
+                                  st.friction, st.enforces, act_tol, strict_tol)
         for w in wrt:
             if w in Dv:
                 D[w][todo[good]], V[w][todo[good]] = Dv[w][good], Vv[w][good]

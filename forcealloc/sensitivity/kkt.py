@@ -18,8 +18,8 @@ import numpy as np
 
 from ..errors import NotApplicable, ProblemError
 from ..friction_models import friction_model
-from .program import (PARAMETERS, NotDifferentiable, Program, _split, _theta0, _wrt, shared_program,
-                      symbols)
+from ..statement import Statement
+from .program import PARAMETERS, NotDifferentiable, Program, _split, _theta0, _wrt, symbols
 
 __all__ = ['sensitivity', 'Sensitivity']
 
@@ -117,7 +117,7 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     if kind == "program":
         st = spec.symbolic(stance, options)
     else:
-        st = shared_program(stance, spec.friction, kind, spec.enforced(options), options)
+        st = Statement.of(spec, options).program(stance, options)
     return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
 
 

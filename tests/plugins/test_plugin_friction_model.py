@@ -1,6 +1,7 @@
 """A friction model and a method that uses it, each added in this one file through public
-modules only, run through every entry point: fa.solve, fa.solve_cycle (its fast path),
-fa.required_friction, fa.compare and fa.sensitivity.
+names only (``fa.Polyhedral``, ``fa.Statement``, ``fa.MethodSpec``), run through every entry
+point: fa.solve, fa.solve_cycle (its fast path), fa.required_friction, fa.compare and
+fa.sensitivity.
 
 The model is the regular octagon inscribed in the Coulomb cone — eight faces
 d_k · f_t ≤ μ cos(π/8) f_n, d_k at 0°, 45°, …, 315° — a finer linearisation than the
@@ -20,8 +21,6 @@ import numpy as np
 import pytest
 
 import forcealloc as fa
-from forcealloc.conic.dispatch import solve_batch
-from forcealloc.declarative import solve_quadratic
 from conftest import four_feet
 
 ANGLES = np.arange(8) * math.pi / 4
@@ -29,14 +28,16 @@ OCTAGON = fa.Polyhedral("_test_octagon", "inscribed octagon",
                         directions=tuple((math.cos(a), math.sin(a)) for a in ANGLES),
                         divisor=1.0 / math.cos(math.pi / 8))
 NAME = "_test_qp_octagon"
+#: The method's problem: the shared statement inside the octagon, quadratic objective.
+STATEMENT = fa.Statement(OCTAGON)
 
 
 def _solve(stance, solver, options):
-    return solve_quadratic(stance, solver, options, friction=OCTAGON, solvers=("CLARABEL",))
+    return STATEMENT.solve_stance(stance, solver, options, solvers=("CLARABEL",))
 
 
 def _batch(b, options):
-    return solve_batch(b, OCTAGON, "quad", options)
+    return STATEMENT.solve_batch(b, options)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def method():
     spec = fa.register(fa.MethodSpec(
         name=NAME, kind="QP", backend="cvxpy", reference="tests", friction=OCTAGON.name,
         solve=_solve, default_solver="CLARABEL", solvers=("CLARABEL",),
-        batch=_batch, batch_solver="forcealloc-ipm", differentiable="quadratic"))
+        batch=_batch, batch_solver="forcealloc-ipm", statement=STATEMENT))
     yield spec
     fa.unregister(NAME)
     fa.unregister_friction_model(OCTAGON.name)

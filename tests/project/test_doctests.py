@@ -12,7 +12,7 @@ import pytest
 MODULES = ["forcealloc.solve", "forcealloc.friction", "forcealloc.stance", "forcealloc.cycle",
            "forcealloc.metrics", "forcealloc.robots.urdf", "forcealloc.sensitivity.kkt",
            "forcealloc.sensitivity.cycle", "forcealloc.sensitivity.gradients", "forcealloc.jax",
-           "forcealloc.friction_models", "forcealloc.conic.dispatch"]
+           "forcealloc.friction_models", "forcealloc.conic.dispatch", "forcealloc.statement"]
 
 
 @pytest.mark.parametrize("name", MODULES)
