@@ -41,6 +41,7 @@ import numpy as np
 
 import cvxpy as cp
 
+from forcealloc._locks import STDOUT
 from forcealloc.errors import ProblemError, SolverError
 from forcealloc.friction_models import FrictionModel, friction_model
 from forcealloc.objective import physical_quadratic, quadratic_objective, scaled_quadratic
@@ -370,18 +371,17 @@ def solve_parametric(stance: Stance, shape: Shape, solver: str,
 
 
 _HIGHS_BANNER_SHOWN = False
-_HIGHS_BANNER_LOCK = threading.Lock()
 
 
 def _swallow_highs_banner() -> None:
     """HiGHS prints a copyright banner to the C-level stdout the first time a ``Highs`` object
     is made in a process; make that first one here with stdout pointed at /dev/null so it does
-    not land in the middle of tables and progress bars (once, under a lock: the file
-    descriptor is process-wide)."""
+    not land in the middle of tables and progress bars (once, under :data:`forcealloc._locks.STDOUT`:
+    the file descriptor is process-wide, and qpOASES's banner is silenced the same way)."""
     global _HIGHS_BANNER_SHOWN
     if _HIGHS_BANNER_SHOWN:
         return
-    with _HIGHS_BANNER_LOCK:
+    with STDOUT:
         if _HIGHS_BANNER_SHOWN:
             return
         _swallow()

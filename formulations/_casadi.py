@@ -37,6 +37,7 @@ import numpy as np
 
 import casadi as ca
 
+from forcealloc._locks import CASADI, STDOUT
 from forcealloc.errors import ProblemError, SolverError
 from forcealloc.friction_models import FrictionModel, friction_model
 
@@ -302,10 +303,21 @@ def _plugin_options(plug: str, solver_options: Mapping[str, Any]) -> dict:
     return _merge(DEFAULT_OPTIONS.get(plug, {}), solver_options)
 
 
+#: CasADi plugins whose interface starts a call from the previous call of the same memory:
+#: qpOASES hot-starts from the last active set once a memory has been used (CasADi's
+#: ``QpoasesInterface::solve`` calls ``hotstart`` after the first call) and OSQP from its last
+#: iterate, so the same stance gave answers 1e-15–1e-11 apart depending on what was solved
+#: before.  Each call of these gets a new instance (:meth:`Compiled.fresh`): a cold start,
+#: bit for bit the same answer on repeat (≈ 0.4 ms more per qpOASES stance, measured).
+STATEFUL = frozenset({"qpoases", "osqp"})
+
+
 class Compiled:
-    """The CasADi functions of one statement at one size: ``solver`` (conic or nlpsol), the
-    SX evaluation of its data (``data``: P, x_prev → H, g, A for a QP), and a ``kkt`` SX
-    function (x, P, x_prev, λ_g, λ_x → stationarity residual, rows)."""
+    """The CasADi functions of one statement at one size: the solver (conic or nlpsol, one
+    per call for a :data:`STATEFUL` plugin: :meth:`fresh`), the SX evaluation of its data
+    (``data``: P, x_prev → H, g, A for a QP), and a ``kkt`` SX function (x, P, x_prev, λ_g,
+    λ_x → stationarity residual, rows).  Calls of the solvers hold
+    :data:`forcealloc._locks.CASADI`."""
 
     def __init__(self, st: Statement, m: int, torque_row: tuple[int, ...], plug: str, kind: str,
                  solver_options: Mapping[str, Any]):
@@ -326,16 +338,28 @@ class Compiled:
             A0 = ca.substitute(A, x, ca.DM.zeros(3 * m))
             H0 = ca.substitute(Hs, x, ca.DM.zeros(3 * m))
             self.data = ca.Function("data", [P, xp], [H0, g0, A0], cse)
-            with quiet(self):                 # qpOASES prints its banner when made
-                self.solver = ca.conic("qp", plug, {"h": H0.sparsity(), "a": A0.sparsity()}, opts)
+            shape = {"h": H0.sparsity(), "a": A0.sparsity()}
+            self._make = lambda: ca.conic("qp", plug, shape, opts)
         else:
-            Pall = ca.vertcat(P, xp)
-            self.solver = ca.nlpsol("nlp", plug, {"x": x, "p": Pall, "f": f, "g": g}, opts)
+            problem = {"x": x, "p": ca.vertcat(P, xp), "f": f, "g": g}
+            self._make = lambda: ca.nlpsol("nlp", plug, problem, opts)
+        self.stateful = plug in STATEFUL
+        with quiet(self):                     # qpOASES prints its banner when made
+            self.solver = self._make()        # a rejected setting raises here, at build time
         self._maps: dict[tuple, Any] = {}
+
+    def fresh(self):
+        """The solver for one call: the compiled one, or a new instance of a
+        :data:`STATEFUL` plugin (its banner silenced)."""
+        if not self.stateful:
+            return self.solver
+        with quiet(self):
+            return self._make()
 
     def _wrapped(self):
         """MX function (P, x_prev, lbx, ubx, lbg, ubg) → (x, λ_g, λ_x, ∇ₓL, g(x), f(x)): the
         solve and what its KKT check and objective need, in one call."""
+        solver = self.fresh()
         m3 = 3 * self.m
         P = ca.MX.sym("P", self.kkt.size1_in(1))
         xp = ca.MX.sym("xp", m3)
@@ -343,10 +367,10 @@ class Compiled:
         lbg, ubg = ca.MX.sym("lbg", self.n_g), ca.MX.sym("ubg", self.n_g)
         if self.kind == "conic":
             H, g, A = self.data(P, xp)
-            r = self.solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
+            r = solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
             lam = r["lam_a"]
         else:
-            r = self.solver(x0=ca.DM.zeros(m3), p=ca.vertcat(P, xp), lbx=lbx, ubx=ubx,
+            r = solver(x0=ca.DM.zeros(m3), p=ca.vertcat(P, xp), lbx=lbx, ubx=ubx,
                             lbg=lbg, ubg=ubg)
             lam = r["lam_g"]
         stat, rows = self.kkt(r["x"], P, xp, lam, r["lam_x"])
@@ -355,8 +379,12 @@ class Compiled:
                            [r["x"], lam, r["lam_x"], stat, rows, obj])
 
     def mapped(self, B: int):
-        """The solver over B stances in one call (``Function.map``, two threads)."""
+        """The solver over B stances in one call (``Function.map``, two threads); built anew
+        for each call of a :data:`STATEFUL` plugin (its instances then start every batch
+        cold, and one batch gives the same answers on repeat)."""
         key = ("map", B)
+        if self.stateful:
+            return self._wrapped().map(B, "thread", 2)
         if key not in self._maps:
             self._maps[key] = self._wrapped().map(B, "thread", 2)
         return self._maps[key]
@@ -366,7 +394,7 @@ class Compiled:
         newtons: (G_0, P, lbx, ubx, lbg, ubg, G_fixed, active) → (G_k, then the outputs of
         :meth:`_wrapped`), with x_prev = active · G_{k−1} / σ_k and G_k = σ_k x_k + G_fixed,k."""
         key = ("chain", B)
-        if key not in self._maps:
+        if self.stateful or key not in self._maps:
             one = self._wrapped()
             m3 = 3 * self.m
             s_sigma = _layout(self.m, self.K)["sigma"][0]
@@ -379,7 +407,10 @@ class Compiled:
             out = one(P, act * state / sigma, lbx, ubx, lbg, ubg)
             step = ca.Function("step", [state, P, lbx, ubx, lbg, ubg, xfix, act],
                                [sigma * out[0] + xfix, *out])
-            self._maps[key] = step.mapaccum("chain", B)
+            run = step.mapaccum("chain", B)
+            if self.stateful:
+                return run
+            self._maps[key] = run
         return self._maps[key]
 
 
@@ -390,7 +421,8 @@ def compiled(st: Statement, m: int, torque_row, solver: str, default: str, allow
     so = dict(solver_options or {})
     key = (st, int(m), tuple(int(r) for r in torque_row), plug, _freeze(so))
     try:
-        return _cached(key, lambda: Compiled(st, m, tuple(key[2]), plug, kind, so)), name
+        with CASADI:
+            return _cached(key, lambda: Compiled(st, m, tuple(key[2]), plug, kind, so)), name
     except RuntimeError as exc:      # a CasADi plugin rejecting a setting
         raise ProblemError(f"solver_options rejected by CasADi {plug}: {exc}") from None
 
@@ -441,67 +473,69 @@ def status_of(stats: Mapping[str, Any], kind: str) -> tuple[str, str]:
     return ("inaccurate" if word else "error"), word
 
 
-def _flush_c_stdout() -> None:
-    try:
-        import ctypes
+class _Mute:
+    """``sys.stdout`` for the length of a qpOASES call: what the calling thread and CasADi's
+    own worker threads (a map's, seen by Python as dummy threads) write is dropped — that is
+    the banner — and every other thread's writes go to the stream it stands in for, so a
+    thread printing meanwhile loses nothing."""
 
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):  # pragma: no cover - no C library to ask
-        pass
+    def __init__(self, stream, owner: int):
+        self._stream, self._owner = stream, owner
+
+    def write(self, text: str) -> int:
+        if (threading.get_ident() == self._owner
+                or isinstance(threading.current_thread(), threading._DummyThread)):
+            return len(text)
+        return self._stream.write(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
 
 
 @contextlib.contextmanager
 def quiet(c: "Compiled"):
-    """Silence the standard output during a call of ``c``'s solver: qpOASES, as built into the
-    casadi wheels, prints its licence banner whenever it makes a new instance (its conic, each
-    thread of a map), whatever ``printLevel`` says.  CasADi sends its plugins' printing to
-    Python's ``sys.stdout`` (so a notebook shows it) and C code may write to file descriptor 1:
-    both are pointed at /dev/null for the call."""
+    """Silence qpOASES's licence banner during a call of ``c``'s solver.  qpOASES, as built
+    into the casadi wheels, prints it whenever it makes an instance (a conic's memory, each
+    thread of a map) whatever ``printLevel`` says, through CasADi's print hook, which writes
+    to Python's ``sys.stdout`` (nothing reaches file descriptor 1: checked).  For the call
+    ``sys.stdout`` is a :class:`_Mute` of itself, under :data:`forcealloc._locks.STDOUT`, and
+    is put back afterwards; other plugins print nothing and are called as they are."""
     if c.plug != "qpoases":
         yield
         return
-    import io
-    import os
     import sys
 
-    try:
-        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else None
-    except (AttributeError, ValueError, OSError):   # no real stdout (some embedders)
-        fd = None
-    try:
-        sys.stdout.flush()
-    except (AttributeError, ValueError, OSError):  # pragma: no cover - a closed stream
-        pass
-    with contextlib.redirect_stdout(io.StringIO()):
-        if fd is None:
+    with STDOUT:
+        before = sys.stdout
+        if before is None:                 # no stdout (pythonw): CasADi's hook prints nothing
             yield
             return
-        saved = os.dup(fd)
+        sys.stdout = _Mute(before, threading.get_ident())
         try:
-            with open(os.devnull, "w") as null:
-                os.dup2(null.fileno(), fd)
-                try:
-                    yield
-                finally:
-                    _flush_c_stdout()        # what the library buffered goes to /dev/null too
-                    os.dup2(saved, fd)
+            yield
         finally:
-            os.close(saved)
+            sys.stdout = before
 
 
-def solve_one(c: Compiled, P: np.ndarray, xp: np.ndarray, lbx, ubx, lbg, ubg):
+def solve_one(c: Compiled, P: np.ndarray, xp: np.ndarray, lbx, ubx, lbg, ubg, solver=None):
     """One stance through the solver itself (its ``stats()`` give the status):
-    (x (3m,), status, solver word, λ_g, λ_x)."""
-    if c.kind == "conic":
-        H, g, A = c.data(P, xp)
+    (x (3m,), status, solver word, λ_g, λ_x).  ``solver``: the instance to call
+    (:meth:`Compiled.fresh`, default a fresh one)."""
+    with CASADI:
+        solver = c.fresh() if solver is None else solver
         with quiet(c):
-            r = c.solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
-        lam = r["lam_a"]
-    else:
-        r = c.solver(x0=np.zeros(3 * c.m), p=np.concatenate([P, xp]), lbx=lbx, ubx=ubx,
-                     lbg=lbg, ubg=ubg)
-        lam = r["lam_g"]
-    status, word = status_of(c.solver.stats(), c.kind)
+            if c.kind == "conic":
+                H, g, A = c.data(P, xp)
+                r = solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
+                lam = r["lam_a"]
+            else:
+                r = solver(x0=np.zeros(3 * c.m), p=np.concatenate([P, xp]), lbx=lbx, ubx=ubx,
+                           lbg=lbg, ubg=ubg)
+                lam = r["lam_g"]
+        status, word = status_of(solver.stats(), c.kind)
     return (np.asarray(r["x"]).ravel(), status, word, np.asarray(lam).ravel(),
             np.asarray(r["lam_x"]).ravel())
 

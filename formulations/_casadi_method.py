@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from forcealloc._locks import casadi_locked
 from forcealloc.batch import FALLBACK, BatchResult, group
 from forcealloc.registry import RawResult
 
@@ -84,6 +85,7 @@ class CasadiMethod:
 
     # ------------------------------------------------------------------ one stance
 
+    @casadi_locked
     def solve(self, stance, solver, options, zero=None) -> RawResult:
         """One stance through the solver itself; its return status is the status.  ``zero``:
         (m,) free contacts whose force is fixed at 0 (every row of theirs free)."""
@@ -94,8 +96,9 @@ class CasadiMethod:
         P = K.pack(view, w, H)[:, 0]
         active = None if zero is None else ~np.asarray(zero, dtype=bool)[None]
         lbx, ubx, lbg, ubg = (a[:, 0] for a in K.bounds(view, st, active))
+        solver = c.fresh()                 # made outside the timing (a stateful plugin's)
         t0 = time.perf_counter()
-        x, status, word, lam_g, lam_x = K.solve_one(c, P, XP[0], lbx, ubx, lbg, ubg)
+        x, status, word, lam_g, lam_x = K.solve_one(c, P, XP[0], lbx, ubx, lbg, ubg, solver)
         elapsed = time.perf_counter() - t0
         sigma = batch.sigma[0]
         forces = None
@@ -109,6 +112,7 @@ class CasadiMethod:
 
     # ------------------------------------------------------------------ a batch
 
+    @casadi_locked
     def batch(self, batch, options) -> BatchResult:
         """The batch in one ``Function.map`` call; rows whose KKT conditions do not hold at the
         answer are handed to the per-stance path (``fallback``)."""
@@ -212,6 +216,7 @@ class CasadiMethod:
 
     # ------------------------------------------------------------------ C code
 
+    @casadi_locked
     def codegen(self, contacts: int, directory, name: str | None, options, solver: str,
                 q=None):
         """C source of the method for ``contacts`` free contacts (:func:`forcealloc.codegen`)."""
@@ -223,6 +228,7 @@ class CasadiMethod:
 
     # ------------------------------------------------------------------ a chained cycle
 
+    @casadi_locked
     def batch_chain(self, groups, support, contact_leg, options) -> list[BatchResult]:
         """Every sample of a chained cycle in one ``Function.mapaccum`` call over slots = legs:
         legs not free at a sample (swinging, or fixed — their force is in the load) are slots

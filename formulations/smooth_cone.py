@@ -45,6 +45,7 @@ Options: ``epsilon`` (> 0, N²), ``barrier`` (bool), ``barrier_mu`` (> 0), ``bar
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -129,6 +130,7 @@ def _relaxation_infeasible(sub, epsilon: float) -> np.ndarray:
 
 
 _FEAS: dict = {}
+_FEAS_LOCK = threading.RLock()
 
 
 def _feasibility(m: int, lo: tuple, hi: tuple, torque_row: tuple, smooth: bool):
@@ -172,25 +174,26 @@ def confirm(stance, options) -> str:
     w = weights(options)
     b = group([stance])[0]
     sigma, m, K = b.sigma[0], b.m, len(b.torque_row)
-    prob, par = _feasibility(m, tuple(b.lo), tuple(b.hi), tuple(int(r) for r in b.torque_row),
-                             not options.get("barrier"))
-    R = b.frames[0]
-    par["A"].value = b.grasp()[0]
-    par["b"].value = -b.load[0] / sigma
-    par["T1"].value, par["T2"].value, par["N"].value = R[:, :, 0], R[:, :, 1], R[:, :, 2]
-    par["MuN"].value = b.mu[0][:, None] * R[:, :, 2]
-    par["root"].value = math.sqrt(w["epsilon"]) / sigma
-    par["lo"].value = np.where(b.lo, b.fz_min[0], 0.0) / sigma
-    par["hi"].value = np.where(b.hi, b.fz_max[0], 0.0) / sigma
-    par["Tq"].value = b.torque_map[0] if K else np.zeros((1, 3))
-    par["tau"].value = b.tau_max[0] / sigma if K else np.ones(1)
-    try:
-        prob.solve(solver="CLARABEL")
-    except cp.SolverError:
-        return "unknown"
-    if prob.status == cp.INFEASIBLE:
-        return "infeasible"
-    return "feasible" if prob.status == cp.OPTIMAL else "unknown"
+    with _FEAS_LOCK:             # one cached problem: its parameters and status per call
+        prob, par = _feasibility(m, tuple(b.lo), tuple(b.hi), tuple(int(r) for r in b.torque_row),
+                                 not options.get("barrier"))
+        R = b.frames[0]
+        par["A"].value = b.grasp()[0]
+        par["b"].value = -b.load[0] / sigma
+        par["T1"].value, par["T2"].value, par["N"].value = R[:, :, 0], R[:, :, 1], R[:, :, 2]
+        par["MuN"].value = b.mu[0][:, None] * R[:, :, 2]
+        par["root"].value = math.sqrt(w["epsilon"]) / sigma
+        par["lo"].value = np.where(b.lo, b.fz_min[0], 0.0) / sigma
+        par["hi"].value = np.where(b.hi, b.fz_max[0], 0.0) / sigma
+        par["Tq"].value = b.torque_map[0] if K else np.zeros((1, 3))
+        par["tau"].value = b.tau_max[0] / sigma if K else np.ones(1)
+        try:
+            prob.solve(solver="CLARABEL")
+        except cp.SolverError:
+            return "unknown"
+        if prob.status == cp.INFEASIBLE:
+            return "infeasible"
+        return "feasible" if prob.status == cp.OPTIMAL else "unknown"
 
 
 def codegen(contacts, directory, name, options):
