@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 from .arrays import ArrayStances, batch_fields
 from .friction_models import FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
-from .stance import Stance
+from .stance import Stance, _Frozen, freeze_arrays
 
 __all__ = ["StanceBatch", "BatchResult", "group", "verify", "FALLBACK"]
 
@@ -34,7 +34,7 @@ FALLBACK = "fallback"
 
 
 @dataclass(frozen=True, eq=False)
-class StanceBatch:
+class StanceBatch(_Frozen):
     """B stances whose *free* contacts share one structure (module docstring); arrays over
     the free contacts.  Stances with different numbers of contacts or different fixed
     contacts share a batch when their free contacts look alike (Chen's δ-blended four-leg
@@ -93,6 +93,9 @@ class StanceBatch:
     tangential: np.ndarray | None
     level: bool
     uniform: bool
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self)                   # read-only views: a caller's arrays keep their flag
 
     @property
     def B(self) -> int:

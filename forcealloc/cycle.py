@@ -58,7 +58,7 @@ from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .solution import Solution
 from .solve import solve
-from .stance import Stance
+from .stance import Stance, _Frozen, freeze_arrays
 from .statement import Statement
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
@@ -130,6 +130,9 @@ class CycleSolution:
     _items: Any = field(default=(), repr=False)   # Solutions, or a function building them
     _arrays: Any = field(default=None, repr=False)  # _StanceArrays, or a function making it
 
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)        # read-only from birth, not only after a pickle
+
     def __len__(self) -> int:
         return len(self.status)
 
@@ -167,10 +170,7 @@ class CycleSolution:
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        for name in ("forces", "status", "times", "support", "objective", "solve_time", "wall_time"):
-            a = self.__dict__.get(name)
-            if isinstance(a, np.ndarray):
-                a.setflags(write=False)
+        freeze_arrays(self)
 
     @property
     def solutions(self) -> tuple[Solution, ...]:
@@ -279,7 +279,7 @@ class CycleSolution:
 
 
 @dataclass(frozen=True)
-class _StanceArrays:
+class _StanceArrays(_Frozen):
     """The stances of a cycle as (T, L, …) arrays per sample and leg (NaN / 0 where a leg is
     not in contact): what CycleSolution's array metrics read."""
 
@@ -295,6 +295,9 @@ class _StanceArrays:
     tq_leg: np.ndarray
     tq_T: np.ndarray        # (K, 3)
     tq_tau: np.ndarray      # (K,)
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self)
 
 
 def _stance_arrays(stances, support: np.ndarray) -> _StanceArrays:

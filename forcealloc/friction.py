@@ -52,7 +52,7 @@ import numpy as np
 from .errors import ProblemError
 from .friction_models import EXACT_CONE, INSCRIBED_PYRAMID, FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
-from .stance import Stance, _Frozen
+from .stance import Stance, _Frozen, freeze_arrays
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     from .batch import StanceBatch
@@ -118,6 +118,9 @@ class FrictionRequirement(_Frozen):
     iterations: int = 0
     bracket: tuple[float, float] = (math.nan, math.nan)
     stance: Stance | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)
 
     def __float__(self) -> float:
         return float(self.mu)

@@ -29,7 +29,7 @@ import numpy as np
 from .errors import ProblemError
 from .linalg import driving_min_norm, horizontal_min_norm
 from .robots.base import as_robot
-from .stance import Stance, Wrench
+from .stance import Stance, Wrench, _Frozen, freeze_arrays
 from .trajectory import swing
 
 __all__ = ["GaitCycle", "Event", "crawl", "trot", "wave", "schedule"]
@@ -90,6 +90,8 @@ class GaitCycle:
     extras: dict[str, Any] = field(default_factory=dict, repr=False)
     name: str = ""
 
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)        # times, support, feet, … and extras' arrays
 
     def __repr__(self) -> str:
         feet = sorted({int(n) for n in self.support.sum(axis=1)})
@@ -131,6 +133,7 @@ class GaitCycle:
 
     def __setstate__(self, state):
         self.__dict__.update(state)
+        freeze_arrays(self)
 
     def contact_legs(self, k: int) -> list[int]:
         """Leg indices of the contacts of sample k."""
@@ -183,7 +186,7 @@ class _WithMu:
 
 
 @dataclass(frozen=True, eq=False)
-class _CrawlStanceAt:
+class _CrawlStanceAt(_Frozen):
     """``stance_at(t, mask)`` of a crawl: the schedule evaluated at one time."""
 
     robot: Any
@@ -199,6 +202,9 @@ class _CrawlStanceAt:
     mu: float
     load: Callable[[float], Wrench]
     _memo: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)
 
     def __call__(self, t: float, mask=None) -> Stance:
         # the δ blend asks for the same few stances at every step of a walkable-μ search (as μ

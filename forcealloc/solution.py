@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .friction_models import FrictionModel, friction_model
-from .stance import Stance, _Frozen
+from .stance import Stance, _Frozen, freeze_arrays
 
 __all__ = ["Solution", "STATUSES", "friction_ratio", "violations"]
 
@@ -137,6 +137,7 @@ class Solution(_Frozen):
             a = np.array(getattr(self, name), dtype=float, copy=True)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        freeze_arrays(self)                   # the arrays in extras (multipliers, …) too
 
     @property
     def ok(self) -> bool:

@@ -52,15 +52,48 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def read_only(a: np.ndarray, copy: bool = False) -> np.ndarray:
+    """``a`` as an array that rejects writes: itself when it already does, else a read-only
+    view (``copy=False``: the caller's array keeps its own flag) or a read-only copy."""
+    if not a.flags.writeable:
+        return a
+    out = a.copy() if copy else a.view()
+    out.setflags(write=False)
+    return out
+
+
+def freeze_arrays(obj: Any, copy: bool = False) -> None:
+    """Make the arrays of a (frozen) dataclass instance read-only from birth: its array fields
+    and the arrays inside its dict, list and tuple fields at any depth (``extras``,
+    ``derivatives``, a blend's (leg, force) pairs, …) — :func:`read_only`; the containers
+    themselves stay what they are (a tuple holding an array is rebuilt)."""
+    def ro(x):
+        if isinstance(x, np.ndarray):
+            return read_only(x, copy)
+        if isinstance(x, dict):
+            for k, y in list(x.items()):
+                x[k] = ro(y)
+        elif isinstance(x, list):
+            x[:] = [ro(y) for y in x]
+        elif isinstance(x, tuple) and any(isinstance(y, (np.ndarray, dict, list, tuple)) for y in x):
+            return type(x)(*map(ro, x)) if hasattr(x, "_fields") else tuple(map(ro, x))
+        return x
+
+    for f in dataclasses.fields(obj):
+        v = obj.__dict__.get(f.name)
+        if isinstance(v, (np.ndarray, dict, list, tuple)):
+            new = ro(v)
+            if new is not v:
+                object.__setattr__(obj, f.name, new)
+
+
 class _Frozen:
     """Pickle support of the frozen dataclasses: arrays come back read-only (numpy does not
-    keep the flag across pickling)."""
+    keep the flag across pickling), those in dict fields too."""
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        for v in self.__dict__.values():
-            if isinstance(v, np.ndarray):
-                v.setflags(write=False)
+        freeze_arrays(self)
 
 
 def _vector(value: Any, name: str, size: int, *, what: str) -> np.ndarray:

@@ -11,6 +11,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..stance import _Frozen, freeze_arrays
 from ..errors import NotApplicable
 from ..statement import Statement
 from .kkt import sensitivity
@@ -19,8 +20,8 @@ from .program import PARAMETERS, NotDifferentiable, _wrt
 __all__ = ['cycle_sensitivity', 'CycleSensitivity']
 
 
-@dataclass
-class CycleSensitivity:
+@dataclass(frozen=True)
+class CycleSensitivity(_Frozen):
     """Derivatives of every sample of a solved cycle (:func:`cycle_sensitivity`), leg-indexed.
 
     ``derivatives[name]`` has shape (T, L, 3) + the parameter's leg shape — load (6,),
@@ -41,6 +42,9 @@ class CycleSensitivity:
     backend: str
     #: samples the batch backend handed to the per-sample path (a check failed or came close)
     per_sample: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.derivatives[name]

@@ -12,6 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from ..stance import _Frozen, freeze_arrays
 from ..errors import NotApplicable
 from .cycle import _Solved, _stance_term
 from .kkt import _differentiate, sensitivity
@@ -34,7 +35,7 @@ def _ratio_gradient(stance, forces, i):
 
 
 @dataclass
-class RequiredMuGradient:
+class RequiredMuGradient(_Frozen):
     """∂(required μ)/∂θ of a solved cycle (:func:`required_mu_gradient`): the cycle's largest
     friction ratio sits at ``sample``, contact ``contact``; ``stance`` gradients are with
     respect to that sample's parameters (θ of :data:`PARAMETERS`), ``gait`` ones (if asked) with
@@ -48,6 +49,9 @@ class RequiredMuGradient:
     gait: dict[str, float] = field(default_factory=dict)
     runner_up: float = math.nan
     gait_terms: list[dict[str, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)
 
 
 def required_mu_gradient(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,

@@ -16,6 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..stance import _Frozen, freeze_arrays
 from ..errors import NotApplicable, ProblemError
 from ..friction_models import friction_model
 from ..statement import Statement
@@ -24,8 +25,8 @@ from .program import PARAMETERS, NotDifferentiable, Program, _split, _theta0, _w
 __all__ = ['sensitivity', 'Sensitivity']
 
 
-@dataclass
-class Sensitivity:
+@dataclass(frozen=True)
+class Sensitivity(_Frozen):
     """Derivatives of a method's optimum at one stance (:func:`sensitivity`).
 
     ``derivatives[name]`` has shape ``forces.shape + parameter.shape``: ∂G_ij/∂θ_… (zero rows
@@ -40,6 +41,9 @@ class Sensitivity:
     value_gradient: dict[str, np.ndarray]
     active: list[tuple[str, str, float]] = field(default_factory=list)
     note: str = ""
+
+    def __post_init__(self) -> None:
+        freeze_arrays(self, copy=True)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if self.derivatives is None:
