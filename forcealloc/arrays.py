@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ProblemError
-from .stance import FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, Contact, Stance, Wrench
+from .stance import FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, Contact, Stance, Wrench, real_array, unit_rows
 
 __all__ = ["batch_fields", "ArrayStances", "frames_of", "scale_of"]
 
@@ -43,10 +43,10 @@ def _at(mask: np.ndarray) -> str:
 
 
 def _array(value: Any, name: str) -> np.ndarray:
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"{WHAT}: {name} must be an array of numbers") from exc
+    """A new float array of real numbers (:func:`forcealloc.stance.real_array`; normals of any
+    length): the batch keeps its own copy, so a caller who edits an input afterwards does not
+    edit the batch."""
+    return real_array(value, name, what=WHAT, bounded=name != "normals")
 
 
 def _broadcast(value: Any, name: str, B: int, m: int) -> np.ndarray:
@@ -127,12 +127,12 @@ def _normals(normals, B: int, m: int) -> np.ndarray:
         raise ProblemError(f"{WHAT}: normals must have shape (3,), ({m}, 3) or ({B}, {m}, 3), "
                            f"got {N.shape}") from None
     _check_finite(N, "normals")
-    nrm = np.sqrt(np.sum(N * N, axis=2))
-    bad = nrm < 1e-12
+    unit, nrm = unit_rows(N)
+    bad = ~(nrm >= 1e-12)
     if bad.any():
-        raise ProblemError(f"{WHAT}: normals must be non-zero vectors, got {N[bad][0].tolist()} "
-                           f"at {_at(bad)}; use (0, 0, 1) for level ground")
-    return N / nrm[..., None]
+        raise ProblemError(f"{WHAT}: normals must be non-zero vectors (length ≥ 1e-12), got "
+                           f"{N[bad][0].tolist()} at {_at(bad)}; use (0, 0, 1) for level ground")
+    return unit
 
 
 def _bounds(mu, fz_min, fz_max, B: int, m: int):
@@ -223,7 +223,12 @@ def batch_fields(positions: ArrayLike, mu: ArrayLike, load: ArrayLike, *,
     Tk, tk, trow, T_all, tm_all = _torques(torque_map, tau_max, B, m)
     times = None
     if time is not None:
-        times = np.broadcast_to(_array(time, "time"), (B,)).astype(float)
+        t = _array(time, "time")
+        try:
+            times = np.broadcast_to(t, (B,)).astype(float)
+        except ValueError:
+            raise ProblemError(f"{WHAT}: time must be a scalar or ({B},) one per stance, got "
+                               f"shape {t.shape}") from None
         _check_finite(times, "time")
     level = bool(np.all((np.abs(N[..., 0]) <= LEVEL_TOLERANCE) & (np.abs(N[..., 1]) <= LEVEL_TOLERANCE)
                         & (N[..., 2] > 0)))

@@ -22,9 +22,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .arrays import ArrayStances, batch_fields
+from .errors import ProblemError
 from .friction_models import FrictionModel, friction_model
 from .solution import FEASIBILITY_RTOL
-from .stance import Stance, _Frozen, freeze_arrays
+from .stance import Stance, _Frozen, _mu, freeze_arrays
+
+#: The keywords of :meth:`StanceBatch.from_arrays` besides positions, mu and load.
+FROM_ARRAYS_KEYWORDS = ("normals", "fz_min", "fz_max", "torque_map", "tau_max", "time")
 
 __all__ = ["StanceBatch", "BatchResult", "group", "verify", "FALLBACK"]
 
@@ -153,6 +157,10 @@ class StanceBatch(_Frozen):
         load (B, 6); keywords ``normals``, ``fz_min``, ``fz_max``, ``torque_map``,
         ``tau_max``, ``time``): see :mod:`forcealloc.arrays`.  ``fa.solve_cycle`` takes the
         batch as it is; its Stance objects are made only when one is read."""
+        unknown = sorted(set(arrays) - set(FROM_ARRAYS_KEYWORDS))
+        if unknown:
+            raise ProblemError(f"StanceBatch.from_arrays: unknown keyword(s) {', '.join(unknown)}; "
+                               f"it takes positions, mu, load and {', '.join(FROM_ARRAYS_KEYWORDS)}")
         batch = cls(**batch_fields(positions, mu, load, **arrays))
         batch.stances.batch = batch      # solve_cycle solves the batch itself, not its stances
         return batch
@@ -160,7 +168,7 @@ class StanceBatch(_Frozen):
     def with_mu(self, mu: float) -> "StanceBatch":
         """The same batch on ground of friction ``mu`` (every contact; its stances too, made
         on demand for an array batch)."""
-        mu = float(mu)
+        mu = _mu(mu, "StanceBatch.with_mu")
         st = self.stances
         if isinstance(st, ArrayStances):
             stances = st.with_mu(mu)

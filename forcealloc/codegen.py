@@ -23,6 +23,11 @@ from .registry import get_method, method_names
 __all__ = ["codegen"]
 
 
+#: The most contacts :func:`codegen` writes a function for (a legged robot has 2–8 feet; a
+#: surface contact a few corners each).
+MAX_CONTACTS = 64
+
+
 def codegen(method: str, contacts: int = 4, directory: str | Path = ".", *, name: str | None = None,
             **options: Any) -> Path:
     """Write C code of ``method`` for ``contacts`` free contacts into ``directory``.
@@ -53,6 +58,9 @@ def codegen(method: str, contacts: int = 4, directory: str | Path = ".", *, name
         raise NotApplicable(f"method {spec.name!r} has no C code generator (its solver is not a "
                             f"CasADi one); methods with one: {', '.join(able)}")
     contacts = _args.integer(contacts, "contacts", "codegen", lo=1)
+    if contacts > MAX_CONTACTS:
+        raise ProblemError(f"codegen: contacts must be at most {MAX_CONTACTS} (the generated dense "
+                           f"problem grows with its square and its build for minutes), got {contacts}")
     if not isinstance(directory, (str, Path)):
         raise ProblemError(f"codegen: directory must be a path, got {type(directory).__name__}")
     directory = Path(directory)

@@ -49,7 +49,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
@@ -68,7 +68,7 @@ if TYPE_CHECKING:  # pragma: no cover - annotations only
     from .registry import MethodSpec
 
 __all__ = ["CycleSolution", "solve_cycle", "plan_cycle", "CyclePlan", "blended_stances",
-           "sample_verdicts"]
+           "sample_verdicts", "cycle_stances"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -336,6 +336,28 @@ def _stance_arrays(stances, support: np.ndarray) -> _StanceArrays:
                          np.concatenate(tt) if tt else np.zeros(0))
 
 
+def cycle_stances(cycle: Any, where: str) -> Sequence[Stance]:
+    """The stances of what the cycle entry points take — a :class:`GaitCycle`, a
+    :class:`~forcealloc.StanceBatch` or a non-empty sequence of :class:`Stance` — or a
+    :class:`ProblemError` naming ``where`` (the entry point) and what was given."""
+    from .batch import StanceBatch
+
+    if isinstance(cycle, (GaitCycle, StanceBatch)):
+        return cycle.stances
+    if isinstance(cycle, (str, bytes, Stance)) or not isinstance(cycle, Iterable):
+        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a sequence of fa.Stance, "
+                           f"got {type(cycle).__name__}"
+                           + (" (for one stance, use fa.solve or pass [stance])"
+                              if isinstance(cycle, Stance) else ""))
+    stances = list(cycle)
+    bad = next((k for k, s in enumerate(stances) if not isinstance(s, Stance)), None)
+    if not stances or bad is not None:
+        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a non-empty sequence of "
+                           f"fa.Stance" + (f"; item {bad} is a {type(stances[bad]).__name__}"
+                                          if bad is not None else "; got an empty one"))
+    return stances
+
+
 def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndarray, GaitCycle | None]:
     from .batch import StanceBatch
 
@@ -347,12 +369,7 @@ def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndar
         t = getattr(cycle.stances, "times", None)
         times = np.arange(B, dtype=float) if t is None else t
         return cycle.stances, times, tuple(f"c{i}" for i in range(m)), np.ones((B, m), bool), None
-    try:
-        stances = list(cycle)
-    except TypeError as exc:
-        raise ProblemError("solve_cycle() takes a GaitCycle or a sequence of Stances") from exc
-    if not stances or not all(isinstance(s, Stance) for s in stances):
-        raise ProblemError("solve_cycle() takes a GaitCycle or a non-empty sequence of fa.Stance")
+    stances = cycle_stances(cycle, "solve_cycle")
     n = max(s.n for s in stances)
     times = np.array([s.time if s.time is not None else k for k, s in enumerate(stances)], dtype=float)
     support = np.zeros((len(stances), n), dtype=bool)

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import _args
 from . import cycle as _cycle
-from .cycle import CycleSolution, solve_cycle
+from .cycle import CycleSolution, cycle_stances, solve_cycle
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle
 from .registry import get_method, method_names
@@ -311,6 +311,7 @@ def walkable_mu(cycle: Any, method: str, *, solver: str | None = None, rtol: flo
     itself.  For a method that ignores μ: its ``required_mu`` when every sample is solved, else inf.  NaN for a
     soft-equilibrium method (``MethodSpec.equilibrium``), which is optimal at every μ.  ``solution``: the method's CycleSolution on this cycle, if already
     computed (saves a solve for methods that ignore μ)."""
+    cycle_stances(cycle, "walkable_mu")
     spec = get_method(method)
     solver = _args.solver_name(solver, "walkable_mu")
     rtol = _args.number(rtol, "rtol", "walkable_mu", lo=0.0, hi=0.5, lo_open=True)
@@ -477,9 +478,7 @@ class _CompareArgs:
     @classmethod
     def check(cls, cycle, methods, solver, method_options, walkable, rtol, repeats,
               return_solutions, progress) -> "_CompareArgs":
-        from .batch import StanceBatch
-
-        stances = cycle.stances if isinstance(cycle, (GaitCycle, StanceBatch)) else list(cycle)
+        stances = cycle_stances(cycle, "compare")
         if methods is None:
             methods = method_names()
         if isinstance(methods, str) or not isinstance(methods, Iterable):

@@ -20,7 +20,7 @@ import numpy as np
 
 from ._args import number
 from .errors import ProblemError
-from .stance import Stance
+from .stance import Stance, real_array
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     from .batch import StanceBatch
@@ -34,13 +34,7 @@ OPTIONS = {"Q": "objective Hessian (default I)", "p": "linear term (default 0)",
 
 
 def _array(value: Any, name: str) -> np.ndarray:
-    if isinstance(value, (bool, np.bool_)):
-        raise ProblemError(f"{name} must be numbers, got {value!r}")
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"{name} must be a number, a vector or a matrix of numbers, got "
-                           f"{value!r:.60}") from exc
+    a = real_array(value, name, what="objective")
     if not np.all(np.isfinite(a)):
         raise ProblemError(f"{name} must be finite (it has NaN or inf)")
     return a

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
@@ -96,13 +97,80 @@ class _Frozen:
         freeze_arrays(self)
 
 
-def _vector(value: Any, name: str, size: int, *, what: str) -> np.ndarray:
+def why_not_real(value: Any) -> str:
+    """Why ``value`` (a scalar) is not a real number, or "" when it is one."""
+    if isinstance(value, (bool, np.bool_)):
+        return f"a boolean ({value!r} would count as {int(value)}; pass the number if that is meant)"
+    if isinstance(value, (complex, np.complexfloating)):
+        return f"a complex number ({value!r}: its imaginary part would be dropped)"
+    if isinstance(value, (str, bytes)):
+        return f"text ({value!r}: pass the number itself, not a string)"
+    if isinstance(value, numbers.Real):
+        return ""
+    return f"a {type(value).__name__} ({value!r:.60})"
+
+
+#: The largest magnitude a finite input number may have: the square root of the largest
+#: float (1.8e308) is 1.3e154, so the product of any two inputs — a moment p × f, a torque
+#: row T f, a quadratic form — stays finite below this (infinite bounds are not numbers to
+#: multiply and are allowed where an argument takes them).
+MAX_MAGNITUDE = 1e150
+
+
+def _bounded(a: np.ndarray, name: str, what: str) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        big = np.isfinite(a) & (np.abs(a) > MAX_MAGNITUDE)
+    if big.any():
+        raise ProblemError(f"{what}: {name} has {a[big].ravel()[0]:.3g}, beyond the ±{MAX_MAGNITUDE:.0e} "
+                           "an input may have (products of two such numbers overflow); rescale "
+                           "the units (metres, newtons)")
+    return a
+
+
+def real_array(value: Any, name: str, *, what: str, bounded: bool = True) -> np.ndarray:
+    """``value`` as a new float array, refusing what is not real numbers with a
+    :class:`ProblemError` naming the argument: booleans (True would count as 1), complex
+    numbers (the imaginary part would be dropped with a warning), text ("0.5" would be parsed)
+    and other objects; and, when ``bounded``, finite numbers beyond :data:`MAX_MAGNITUDE`.
+    Shape and finiteness are the caller's to check."""
     try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(
-            f"{what}: {name} must be a sequence of {size} numbers, got {value!r}"
-        ) from exc
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:     # a ragged nesting
+        raise ProblemError(f"{what}: {name} must be an array of numbers, got {value!r:.80}") from exc
+    kind = raw.dtype.kind
+    if kind in "iuf":
+        a = np.array(raw, dtype=float)
+        return _bounded(a, name, what) if bounded else a
+    if kind == "O":
+        why = next((w for w in map(why_not_real, raw.ravel()) if w), "")
+        if not why:
+            try:
+                a = np.array(raw, dtype=float)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise ProblemError(f"{what}: {name} must be an array of numbers, got {value!r:.80}") from exc
+            return _bounded(a, name, what) if bounded else a
+    else:
+        why = {"b": "booleans", "c": "complex numbers (the imaginary part would be dropped)",
+               "U": "text", "S": "bytes", "M": "dates", "m": "time spans", "V": "records"}.get(
+                   kind, f"an array of dtype {raw.dtype}")
+    raise ProblemError(f"{what}: {name} must be real numbers, got {why}: {value!r:.80}")
+
+
+def unit_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(…, 3) vectors → (unit vectors, lengths), computed without overflow or underflow: each
+    row is divided by its largest component first (‖v‖ of a finite v above ≈ 1.3e154 squares
+    to inf, and v / inf would be the zero vector — a constraint silently gone)."""
+    big = np.max(np.abs(a), axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scaled = np.where(big > 0, a / np.where(big > 0, big, 1.0), 0.0)
+        r = np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True))
+        unit = np.where(r > 0, scaled / np.where(r > 0, r, 1.0), 0.0)
+        length = (big * r)[..., 0]
+    return unit, length
+
+
+def _vector(value: Any, name: str, size: int, *, what: str, bounded: bool = True) -> np.ndarray:
+    a = real_array(value, name, what=what, bounded=bounded)
     if a.shape != (size,):
         raise ProblemError(
             f"{what}: {name} must have shape ({size},), got shape {a.shape}; "
@@ -114,12 +182,19 @@ def _vector(value: Any, name: str, size: int, *, what: str) -> np.ndarray:
 
 
 def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False) -> float:
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    why = why_not_real(value)
+    if why and not (isinstance(value, np.generic) and value.dtype.kind in "iuf"):
+        raise ProblemError(f"{what}: {name} must be a number, got {why}")
     try:
         x = float(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ProblemError(f"{what}: {name} must be a number, got {value!r}") from exc
     if math.isnan(x) or (math.isinf(x) and not allow_inf):
         raise ProblemError(f"{what}: {name} must be a finite number, got {x}")
+    if math.isfinite(x) and abs(x) > MAX_MAGNITUDE:
+        _bounded(np.array([x]), name, what)
     return x
 
 
@@ -202,14 +277,14 @@ class Contact(_Frozen):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
         set_("position", _vector(self.position, "position", 3, what=what))
         set_("mu", _mu(self.mu, what))
-        n = _vector(self.normal, "normal", 3, what=what)
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-12:
+        n = _vector(self.normal, "normal", 3, what=what, bounded=False)   # only its direction counts
+        unit, norm = unit_rows(n)
+        if not norm >= 1e-12:
             raise ProblemError(
-                f"{what}: normal must be a non-zero vector, got {n.tolist()}; "
+                f"{what}: normal must be a non-zero vector (length ≥ 1e-12), got {n.tolist()}; "
                 "use (0, 0, 1) for level ground"
             )
-        set_("normal", _readonly(n / norm))
+        set_("normal", _readonly(unit))
         lo = _scalar(self.fz_min, "fz_min", what=what, allow_inf=True)
         hi = _scalar(self.fz_max, "fz_max", what=what, allow_inf=True)
         if lo == math.inf:
@@ -225,10 +300,7 @@ class Contact(_Frozen):
         set_("fz_max", hi)
         T = self.torque_map
         if T is not None:
-            try:
-                T = np.asarray(T, dtype=float)
-            except (TypeError, ValueError) as exc:
-                raise ProblemError(f"{what}: torque_map must be a (k, 3) array of numbers") from exc
+            T = real_array(T, "torque_map", what=what)
             if T.ndim != 2 or T.shape[1] != 3 or T.shape[0] < 1:
                 raise ProblemError(
                     f"{what}: torque_map must have shape (k, 3) (k joints × 3 force components), "
@@ -244,10 +316,7 @@ class Contact(_Frozen):
                     f"{what}: tau_max given without torque_map; pass torque_map=T_i (k×3) "
                     "so the torques τ_i = T_i f_i can be limited"
                 )
-            try:
-                tm = np.asarray(tm, dtype=float)
-            except (TypeError, ValueError) as exc:
-                raise ProblemError(f"{what}: tau_max must be a number or (k,) numbers") from exc
+            tm = real_array(tm, "tau_max", what=what)
             if tm.ndim == 0:
                 tm = np.full(T.shape[0], float(tm))
             if tm.shape != (T.shape[0],):
@@ -315,6 +384,9 @@ class Wrench(_Frozen):
         m = _scalar(mass, "mass", what="Wrench.gravity")
         if m <= 0:
             raise ProblemError(f"Wrench.gravity: mass must be > 0, got {m}")
+        g = _scalar(g, "g", what="Wrench.gravity")
+        if g <= 0:
+            raise ProblemError(f"Wrench.gravity: g must be > 0 (the magnitude, m/s²), got {g}")
         return cls(force=(0.0, 0.0, -m * g))
 
     @property
@@ -437,10 +509,7 @@ class Stance(_Frozen):
 
     @staticmethod
     def _matrix(value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
-        try:
-            a = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ProblemError(f"Stance: {name} must be an array of numbers {shape}") from exc
+        a = real_array(value, name, what="Stance")
         if a.shape != shape:
             raise ProblemError(
                 f"Stance: {name} must have shape {shape} (one row per contact), got {a.shape}"
@@ -622,8 +691,9 @@ class Stance(_Frozen):
             mus = np.full(len(base), _mu(mu, label(base[0])))
         else:
             try:
-                mus = np.array(np.broadcast_to(np.asarray(mu, dtype=float), (len(base),)))
-            except (TypeError, ValueError) as exc:
+                mus = np.array(np.broadcast_to(real_array(mu, "mu", what="Stance.with_mu"),
+                                               (len(base),)))
+            except ValueError as exc:
                 raise ProblemError(f"Stance.with_mu: mu must be a number or {len(base)} "
                                    f"numbers, got {mu!r}") from exc
             for i, c in enumerate(base):

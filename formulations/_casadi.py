@@ -526,15 +526,20 @@ def solve_one(c: Compiled, P: np.ndarray, xp: np.ndarray, lbx, ubx, lbg, ubg, so
     (:meth:`Compiled.fresh`, default a fresh one)."""
     with CASADI:
         solver = c.fresh() if solver is None else solver
-        with quiet(c):
-            if c.kind == "conic":
-                H, g, A = c.data(P, xp)
-                r = solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
-                lam = r["lam_a"]
-            else:
-                r = solver(x0=np.zeros(3 * c.m), p=np.concatenate([P, xp]), lbx=lbx, ubx=ubx,
-                           lbg=lbg, ubg=ubg)
-                lam = r["lam_g"]
+        try:
+            with quiet(c):
+                if c.kind == "conic":
+                    H, g, A = c.data(P, xp)
+                    r = solver(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=lbg, uba=ubg)
+                    lam = r["lam_a"]
+                else:
+                    r = solver(x0=np.zeros(3 * c.m), p=np.concatenate([P, xp]), lbx=lbx,
+                               ubx=ubx, lbg=lbg, ubg=ubg)
+                    lam = r["lam_g"]
+        except RuntimeError as exc:       # the plugin threw instead of returning a status
+            word = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "RuntimeError")
+            nan = np.full(3 * c.m, np.nan)
+            return nan, "error", f"raised: {word[:200]}", np.full(c.n_g, np.nan), nan
         status, word = status_of(solver.stats(), c.kind)
     return (np.asarray(r["x"]).ravel(), status, word, np.asarray(lam).ravel(),
             np.asarray(r["lam_x"]).ravel())

@@ -121,9 +121,13 @@ class CasadiMethod:
         XP, has = _previous(batch)
         X = K.pack(view, dict(w, alpha=np.where(has, w.get("alpha", 0.0), 0.0)), H)
         lbx, ubx, lbg, ubg = K.bounds(view, st)
-        with K.quiet(c):
-            x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in
-                                                c.mapped(B)(X, XP.T, lbx, ubx, lbg, ubg))
+        try:
+            with K.quiet(c):
+                x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in
+                                                    c.mapped(B)(X, XP.T, lbx, ubx, lbg, ubg))
+        except RuntimeError:        # a plugin that throws on one stance (qpOASES at μ ≈ 1e9):
+            return BatchResult.empty(batch, name)   # every row to the per-stance path, which
+            #                                         reads each stance's own status
         ok = K.certify(stat, rows, x, lam_g, lam_x, lbx, ubx, lbg, ubg)
         out = BatchResult.empty(batch, name)
         forces = x.T.reshape(B, m, 3) * batch.sigma[:, None, None]
@@ -263,10 +267,13 @@ class CasadiMethod:
         X = K.pack(padded, dict(w, alpha=alpha))
         lbx, ubx, lbg, ubg = K.bounds(padded, st, active)
         act = np.repeat(active, 3, axis=1).T.astype(float)
-        with K.quiet(c):
-            run = c.chained(Tn)
-            states, x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in run(
-                np.zeros(3 * L), X, lbx, ubx, lbg, ubg, fixed.reshape(Tn, -1).T, act))
+        try:
+            with K.quiet(c):
+                run = c.chained(Tn)
+                states, x, lam_g, lam_x, stat, rows, obj = (np.asarray(a) for a in run(
+                    np.zeros(3 * L), X, lbx, ubx, lbg, ubg, fixed.reshape(Tn, -1).T, act))
+        except RuntimeError:        # a plugin that throws: every sample to the per-stance path
+            return [BatchResult.empty(grp, name) for grp in groups]
         ok = K.certify(stat, rows, x, lam_g, lam_x, lbx, ubx, lbg, ubg)
         obj = obj.ravel() * sigma ** 2
         F = x.T.reshape(Tn, L, 3) * sigma[:, None, None]

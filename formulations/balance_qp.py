@@ -51,6 +51,7 @@ import numpy as np
 from forcealloc.batch import BatchResult
 from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, register
+from forcealloc.stance import why_not_real, real_array
 
 from . import _casadi as K
 from ._casadi_method import CasadiMethod
@@ -62,7 +63,7 @@ STATEMENT = K.Statement(friction="outer_pyramid", objective="balance", equilibri
 
 def weights(options) -> dict:
     """The checked S, alpha, eps options."""
-    S = np.asarray(options.get("S", np.ones(6)), dtype=float)
+    S = real_array(options.get("S", np.ones(6)), "option S", what=NAME)
     if S.shape == ():
         S = np.full(6, float(S))
     if S.shape != (6,) or not np.all(np.isfinite(S)) or np.any(S < 0):
@@ -71,10 +72,7 @@ def weights(options) -> dict:
     out = {"S": S}
     for name, default in (("alpha", 0.1), ("eps", 1e-3)):
         v = options.get(name, default)
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            v = math.nan
+        v = float(v) if not why_not_real(v) else math.nan       # no booleans, text, complex
         if not (math.isfinite(v) and v >= 0):
             raise ProblemError(f"{NAME}: option {name} must be a finite number ≥ 0, got "
                                f"{options.get(name)!r:.60}")

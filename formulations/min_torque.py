@@ -38,6 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from forcealloc.errors import NotApplicable, ProblemError
+from forcealloc.stance import real_array
 from forcealloc.registry import MethodSpec, register
 
 from . import _casadi as K
@@ -51,7 +52,7 @@ STATEMENT = K.Statement(friction="cone", objective="torque", equilibrium="exact"
 
 def _q(options, k: int) -> np.ndarray:
     """The (k, k) joint weight matrix of a leg with k joints."""
-    q = np.asarray(options.get("q", 1.0), dtype=float)
+    q = real_array(options.get("q", 1.0), "option q", what=NAME)
     if q.ndim == 0:
         q = q * np.eye(k)
     elif q.shape == (k,):

@@ -52,6 +52,7 @@ import numpy as np
 from forcealloc.batch import FALLBACK
 from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, register
+from forcealloc.stance import why_not_real
 
 from . import _casadi as K
 from ._casadi_method import CasadiMethod
@@ -69,10 +70,7 @@ def weights(options) -> dict:
     out = {}
     for name, default in DEFAULTS.items():
         v = options.get(name, default)
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            v = math.nan
+        v = float(v) if not why_not_real(v) else math.nan       # no booleans, text, complex
         if not (math.isfinite(v) and v > 0):
             raise ProblemError(f"{NAME}: option {name} must be a finite number > 0, got "
                                f"{options.get(name)!r:.60}")

@@ -11,8 +11,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..stance import _Frozen, freeze_arrays
 from ..errors import NotApplicable
+from ..stance import _Frozen, freeze_arrays
 from ..statement import Statement
 from .kkt import sensitivity
 from .program import PARAMETERS, NotDifferentiable, _wrt

@@ -12,8 +12,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..stance import _Frozen, freeze_arrays
 from ..errors import NotApplicable
+from ..stance import _Frozen, freeze_arrays
 from .cycle import _Solved, _stance_term
 from .kkt import _differentiate, sensitivity
 from .program import PARAMETERS, NotDifferentiable, _wrt, shared_program

@@ -16,9 +16,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..stance import _Frozen, freeze_arrays
+from .. import _args
 from ..errors import NotApplicable, ProblemError
 from ..friction_models import friction_model
+from ..solution import Solution
+from ..stance import _Frozen, freeze_arrays
 from ..statement import Statement
 from .program import PARAMETERS, NotDifferentiable, Program, _split, _theta0, _wrt, symbols
 
@@ -104,6 +106,11 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         raise NotApplicable(f"sensitivity: {spec.name!r} has no derivative here yet; available for "
                             f"{', '.join(ok)}")
     wrt = _wrt(wrt)
+    act_tol = _args.number(act_tol, "act_tol", "sensitivity", lo=0.0, lo_open=True)
+    strict_tol = _args.number(strict_tol, "strict_tol", "sensitivity", lo=0.0, lo_open=True)
+    if solution is not None and not isinstance(solution, Solution):
+        raise ProblemError(f"sensitivity: solution must be the method's fa.Solution at this stance "
+                           f"(from fa.solve), or None; got {type(solution).__name__}")
     from ..objective import OPTIONS
 
     allowed = (set(OPTIONS) if kind == "quadratic" else set() if kind == "margin"

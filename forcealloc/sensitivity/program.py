@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -38,6 +38,9 @@ class NotDifferentiable(ForceAllocError):
 def _wrt(wrt) -> tuple[str, ...]:
     if isinstance(wrt, str):
         wrt = (wrt,)
+    if not isinstance(wrt, Iterable):
+        raise ProblemError(f"sensitivity: wrt must be a name or a list of names among "
+                           f"{', '.join(PARAMETERS)}, got {wrt!r:.60}")
     wrt = tuple(wrt)
     bad = [w for w in wrt if w not in PARAMETERS]
     if bad or not wrt:
