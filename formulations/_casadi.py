@@ -633,15 +633,29 @@ def codegen_function(st: Statement, n: int, weights: Mapping[str, Any], name: st
     else:
         r = c.solver(x0=ca.DM.zeros(3 * n), p=ca.vertcat(P, xp), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         lam = r["lam_g"]
-    stat, _ = c.kkt(r["x"], P, xp, lam, r["lam_x"])
-    return ca.Function(name, ins, [r["x"] * sig, ca.mmax(ca.fabs(stat))],
-                       [nm for nm, _, _ in CODEGEN_INPUTS], ["forces", "kkt"])
+    stat, rows = c.kkt(r["x"], P, xp, lam, r["lam_x"])
+    viol = ca.fmax(0, ca.fmax(ca.mmax(lbg - rows), ca.mmax(rows - ubg)))     # σ units
+    return ca.Function(name, ins, [r["x"] * sig, ca.mmax(ca.fabs(stat)), viol],
+                       [nm for nm, _, _ in CODEGEN_INPUTS], ["forces", "kkt", "violation"])
+
+
+#: Return codes of a generated ``<name>_solve`` (docs/conventions.md, "Generated C code").
+CODEGEN_RETURN = {0: "success: the KKT residual and the constraint violation are below "
+                     "CODEGEN_TOL (σ units) and every force is finite",
+                  1: "an input is NaN, or infinite where only fz_min = -inf / fz_max = +inf may be",
+                  2: "not converged: the KKT residual is above CODEGEN_TOL or a force is not finite",
+                  3: "a constraint is violated by more than CODEGEN_TOL at the answer (infeasible, "
+                     "or stopped short)"}
+#: Tolerance of those checks, in σ-scaled units (forces over the stance's force scale), the
+#: truthfulness check's 1e-6 σ.
+CODEGEN_TOL = 1e-6
 
 
 def write_c(f, directory, name: str):
     """Generate ``<directory>/<name>.c`` (+ ``.h``) for f and a plain entry point
     ``int <name>_solve(inputs..., double* forces, double* kkt)`` with static work arrays
-    (one call at a time; a 1 kHz loop calls it as it is).  Returns the path of the source."""
+    (one call at a time; a 1 kHz loop calls it as it is), which checks its inputs and its
+    answer and returns a :data:`CODEGEN_RETURN` code.  Returns the path of the source."""
     from pathlib import Path
 
     d = Path(directory)
@@ -652,19 +666,44 @@ def write_c(f, directory, name: str):
     src = d / f"{name}.c"
     args = ", ".join(f"const double* {nm}" for nm, _, _ in CODEGEN_INPUTS)
     n_in, n_out = f.n_in(), f.n_out()
+    n_contacts = f.size1_in(0) // 3
+    sizes = {nm: (k * n_contacts if k else (6 if nm == "load" else 1))
+             for nm, k, _ in CODEGEN_INPUTS}
+    checks = []
+    for nm, _, _ in CODEGEN_INPUTS:
+        bad = {"fz_min": "x != x || x == INFINITY", "fz_max": "x != x || x == -INFINITY"}.get(
+            nm, "x != x || x == INFINITY || x == -INFINITY")
+        checks.append(f"  for (i = 0; i < {sizes[nm]}; ++i) {{ x = {nm}[i]; if ({bad}) return 1; }}")
     wrapper = f"""
 
 /* ---- forcealloc entry point: {name}_solve(...) -------------------------------------------
    Inputs (CODEGEN_INPUTS of forcealloc.formulations._casadi):
 {chr(10).join(f"     {nm:11s} {doc}" for nm, _, doc in CODEGEN_INPUTS)}
    Outputs: forces (n, 3) [N] of the contacts, kkt = max |stationarity residual| (σ units).
-   Returns 0 on success.  Uses static work arrays: not re-entrant. */
+   Returns (CODEGEN_RETURN):
+{chr(10).join(f"     {k}  {doc}" for k, doc in CODEGEN_RETURN.items())}
+     100 + k  the generated solver's own failure code k
+   Uses static work arrays: not re-entrant. */
+#include <math.h>
 static casadi_int {name}_iw[{max(1, f.sz_iw())}];
 static casadi_real {name}_w[{max(1, f.sz_w())}];
 int {name}_solve({args}, double* forces, double* kkt) {{
-  const casadi_real* arg[{max(n_in, f.sz_arg())}] = {{{", ".join(nm for nm, _, _ in CODEGEN_INPUTS)}}};
-  casadi_real* res[{max(n_out, f.sz_res())}] = {{forces, kkt}};
-  return {name}(arg, res, {name}_iw, {name}_w, 0);
+  casadi_int i;
+  casadi_real x, violation = 0;
+  int rc;
+{chr(10).join(checks)}
+  {{
+    const casadi_real* arg[{max(n_in, f.sz_arg())}] = {{{", ".join(nm for nm, _, _ in CODEGEN_INPUTS)}}};
+    casadi_real* res[{max(n_out, f.sz_res())}] = {{forces, kkt, &violation}};
+    rc = {name}(arg, res, {name}_iw, {name}_w, 0);
+  }}
+  if (rc != 0) return 100 + rc;
+  for (i = 0; i < {3 * n_contacts}; ++i) {{
+    if (forces[i] != forces[i] || forces[i] == INFINITY || forces[i] == -INFINITY) return 2;
+  }}
+  if (!(kkt[0] <= {CODEGEN_TOL!r})) return 2;
+  if (!(violation <= {CODEGEN_TOL!r})) return 3;
+  return 0;
 }}
 """
     with open(src, "a") as fh:

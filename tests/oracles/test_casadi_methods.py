@@ -429,6 +429,65 @@ def test_generated_c_code_gives_the_forces_of_solve(method, tmp_path):
         assert close(forces.reshape(n, 3), sol.forces, s.scale(), 1e-6)
 
 
+def _compiled_solve(method, n, tmp_path):
+    src = fa.codegen(method, contacts=n, directory=tmp_path)
+    lib = tmp_path / f"lib{src.stem}.so"
+    subprocess.run([CC, "-O2", "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"], check=True)
+    fn = getattr(ctypes.CDLL(str(lib)), f"{src.stem}_solve")
+    dp = ctypes.POINTER(ctypes.c_double)
+    fn.argtypes = [dp] * 11
+    fn.restype = ctypes.c_int
+
+    def call(s, **replace):
+        fields = dict(positions=s.positions, frames=s.frames, mu=s.mu,
+                      fz_min=[c.fz_min for c in s.contacts], fz_max=[c.fz_max for c in s.contacts],
+                      load=s.wrench, G_prev=np.zeros((n, 3)), has_prev=[0.0],
+                      torque_map=np.tile(np.eye(3), (n, 1, 1)))
+        fields.update(replace)
+        arrays = [np.ascontiguousarray(fields[k], dtype=float) for k in fields]
+        forces, kkt = np.zeros(3 * n), np.zeros(1)
+        rc = fn(*[a.ctypes.data_as(dp) for a in arrays], forces.ctypes.data_as(dp),
+                kkt.ctypes.data_as(dp))
+        return rc, forces.reshape(n, 3)
+
+    return call
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on this machine")
+@pytest.mark.parametrize("method", CASADI)
+def test_generated_c_code_returns_non_zero_unless_it_has_an_answer(method, tmp_path):
+    """rc = 0 only with an answer inside the method's constraints (CODEGEN_RETURN): never on a
+    stance fa.solve proves infeasible, never on NaN input or an infinity where none may be —
+    the C functions returned 0 on 27 infeasible and 2 inaccurate stances, and on a NaN load."""
+    n = 4
+    call = _compiled_solve(method, n, tmp_path)
+    stances = [s for s in fa.examples.random_sequence(60, seed=4, mu=(0.05, 0.9))
+               if s.n == n and not s.fixed]
+    spec = fa.get_method(method)
+    seen = {"optimal": 0, "infeasible": 0}
+    for s in stances:
+        rc, F = call(s)
+        sol = fa.solve(s, method)
+        if rc == 0:
+            assert sol.status == "optimal", (sol.status, sol.message)
+            v = violations(s, F, friction=spec.friction)
+            fams = [k for k in ("friction", "normal_min", "normal_max") if k in spec.enforces]
+            if spec.equilibrium != "soft":
+                fams.append("equilibrium")
+            assert all(v[k] <= 1e-5 * s.scale() for k in fams), v
+        if sol.status == "infeasible":
+            assert rc != 0
+        seen[sol.status] = seen.get(sol.status, 0) + (rc == 0 if sol.ok else 1)
+    assert seen["optimal"] >= len(stances) // 2          # it does answer where there is one
+    if spec.equilibrium != "soft":
+        assert seen["infeasible"] > 0, "no infeasible stance drawn: the check did not run"
+    s = stances[0]
+    assert call(s, load=np.full(6, np.nan))[0] == 1
+    assert call(s, positions=np.where(np.arange(3 * n).reshape(n, 3) == 4, np.inf, s.positions))[0] == 1
+    assert call(s, fz_max=np.full(n, -np.inf))[0] == 1
+    assert call(s, fz_min=np.full(n, -np.inf))[0] != 1      # no lower bound: allowed
+
+
 def test_codegen_refuses_methods_without_a_casadi_solver(tmp_path):
     with pytest.raises(fa.NotApplicable, match="balance_qp"):
         fa.codegen("socp_cone", contacts=4, directory=tmp_path)
