@@ -20,7 +20,7 @@ from typing import Any
 
 from .errors import ProblemError
 
-__all__ = ["walkable_mu_wave", "walkable_mu_crawl", "STUDIES", "load_config"]
+__all__ = ["walkable_mu_wave", "walkable_mu_crawl", "STUDIES", "load_config", "check_config"]
 
 
 def walkable_mu_wave(speed: float, duty_factor: float, method: str, stroke: float | None = None,
@@ -85,7 +85,107 @@ def load_config(path: str | Path):
     if not isinstance(options, dict):
         raise ProblemError(f"{p}: options must be a table ([options] key = value), got "
                            f"{type(options).__name__}")
+    check_config(STUDIES[name], grid, options, where=str(p))
     return STUDIES[name], grid, options
+
+
+def _positive(v) -> str:
+    from ._args import number
+
+    number(v, "value", lo=0.0, lo_open=True)
+    return ""
+
+
+def _fraction(v) -> str:
+    from ._args import number
+
+    number(v, "value", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    return ""
+
+
+def _nonneg(v) -> str:
+    from ._args import number
+
+    number(v, "value", lo=0.0)
+    return ""
+
+
+def _rtol(v) -> str:
+    from ._args import number
+
+    number(v, "value", lo=0.0, hi=0.5, lo_open=True)
+    return ""
+
+
+def _samples(v) -> str:
+    from ._args import integer
+
+    integer(v, "value", lo=4)
+    return ""
+
+
+def _method(v) -> str:
+    import forcealloc as fa
+
+    if not isinstance(v, str):
+        raise ProblemError(f"a method name (text), got {v!r}")
+    fa.get_method(v)                                  # MethodNotFound lists what exists
+    return ""
+
+
+def _case(v) -> str:
+    from .examples import CHEN_LOADS
+
+    if v not in CHEN_LOADS:
+        raise ProblemError(f"one of {', '.join(CHEN_LOADS)}, got {v!r}")
+    return ""
+
+
+#: What each study parameter may be (a check raising ProblemError / MethodNotFound), so a
+#: config is refused before its first point instead of failing at every one.
+PARAMETER_CHECKS = {"speed": _positive, "duty_factor": _fraction, "stroke": _positive,
+                    "alpha": _nonneg, "samples": _samples, "rtol": _rtol,
+                    "swing_height": _nonneg, "epsilon": _positive, "method": _method,
+                    "case": _case}
+
+
+def check_config(fn, grid: dict, options: dict, where: str = "sweep config") -> None:
+    """Refuse a study config that cannot run: a grid or option name the study does not take
+    (a misspelling), one given in both, a required parameter given in neither, a grid entry
+    that is not a non-empty list, or a value its check refuses (:data:`PARAMETER_CHECKS`: a
+    NaN tolerance, an unknown method, ...)."""
+    import inspect
+
+    from .errors import MethodNotFound
+
+    sig = inspect.signature(fn)
+    takes = set(sig.parameters)
+    for table, names in (("[grid]", grid), ("[options]", options)):
+        unknown = sorted(set(names) - takes)
+        if unknown:
+            raise ProblemError(f"{where}: {table} names {', '.join(unknown)}, which {fn.__name__} does "
+                               f"not take; its parameters are {', '.join(sig.parameters)}")
+    both = sorted(set(grid) & set(options))
+    if both:
+        raise ProblemError(f"{where}: {', '.join(both)} given in both [grid] and [options]; keep one")
+    missing = [n for n, q in sig.parameters.items()
+               if q.default is inspect.Parameter.empty and n not in grid and n not in options]
+    if missing:
+        raise ProblemError(f"{where}: {fn.__name__} needs {', '.join(missing)} in [grid] or [options]")
+    values = {n: v for n, v in options.items()}
+    for n, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise ProblemError(f"{where}: [grid] {n} must be a non-empty list of values, got {v!r:.60}")
+    for n in list(grid) + list(options):
+        check = PARAMETER_CHECKS.get(n)
+        for v in (grid[n] if n in grid else [values[n]]):
+            if check is None or (v is None and sig.parameters[n].default is None):
+                continue
+            try:
+                check(v)
+            except (ProblemError, MethodNotFound) as exc:
+                msg = str(exc).replace("value must be", "must be").replace("value: ", "")
+                raise ProblemError(f"{where}: {n} = {v!r}: {msg}") from None
 
 
 def bind(fn, options):

@@ -127,8 +127,33 @@ def _parts_dir(out: Path) -> Path:
     return out.with_name(out.name + ".parts")
 
 
-def _read_parts(out: Path):
-    """The rows of the parts already written; damaged parts and temporary leftovers are
+#: Key of the parquet schema metadata that marks a part as written by :func:`sweep`, with
+#: the grid's parameter names.
+PART_TAG = b"forcealloc.sweep"
+
+
+def _part_ok(path: Path, names: list[str]) -> bool:
+    """A readable part written by a sweep (its grid may have had more parameters: parts
+    are matched to points by their values), with columns for these parameters."""
+    import pyarrow.parquet as pq
+
+    try:
+        schema = pq.read_schema(path)
+    except Exception:  # noqa: BLE001 - unreadable
+        return False
+    tag = (schema.metadata or {}).get(PART_TAG)
+    try:
+        ok = tag is not None and isinstance(json.loads(tag).get("parameters"), list)
+    except (ValueError, AttributeError):
+        return False
+    return ok and set(names) | {"error", "seconds"} <= set(schema.names)
+
+
+def _read_parts(out: Path, names: list[str]):
+    """The rows of the parts already written; damaged parts — unreadable, not marked as a part
+    as written by a sweep (:data:`PART_TAG`: any other file put under a part's name, whose
+    columns merged in would add a column and turn integers into floats), or without these
+    parameters' and the ``error`` / ``seconds`` columns — and temporary leftovers are
     deleted (their points are computed again)."""
     import pandas as pd
 
@@ -139,11 +164,31 @@ def _read_parts(out: Path):
         tmp.unlink()
     frames = []
     for f in sorted(d.glob("part-*.parquet")):
-        try:
-            frames.append(pd.read_parquet(f))
-        except Exception:  # noqa: BLE001 - any unreadable part is recomputed
+        df = None
+        if _part_ok(f, names):
+            try:
+                df = pd.read_parquet(f)
+            except Exception:  # noqa: BLE001 - any unreadable part is recomputed
+                df = None
+        if df is None:
             f.unlink()
+        else:
+            frames.append(df)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _check_out(out: Path) -> None:
+    """``out`` can be written: not a directory, no ancestor a file (checked before any work,
+    so a sweep does not run to the end and then fail to write)."""
+    if out.is_dir():
+        raise ProblemError(f"sweep: out={str(out)!r} is a directory; give a file path such as "
+                           f"{str(out / 'results.parquet')!r}")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ProblemError(f"sweep: out={str(out)!r} lies inside {str(parent)!r}, which is a "
+                                   "file, not a directory")
+            break
 
 
 def _manifest(grid, points) -> dict:
@@ -187,9 +232,15 @@ def _write_part(parts: Path, batch: list[tuple[int, dict]], names: list[str]) ->
     name = _part_name([i for i, _ in batch])
     rows = [{k: (str(v) if isinstance(v, (dict, list, tuple)) else v) for k, v in r.items()}
             for _, r in batch]
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     df = _textual(pd.DataFrame(rows), names)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[PART_TAG] = json.dumps({"parameters": list(names)}).encode()
     tmp = parts / (name + ".tmp")
-    df.to_parquet(tmp, index=False)
+    pq.write_table(table.replace_schema_metadata(meta), tmp)
     os.replace(tmp, parts / name)
 
 
@@ -237,10 +288,11 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
     out_path = Path(out) if out is not None else None
     done_rows = pd.DataFrame()
     if out_path is not None:
+        _check_out(out_path)
         parts = _parts_dir(out_path)
         manifest = _manifest(grid, points)
         if resume:
-            done_rows = _read_parts(out_path)
+            done_rows = _read_parts(out_path, names)
         elif parts.exists():
             for f in itertools.chain(parts.glob("part-*.parquet"), parts.glob("*.tmp")):
                 f.unlink()

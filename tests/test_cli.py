@@ -90,9 +90,11 @@ def test_help_has_a_description_and_an_example_per_command():
 
 
 def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path):
+    """A point that fails when it runs (a stroke the pantograph cannot reach) — a config
+    the checks cannot refuse beforehand."""
     cfg = tmp_path / "study.toml"
-    cfg.write_text('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\n'
-                   'method = ["qp_pyramid", "bogus"]\n[options]\nsamples = 20\n')
+    cfg.write_text('study = "walkable_mu_wave"\n[grid]\nspeed = [0.8]\nduty_factor = [0.5]\n'
+                   'stroke = [0.77, 5.0]\nmethod = ["pseudo_inverse"]\n[options]\nsamples = 24\n')
     proc = _run("sweep", str(cfg), "--out", str(tmp_path / "r.parquet"))
     assert proc.returncode == 1, proc.stderr
     assert "1 of 2 points failed" in proc.stderr
@@ -104,12 +106,25 @@ def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path)
     ('study = "nope"\n[grid]\nx = [1]\n', "study must be one of"),
     ('study = "walkable_mu_crawl"\n', "[grid] table"),
     ('study = "walkable_mu_crawl"\n[grid\n', "not valid TOML"),
+    # refused before the first point (they ran every point and exited 1):
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\nmethdo = ["qp_pyramid"]\n',
+     "methdo, which walkable_mu_crawl does not take"),
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\nmethod = ["qp_pyramid"]\n'
+     '[options]\nrtol = nan\n', "rtol = nan"),
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\nmethod = ["qp_pyramid", "bogus"]\n',
+     "unknown method 'bogus'"),
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = ["III"]\nmethod = ["qp_pyramid"]\n', "case = 'III'"),
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = []\nmethod = ["qp_pyramid"]\n', "non-empty list"),
+    ('study = "walkable_mu_crawl"\n[grid]\ncase = ["I"]\n', "needs method"),
+    ('study = "walkable_mu_wave"\n[grid]\nspeed = [0.8]\nduty_factor = [1.5]\n'
+     'method = ["pseudo_inverse"]\n', "duty_factor = 1.5"),
 ])
 def test_config_errors_are_usage_errors(tmp_path, content, words):
     cfg = tmp_path / "study.toml"
     cfg.write_text(content)
     proc = _run("sweep", str(cfg), "--out", str(tmp_path / "r.parquet"))
     assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "r.parquet.parts").exists()      # no work was started
 
 
 def test_compare_out_naming_a_folder_fails_before_work(tmp_path):

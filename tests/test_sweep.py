@@ -88,7 +88,7 @@ def test_resume_recomputes_nothing_already_written(tmp_path):
     grid = {"x": list(range(6)), "log": [str(log)]}
     with pytest.raises(Interrupt):
         fa.sweep(interrupted_at, {**grid, "stop": [3]}, progress=False, out=out)
-    written = fa.sweep.__globals__["_read_parts"](out)
+    written = fa.sweep.__globals__["_read_parts"](out, ["x", "log"])
     assert sorted(written.x) == [0, 1, 2]                       # partial results are on disk
     calls_before = log.read_text().split()
     df = fa.sweep(counted, grid, progress=False, out=out, resume=True)
@@ -256,3 +256,32 @@ def test_an_interrupt_dropped_inside_a_gc_callback_still_stops_the_sweep(capsys)
     assert fired and calls == [0, 1]
     assert "Exception ignored" not in capsys.readouterr().err
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # restored
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_any_point(tmp_path):
+    """sweep(out=<a directory>) ran every point and then failed to write; out=<file>/x.parquet
+    too — both are refused before the first evaluation."""
+    log = tmp_path / "calls.log"
+    afile = tmp_path / "plain.txt"
+    afile.write_text("x")
+    for out, words in ((tmp_path, "is a directory"), (afile / "x.parquet", "which is a file")):
+        with pytest.raises(fa.ProblemError, match=words):
+            fa.sweep(counted, {"x": [1, 2], "log": [str(log)]}, progress=False, out=out)
+    assert not log.exists()                                     # nothing was evaluated
+
+
+def test_a_foreign_file_under_a_parts_name_is_not_merged_on_resume(tmp_path):
+    log = tmp_path / "calls.log"
+    out = tmp_path / "res.parquet"
+    grid = {"x": list(range(4)), "log": [str(log)]}
+    clean = fa.sweep(counted, grid, progress=False, out=out, chunk=2)
+    parts = sorted((tmp_path / "res.parquet.parts").glob("part-*.parquet"))
+    held = pd.read_parquet(parts[0])
+    foreign = held.assign(extra=1.5)                    # the right rows, one column too many
+    foreign.to_parquet(parts[0], index=False)
+    before = len(log.read_text().split())
+    df = fa.sweep(counted, grid, progress=False, out=out, resume=True, chunk=2)
+    again = sorted(map(int, log.read_text().split()[before:]))
+    assert again == sorted(held.x.tolist())             # its points were computed again
+    assert "extra" not in df.columns
+    pd.testing.assert_frame_equal(df.drop(columns="seconds"), clean.drop(columns="seconds"))
