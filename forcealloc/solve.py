@@ -261,10 +261,21 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     extras = dict(raw.extras)
     if raw.certified and status == "infeasible":
         extras["certified"] = raw.certified
+    stopped_short = False                 # an "inaccurate" stop on a proved-infeasible stance
     if status == "infeasible" and not extras.get("certified"):
         status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         message = _join(message, note)
-    forces = (np.full((stance.n, 3), np.nan) if raw.forces is None
+    elif (status == "inaccurate" and spec.confirm_infeasible is not None
+          and spec.equilibrium == "exact"):
+        # a solver that stopped short (IPOPT at its iteration limit) on a problem whose
+        # infeasibility can be proved: one verdict, the proved one, instead of "inaccurate"
+        # where Clarabel's certificate says there is no distribution at all
+        proved, _ = _confirm_infeasible(stance, spec, dict(options or {}), extras)
+        if proved == "infeasible":
+            status, stopped_short = "infeasible", True
+            message = _join(message, f"{raw.solver} stopped short, and the stance is infeasible "
+                                     f"({extras['certified']})")
+    forces = (np.full((stance.n, 3), np.nan) if raw.forces is None or stopped_short
               else np.asarray(raw.forces, dtype=float).reshape(stance.n, 3))
     if status == "optimal":
         status, note = _check_optimal(stance, spec, forces, extras, options)

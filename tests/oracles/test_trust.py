@@ -445,3 +445,38 @@ def test_a_violation_of_a_few_tolerances_is_downgraded(family, factor, expect):
             assert "violate" in sol.message
     finally:
         fa.unregister(method)
+
+
+@pytest.mark.parametrize("method", ["smooth_cone", "min_torque", "socp_cone"])
+def test_a_solver_that_stops_short_on_a_provably_infeasible_stance_reports_infeasible(method):
+    """One verdict per stance: where the method's feasible set is provably empty, a solver
+    stopping at its iteration limit ("inaccurate") is reported as the proved "infeasible" (the
+    certificate named in the message, no forces); on a feasible stance the same stop stays
+    "inaccurate".  Before, smooth_cone and min_torque said "inaccurate" on 5 of 120 stances
+    Clarabel proves infeasible."""
+    from forcealloc.registry import RawResult
+
+    spec = fa.get_method(method)
+    feet = lambda mu: four_feet(mu=mu, torque_map=np.eye(3))          # noqa: E731 (min_torque)
+    s_bad = fa.Stance(contacts=feet(0.05), load=fa.Wrench(force=(60, 0, -200)))
+    s_ok = fa.Stance(contacts=feet(0.8), load=fa.Wrench(force=(10, 0, -200)))
+    assert fa.solve(s_bad, method).status == "infeasible"
+    assert fa.solve(s_ok, method).status == "optimal"
+
+    def stops_short(stance, solver, options):
+        return RawResult(np.full((stance.n, 3), 1.0), "inaccurate", float("nan"), "STUB",
+                         message="STUB hit its iteration limit")
+
+    import dataclasses
+
+    stub = dataclasses.replace(spec, name=f"{method}_stopping_short", solve=stops_short, batch=None,
+                               batch_chain=None)
+    fa.register(stub)
+    try:
+        bad = fa.solve(s_bad, stub.name)
+        ok = fa.solve(s_ok, stub.name)
+    finally:
+        fa.unregister(stub.name)
+    assert bad.status == "infeasible" and "stopped short" in bad.message
+    assert bad.extras["certified"] and np.isnan(bad.forces).all()
+    assert ok.status == "inaccurate"
