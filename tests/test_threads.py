@@ -123,3 +123,27 @@ def test_the_banner_window_drops_only_the_solving_threads_output(monkeypatch):
         c.fresh()                                  # a new instance: qpOASES prints its banner
     assert sys.stdout is stream
     assert stream.getvalue() == "from another thread\n"
+
+
+@pytest.mark.parametrize("call", [
+    lambda s: fa.sensitivity(s, "qp_pyramid", wrt=("load", "mu")).derivatives["load"],
+    lambda s: fa.sensitivity(s, "smooth_cone", wrt="load").derivatives["load"],
+    lambda s: np.array([fa.required_friction(s).mu]),
+], ids=["sensitivity-qp_pyramid", "sensitivity-smooth_cone", "required_friction"])
+def test_derivatives_and_required_friction_from_threads_equal_the_call_alone(call):
+    ok = [s for s in fa.examples.random_sequence(12, seed=2, mu=(0.6, 1.0))
+          if fa.solve(s, "smooth_cone").ok][:4]
+    assert ok
+
+    def safe(s):
+        try:
+            return np.array(call(s), copy=True)
+        except fa.ForceAllocError as exc:           # NotDifferentiable at a kink: repeatable too
+            return type(exc).__name__
+
+    alone = [safe(s) for s in ok]
+    with ThreadPoolExecutor(4) as ex:
+        got = list(ex.map(lambda k: (k, safe(ok[k % len(ok)])), range(16)))
+    for k, r in got:
+        a = alone[k % len(ok)]
+        assert (r == a) if isinstance(a, str) else np.array_equal(r, a, equal_nan=True)
