@@ -44,9 +44,9 @@ def _at(mask: np.ndarray) -> str:
 
 def _array(value: Any, name: str) -> np.ndarray:
     """A new float array of real numbers (:func:`forcealloc.stance.real_array`; normals of any
-    length): the batch keeps its own copy, so a caller who edits an input afterwards does not
+    length and μ of any size unbounded): the batch keeps its own copy, so a caller who edits an input afterwards does not
     edit the batch."""
-    return real_array(value, name, what=WHAT, bounded=name != "normals")
+    return real_array(value, name, what=WHAT, bounded=name not in ("normals", "mu"))
 
 
 def _broadcast(value: Any, name: str, B: int, m: int) -> np.ndarray:

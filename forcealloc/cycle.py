@@ -49,13 +49,13 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from . import _args
 from .errors import NotApplicable, ProblemError
-from .gaits import GaitCycle
+from .gaits import GaitCycle, cycle_stances
 from .solution import Solution
 from .solve import solve
 from .stance import Stance, _Frozen, freeze_arrays
@@ -68,7 +68,7 @@ if TYPE_CHECKING:  # pragma: no cover - annotations only
     from .registry import MethodSpec
 
 __all__ = ["CycleSolution", "solve_cycle", "plan_cycle", "CyclePlan", "blended_stances",
-           "sample_verdicts", "cycle_stances"]
+           "sample_verdicts"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -334,28 +334,6 @@ def _stance_arrays(stances, support: np.ndarray) -> _StanceArrays:
     return _StanceArrays(R, P, mu, lo, hi, W, sc, fixed, np.array(ts, dtype=int),
                          np.array(tl, dtype=int), np.vstack(tT) if tT else np.zeros((0, 3)),
                          np.concatenate(tt) if tt else np.zeros(0))
-
-
-def cycle_stances(cycle: Any, where: str) -> Sequence[Stance]:
-    """The stances of what the cycle entry points take — a :class:`GaitCycle`, a
-    :class:`~forcealloc.StanceBatch` or a non-empty sequence of :class:`Stance` — or a
-    :class:`ProblemError` naming ``where`` (the entry point) and what was given."""
-    from .batch import StanceBatch
-
-    if isinstance(cycle, (GaitCycle, StanceBatch)):
-        return cycle.stances
-    if isinstance(cycle, (str, bytes, Stance)) or not isinstance(cycle, Iterable):
-        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a sequence of fa.Stance, "
-                           f"got {type(cycle).__name__}"
-                           + (" (for one stance, use fa.solve or pass [stance])"
-                              if isinstance(cycle, Stance) else ""))
-    stances = list(cycle)
-    bad = next((k for k, s in enumerate(stances) if not isinstance(s, Stance)), None)
-    if not stances or bad is not None:
-        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a non-empty sequence of "
-                           f"fa.Stance" + (f"; item {bad} is a {type(stances[bad]).__name__}"
-                                          if bad is not None else "; got an empty one"))
-    return stances
 
 
 def _as_cycle(cycle) -> tuple[list[Stance], np.ndarray, tuple[str, ...], np.ndarray, GaitCycle | None]:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from .robots.base import as_robot
 from .stance import Stance, Wrench, _Frozen, freeze_arrays
 from .trajectory import swing
 
-__all__ = ["GaitCycle", "Event", "crawl", "trot", "wave", "schedule"]
+__all__ = ["GaitCycle", "Event", "crawl", "trot", "wave", "schedule", "cycle_stances"]
 
 
 @dataclass(frozen=True)
@@ -436,3 +436,25 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
                      extras={"speed": speed, "stroke": stroke, "leg_states": states,
                              "actuator_forces": states["Q"], "reaction": reaction,
                              "weight": weight, "tangential": tangential, "schedule": sched})
+
+
+def cycle_stances(cycle: Any, where: str) -> Sequence[Stance]:
+    """The stances of what the cycle entry points take — a :class:`GaitCycle`, a
+    :class:`~forcealloc.StanceBatch` or a non-empty sequence of :class:`Stance` — or a
+    :class:`ProblemError` naming ``where`` (the entry point) and what was given."""
+    from .batch import StanceBatch
+
+    if isinstance(cycle, (GaitCycle, StanceBatch)):
+        return cycle.stances
+    if isinstance(cycle, (str, bytes, Stance)) or not isinstance(cycle, Iterable):
+        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a sequence of fa.Stance, "
+                           f"got {type(cycle).__name__}"
+                           + (" (for one stance, use fa.solve or pass [stance])"
+                              if isinstance(cycle, Stance) else ""))
+    stances = list(cycle)
+    bad = next((k for k, s in enumerate(stances) if not isinstance(s, Stance)), None)
+    if not stances or bad is not None:
+        raise ProblemError(f"{where}() takes a GaitCycle, a StanceBatch or a non-empty sequence of "
+                           f"fa.Stance" + (f"; item {bad} is a {type(stances[bad]).__name__}"
+                                          if bad is not None else "; got an empty one"))
+    return stances

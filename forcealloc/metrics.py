@@ -38,9 +38,9 @@ import numpy as np
 
 from . import _args
 from . import cycle as _cycle
-from .cycle import CycleSolution, cycle_stances, solve_cycle
+from .cycle import CycleSolution, solve_cycle
 from .errors import NotApplicable, ProblemError
-from .gaits import GaitCycle
+from .gaits import GaitCycle, cycle_stances
 from .registry import get_method, method_names
 
 if TYPE_CHECKING:  # pragma: no cover - annotations only

@@ -181,7 +181,8 @@ def _vector(value: Any, name: str, size: int, *, what: str, bounded: bool = True
     return _readonly(a)
 
 
-def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False) -> float:
+def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False,
+            bounded: bool = True) -> float:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     why = why_not_real(value)
@@ -193,13 +194,13 @@ def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False) -> flo
         raise ProblemError(f"{what}: {name} must be a number, got {value!r}") from exc
     if math.isnan(x) or (math.isinf(x) and not allow_inf):
         raise ProblemError(f"{what}: {name} must be a finite number, got {x}")
-    if math.isfinite(x) and abs(x) > MAX_MAGNITUDE:
+    if bounded and math.isfinite(x) and abs(x) > MAX_MAGNITUDE:
         _bounded(np.array([x]), name, what)
     return x
 
 
 def _mu(value: Any, what: str) -> float:
-    mu = _scalar(value, "mu", what=what)
+    mu = _scalar(value, "mu", what=what, bounded=False)    # any finite μ: the models scale by it
     if mu <= 0.0:
         raise ProblemError(
             f"{what}: mu must be > 0 (a friction coefficient), got {mu}; "
@@ -691,7 +692,8 @@ class Stance(_Frozen):
             mus = np.full(len(base), _mu(mu, label(base[0])))
         else:
             try:
-                mus = np.array(np.broadcast_to(real_array(mu, "mu", what="Stance.with_mu"),
+                mus = np.array(np.broadcast_to(real_array(mu, "mu", what="Stance.with_mu",
+                                                          bounded=False),
                                                (len(base),)))
             except ValueError as exc:
                 raise ProblemError(f"Stance.with_mu: mu must be a number or {len(base)} "
