@@ -131,12 +131,17 @@ def mixed(x):
     return {"value": "text" if x == 1 else x * 0.5, "count": x}
 
 
-def test_damaged_parts_are_recomputed_and_nothing_else(tmp_path):
-    log = tmp_path / "calls.log"
-    out = tmp_path / "res.parquet"
-    grid = {"x": list(range(8)), "log": [str(log)]}
+def _written(tmp_path, points):
+    """A finished sweep of ``counted`` in chunks of 2 with parts on disk: (log, out, grid,
+    table, part files)."""
+    log, out = tmp_path / "calls.log", tmp_path / "res.parquet"
+    grid = {"x": list(range(points)), "log": [str(log)]}
     clean = fa.sweep(counted, grid, progress=False, out=out, chunk=2)
-    parts = sorted((tmp_path / "res.parquet.parts").glob("part-*.parquet"))
+    return log, out, grid, clean, sorted((tmp_path / "res.parquet.parts").glob("part-*.parquet"))
+
+
+def test_damaged_parts_are_recomputed_and_nothing_else(tmp_path):
+    log, out, grid, clean, parts = _written(tmp_path, 8)
     assert len(parts) == 4 and len({p.name for p in parts}) == 4
     held = [pd.read_parquet(p).x.tolist() for p in parts]
     parts[0].write_bytes(b"")                                    # zero bytes
@@ -271,11 +276,7 @@ def test_an_out_that_cannot_be_written_is_refused_before_any_point(tmp_path):
 
 
 def test_a_foreign_file_under_a_parts_name_is_not_merged_on_resume(tmp_path):
-    log = tmp_path / "calls.log"
-    out = tmp_path / "res.parquet"
-    grid = {"x": list(range(4)), "log": [str(log)]}
-    clean = fa.sweep(counted, grid, progress=False, out=out, chunk=2)
-    parts = sorted((tmp_path / "res.parquet.parts").glob("part-*.parquet"))
+    log, out, grid, clean, parts = _written(tmp_path, 4)
     held = pd.read_parquet(parts[0])
     foreign = held.assign(extra=1.5)                    # the right rows, one column too many
     foreign.to_parquet(parts[0], index=False)

@@ -395,42 +395,11 @@ def test_casadi_functions_are_cached():
 CC = shutil.which("cc") or shutil.which("gcc")
 
 
-@pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on this machine: the generated "
-                    "code cannot be compiled here")
-@pytest.mark.parametrize("method", CASADI)
-def test_generated_c_code_gives_the_forces_of_solve(method, tmp_path):
-    c = fa.examples.chen_crawl("II", samples=40).with_mu(0.8)
-    stances = [c.stances[k] for k in (3, 12, 30)]
-    stances = [s for s in stances if not s.fixed]
-    n = stances[0].n
-    stances = [s for s in stances if s.n == n]
-    opts = {"alpha": 0.2} if method == "balance_qp" else {}
+def _compiled_solve(method, n, tmp_path, **opts):
+    """The generated C of ``method`` compiled and loaded: call(stance, **inputs) → (rc, (n, 3)
+    forces, kkt)."""
     src = fa.codegen(method, contacts=n, directory=tmp_path, **opts)
     assert src.suffix == ".c" and src.exists() and (tmp_path / f"{src.stem}.h").exists()
-    lib = tmp_path / f"lib{src.stem}.so"
-    subprocess.run([CC, "-O2", "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"], check=True)
-    fn = getattr(ctypes.CDLL(str(lib)), f"{src.stem}_solve")
-    dp = ctypes.POINTER(ctypes.c_double)
-    fn.argtypes = [dp] * 11
-    fn.restype = ctypes.c_int
-    rng = np.random.default_rng(0)
-    for s in stances:
-        prev = rng.normal(size=(n, 3)) * 10 if method == "balance_qp" else np.zeros((n, 3))
-        s = s.replace(previous=prev) if method == "balance_qp" else s
-        arrays = [s.positions, s.frames, s.mu, [c.fz_min for c in s.contacts],
-                  [c.fz_max for c in s.contacts], s.wrench, prev, [1.0],
-                  [c.torque_map for c in s.contacts]]
-        arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
-        forces, kkt = np.zeros(3 * n), np.zeros(1)
-        rc = fn(*[a.ctypes.data_as(dp) for a in arrays], forces.ctypes.data_as(dp),
-                kkt.ctypes.data_as(dp))
-        sol = fa.solve(s, method, **opts)
-        assert rc == 0 and sol.ok and kkt[0] < 1e-6
-        assert close(forces.reshape(n, 3), sol.forces, s.scale(), 1e-6)
-
-
-def _compiled_solve(method, n, tmp_path):
-    src = fa.codegen(method, contacts=n, directory=tmp_path)
     lib = tmp_path / f"lib{src.stem}.so"
     subprocess.run([CC, "-O2", "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"], check=True)
     fn = getattr(ctypes.CDLL(str(lib)), f"{src.stem}_solve")
@@ -448,9 +417,31 @@ def _compiled_solve(method, n, tmp_path):
         forces, kkt = np.zeros(3 * n), np.zeros(1)
         rc = fn(*[a.ctypes.data_as(dp) for a in arrays], forces.ctypes.data_as(dp),
                 kkt.ctypes.data_as(dp))
-        return rc, forces.reshape(n, 3)
+        return rc, forces.reshape(n, 3), kkt[0]
 
     return call
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on this machine: the generated "
+                    "code cannot be compiled here")
+@pytest.mark.parametrize("method", CASADI)
+def test_generated_c_code_gives_the_forces_of_solve(method, tmp_path):
+    c = fa.examples.chen_crawl("II", samples=40).with_mu(0.8)
+    stances = [c.stances[k] for k in (3, 12, 30)]
+    stances = [s for s in stances if not s.fixed]
+    n = stances[0].n
+    stances = [s for s in stances if s.n == n]
+    opts = {"alpha": 0.2} if method == "balance_qp" else {}
+    call = _compiled_solve(method, n, tmp_path, **opts)
+    rng = np.random.default_rng(0)
+    for s in stances:
+        prev = rng.normal(size=(n, 3)) * 10 if method == "balance_qp" else np.zeros((n, 3))
+        s = s.replace(previous=prev) if method == "balance_qp" else s
+        rc, forces, kkt = call(s, G_prev=prev, has_prev=[1.0],
+                               torque_map=[c.torque_map for c in s.contacts])
+        sol = fa.solve(s, method, **opts)
+        assert rc == 0 and sol.ok and kkt < 1e-6
+        assert close(forces, sol.forces, s.scale(), 1e-6)
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on this machine")
@@ -466,7 +457,7 @@ def test_generated_c_code_returns_non_zero_unless_it_has_an_answer(method, tmp_p
     spec = fa.get_method(method)
     seen = {"optimal": 0, "infeasible": 0}
     for s in stances:
-        rc, F = call(s)
+        rc, F, _ = call(s)
         sol = fa.solve(s, method)
         if rc == 0:
             assert sol.status == "optimal", (sol.status, sol.message)
