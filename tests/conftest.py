@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
+from hypothesis import settings as _hypothesis_settings
 
 import forcealloc as fa
+
+# Property tests draw the same examples on every run and machine ("fixed", the default): a
+# suite that passes on one clean checkout passes on the next — a randomly drawn example once
+# failed CI where the test had passed for weeks (a stance within 0.06 % of infeasibility).
+# New examples: HYPOTHESIS_PROFILE=explore pytest (CONTRIBUTING.md).
+_hypothesis_settings.register_profile("fixed", derandomize=True)
+_hypothesis_settings.register_profile("explore", derandomize=False)
+_hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 
 
 def tilted_normal(rng: np.random.Generator, max_angle_deg: float = 30.0) -> np.ndarray:

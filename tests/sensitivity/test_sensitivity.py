@@ -37,7 +37,16 @@ def _agree(ana, num, scale):
     assert np.abs(ana - num).max() <= 1e-5 * max(np.abs(num).max(), 1e-3 * scale) + 1e-7 * scale
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+#: Central differences are a truth only away from infeasibility: within 1 % of it (the
+#: friction scale λ of fa.required_friction above this) the optimum moves like 1/(1 − λ) per
+#: unit parameter and the reference solver's error dominates a 1e-5 step (a CI run drew
+#: λ = 0.9994, four cones active with multipliers ≈ 2000: the difference went 0.05 → 0.97 →
+#: 1.55 → 56 N per unit load as h went 1e-3 → 1e-6, the analytic derivative fixed).
+FD_LAMBDA_MAX = 0.99
+
+
+@settings(max_examples=30, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2 ** 31 - 1), method=st.sampled_from(["qp_pyramid", "socp_cone"]),
        low_mu=st.booleans())
 def test_derivatives_equal_central_differences(seed, method, low_mu):
@@ -48,6 +57,8 @@ def test_derivatives_equal_central_differences(seed, method, low_mu):
         d = fa.sensitivity(s, method)
     except fa.NotDifferentiable:
         return          # infeasible, or an active set that changes here: nothing to compare
+    if fa.required_friction(s, cone=fa.get_method(method).friction).scale > FD_LAMBDA_MAX:
+        return          # at the edge of feasibility: the reference is not one (FD_LAMBDA_MAX)
     scale = np.abs(d.forces).max()
     for name in ("load", "positions", "mu", "fz_min", "fz_max"):
         _agree(d[name], _fd(s, method, name, d[name].shape[2:]), scale / max(1.0, np.abs(s.positions).max()))
