@@ -43,9 +43,9 @@ def _at(mask: np.ndarray) -> str:
 
 
 def _array(value: Any, name: str) -> np.ndarray:
-    """A new float array of real numbers (:func:`forcealloc.stance.real_array`; normals of any
-    length and μ of any size unbounded): the batch keeps its own copy, so a caller who edits an input afterwards does not
-    edit the batch."""
+    """A new float array of real numbers (:func:`forcealloc.stance.real_array`; normals and μ
+    of any size): the batch keeps its own copy, so a caller who edits an input afterwards does
+    not edit the batch."""
     return real_array(value, name, what=WHAT, bounded=name not in ("normals", "mu"))
 
 

@@ -261,7 +261,6 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     extras = dict(raw.extras)
     if raw.certified and status == "infeasible":
         extras["certified"] = raw.certified
-    stopped_short = False                 # an "inaccurate" stop on a proved-infeasible stance
     if status == "infeasible" and not extras.get("certified"):
         status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         message = _join(message, note)
@@ -272,9 +271,10 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
         # where Clarabel's certificate says there is no distribution at all
         proved, _ = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         if proved == "infeasible":
-            status, stopped_short = "infeasible", True
+            status = "infeasible"
             message = _join(message, f"{raw.solver} stopped short, and the stance is infeasible "
                                      f"({extras['certified']})")
+    stopped_short = raw.status == "inaccurate" and status == "infeasible"   # its iterate is no answer
     forces = (np.full((stance.n, 3), np.nan) if raw.forces is None or stopped_short
               else np.asarray(raw.forces, dtype=float).reshape(stance.n, 3))
     if status == "optimal":

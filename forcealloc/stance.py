@@ -138,22 +138,20 @@ def real_array(value: Any, name: str, *, what: str, bounded: bool = True) -> np.
     except (TypeError, ValueError) as exc:     # a ragged nesting
         raise ProblemError(f"{what}: {name} must be an array of numbers, got {value!r:.80}") from exc
     kind = raw.dtype.kind
-    if kind in "iuf":
-        a = np.array(raw, dtype=float)
-        return _bounded(a, name, what) if bounded else a
-    if kind == "O":
+    if kind == "O":                            # a list of Python objects: each one a real?
         why = next((w for w in map(why_not_real, raw.ravel()) if w), "")
-        if not why:
-            try:
-                a = np.array(raw, dtype=float)
-            except (TypeError, ValueError, OverflowError) as exc:
-                raise ProblemError(f"{what}: {name} must be an array of numbers, got {value!r:.80}") from exc
-            return _bounded(a, name, what) if bounded else a
     else:
-        why = {"b": "booleans", "c": "complex numbers (the imaginary part would be dropped)",
-               "U": "text", "S": "bytes", "M": "dates", "m": "time spans", "V": "records"}.get(
-                   kind, f"an array of dtype {raw.dtype}")
-    raise ProblemError(f"{what}: {name} must be real numbers, got {why}: {value!r:.80}")
+        why = "" if kind in "iuf" else {
+            "b": "booleans", "c": "complex numbers (the imaginary part would be dropped)",
+            "U": "text", "S": "bytes", "M": "dates", "m": "time spans", "V": "records"}.get(
+                kind, f"an array of dtype {raw.dtype}")
+    if why:
+        raise ProblemError(f"{what}: {name} must be real numbers, got {why}: {value!r:.80}")
+    try:
+        a = np.array(raw, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ProblemError(f"{what}: {name} must be an array of numbers, got {value!r:.80}") from exc
+    return _bounded(a, name, what) if bounded else a
 
 
 def unit_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -161,12 +159,9 @@ def unit_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     row is divided by its largest component first (‖v‖ of a finite v above ≈ 1.3e154 squares
     to inf, and v / inf would be the zero vector — a constraint silently gone)."""
     big = np.max(np.abs(a), axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scaled = np.where(big > 0, a / np.where(big > 0, big, 1.0), 0.0)
-        r = np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True))
-        unit = np.where(r > 0, scaled / np.where(r > 0, r, 1.0), 0.0)
-        length = (big * r)[..., 0]
-    return unit, length
+    scaled = a / np.where(big > 0, big, 1.0)             # a zero row stays zero
+    r = np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True))
+    return scaled / np.where(r > 0, r, 1.0), (big * r)[..., 0]
 
 
 def _vector(value: Any, name: str, size: int, *, what: str, bounded: bool = True) -> np.ndarray:
@@ -186,7 +181,7 @@ def _scalar(value: Any, name: str, *, what: str, allow_inf: bool = False,
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     why = why_not_real(value)
-    if why and not (isinstance(value, np.generic) and value.dtype.kind in "iuf"):
+    if why:
         raise ProblemError(f"{what}: {name} must be a number, got {why}")
     try:
         x = float(value)

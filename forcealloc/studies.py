@@ -18,6 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from . import _args
 from .errors import ProblemError
 
 __all__ = ["walkable_mu_wave", "walkable_mu_crawl", "STUDIES", "load_config", "check_config"]
@@ -89,64 +90,36 @@ def load_config(path: str | Path):
     return STUDIES[name], grid, options
 
 
-def _positive(v) -> str:
-    from ._args import number
-
-    number(v, "value", lo=0.0, lo_open=True)
-    return ""
-
-
-def _fraction(v) -> str:
-    from ._args import number
-
-    number(v, "value", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    return ""
-
-
-def _nonneg(v) -> str:
-    from ._args import number
-
-    number(v, "value", lo=0.0)
-    return ""
-
-
-def _rtol(v) -> str:
-    from ._args import number
-
-    number(v, "value", lo=0.0, hi=0.5, lo_open=True)
-    return ""
-
-
-def _samples(v) -> str:
-    from ._args import integer
-
-    integer(v, "value", lo=4)
-    return ""
-
-
-def _method(v) -> str:
+def _method(v, name: str) -> None:
     import forcealloc as fa
 
     if not isinstance(v, str):
-        raise ProblemError(f"a method name (text), got {v!r}")
+        raise ProblemError(f"{name} must be a method name (text)")
     fa.get_method(v)                                  # MethodNotFound lists what exists
-    return ""
 
 
-def _case(v) -> str:
+def _case(v, name: str) -> None:
     from .examples import CHEN_LOADS
 
     if v not in CHEN_LOADS:
-        raise ProblemError(f"one of {', '.join(CHEN_LOADS)}, got {v!r}")
-    return ""
+        raise ProblemError(f"{name} must be one of {', '.join(CHEN_LOADS)}")
 
 
-#: What each study parameter may be (a check raising ProblemError / MethodNotFound), so a
-#: config is refused before its first point instead of failing at every one.
-PARAMETER_CHECKS = {"speed": _positive, "duty_factor": _fraction, "stroke": _positive,
-                    "alpha": _nonneg, "samples": _samples, "rtol": _rtol,
-                    "swing_height": _nonneg, "epsilon": _positive, "method": _method,
-                    "case": _case}
+#: What each study parameter may be — ``check(value, name)`` raising ProblemError /
+#: MethodNotFound (``name`` reads "rtol = nan" in the message) — so a config is refused
+#: before its first point instead of failing at every one.
+PARAMETER_CHECKS = {
+    "speed": lambda v, name: _args.number(v, name, lo=0.0, lo_open=True),
+    "duty_factor": lambda v, name: _args.number(v, name, lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+    "stroke": lambda v, name: _args.number(v, name, lo=0.0, lo_open=True),
+    "alpha": lambda v, name: _args.number(v, name, lo=0.0),
+    "samples": lambda v, name: _args.integer(v, name, lo=4),
+    "rtol": lambda v, name: _args.number(v, name, lo=0.0, hi=0.5, lo_open=True),
+    "swing_height": lambda v, name: _args.number(v, name, lo=0.0),
+    "epsilon": lambda v, name: _args.number(v, name, lo=0.0, lo_open=True),
+    "method": _method,
+    "case": _case,
+}
 
 
 def check_config(fn, grid: dict, options: dict, where: str = "sweep config") -> None:
@@ -172,20 +145,18 @@ def check_config(fn, grid: dict, options: dict, where: str = "sweep config") -> 
                if q.default is inspect.Parameter.empty and n not in grid and n not in options]
     if missing:
         raise ProblemError(f"{where}: {fn.__name__} needs {', '.join(missing)} in [grid] or [options]")
-    values = {n: v for n, v in options.items()}
     for n, v in grid.items():
         if not isinstance(v, list) or not v:
             raise ProblemError(f"{where}: [grid] {n} must be a non-empty list of values, got {v!r:.60}")
-    for n in list(grid) + list(options):
+    for n, vs in [*grid.items(), *((k, [v]) for k, v in options.items())]:
         check = PARAMETER_CHECKS.get(n)
-        for v in (grid[n] if n in grid else [values[n]]):
+        for v in vs:
             if check is None or (v is None and sig.parameters[n].default is None):
                 continue
             try:
-                check(v)
+                check(v, f"{n} = {v!r}")
             except (ProblemError, MethodNotFound) as exc:
-                msg = str(exc).replace("value must be", "must be").replace("value: ", "")
-                raise ProblemError(f"{where}: {n} = {v!r}: {msg}") from None
+                raise ProblemError(f"{where}: {exc}") from None
 
 
 def bind(fn, options):

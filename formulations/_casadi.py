@@ -382,19 +382,22 @@ class Compiled:
         """The solver over B stances in one call (``Function.map``, two threads); built anew
         for each call of a :data:`STATEFUL` plugin (its instances then start every batch
         cold, and one batch gives the same answers on repeat)."""
-        key = ("map", B)
+        return self._kept(("map", B), lambda: self._wrapped().map(B, "thread", 2))
+
+    def _kept(self, key: tuple, build):
+        """``build()``, cached under ``key`` — except for a :data:`STATEFUL` plugin, whose
+        maps hold solver instances that must start cold: those are built for each call."""
         if self.stateful:
-            return self._wrapped().map(B, "thread", 2)
+            return build()
         if key not in self._maps:
-            self._maps[key] = self._wrapped().map(B, "thread", 2)
+            self._maps[key] = build()
         return self._maps[key]
 
     def chained(self, B: int):
         """B stances in order (``Function.mapaccum``), the state the last one's leg forces in
         newtons: (G_0, P, lbx, ubx, lbg, ubg, G_fixed, active) → (G_k, then the outputs of
         :meth:`_wrapped`), with x_prev = active · G_{k−1} / σ_k and G_k = σ_k x_k + G_fixed,k."""
-        key = ("chain", B)
-        if self.stateful or key not in self._maps:
+        def build():
             one = self._wrapped()
             m3 = 3 * self.m
             s_sigma = _layout(self.m, self.K)["sigma"][0]
@@ -407,11 +410,9 @@ class Compiled:
             out = one(P, act * state / sigma, lbx, ubx, lbg, ubg)
             step = ca.Function("step", [state, P, lbx, ubx, lbg, ubg, xfix, act],
                                [sigma * out[0] + xfix, *out])
-            run = step.mapaccum("chain", B)
-            if self.stateful:
-                return run
-            self._maps[key] = run
-        return self._maps[key]
+            return step.mapaccum("chain", B)
+
+        return self._kept(("chain", B), build)
 
 
 def compiled(st: Statement, m: int, torque_row, solver: str, default: str, allowed,
@@ -666,14 +667,11 @@ def write_c(f, directory, name: str):
     src = d / f"{name}.c"
     args = ", ".join(f"const double* {nm}" for nm, _, _ in CODEGEN_INPUTS)
     n_in, n_out = f.n_in(), f.n_out()
-    n_contacts = f.size1_in(0) // 3
-    sizes = {nm: (k * n_contacts if k else (6 if nm == "load" else 1))
-             for nm, k, _ in CODEGEN_INPUTS}
     checks = []
-    for nm, _, _ in CODEGEN_INPUTS:
+    for i, (nm, _, _) in enumerate(CODEGEN_INPUTS):
         bad = {"fz_min": "x != x || x == INFINITY", "fz_max": "x != x || x == -INFINITY"}.get(
             nm, "x != x || x == INFINITY || x == -INFINITY")
-        checks.append(f"  for (i = 0; i < {sizes[nm]}; ++i) {{ x = {nm}[i]; if ({bad}) return 1; }}")
+        checks.append(f"  for (i = 0; i < {f.nnz_in(i)}; ++i) {{ x = {nm}[i]; if ({bad}) return 1; }}")
     wrapper = f"""
 
 /* ---- forcealloc entry point: {name}_solve(...) -------------------------------------------
@@ -698,7 +696,7 @@ int {name}_solve({args}, double* forces, double* kkt) {{
     rc = {name}(arg, res, {name}_iw, {name}_w, 0);
   }}
   if (rc != 0) return 100 + rc;
-  for (i = 0; i < {3 * n_contacts}; ++i) {{
+  for (i = 0; i < {f.nnz_out(0)}; ++i) {{
     if (forces[i] != forces[i] || forces[i] == INFINITY || forces[i] == -INFINITY) return 2;
   }}
   if (!(kkt[0] <= {CODEGEN_TOL!r})) return 2;
