@@ -25,6 +25,12 @@ STATUSES: tuple[str, ...] = ("optimal", "infeasible", "unbounded", "inaccurate",
 #: Relative tolerance (of the stance's force scale) within which an optimum must satisfy
 #: its constraints before it is reported as ``optimal``.
 FEASIBILITY_RTOL = 1e-6
+#: Violations below this (relative to the force scale) are round-off; an ``optimal`` claim whose
+#: forces break equilibrium or an enforced inequality by more (still within FEASIBILITY_RTOL) is
+#: confirmed by a certificate before it is reported (:mod:`forcealloc.solve`, "One verdict").
+#: It is the resolution of the certificates themselves
+#: (:data:`forcealloc.conic.certify.BACKWARD_RTOL`): a stance infeasible by more has a proof.
+EXACT_RTOL = 1e-12
 
 
 def friction_ratio(stance: Stance, forces: np.ndarray) -> np.ndarray:

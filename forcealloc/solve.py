@@ -6,6 +6,18 @@ failures, metrics, and the *truthfulness check* — an ``optimal`` claim is veri
 the method's own constraints (equilibrium, its friction model on the free contacts, normal
 bounds, torque limits) to a relative tolerance of 1e-6 of the stance's force scale, and
 downgraded to ``inaccurate`` with the violation in the message when it fails.
+
+**One verdict per stance.**  The tolerance forgives a solver's last digits; it must not turn a
+stance with no distribution into an ``optimal`` one.  When the forces of an ``optimal`` claim
+break an inequality the method enforces by more than round-off (:data:`EXACT_RTOL` of the
+force scale, e.g. a margin LP whose optimal margin is slightly negative), or the solver stopped
+with ``inaccurate`` or ``error``, the stance's feasibility is decided by a certificate
+(``MethodSpec.confirm_infeasible``: a verified Farkas certificate of the method's families, as
+the fast path, :func:`forcealloc.required_friction` and the other methods use): proved
+infeasible, the answer is ``infeasible`` (the solver's forces kept in
+``extras["within_tolerance_forces"]``).  So the statuses of the fast path and of this path, and
+of methods whose feasible sets nest (the inscribed pyramid inside the cone), cannot contradict
+each other at the feasibility boundary (docs/conventions.md, "Statuses").
 """
 
 from __future__ import annotations
@@ -19,7 +31,7 @@ import numpy as np
 from . import _args
 from .errors import ForceAllocError, NoSolutionFound, NotApplicable, ProblemError, SolverError
 from .registry import RawResult, get_method
-from .solution import FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
+from .solution import EXACT_RTOL, FEASIBILITY_RTOL, STATUSES, Solution, friction_ratio, violations
 from .stance import Stance
 from .statement import Statement
 
@@ -184,6 +196,24 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
                           f"solver confirms it ({by}); the stance is at the edge of feasibility")
 
 
+_CHECKED = ("equilibrium", "friction", "normal_min", "normal_max", "torque")
+
+
+def _provable(spec) -> bool:
+    """Whether ``spec``'s infeasibility can be decided by a certificate (exact equilibrium and
+    a confirmation: without exact equilibrium every stance has an answer)."""
+    return spec.confirm_infeasible is not None and spec.equilibrium == "exact"
+
+
+def _beyond_roundoff(stance: Stance, spec, extras: dict, options) -> bool:
+    """Equilibrium or an enforced inequality broken by more than :data:`EXACT_RTOL` × the force
+    scale."""
+    viol = extras.get("violations") or {}
+    enforced = set(Statement.of(spec, options).enforces) | {"equilibrium"}
+    tol = EXACT_RTOL * stance.scale()
+    return any(viol.get(k, 0.0) > tol for k in _CHECKED if k in enforced)
+
+
 def _join(message: str, note: str) -> str:
     return (message + "; " if message else "") + note if note else message
 
@@ -264,22 +294,32 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     if status == "infeasible" and not extras.get("certified"):
         status, note = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         message = _join(message, note)
-    elif (status == "inaccurate" and spec.confirm_infeasible is not None
-          and spec.equilibrium == "exact"):
-        # a solver that stopped short (IPOPT at its iteration limit) on a problem whose
-        # infeasibility can be proved: one verdict, the proved one, instead of "inaccurate"
-        # where Clarabel's certificate says there is no distribution at all
+    elif status in ("inaccurate", "error") and _provable(spec):
+        # a solver that stopped short (IPOPT at its iteration limit, OSQP's numerical error) on
+        # a problem whose infeasibility can be proved: one verdict, the proved one, instead of
+        # "inaccurate" where a certificate says there is no distribution at all
         proved, _ = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         if proved == "infeasible":
             status = "infeasible"
-            message = _join(message, f"{raw.solver} stopped short, and the stance is infeasible "
-                                     f"({extras['certified']})")
-    stopped_short = raw.status == "inaccurate" and status == "infeasible"   # its iterate is no answer
+            message = _join(message, f"{raw.solver} stopped short (status {raw.status!r}), and "
+                                     f"the stance is infeasible ({extras['certified']})")
+    stopped_short = raw.status != "optimal" and status == "infeasible"   # its iterate is no answer
     forces = (np.full((stance.n, 3), np.nan) if raw.forces is None or stopped_short
               else np.asarray(raw.forces, dtype=float).reshape(stance.n, 3))
     if status == "optimal":
         status, note = _check_optimal(stance, spec, forces, extras, options)
         message = _join(message, note)
+    if status == "optimal" and _provable(spec) and _beyond_roundoff(stance, spec, extras, options):
+        proved, _ = _confirm_infeasible(stance, spec, dict(options or {}), extras)
+        if proved == "infeasible":
+            extras["within_tolerance_forces"] = forces
+            worst = {k: v for k, v in extras["violations"].items() if k in _CHECKED}
+            fam = max(worst, key=worst.get)
+            status, message = "infeasible", _join(message, (
+                f"the solver's forces break {fam} by {worst[fam]:.3g} — within its tolerance, but "
+                f"no distribution satisfies the constraints exactly ({extras['certified']}); "
+                "they are in extras['within_tolerance_forces']"))
+            forces = np.full((stance.n, 3), np.nan)
     if not message:
         message = _explain(stance, spec, status, raw, extras, diagnose)
     sol = Solution(

@@ -162,8 +162,9 @@ def _feasibility(m: int, lo: tuple, hi: tuple, torque_row: tuple, smooth: bool):
 
 
 def confirm(stance, options) -> str:
-    """A second statement of the feasible set, in CVXPY with Clarabel: the smooth cone is the
-    second-order cone ‖(t1·f, t2·f, √ε)‖ ≤ μ n·f (no friction constraint with ``barrier``),
+    """Infeasible when the relaxation's Farkas certificate proves it (:func:`_relaxation_infeasible`,
+    as the batch path does); otherwise a second statement of the feasible set, in CVXPY with
+    Clarabel: the smooth cone is the second-order cone ‖(t1·f, t2·f, √ε)‖ ≤ μ n·f (no friction constraint with ``barrier``),
     with equilibrium, normal bounds and torque limits (one cached DPP problem per shape)."""
     import cvxpy as cp
 
@@ -171,6 +172,8 @@ def confirm(stance, options) -> str:
 
     w = weights(options)
     b = group([stance])[0]
+    if not options.get("barrier") and _relaxation_infeasible(b, w["epsilon"])[0]:
+        return "infeasible"          # the certificate the batch path gives: one verdict for both
     sigma, m, K = b.sigma[0], b.m, len(b.torque_row)
     with _FEAS_LOCK:             # one cached problem: its parameters and status per call
         prob, par = _feasibility(m, tuple(b.lo), tuple(b.hi), tuple(int(r) for r in b.torque_row),
