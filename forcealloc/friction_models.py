@@ -328,9 +328,11 @@ class Polyhedral(FrictionModel):
 
     def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
                eps: Any) -> list[tuple[Any, float, float]]:
-        """d_k·t − (μ/δ) fn ≤ 0."""
+        """(d_k·t − (μ/δ) fn) / (1 + μ/δ) ≤ 0 (divided as the builder's rows are: O(1)
+        coefficients for any μ)."""
         c = mu if self.divisor == 1.0 else mu / self.divisor
-        return [(_lin(a, b, t1, t2) - c * fn, -math.inf, 0.0) for a, b in self.directions]
+        return [((_lin(a, b, t1, t2) - c * fn) / (1 + c), -math.inf, 0.0)
+                for a, b in self.directions]
 
     def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """d_k·f_t − (μ/δ) f_n ≤ 0, linear."""
@@ -412,8 +414,10 @@ class ExactCone(FrictionModel):
 
     def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
                eps: Any) -> list[tuple[Any, float, float]]:
-        """(μ fn)² − ‖t‖² ≥ 0, with n·x ≥ 0 on the normal row (:attr:`casadi_nonneg_normal`)."""
-        return [((mu * fn) ** 2 - t1 ** 2 - t2 ** 2, 0.0, math.inf)]
+        """((μ fn)² − ‖t‖²) / (1 + μ)² ≥ 0, with n·x ≥ 0 on the normal row
+        (:attr:`casadi_nonneg_normal`); divided so that its coefficients stay O(1) for any μ."""
+        a, c = mu / (1 + mu), 1 / (1 + mu)
+        return [((a * fn) ** 2 - (c * t1) ** 2 - (c * t2) ** 2, 0.0, math.inf)]
 
     def symbolic(self, ft1: Any, ft2: Any, fn: Any, mu: Any) -> list[tuple[Any, str]]:
         """‖f_t‖ − μ f_n ≤ 0 (a cone row: not differentiable at the apex)."""
@@ -476,7 +480,8 @@ class SmoothCone(FrictionModel):
 
     def casadi(self, t1: Any, t2: Any, fn: Any, mu: Any,
                eps: Any) -> list[tuple[Any, float, float]]:
-        """μ fn − sqrt(‖t‖² + ε) ≥ 0."""
+        """μ fn − sqrt(‖t‖² + ε) ≥ 0 (not divided by 1 + μ as the cone's rows are: the method's
+        check is the exact cone, so the solver's own row tolerance must stay in newtons here)."""
         import casadi as ca
 
         return [(mu * fn - ca.sqrt(t1 ** 2 + t2 ** 2 + eps), 0.0, math.inf)]

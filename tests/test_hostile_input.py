@@ -229,3 +229,21 @@ def test_a_casadi_batch_whose_plugin_throws_hands_its_samples_to_the_per_stance_
     assert set(cs.status) <= {"optimal", "infeasible", "inaccurate"}
     single = fa.solve(cyc.stances[3], "balance_qp")
     assert single.status in ("optimal", "infeasible", "inaccurate") and (single.ok or single.message)
+
+
+@pytest.mark.parametrize("mu", [1e6, 1e12, 1e18, 1e30])
+def test_balance_qp_solves_at_any_mu_what_it_solves_where_friction_is_slack(mu):
+    """Its CasADi friction rows are divided by 1 + μ/δ as the builder's are: qpOASES stopped
+    'inaccurate' on every sample at μ = 1e6 and 'unbounded' on 9 of 12 at 1e12 before."""
+    cyc = fa.examples.chen_crawl(samples=12)
+    ref = fa.solve_cycle(cyc.with_mu(1e3), "balance_qp")
+    big = cyc.with_mu(mu)
+    cs = fa.solve_cycle(big, "balance_qp")
+    single = [fa.solve(s, "balance_qp") for s in big.stances]
+    assert set(map(str, ref.status)) == {"optimal"}
+    assert list(map(str, cs.status)) == ["optimal"] * 12 == [s.status for s in single]
+    scale = max(s.scale() for s in big.stances)
+    np.testing.assert_allclose(cs.forces, ref.forces, atol=1e-6 * scale, equal_nan=True)
+    slack = [fa.solve(s, "balance_qp").forces for s in cyc.with_mu(1e3).stances]
+    np.testing.assert_allclose(np.stack([s.forces for s in single]), np.stack(slack),
+                               atol=1e-6 * scale)
