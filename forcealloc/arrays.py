@@ -28,7 +28,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ProblemError
-from .stance import FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, Contact, Stance, Wrench, real_array, unit_rows
+from .stance import (FRAME_SWITCH_ANGLE, LEVEL_TOLERANCE, SCALE_FLOOR, Contact, Stance, Wrench,
+                     real_array, unit_rows)
 
 __all__ = ["batch_fields", "ArrayStances", "frames_of", "scale_of"]
 
@@ -86,12 +87,13 @@ def frames_of(normals: np.ndarray) -> np.ndarray:
 
 def scale_of(positions: np.ndarray, load: np.ndarray, fz_min: np.ndarray) -> np.ndarray:
     """(B,) :meth:`Stance.scale <forcealloc.Stance.scale>` of stances without fixed forces:
-    max(‖F‖∞, ‖M‖∞/ℓ, finite |fz_min|), ℓ = max(max |pᵢ|, 1e-3); 1 where that is 0."""
+    max(‖F‖∞, ‖M‖∞/ℓ, finite |fz_min|, SCALE_FLOOR), ℓ = max(max |pᵢ|, 1e-3); 1 where the
+    first three are 0."""
     ell = np.maximum(np.sqrt(np.sum(positions ** 2, axis=2)).max(axis=1), 1e-3)
     s = np.maximum(np.abs(load[:, :3]).max(axis=1), np.abs(load[:, 3:]).max(axis=1) / ell)
     lo = np.where(np.isfinite(fz_min), np.abs(fz_min), 0.0)
     s = np.maximum(s, lo.max(axis=1))
-    return np.where(s > 0.0, s, 1.0)
+    return np.where(s > 0.0, np.maximum(s, SCALE_FLOOR), 1.0)
 
 
 def _check_finite(a: np.ndarray, name: str) -> None:

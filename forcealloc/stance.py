@@ -115,6 +115,10 @@ def why_not_real(value: Any) -> str:
 #: row T f, a quadratic form — stays finite below this (infinite bounds are not numbers to
 #: multiply and are allowed where an argument takes them).
 MAX_MAGNITUDE = 1e150
+#: The smallest force scale σ a stance is given (a subnormal load would make bounds / σ
+#: overflow to inf, which some CVXPY versions refuse as a parameter value): any input within
+#: ±MAX_MAGNITUDE divided by σ stays finite.
+SCALE_FLOOR = 1.0 / MAX_MAGNITUDE
 
 
 def _bounded(a: np.ndarray, name: str, what: str) -> np.ndarray:
@@ -666,7 +670,7 @@ class Stance(_Frozen):
             cands.append(max(float(np.max(np.abs(v))) for v in self.fixed.values()))
         cands.extend(abs(c.fz_min) for c in self.contacts if math.isfinite(c.fz_min))
         s = float(max(cands))
-        s = s if s > 0.0 else 1.0
+        s = max(s, SCALE_FLOOR) if s > 0.0 else 1.0
         self.__dict__["_scale"] = s            # immutable stance: a cache, not a change
         return s
 
