@@ -32,7 +32,10 @@ class CycleSensitivity(_Frozen):
     :class:`NotDifferentiable`'s message); ``backend``: "batch" (closed-form KKT pieces,
     one batched solve) or "per-sample" (:func:`sensitivity` at each sample).  In a chained
     cycle the previous sample's forces are a parameter ("previous"): these are the partial
-    derivatives, which :func:`required_mu_gradient` chains."""
+    derivatives, which :func:`required_mu_gradient` chains.  ``valid_step[name]`` ((T,) + leg
+    shape, the parameter's units) is :attr:`Sensitivity.valid_step` of every sample: how far
+    each parameter may move before the active set changes (NaN where there is no derivative;
+    tangential and previous forces are not rows of the method: inf)."""
 
     method: str
     legs: tuple
@@ -42,6 +45,7 @@ class CycleSensitivity(_Frozen):
     backend: str
     #: samples the batch backend handed to the per-sample path (a check failed or came close)
     per_sample: list = field(default_factory=list)
+    valid_step: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         freeze_arrays(self, copy=True)
@@ -66,7 +70,7 @@ _LEG_SHAPE = {"load": lambda L: (6,), "positions": lambda L: (L, 3), "mu": lambd
 
 def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
                       solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
-                      backend: str = "auto", **options) -> CycleSensitivity:
+                      step: float = 1e-6, backend: str = "auto", **options) -> CycleSensitivity:
     """Derivatives of every sample of a cycle (a GaitCycle, a list of stances or a
     StanceBatch) — what :func:`sensitivity` gives one stance, for all of them in one call, at
     the stances :func:`forcealloc.solve_cycle` solved (Chen's δ blend, chained previous
@@ -82,7 +86,9 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     Other methods go through :func:`sensitivity` sample by sample ("per-sample").  Both give the same numbers (tested).  Deviation: the KKT
     systems are rebuilt from the answers rather than taken from the fast path's own
     factorisations, which live inside its compiled kernels and are not handed back.  The active-set rules and refusals are :func:`sensitivity`'s;
-    a sample without a derivative says why in ``status`` instead of raising.
+    a sample without a derivative says why in ``status`` instead of raising — among them a
+    sample whose active set changes within ``step`` of a requested parameter (its own units,
+    as :func:`sensitivity`'s ``step``).
 
     Examples
     --------
@@ -99,6 +105,7 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     from ..registry import get_method
 
     wrt = _wrt(wrt)
+    step = _args.number(step, "step", "cycle_sensitivity", lo=0.0)
     _args.choice(backend, "backend", ("auto", "batch", "per-sample"))
     spec = get_method(method)
     cs = solution if solution is not None else solve_cycle(cycle, method, **options)
@@ -114,6 +121,7 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
     use_batch = can_batch and backend != "per-sample"
     D = {w: np.full((Tn, L, 3) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
     V = {w: np.full((Tn,) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
+    S = {w: np.full((Tn,) + _LEG_SHAPE[w](L), np.nan) for w in wrt}
     status = np.array(["" for _ in range(Tn)], dtype=object)
     done = np.zeros(Tn, dtype=bool)
     todo = np.flatnonzero(cs.status == "optimal")
@@ -123,13 +131,17 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
         from .vectorised import take, vectorised
 
         st = Statement.of(spec, options)
-        Dv, Vv, good = vectorised(take(cs.stance_arrays, todo), cs.support[todo], cs.forces[todo],
-                                  st.friction, st.enforces, act_tol, strict_tol)
+        Dv, Vv, good, Sv = vectorised(take(cs.stance_arrays, todo), cs.support[todo],
+                                      cs.forces[todo], st.friction, st.enforces, act_tol,
+                                      strict_tol, step, wrt)
         for w in wrt:
             if w in Dv:
                 D[w][todo[good]], V[w][todo[good]] = Dv[w][good], Vv[w][good]
+                S[w][todo[good]] = np.where(_on_legs(w, cs.support[todo[good]]), Sv[w][good],
+                                            np.inf)
             else:                                 # tangential, previous: not read by the method
                 D[w][todo[good]], V[w][todo[good]] = 0.0, 0.0
+                S[w][todo[good]] = np.inf
         done[todo[good]] = True
         status[todo[good]] = "ok"
     handed, per = [], []
@@ -143,7 +155,8 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
             handed.append(k)
         try:
             per.append((k, sensitivity(solved.stance(k), method, wrt=wrt, solution=cs.solutions[k],
-                                       act_tol=act_tol, strict_tol=strict_tol, **solved.options[k])))
+                                       act_tol=act_tol, strict_tol=strict_tol, step=step,
+                                       **solved.options[k])))
         except NotDifferentiable as exc:
             status[k] = str(exc)
     for k, sens in per:
@@ -152,17 +165,30 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
             D[w][k] = 0.0
             V[w][k] = 0.0
             d, v = sens.derivatives[w], sens.value_gradient[w]
+            r = sens.valid_step.get(w)             # None for a closed form: no active set
+            S[w][k] = np.inf if r is not None else np.nan
             if w == "load":
                 D[w][k, legs] = d
                 V[w][k] = v
+                if r is not None:
+                    S[w][k] = r
             else:
                 idx = (legs, np.arange(3), legs) + ((np.arange(d.shape[3]),) if d.ndim == 4 else ())
                 D[w][k][np.ix_(*idx)] = d
                 V[w][k][legs] = v
+                if r is not None:
+                    S[w][k][legs] = r
         status[k] = "ok"
     return CycleSensitivity(method=spec.name, legs=tuple(cs.legs), derivatives=D, value_gradient=V,
                             status=status, backend="batch" if use_batch else "per-sample",
-                            per_sample=handed)
+                            per_sample=handed, valid_step=S)
+
+
+def _on_legs(name: str, support: np.ndarray) -> np.ndarray:
+    """Where a leg-indexed parameter belongs to a leg in contact ((T,) + its leg shape)."""
+    if name == "load":
+        return np.ones((support.shape[0], 6), dtype=bool)
+    return support[:, :, None] if name == "positions" else support
 
 
 def _dtheta(plus, minus, k, h) -> dict[str, np.ndarray]:

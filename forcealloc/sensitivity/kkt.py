@@ -34,7 +34,12 @@ class Sensitivity(_Frozen):
     ``derivatives[name]`` has shape ``forces.shape + parameter.shape``: ∂G_ij/∂θ_… (zero rows
     for fixed contacts, whose forces are imposed); ``value_gradient[name]`` is the optimal
     value's gradient (the objective of the Solution: ½GᵀQG + pᵀG, or the LP's margin [N]).
-    ``active`` lists the active inequality rows (family, contact name, multiplier)."""
+    ``active`` lists the active inequality rows (family, contact name, multiplier).
+    ``valid_step[name]`` (the parameter's shape, its own units: N, N·m, m, 1) is how far each
+    parameter may move, alone and to first order, before the active set changes — an inactive
+    row reaching its bound or an active row's multiplier reaching zero (inf where none
+    approaches; NaN where the forces have no derivative): the derivative describes the optimum
+    within that step and no further."""
 
     method: str
     forces: np.ndarray
@@ -43,6 +48,7 @@ class Sensitivity(_Frozen):
     value_gradient: dict[str, np.ndarray]
     active: list[tuple[str, str, float]] = field(default_factory=list)
     note: str = ""
+    valid_step: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         freeze_arrays(self, copy=True)
@@ -60,7 +66,7 @@ class Sensitivity(_Frozen):
 
 def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str = PARAMETERS,
                 solution=None, act_tol: float = 1e-7, strict_tol: float = 1e-7,
-                **options: Any) -> Sensitivity:
+                step: float = 1e-6, **options: Any) -> Sensitivity:
     """Derivatives of ``method``'s optimal forces (and optimal value) at ``stance`` with
     respect to ``wrt`` (module docstring).
 
@@ -78,6 +84,13 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     act_tol, strict_tol:
         A row is active when its slack is below ``act_tol`` σ; an active row's multiplier
         must exceed ``strict_tol`` (scaled) — else :class:`NotDifferentiable`.
+    step:
+        The perturbation the derivative must describe, in each parameter's own units (N, N·m,
+        m, 1; default 1e-6): where moving some requested parameter by less than ``step``
+        changes the active set (``Sensitivity.valid_step``, first order), the derivative is a
+        kink's one side and :class:`NotDifferentiable` is raised naming the parameter and the
+        row.  ``step=0`` asks for the local derivative only (valid_step is still reported).
+        Use the step of a finite-difference check here to compare with it.
     **options:
         The method's options (for "quadratic" methods ``Q``, ``p``, ``w_c``; for "program"
         and "formula" methods all of theirs; ``solver_options`` everywhere — it changes the
@@ -108,6 +121,7 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
     wrt = _wrt(wrt)
     act_tol = _args.number(act_tol, "act_tol", "sensitivity", lo=0.0, lo_open=True)
     strict_tol = _args.number(strict_tol, "strict_tol", "sensitivity", lo=0.0, lo_open=True)
+    step = _args.number(step, "step", "sensitivity", lo=0.0)
     if solution is not None and not isinstance(solution, Solution):
         raise ProblemError(f"sensitivity: solution must be the method's fa.Solution at this stance "
                            f"(from fa.solve), or None; got {type(solution).__name__}")
@@ -129,7 +143,7 @@ def sensitivity(stance, method: str = "socp_cone", *, wrt: Sequence[str] | str =
         st = spec.symbolic(stance, options)
     else:
         st = Statement.of(spec, options).program(stance, options)
-    return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol)
+    return _differentiate(st, stance, spec, sol, wrt, act_tol, strict_tol, step)
 
 
 def _answer(stance, method, options):
@@ -170,7 +184,8 @@ def _differentiate_formula(stance, spec, sol, wrt, options) -> Sensitivity:
                        value_gradient=_split(stance, g.reshape(-1), (), wrt), note=note)
 
 
-def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> Sensitivity:
+def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol,
+                   step: float = 0.0) -> Sensitivity:
     import casadi as ca
 
     refused = [w for w in wrt if w in st.not_wrt]
@@ -181,10 +196,11 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     th0 = _theta0(stance)
     G0 = np.asarray(sol.forces)[st.free].reshape(-1)
     x0 = np.concatenate([G0, [sol.objective]]) if (st.margin or st.threshold) else G0
-    rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x)])
+    rows_f = ca.Function("rows", [st.x, theta], [st.rows, ca.jacobian(st.rows, st.x),
+                                                 ca.jacobian(st.rows, theta)])
     eq_f = ca.Function("eq", [st.x, theta], [st.eq, ca.jacobian(st.eq, st.x)])
     gr_f = ca.Function("grad", [st.x, theta], [ca.gradient(st.f, st.x)])
-    rv, Jr = (np.asarray(a) for a in rows_f(x0, th0))
+    rv, Jr, Jrt = (np.asarray(a) for a in rows_f(x0, th0))
     ev, Je = (np.asarray(a) for a in eq_f(x0, th0))
     grad = np.asarray(gr_f(x0, th0)).reshape(-1)
     point = _kkt_point(stance, st.free, st.kinds, st.apex, sol.objective if st.threshold else 1.0,
@@ -211,12 +227,72 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol) -> 
     # the optimal value's gradient ∂L/∂θ; the LP's value is the margin s = −f
     value_grad = -Lt.reshape(-1) if st.margin else Lt.reshape(-1)
     dx = None
+    radius = np.full(theta.shape[0], np.nan)
     svk = np.linalg.svd(K, compute_uv=False)
     if svk[-1] > 1e-12 * svk[0]:
-        dx = np.linalg.solve(K, rhs)[:len(x0)]
+        full = np.linalg.solve(K, rhs)
+        dx = full[:len(x0)]
+        radius, why = _valid_step(rv.reshape(-1), Jr, Jrt, point, st.kinds, stance, dx,
+                                  full[len(x0):])
+        _refuse_short_steps(stance, radius, why, st.kinds, wrt, step)
     elif not st.margin:
         raise NotDifferentiable("sensitivity: " + _NOT_UNIQUE)
-    return _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol)
+    out = _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol)
+    return _with_steps(out, _split(stance, radius, (), wrt))
+
+
+def _with_steps(sens: Sensitivity, steps: dict) -> Sensitivity:
+    import dataclasses
+
+    return dataclasses.replace(sens, valid_step=steps)
+
+
+def _valid_step(rv, Jr, Jrt, point: "_Point", kinds, stance, dx, dnu):
+    """(nθ,) first-order distance in each parameter to the next change of the active set, and
+    (nθ,) the row that changes there: an inactive row's slack −r over its rate |dr/dθ| (r =
+    the row, dr/dθ = J_r ∂x/∂θ + ∂r/∂θ), an active row's multiplier over |dν/dθ|.  The friction
+    rows of an unloaded foot (held at its apex) are not counted: its stability is the
+    strict-interior check of its multiplier."""
+    nth = dx.shape[1]
+    apex_names = {stance.names[i] for _, i in point.apex}
+    rest = np.array([j for j in range(rv.size) if j not in set(point.active.tolist())
+                     and not (kinds[j][0] == "friction" and kinds[j][1] in apex_names)], dtype=int)
+    cand, who = [np.full((1, nth), np.inf)], [None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if rest.size:
+            rate = np.abs(Jr[rest] @ dx + Jrt[rest])
+            cand.append(np.where(rate > 0, np.maximum(-rv[rest], 0.0)[:, None] / rate, np.inf))
+            who += [("reaches its bound", j) for j in rest]
+        if point.active.size:
+            dm = np.abs(dnu[dnu.shape[0] - point.active.size:])
+            cand.append(np.where(dm > 0, point.mult[:, None] / dm, np.inf))
+            who += [("loses its multiplier", j) for j in point.active]
+    C = np.nan_to_num(np.vstack(cand), nan=np.inf, posinf=np.inf)
+    arg = np.argmin(C, axis=0)
+    return C[arg, np.arange(nth)], [who[a] for a in arg]
+
+
+def _refuse_short_steps(stance, radius, why, kinds, wrt, step: float) -> None:
+    """NotDifferentiable when a requested parameter cannot move by ``step`` without changing
+    the active set (the first such element, with the row that changes)."""
+    if not step > 0:
+        return
+    names = np.empty(radius.shape, dtype=object)
+    flat = _split(stance, np.arange(radius.size), (), wrt)
+    for name, idx in flat.items():
+        for pos, k in np.ndenumerate(idx):
+            names[k] = f"{name}[{', '.join(map(str, pos))}]" if pos else name
+    short = [k for k in range(radius.size) if names[k] is not None and radius[k] < step]
+    if short:
+        k = short[0]
+        what, j = why[k]
+        fam, who = kinds[j][0], kinds[j][1] or "the margin"
+        raise NotDifferentiable(
+            f"sensitivity: moving {names[k]} by {radius[k]:.3g} (less than step = {step:g}) "
+            f"changes the active set — the {fam} row of {who} {what} — so the derivative "
+            "would describe one "
+            "side of a kink; pass a smaller step to get the local derivative "
+            "(Sensitivity.valid_step says how far each parameter may move)")
 
 
 _NOT_UNIQUE = ("the optimum is not unique here (the KKT matrix of the active set is singular): only "

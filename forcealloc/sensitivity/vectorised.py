@@ -68,12 +68,15 @@ def take(A, idx):
                          A.tq_leg[keep], A.tq_T[keep], A.tq_tau[keep])
 
 
-def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
+def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol, step=0.0,
+               wrt=("load", "positions", "mu", "fz_min", "fz_max")):
     """Derivatives of every sample at once (module docstring), leg-indexed over θ = (load,
     positions, μ, fz_min, fz_max), from the samples' stance arrays ``A`` (as solved: the
     blended legs fixed): (D {name: (T, L, 3) + leg shape}, V {name: (T,) + leg shape},
-    done (T,) bool).  Samples not ``done`` — a check failed or came within :data:`MARGIN` of
-    its tolerance — are left to the per-sample path."""
+    done (T,) bool, valid step {name: (T,) + leg shape}).  Samples not ``done`` — a check
+    failed or came within :data:`MARGIN` of its tolerance, or a parameter of ``wrt`` cannot
+    move by ``MARGIN`` × ``step`` without changing the active set — are left to the
+    per-sample path."""
     T, L = support.shape
     sigma = A.scale
     Fo = np.nan_to_num(np.asarray(forces, dtype=float))                  # (T, L, 3)
@@ -116,8 +119,15 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
                                                 axis=1), order, axis=1) & ~pad
     bad |= np.any(is_ineq & ~(nu > MARGIN * strict_tol * scale[:, None]), axis=1)
     good = ~bad
-    dG, Lt, good = _kkt(rows, th, free, J, Gt, nu, pad, order, good)
+    dG, Lt, good, dnu = _kkt(rows, th, free, J, Gt, nu, pad, order, good)
+    radius = _valid_step(rows, th, free, apex, use, order, pad, is_ineq, nu, dnu, Jall, Gall, dG)
     o_pos, o_mu, o_lo, o_hi = th.o_pos, th.o_mu, th.o_lo, th.o_hi
+    R = {"load": radius[:, :6], "positions": radius[:, o_pos:o_mu].reshape(T, L, 3),
+         "mu": radius[:, o_mu:o_lo], "fz_min": radius[:, o_lo:o_hi], "fz_max": radius[:, o_hi:]}
+    if step > 0:                       # a kink within the step (with margin): per sample decides
+        for name in wrt:
+            if name in R:
+                good &= np.all(R[name].reshape(T, -1) >= MARGIN * step, axis=1)
     D = {"load": dG[..., :6], "positions": dG[..., o_pos:o_mu].reshape(T, L, 3, L, 3),
          "mu": dG[..., o_mu:o_lo], "fz_min": dG[..., o_lo:o_hi], "fz_max": dG[..., o_hi:]}
     V = {"load": Lt[:, :6], "positions": Lt[:, o_pos:o_mu].reshape(T, L, 3), "mu": Lt[:, o_mu:o_lo],
@@ -131,7 +141,33 @@ def vectorised(A, support, forces, friction, enforces, act_tol, strict_tol):
         V["fz_min"][k, l] = np.nan
     for name in D:                     # legs not in contact carry nothing; no θ of theirs moves
         D[name][~support] = 0.0
-    return D, V, good
+    return D, V, good, R
+
+
+def _valid_step(rows: "_Rows", th: "_Theta", free, apex, use, order, pad, is_ineq, nu, dnu,
+                Jall, Gall, dG):
+    """(T, n_θ) first-order step in each parameter to the next change of the active set, as
+    :func:`forcealloc.sensitivity.kkt._valid_step`: inactive rows' slack over their rate
+    |J_r ∂G/∂θ + ∂r/∂θ|, active rows' multiplier over |∂ν/∂θ| (an apex foot's friction rows
+    left out)."""
+    T, L = free.shape
+    rv = np.concatenate([np.zeros((T, th.base_f)), rows.rv_f.reshape(T, L * rows.nf),
+                         rows.rv_b.reshape(T, L * rows.nb)], axis=1)
+    apex_rows = np.concatenate([np.zeros((T, th.base_f), bool),
+                                np.repeat(apex, rows.nf, axis=1),
+                                np.zeros((T, L * rows.nb), bool)], axis=1)
+    inactive = ~use & np.isfinite(rv) & ~apex_rows
+    inactive[:, :th.base_f] = False           # equalities and apex slots: not inequality rows
+    dGf = dG.reshape(T, th.m3, th.n_th)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rate = np.abs(np.einsum("trx,txc->trc", Jall, dGf) + Gall)
+        slack = np.where(inactive, np.maximum(-rv, 0.0), np.inf)[..., None]
+        r_in = np.where(inactive[..., None] & (rate > 0), slack / rate, np.inf)
+        dm = np.abs(dnu)
+        r_act = np.where((is_ineq & ~pad)[..., None] & (dm > 0), nu[..., None] / dm, np.inf)
+    out = np.minimum(np.nan_to_num(r_in, nan=np.inf, posinf=np.inf).min(axis=1, initial=np.inf),
+                     np.nan_to_num(r_act, nan=np.inf, posinf=np.inf).min(axis=1, initial=np.inf))
+    return out
 
 
 class _Theta:
@@ -319,4 +355,4 @@ def _kkt(rows: _Rows, th: _Theta, free, J, Gt, nu, pad, order, good):
         good &= np.isfinite(dx).all(axis=(1, 2))
     dG = dx[:, :m3].reshape(T, L, 3, n_th)
     Lt = np.einsum("tr,trc->tc", np.where(pad, 0.0, nu), Gt)
-    return dG, Lt, good
+    return dG, Lt, good, dx[:, m3:]

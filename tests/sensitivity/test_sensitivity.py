@@ -54,14 +54,46 @@ def test_derivatives_equal_central_differences(seed, method, low_mu):
     s = random_stance(seed, n=int(rng.integers(3, 6)), bounds=True, torque=bool(rng.integers(2)),
                       mu=(0.2, 0.35) if low_mu else (0.5, 1.0))
     try:
-        d = fa.sensitivity(s, method)
+        d = fa.sensitivity(s, method, step=1e-5)     # valid over the differences' step
     except fa.NotDifferentiable:
-        return          # infeasible, or an active set that changes here: nothing to compare
+        return          # infeasible, or an active set that changes within the step
     if fa.required_friction(s, cone=fa.get_method(method).friction).scale > FD_LAMBDA_MAX:
         return          # at the edge of feasibility: the reference is not one (FD_LAMBDA_MAX)
     scale = np.abs(d.forces).max()
     for name in ("load", "positions", "mu", "fz_min", "fz_max"):
         _agree(d[name], _fd(s, method, name, d[name].shape[2:]), scale / max(1.0, np.abs(s.positions).max()))
+
+
+def _near_a_bound(slack):
+    """Four level feet, nothing active, then foot c0's fz_max set ``slack`` newtons above the
+    normal force it carries: a row that activates after a tiny change of the load."""
+    feet = [(-0.3, 0.2, -0.25), (0.3, 0.2, -0.25), (-0.3, -0.2, -0.25), (0.3, -0.22, -0.25)]
+    s = fa.Stance(contacts=[fa.Contact(p, mu=0.8) for p in feet],
+                  load=fa.Wrench(force=(5, -3, -200), moment=(2, 1, 0.5)))
+    fn0 = fa.solve(s, "qp_pyramid").forces[0, 2]
+    cs = list(s.contacts)
+    cs[0] = cs[0].replace(fz_max=fn0 + slack)
+    return s.replace(contacts=tuple(cs))
+
+
+def test_a_derivative_is_refused_over_a_step_that_changes_the_active_set():
+    """fz_max 1e-4 N above the load of c0: valid_step of F_x is slack / |∂f_n/∂F_x| (the row's
+    rate, by hand: the derivative's own entry); over 1e-3 N central differences straddle the
+    kink (error ≈ 0.5) and the derivative is refused naming the row; over 1e-5 N they agree
+    and it is returned; step=0 gives the local derivative whatever the step."""
+    s = _near_a_bound(1e-4)
+    d = fa.sensitivity(s, "qp_pyramid", wrt="load", step=0)
+    assert d.active == []
+    rate = np.abs(d["load"][0, 2, :])                      # ∂f_n of c0 / ∂W (level: f_n = f_z)
+    np.testing.assert_allclose(d.valid_step["load"][:5], 1e-4 / rate[:5], rtol=1e-3)
+    with pytest.raises(fa.NotDifferentiable, match=r"load\[0\].*normal_max row of c0"):
+        fa.sensitivity(s, "qp_pyramid", wrt="load", step=1e-3)
+    assert np.abs(_fd(s, "qp_pyramid", "load", (6,), h=1e-3) - d["load"]).max() > 0.1
+    ok = fa.sensitivity(s, "qp_pyramid", wrt="load", step=1e-5)
+    _agree(ok["load"], _fd(s, "qp_pyramid", "load", (6,), h=1e-5), np.abs(ok.forces).max())
+    assert set(ok.valid_step) == {"load"}
+    with pytest.raises(fa.ProblemError, match="step"):
+        fa.sensitivity(s, "qp_pyramid", wrt="load", step=-1.0)
 
 
 def test_active_friction_is_differentiated_too():

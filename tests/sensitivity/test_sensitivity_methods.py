@@ -278,6 +278,11 @@ def _same(a, b):
         assert np.array_equal(np.isnan(x), np.isnan(y)), name
         scale = max(1.0, float(np.nanmax(np.abs(y), initial=0.0)))
         assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-8 * scale, name
+        # how far each parameter may move: the same rows, rates and multipliers on both paths
+        ra, rb = a.valid_step[name][a.ok], b.valid_step[name][b.ok]
+        assert np.array_equal(np.isinf(ra), np.isinf(rb)), name
+        fin = np.isfinite(rb)
+        np.testing.assert_allclose(ra[fin], rb[fin], rtol=1e-6, err_msg=name)
         v, w = a.value_gradient[name], b.value_gradient[name]
         assert np.nanmax(np.abs(v - w), initial=0.0) <= 1e-8 * max(1.0, float(np.nanmax(np.abs(w), initial=0.0)))
 
