@@ -106,6 +106,10 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
             f"method {spec.name!r} is defined for level ground (normals +z) only; contacts "
             f"{', '.join(tilted)} have tilted normals — use one of {', '.join(others)}"
         )
+    why = Statement.of(spec, options).not_applicable(float(np.max(stance.mu[stance.free]))
+                                                     if stance.free else 0.0)
+    if why:
+        raise NotApplicable(f"method {spec.name!r}: {why}")
     if len(stance.free) < spec.min_contacts:
         raise NotApplicable(
             f"method {spec.name!r} needs at least {spec.min_contacts} free contacts, the stance "

@@ -72,6 +72,13 @@ class Objective(Choice):
 #: The objective's name in the CVXPY and fast-path statements.
 _NUMERIC = {Objective.QUADRATIC: "quad", Objective.MARGIN: "margin"}
 
+#: The largest friction coefficient the margin objective is solved at.  Its margin is measured
+#: in newtons on the rows as written, (μ/δ) n·f − d·f_t ≥ s: beyond this the margin is ~1e9 ×
+#: the load, the rows' coefficients span as much, and HiGHS and the compiled simplex end in
+#: errors or unsound certificates (Chen's crawl at μ = 1e18: 3 of 12 samples "infeasible"
+#: where the pyramid QP solves all 12) — refused instead (docs/conventions.md, "Input numbers").
+MARGIN_MU_MAX = 1e9
+
 
 @dataclass(frozen=True)
 class Statement:
@@ -154,6 +161,17 @@ class Statement:
         """The families an optimum is checked against: equilibrium (when exact) and
         :attr:`enforces`."""
         return (("equilibrium",) if self.exact else ()) + tuple(str(f) for f in self.enforces)
+
+    def not_applicable(self, mu_max: float) -> str:
+        """Why this statement cannot be solved with friction coefficients up to ``mu_max``
+        ('' when it can): the margin objective above :data:`MARGIN_MU_MAX`."""
+        if (self.objective is Objective.MARGIN and Family.FRICTION in self.enforces
+                and mu_max > MARGIN_MU_MAX):
+            return (f"its friction margin is measured in newtons, (μ/√2) n·f − |t·f| ≥ s, which "
+                    f"at μ = {mu_max:.3g} (above {MARGIN_MU_MAX:g}) is a number {mu_max:.0e} × the "
+                    "load and no LP solver states it soundly; use qp_pyramid or socp_cone (their "
+                    "rows are scaled for any μ), or a μ at most 1e9")
+        return ""
 
     # --- emitters --------------------------------------------------------------------------
     def rows(self, batch: StanceBatch) -> Rows:

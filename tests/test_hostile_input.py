@@ -247,3 +247,24 @@ def test_balance_qp_solves_at_any_mu_what_it_solves_where_friction_is_slack(mu):
     slack = [fa.solve(s, "balance_qp").forces for s in cyc.with_mu(1e3).stances]
     np.testing.assert_allclose(np.stack([s.forces for s in single]), np.stack(slack),
                                atol=1e-6 * scale)
+
+
+@pytest.mark.parametrize("method", ["lp_pyramid", "compact_dual_lp"])
+def test_the_margin_lps_refuse_a_mu_their_newton_margin_cannot_state(method):
+    """Above MARGIN_MU_MAX the margin (μ/√2) f_n − |f_t| is ~1e9 × the load: HiGHS ended
+    'error' and the compiled simplex proved 3 of Chen's 12 samples 'infeasible' at μ = 1e18,
+    where the pyramid QP (the same feasible set) solves all 12.  Refused, typed, before any
+    work; at the bound both paths solve every sample; fa.compare leaves the method out."""
+    from forcealloc.statement import MARGIN_MU_MAX
+
+    cyc = fa.examples.chen_crawl(samples=12)
+    at = cyc.with_mu(MARGIN_MU_MAX)
+    assert list(map(str, fa.solve_cycle(at, method).status)) == ["optimal"] * 12
+    assert {fa.solve(s, method).status for s in at.stances} == {"optimal"}
+    above = cyc.with_mu(MARGIN_MU_MAX * 1e3)
+    with pytest.raises(fa.NotApplicable, match="qp_pyramid or socp_cone"):
+        fa.solve(above.stances[0], method)
+    with pytest.raises(fa.NotApplicable, match="margin"):
+        fa.solve_cycle(above, method)
+    table = fa.compare(above, methods=[method, "qp_pyramid"])
+    assert list(table["method"]) == ["qp_pyramid"] and method in table.attrs["skipped"]
