@@ -1,6 +1,7 @@
 """``forcealloc reproduce``: the cross-method table — every method on Chen's crawl, Jung–Baek's
-wave and Go1's crawl, with its walkable-μ searches (run in workers by ``--jobs``) and one
-figure per cycle."""
+wave, and the real robots' gaits with a planned body (Go1's crawl and trot, Solo12's trot:
+:mod:`forcealloc.centroidal`), with its walkable-μ searches (run in workers by ``--jobs``)
+and one figure per cycle."""
 
 from __future__ import annotations
 
@@ -24,10 +25,12 @@ CROSS_OPTIONS = {"jung_baek_target": {"alpha": 0.5},
 @functools.lru_cache(maxsize=2)
 def _cross_cycles(quick: bool) -> tuple:
     """The cross-method table's cycles (built once per process; forked workers inherit them)."""
-    n_c, n_w = (20, 24) if quick else (200, 240)
+    n_c, n_w, n_u = (20, 24, 20) if quick else (200, 240, 80)
     return (("chen_crawl_II", fa.examples.chen_crawl("II", samples=n_c)),
             ("jung_baek_wave_1.6_2/3", fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n_w)),
-            ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_c)))
+            ("go1_crawl (URDF)", fa.examples.urdf_crawl("go1", samples=n_u)),
+            ("go1_trot (URDF)", fa.examples.urdf_trot("go1", samples=n_u)),
+            ("solo12_trot (URDF)", fa.examples.urdf_trot("solo12", samples=n_u)))
 
 
 def _cross_rtol(quick: bool) -> float:
@@ -97,5 +100,5 @@ def cross_method(out, quick, files, walkable=None, draw=None):
         g.attrs["units"] = frames[0].attrs.get("units", {})
         jobs.append((g, name, out))
     files += draw(jobs) if draw is not None else [_cross_figure(*job) for job in jobs]
-    return [Verdict("cross-method", "all methods on both robots and Go1", "—", f"{len(tab)} rows", "table",
+    return [Verdict("cross-method", "all methods on both robots, Go1 crawl and trot, Solo12 trot", "—", f"{len(tab)} rows", "table",
                     "cross_method.md")]

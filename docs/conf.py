@@ -95,6 +95,7 @@ MODULE_PAGES = {  # module → page title (pages of the robots, gaits and harnes
     "forcealloc.robots.jung_baek": "Jung & Baek's hexapod",
     "forcealloc.robots.urdf": "Robots from URDF",
     "forcealloc.gaits": "Gaits",
+    "forcealloc.centroidal": "The centre-of-mass plan",
     "forcealloc.cycle": "Whole cycles",
     "forcealloc.sweep": "Sweeps on Dask",
     "forcealloc.codegen": "Generated C code",

@@ -57,7 +57,7 @@ from . import _args
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle, cycle_stances
 from .solution import EXACT_RTOL, Solution
-from .solve import solve
+from .solve import refuse_inapplicable, solve
 from .stance import Stance, _Frozen, freeze_arrays
 from .statement import Statement
 
@@ -550,16 +550,6 @@ def _lazy_solutions(parts, spec, diagnose: bool, wall: float, items: list, optio
     return tuple(items)
 
 
-def _refuse_inapplicable(plan: "CyclePlan", stances) -> None:
-    """NotApplicable before any work when the method's statement cannot be solved at the
-    cycle's friction coefficients (:meth:`forcealloc.Statement.not_applicable`), as
-    :func:`forcealloc.solve` refuses each such stance."""
-    mu = [float(np.max(s.mu[s.free])) for s in stances if s.free]
-    why = Statement.of(plan.spec, plan.options).not_applicable(max(mu, default=0.0))
-    if why:
-        raise NotApplicable(f"method {plan.spec.name!r}: {why}")
-
-
 @dataclass
 class CyclePlan:
     """How a cycle is solved (:func:`plan_cycle`): the method, its checked options, the coupling
@@ -742,7 +732,7 @@ def solve_cycle(cycle: GaitCycle | Sequence[Stance], method: str = "socp_cone", 
     stances, times, legs, support, gc = _as_cycle(cycle)
     plan = plan_cycle(get_method(method), gc, solver, continuity, backend, diagnose, stop_on_failure,
                  options)
-    _refuse_inapplicable(plan, stances)
+    refuse_inapplicable(plan.spec, plan.options, stances)
     fixed: dict = {}
     if plan.use_delta:
         fixed, stances = blended_stances(gc, stances, plan.spec, plan.solver, plan.options, plan.use_fast)

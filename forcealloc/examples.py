@@ -59,28 +59,37 @@ def jung_baek_wave(speed: float = 1.6, duty_factor: float = 2 / 3, stroke: float
 
 
 def urdf_crawl(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: float = 0.08,
-               period: float = 2.0) -> GaitCycle:
-    """A quasi-static crawl (rear-left, front-left, rear-right, front-right, β = 0.8) of a real
-    robot from example-robot-data over its SRDF standing stance, carrying its own weight.
-    The body does not sway, so three-leg phases whose support triangle misses the CoM are
-    infeasible — the per-sample statuses say which."""
+               period: float = 2.0, margin: float = 0.02, body: str = "planned") -> GaitCycle:
+    """A crawl (rear-left, front-left, rear-right, front-right, β = 0.8) of a real robot from
+    example-robot-data (``"go1"``, ``"solo12"``, ``"anymal"``) over its SRDF standing stance,
+    carrying its own weight, at ``stride / period`` m/s (default 0.04).  The body follows a
+    centre-of-mass plan (``body="planned"``, :mod:`forcealloc.centroidal`): the CoM and the
+    zero-moment point stay ``margin`` metres inside every support polygon, so every sample is
+    balanceable with enough friction; ``body="constant"`` is the constant-velocity body, whose
+    three-leg phases miss the CoM."""
     from .robots import load
 
     robot = load(name)
     return crawl(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), sequence=[2, 0, 3, 1],
                  stride=stride, duty_factor=0.8, period=period, samples=samples, direction=(1.0, 0.0, 0.0),
-                 blend="delta", name=f"{name}_crawl")
+                 blend="delta", name=f"{name}_crawl", body=body, margin=margin)
 
 
 def urdf_trot(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: float = 0.1,
-              duty_factor: float = 0.6, period: float = 0.6) -> GaitCycle:
-    """A quasi-static trot of a real robot over its standing stance (see ``fa.gaits.trot``)."""
+              duty_factor: float = 0.6, period: float = 0.6, margin: float = 0.02,
+              body: str = "planned") -> GaitCycle:
+    """A trot (diagonal pairs, β = 0.6) of a real robot over its standing stance at
+    ``stride / period`` m/s (default 0.17), the body swaying as the inverted pendulum of
+    :func:`forcealloc.centroidal.plan_com` requires (the zero-moment point on each diagonal,
+    ``margin`` metres from its ends); ``body="constant"`` is the constant-velocity body, whose
+    two-leg phases cannot balance (see ``fa.gaits.trot``)."""
     from .gaits import trot
     from .robots import load
 
     robot = load(name)
     return trot(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), stride=stride,
-                duty_factor=duty_factor, period=period, samples=samples, name=f"{name}_trot")
+                duty_factor=duty_factor, period=period, samples=samples, name=f"{name}_trot",
+                body=body, margin=margin)
 
 
 def random_sequence(samples: int = 1000, *, feet: int = 4, seed: int = 0, level: bool = False,

@@ -16,6 +16,14 @@ A gait is built in two steps, kinematics then loads:
 Samples are t_k = k T / N, k = 0 … N−1 (no duplicate end point).  Transfer intervals are
 half-open, [lift-off, touch-down): at a lift-off instant the leg is already in transfer, at a
 touch-down instant it supports (carrying, under Chen's δ blend, zero force).
+
+``body="planned"`` (crawl, trot) replaces the constant-velocity body by a centre-of-mass plan
+(:mod:`forcealloc.centroidal`): the body sways so that the CoM (crawl) and the zero-moment
+point keep a stability ``margin`` inside the support polygon, the load gains the inertial
+force −m c̈, and the feet are placed relative to the planned CoM.  The samples are then the
+N uniform instants *and* every lift-off and touch-down instant, so no contact event falls
+between samples.  Chen's and Jung & Baek's gaits keep the constant-velocity body their papers
+fix (``body="constant"``, the default).
 """
 
 from __future__ import annotations
@@ -174,6 +182,92 @@ class ConstantLoad:
         return self.wrench
 
 
+@dataclass(frozen=True, eq=False)
+class PlannedLoad:
+    """``load(t)`` of a body following a :class:`~forcealloc.centroidal.CentroidalPlan`: the
+    ``base`` wrench plus the inertial force −m c̈(t)."""
+
+    plan: Any
+    mass: float
+    base: Wrench
+
+    def __call__(self, t: float) -> Wrench:
+        return self.plan.load(self.mass, t, self.base)
+
+
+BODIES = ("constant", "planned")
+
+
+def _event_times(lift: np.ndarray, swing_time: float, period: float) -> np.ndarray:
+    """Every lift-off and touch-down instant in [0, period)."""
+    return np.concatenate([lift % period, (lift + swing_time) % period])
+
+
+#: The centre-of-mass plan is solved on at least this many instants per cycle (a multiple of
+#: the samples, plus the contact events): its accelerations, and so the loads, do not depend on
+#: how many samples the cycle has (walkable μ converges as the sampling is refined).
+PLAN_POINTS = 400
+
+
+def _plan_grid(period: float, samples: int, events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(instants, is_sample): ``samples`` × r uniform instants (r ≥ 1, at least
+    :data:`PLAN_POINTS`) with the contact events merged in (an event within 1e-9 T of an
+    instant replaces it); the samples are every r-th uniform instant and every event."""
+    r = max(1, math.ceil(PLAN_POINTS / samples))
+    fine = list(_times(period, samples * r))
+    flag = [k % r == 0 for k in range(len(fine))]
+    tol = 1e-9 * period
+    for e in np.unique(np.asarray(events, dtype=float) % period):
+        j = int(np.argmin(np.abs(np.asarray(fine) - e)))
+        if abs(fine[j] - e) <= tol:
+            fine[j], flag[j] = float(e), True
+        else:
+            k = int(np.searchsorted(fine, e))
+            fine.insert(k, float(e))
+            flag.insert(k, True)
+    return np.asarray(fine), np.asarray(flag, dtype=bool)
+
+
+def _planned(robot, feet0, lift, *, swing_time, period, speed, direction, stride, samples,
+             swing_height, landing_heights, load, margin, mode):
+    """The CoM plan over the schedule (on :func:`_plan_grid`), and the schedule at the samples
+    (the uniform ones and the events) relative to the planned CoM:
+    (times, support, p, v, a, events, plan, load)."""
+    from .centroidal import G, plan_com
+
+    if callable(load) or not isinstance(load, Wrench):
+        raise ProblemError("body='planned' needs the load as one fa.Wrench (the weight, whose "
+                           "vertical force gives the mass the plan accelerates), not a function")
+    if not load.force[2] < 0:
+        raise ProblemError(f"body='planned': the load's vertical force must be the weight (< 0), "
+                           f"got F_z = {load.force[2]}")
+    mass = -float(load.force[2]) / G
+    sched = dict(swing_time=swing_time, period=period, speed=speed, direction=direction,
+                 stride_world=stride, swing_height=swing_height, landing_heights=landing_heights)
+    grid, is_sample = _plan_grid(period, samples, _event_times(lift, swing_time, period))
+    g_support, g_p, _, _, events = schedule(feet0, lift, times=grid, **sched)
+    where = {round(float(t) / period, 9): k for k, t in enumerate(grid)}
+    touchdowns = [(where[round(e.time / period, 9)], e.leg) for e in events
+                  if e.kind == "touch-down" and round(e.time / period, 9) in where]
+    height = -float(np.mean(np.asarray(feet0, dtype=float)[:, 2]))
+    plan = plan_com(grid, period, g_p, g_support, height=height, margin=margin, mode=mode,
+                    touchdowns=touchdowns)
+    times = grid[is_sample]
+    support, p, v, a, _ = schedule(feet0, lift, times=times, **sched)
+    p = p - plan.com[is_sample][:, None, :]
+    v = v - plan.com_velocity[is_sample][:, None, :]
+    a = a - plan.com_acceleration[is_sample][:, None, :]
+    return times, support, p, v, a, events, plan, PlannedLoad(plan, mass, load)
+
+
+def _check_body(body: str, margin: float) -> None:
+    if body not in BODIES:
+        raise ProblemError(f"body must be one of {BODIES}, got {body!r}")
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (
+            math.isfinite(margin) and margin >= 0):
+        raise ProblemError(f"margin must be a number >= 0 (metres), got {margin!r}")
+
+
 @dataclass(frozen=True)
 class _WithMu:
     """``stance_at`` of a cycle on ground of another friction (``GaitCycle.with_mu``)."""
@@ -201,6 +295,7 @@ class _CrawlStanceAt(_Frozen):
     landing_heights: Any
     mu: float
     load: Callable[[float], Wrench]
+    plan: Any = None
     _memo: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -223,7 +318,8 @@ class _CrawlStanceAt(_Frozen):
                                     swing_height=self.swing_height,
                                     landing_heights=self.landing_heights)
         mask = sup[0] if mask is None else np.asarray(mask, dtype=bool)
-        return self.robot.stance(pp[0], self.mu, self.load(t), legs=list(np.flatnonzero(mask)),
+        feet = pp[0] if self.plan is None else pp[0] - self.plan.at(t)[0]
+        return self.robot.stance(feet, self.mu, self.load(t), legs=list(np.flatnonzero(mask)),
                                  time=float(t))
 
 
@@ -296,13 +392,19 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
           sequence: Sequence[int] | None = None, stride: float = 0.2, duty_factor: float = 0.8,
           period: float = 1.0, samples: int = 200, direction=(0.0, 1.0, 0.0),
           feet0=None, landing_heights=None, swing_height: float = 0.03,
-          blend: str | None = "delta", name: str = "crawl") -> GaitCycle:
+          blend: str | None = "delta", name: str = "crawl", body: str = "constant",
+          margin: float = 0.02) -> GaitCycle:
     """Quasi-static crawl: one leg swings at a time, in ``sequence`` (leg indices, 0-based).
 
     Each swing lasts (1 − β) T; the swings start T/L apart, leaving four-leg phases of
     T/L − (1 − β) T between them (Chen: β = 0.8, swing T/5, four-leg phase T/20).  The body
     moves ``stride`` per cycle along ``direction``; a swinging foot lands ``stride`` further
     in the world.  ``load`` is one Wrench or a function of time.
+
+    ``body="planned"``: the CoM sways so that it and the zero-moment point stay ``margin``
+    metres inside the support polygon (:func:`forcealloc.centroidal.plan_com`, static mode;
+    ``load`` must then be the weight, one Wrench), and the samples include every contact
+    event (module docstring); ``extras["plan"]`` is the plan.
     """
     robot = as_robot(robot)
     feet0 = np.asarray(robot.nominal_feet if feet0 is None else feet0, dtype=float)
@@ -313,35 +415,52 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     if not 1 - 1 / L <= duty_factor < 1:
         raise ProblemError(f"a crawl of {L} legs needs {1 - 1 / L:.3g} <= duty_factor < 1 "
                            f"(one leg in the air at a time), got {duty_factor}")
+    _check_body(body, margin)
     swing_time = (1 - duty_factor) * period
     lift = np.zeros(L)
     for k, leg in enumerate(sequence):
         lift[leg] = k * period / L
-    times = _times(period, samples)
     speed = stride / period
-    support, p, v, a, events = schedule(
-        feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=direction,
-        stride_world=stride, times=times, swing_height=swing_height, landing_heights=landing_heights)
-    load_fn = load if callable(load) else ConstantLoad(load)
+    plan = None
+    if body == "planned":
+        times, support, p, v, a, events, plan, load_fn = _planned(
+            robot, feet0, lift, swing_time=swing_time, period=period, speed=speed,
+            direction=direction, stride=stride, samples=samples, swing_height=swing_height,
+            landing_heights=landing_heights, load=load, margin=margin, mode="static")
+    else:
+        times = _times(period, samples)
+        support, p, v, a, events = schedule(
+            feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=direction,
+            stride_world=stride, times=times, swing_height=swing_height,
+            landing_heights=landing_heights)
+        load_fn = load if callable(load) else ConstantLoad(load)
     stance_at = _CrawlStanceAt(robot, feet0, lift, swing_time, period, speed, tuple(direction), stride,
-                               swing_height, landing_heights, mu, load_fn)
+                               swing_height, landing_heights, mu, load_fn, plan)
 
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
                      duty_factor=duty_factor, blend=blend, stance_at=stance_at, name=name,
-                     extras={"speed": speed, "stride": stride, "sequence": sequence})
+                     extras={"speed": speed, "stride": stride, "sequence": sequence,
+                             "body": body, **({"plan": plan} if plan is not None else {})})
 
 
 # --- trot ---------------------------------------------------------------------------------
 def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((0, 3), (1, 2)),
          stride: float = 0.1, duty_factor: float = 0.6, period: float = 0.6, samples: int = 120,
-         direction=(1.0, 0.0, 0.0), swing_height: float = 0.03, name: str = "trot") -> GaitCycle:
-    """Quasi-static trot of a quadruped: the diagonal ``pairs`` swing half a cycle apart, each
-    for (1 − β) T.  With β > 1/2 there are four-leg phases between the two-leg ones; a two-leg
-    phase is only statically feasible when the load line meets the diagonal, which is what the
-    per-sample statuses then show (nothing is hidden)."""
+         direction=(1.0, 0.0, 0.0), swing_height: float = 0.03, name: str = "trot",
+         body: str = "constant", margin: float = 0.02) -> GaitCycle:
+    """Trot of a quadruped: the diagonal ``pairs`` swing half a cycle apart, each for
+    (1 − β) T.  With β > 1/2 there are four-leg phases between the two-leg ones.
+
+    ``body="constant"``: the body at constant velocity — a two-leg phase is then only
+    feasible when the load line meets the diagonal, which is what the per-sample statuses
+    show.  ``body="planned"``: the CoM sways as the inverted pendulum of
+    :func:`forcealloc.centroidal.plan_com` (dynamic mode) requires, the zero-moment point on
+    the diagonal (``margin`` metres from its ends) and inside the four-leg polygons, the
+    load the weight plus −m c̈ (``load`` must be the weight); the samples include every
+    contact event."""
     robot = as_robot(robot)
     feet0 = np.asarray(robot.nominal_feet, dtype=float)
     L = len(feet0)
@@ -353,19 +472,28 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
     for k, pr in enumerate(pairs):
         for leg in pr:
             lift[leg] = k * period / len(pairs)
+    _check_body(body, margin)
     swing_time = (1 - duty_factor) * period
-    times = _times(period, samples)
     speed = stride / period
-    support, p, v, a, events = schedule(feet0, lift, swing_time=swing_time, period=period, speed=speed,
-                                        direction=direction, stride_world=stride, times=times,
-                                        swing_height=swing_height)
-    load_fn = load if callable(load) else ConstantLoad(load)
+    plan = None
+    if body == "planned":
+        times, support, p, v, a, events, plan, load_fn = _planned(
+            robot, feet0, lift, swing_time=swing_time, period=period, speed=speed,
+            direction=direction, stride=stride, samples=samples, swing_height=swing_height,
+            landing_heights=None, load=load, margin=margin, mode="dynamic")
+    else:
+        times = _times(period, samples)
+        support, p, v, a, events = schedule(feet0, lift, swing_time=swing_time, period=period,
+                                            speed=speed, direction=direction, stride_world=stride,
+                                            times=times, swing_height=swing_height)
+        load_fn = load if callable(load) else ConstantLoad(load)
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
                      duty_factor=duty_factor, blend=None, name=name,
-                     extras={"speed": speed, "stride": stride, "pairs": pairs})
+                     extras={"speed": speed, "stride": stride, "pairs": pairs, "body": body,
+                             **({"plan": plan} if plan is not None else {})})
 
 
 # --- wave ---------------------------------------------------------------------------------

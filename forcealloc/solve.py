@@ -106,10 +106,7 @@ def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
             f"method {spec.name!r} is defined for level ground (normals +z) only; contacts "
             f"{', '.join(tilted)} have tilted normals — use one of {', '.join(others)}"
         )
-    why = Statement.of(spec, options).not_applicable(float(np.max(stance.mu[stance.free]))
-                                                     if stance.free else 0.0)
-    if why:
-        raise NotApplicable(f"method {spec.name!r}: {why}")
+    refuse_inapplicable(spec, options, [stance])
     if len(stance.free) < spec.min_contacts:
         raise NotApplicable(
             f"method {spec.name!r} needs at least {spec.min_contacts} free contacts, the stance "
@@ -201,6 +198,16 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
 
 
 _CHECKED = ("equilibrium", "friction", "normal_min", "normal_max", "torque")
+
+
+def refuse_inapplicable(spec, options, stances) -> None:
+    """NotApplicable, before any work, when ``spec``'s statement cannot be solved at the
+    friction coefficients of ``stances``' free contacts
+    (:meth:`forcealloc.Statement.not_applicable`) — for one stance and for a cycle alike."""
+    mu = [float(np.max(s.mu[s.free])) for s in stances if s.free]
+    why = Statement.of(spec, options).not_applicable(max(mu, default=0.0))
+    if why:
+        raise NotApplicable(f"method {spec.name!r}: {why}")
 
 
 def _provable(spec) -> bool:

@@ -90,9 +90,22 @@ METHOD = CasadiMethod(NAME, HARD, SOLVERS, "IPOPT", weights, statement_of=statem
                       batch_solver="SQPMETHOD")
 
 
+def floor_note(mu_min: float, epsilon: float) -> str:
+    """Why a light robot's stance may have no smooth-cone distribution: the normal floor."""
+    return (f"the smooth cone demands f_n ≥ √ε/μ = {math.sqrt(epsilon) / mu_min:.3g} N of every "
+            f"free foot (ε = {epsilon:g} N², OCS2's value for a 50 kg robot: lower option "
+            "epsilon for a lighter one)")
+
+
 def solve(stance, solver, options):
     """The smooth-cone NLP of one stance (module docstring)."""
-    return METHOD.solve(stance, solver, options)
+    import dataclasses
+
+    raw = METHOD.solve(stance, solver, options)
+    if raw.status == "infeasible" and not options.get("barrier"):
+        note = floor_note(float(np.min(stance.mu[stance.free])), weights(options)["epsilon"])
+        raw = dataclasses.replace(raw, message=(raw.message + "; " if raw.message else "") + note)
+    return raw
 
 
 def batch(stance_batch, options):
@@ -110,6 +123,17 @@ def batch(stance_batch, options):
             res.status[r] = "infeasible"
     res.certified = ("a Farkas certificate of the exact cone with f_n ≥ √ε/μ (forcealloc-ipm), or "
                      "the cone form's infeasibility certificate (CVXPY, Clarabel)")
+    if not options.get("barrier"):
+        eps, before = weights(options)["epsilon"], res.message
+        mu_min = stance_batch.mu.min(axis=1)
+
+        def message(row: int) -> str:
+            text = before(row)
+            if res.status[row] != "infeasible":
+                return text
+            return (text + "; " if text else "no force distribution satisfies the smooth_cone "
+                    "constraints; ") + floor_note(float(mu_min[row]), eps)
+        res.message = message
     return res
 
 

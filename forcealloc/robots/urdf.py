@@ -16,8 +16,8 @@ pose (body frame = base frame) and gives, per foot in contact,
 ``load=None`` means the robot's own weight, F = (0, 0, −m g) at the CoM.  ``robot.legged()``
 adapts the robot to the gait generators (inverse kinematics of each leg by damped least
 squares from the reference configuration), so ``fa.gaits.crawl`` / ``fa.gaits.trot`` work on
-it.  ``fa.robots.load("go1" | "solo12")`` finds the URDFs (and SRDF reference
-configurations) that the ``example-robot-data`` package ships as data.
+it.  ``fa.robots.load("go1" | "solo12" | "anymal")`` finds the URDFs (and SRDF reference
+configurations) that the ``example-robot-data`` package ships as data (also ``"anymal"``).
 """
 
 from __future__ import annotations
@@ -40,6 +40,9 @@ KNOWN_ROBOTS = {
             ["FL_foot", "FR_foot", "RL_foot", "RR_foot"]),
     "solo12": ("solo_description/robots/solo12.urdf", "solo_description/srdf/solo.srdf",
                ["FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"]),
+    "anymal": ("anymal_c_simple_description/urdf/anymal.urdf",
+               "anymal_c_simple_description/srdf/anymal.srdf",
+               ["LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT"]),
 }
 
 
@@ -258,7 +261,8 @@ def from_urdf(urdf_path: str | Path, feet: Sequence[str], *, srdf: str | Path | 
 
 
 def load(name: str) -> UrdfRobot:
-    """``"go1"`` or ``"solo12"`` from example-robot-data, with the SRDF standing configuration.
+    """``"go1"``, ``"solo12"`` or ``"anymal"`` (ANYmal C) from example-robot-data, with the
+    SRDF standing configuration.
 
     Examples
     --------

@@ -160,28 +160,33 @@ def cycle_sensitivity(cycle, method: str = "socp_cone", *, wrt: Sequence[str] | 
         except NotDifferentiable as exc:
             status[k] = str(exc)
     for k, sens in per:
-        legs = np.flatnonzero(cs.support[k])
-        for w in wrt:
-            D[w][k] = 0.0
-            V[w][k] = 0.0
-            d, v = sens.derivatives[w], sens.value_gradient[w]
-            r = sens.valid_step.get(w)             # None for a closed form: no active set
-            S[w][k] = np.inf if r is not None else np.nan
-            if w == "load":
-                D[w][k, legs] = d
-                V[w][k] = v
-                if r is not None:
-                    S[w][k] = r
-            else:
-                idx = (legs, np.arange(3), legs) + ((np.arange(d.shape[3]),) if d.ndim == 4 else ())
-                D[w][k][np.ix_(*idx)] = d
-                V[w][k][legs] = v
-                if r is not None:
-                    S[w][k][legs] = r
+        _put(sens, np.flatnonzero(cs.support[k]), k, wrt, D, V, S)
         status[k] = "ok"
     return CycleSensitivity(method=spec.name, legs=tuple(cs.legs), derivatives=D, value_gradient=V,
                             status=status, backend="batch" if use_batch else "per-sample",
                             per_sample=handed, valid_step=S)
+
+
+def _put(sens, legs, k, wrt, D, V, S) -> None:
+    """Sample k's :class:`Sensitivity` (over its contacts, the legs ``legs``) into the
+    leg-indexed arrays D, V (derivatives, value gradients) and S (valid steps)."""
+    for w in wrt:
+        D[w][k] = 0.0
+        V[w][k] = 0.0
+        d, v = sens.derivatives[w], sens.value_gradient[w]
+        r = sens.valid_step.get(w)             # None for a closed form: no active set
+        S[w][k] = np.inf if r is not None else np.nan
+        if w == "load":
+            D[w][k, legs] = d
+            V[w][k] = v
+            if r is not None:
+                S[w][k] = r
+        else:
+            idx = (legs, np.arange(3), legs) + ((np.arange(d.shape[3]),) if d.ndim == 4 else ())
+            D[w][k][np.ix_(*idx)] = d
+            V[w][k][legs] = v
+            if r is not None:
+                S[w][k][legs] = r
 
 
 def _on_legs(name: str, support: np.ndarray) -> np.ndarray:

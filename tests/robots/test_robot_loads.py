@@ -175,14 +175,23 @@ def test_jung_baek_cycle_loads_match_finite_differences_sample_by_sample():
 @pytest.mark.parametrize("name", ["go1", "solo12"])
 def test_urdf_crawl_load_is_the_weight_from_the_urdf_masses(name):
     """The URDF robots carry their own weight: the masses summed straight from the URDF's XML
-    (no Pinocchio) times g, on every sample."""
+    (no Pinocchio) times g, on every sample of the constant-velocity body; the planned body
+    adds the inertial force −m c̈ of its CoM plan (and nothing vertical, no moment)."""
     import xml.etree.ElementTree as ET
 
     robot = fa.robots.load(name)
     root = ET.parse(robot.source).getroot()
     mass = sum(float(m.get("value")) for m in root.iter("mass"))
     assert robot.mass == pytest.approx(mass, rel=1e-12)
-    c = fa.examples.urdf_crawl(name, samples=8)
+    c = fa.examples.urdf_crawl(name, samples=8, body="constant")
     for s in c.stances:
         np.testing.assert_allclose(s.load.force, (0.0, 0.0, -mass * 9.81), rtol=1e-12)
         np.testing.assert_allclose(s.load.moment, 0.0, atol=1e-12)
+    planned = fa.examples.urdf_crawl(name, samples=8)
+    plan = planned.extras["plan"]
+    for t, s in zip(planned.times, planned.stances):
+        _, acc = plan.at(t)
+        np.testing.assert_allclose(s.load.force, (-mass * acc[0], -mass * acc[1], -mass * 9.81),
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(s.load.moment, 0.0, atol=1e-12)
+    assert np.abs(plan.com_acceleration).max() > 0.01         # it does sway
