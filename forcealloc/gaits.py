@@ -97,6 +97,8 @@ class GaitCycle:
     stance_at: Callable[[float, np.ndarray], Stance] | None = field(default=None, repr=False)
     extras: dict[str, Any] = field(default_factory=dict, repr=False)
     name: str = ""
+    #: How the generator would make this cycle with other samples (:meth:`refined`).
+    remake: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         freeze_arrays(self, copy=True)        # times, support, feet, … and extras' arrays
@@ -133,7 +135,20 @@ class GaitCycle:
         at = self.stance_at
         return dataclasses.replace(
             self, stances=tuple(s.with_mu(mu) for s in self.stances),
-            stance_at=None if at is None else _WithMu(at, float(mu)))
+            stance_at=None if at is None else _WithMu(at, float(mu)),
+            remake=None if self.remake is None else dataclasses.replace(self.remake,
+                                                                         mu=float(mu)))
+
+    def refined(self, factor: int = 2) -> "GaitCycle":
+        """The same gait with ``factor`` × the uniform samples, made again by its generator
+        (so a metric can be checked for convergence as the sampling is refined); a
+        :class:`~forcealloc.ProblemError` for a cycle no generator made."""
+        if self.remake is None:
+            raise ProblemError(f"{self.name or 'this cycle'} was not made by a gait generator "
+                               "(fa.gaits.crawl / trot / wave): it cannot be resampled")
+        if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+            raise ProblemError(f"refined: factor must be an integer >= 1, got {factor!r}")
+        return self.remake(int(factor) * self.remake.samples)
 
     def __getstate__(self):
         # caches of solve_cycle (keyed by object ids, which a copy does not keep) stay behind
@@ -266,6 +281,21 @@ def _check_body(body: str, margin: float) -> None:
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (
             math.isfinite(margin) and margin >= 0):
         raise ProblemError(f"margin must be a number >= 0 (metres), got {margin!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Remake:
+    """A gait generator's call without its ``samples`` (:meth:`GaitCycle.refined`): calling
+    it with a sample count makes the same gait again (on ground ``mu`` when set)."""
+
+    generator: Callable
+    arguments: dict
+    samples: int
+    mu: float | None = None
+
+    def __call__(self, samples: int) -> "GaitCycle":
+        cycle = self.generator(**self.arguments, samples=int(samples))
+        return cycle if self.mu is None else cycle.with_mu(self.mu)
 
 
 @dataclass(frozen=True)
@@ -439,11 +469,17 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
 
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
+    remake = Remake(crawl, dict(robot=robot, mu=mu, load=load, sequence=sequence, stride=stride,
+                                duty_factor=duty_factor, period=period, direction=direction,
+                                feet0=feet0, landing_heights=landing_heights,
+                                swing_height=swing_height, blend=blend, name=name, body=body,
+                                margin=margin), samples)
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
                      duty_factor=duty_factor, blend=blend, stance_at=stance_at, name=name,
                      extras={"speed": speed, "stride": stride, "sequence": sequence,
-                             "body": body, **({"plan": plan} if plan is not None else {})})
+                             "body": body, **({"plan": plan} if plan is not None else {})},
+                     remake=remake)
 
 
 # --- trot ---------------------------------------------------------------------------------
@@ -489,11 +525,15 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
         load_fn = load if callable(load) else ConstantLoad(load)
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
+    remake = Remake(trot, dict(robot=robot, mu=mu, load=load, pairs=pairs, stride=stride,
+                               duty_factor=duty_factor, period=period, direction=direction,
+                               swing_height=swing_height, name=name, body=body, margin=margin),
+                    samples)
     return GaitCycle(times=times, period=period, legs=tuple(robot.leg_names), support=support,
                      feet=p, feet_velocity=v, feet_acceleration=a, stances=stances, events=events,
                      duty_factor=duty_factor, blend=None, name=name,
                      extras={"speed": speed, "stride": stride, "pairs": pairs, "body": body,
-                             **({"plan": plan} if plan is not None else {})})
+                             **({"plan": plan} if plan is not None else {})}, remake=remake)
 
 
 # --- wave ---------------------------------------------------------------------------------
@@ -563,7 +603,12 @@ def wave(robot, *, mu: float, speed: float, duty_factor: float, stroke: float | 
                      events=events, duty_factor=duty_factor, blend=None, name=name,
                      extras={"speed": speed, "stroke": stroke, "leg_states": states,
                              "actuator_forces": states["Q"], "reaction": reaction,
-                             "weight": weight, "tangential": tangential, "schedule": sched})
+                             "weight": weight, "tangential": tangential, "schedule": sched},
+                     remake=Remake(wave, dict(robot=robot, mu=mu, speed=speed,
+                                              duty_factor=duty_factor, stroke=stroke,
+                                              swing_height=swing_height, reaction=reaction,
+                                              weight=weight, tangential=tangential, name=name),
+                                   samples))
 
 
 def cycle_stances(cycle: Any, where: str) -> Sequence[Stance]:

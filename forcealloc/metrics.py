@@ -46,13 +46,17 @@ from .registry import get_method, method_names
 if TYPE_CHECKING:  # pragma: no cover - annotations only
     import pandas as pd
 
-__all__ = ["Metric", "METRICS", "cycle_metrics", "walkable_mu", "compare", "effort_per_sample",
-           "describe", "MU_FLOOR", "MU_CAP"]
+__all__ = ["Metric", "METRICS", "cycle_metrics", "walkable_mu", "walkable_mu_convergence",
+           "Convergence", "compare", "effort_per_sample", "describe", "MU_FLOOR", "MU_CAP",
+           "CONVERGENCE_RTOL"]
 
 #: The walkable-μ search stops here: a cycle walkable at MU_FLOOR is reported as MU_FLOOR.
 MU_FLOOR = 1e-4
 #: A method that fails at some sample with μ = MU_CAP has walkable μ = inf.
 MU_CAP = 10.0
+#: Walkable μ at twice the samples may differ by this much (relative) and still count as
+#: converged (:func:`walkable_mu_convergence`, ``compare(convergence=True)``).
+CONVERGENCE_RTOL = 0.01
 
 
 @dataclass(frozen=True)
@@ -377,11 +381,66 @@ def _notes(spec, row, mu0: float) -> str:
     return "; ".join(notes)
 
 
+@dataclass(frozen=True)
+class Convergence:
+    """Walkable μ at a cycle's sampling and at ``factor`` × as many samples
+    (:func:`walkable_mu_convergence`): ``converged`` when they agree to ``tolerance``
+    (relative; two infinities agree, NaN — a soft-equilibrium method — is never converged)."""
+
+    method: str
+    samples: int
+    walkable_mu: float
+    refined_samples: int
+    refined: float
+    tolerance: float
+
+    @property
+    def change(self) -> float:
+        """|refined − walkable_mu| / refined (0 for two infinities, NaN when undefined)."""
+        a, b = self.walkable_mu, self.refined
+        if math.isinf(a) and math.isinf(b):
+            return 0.0
+        if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+            return math.nan
+        return abs(b - a) / b
+
+    @property
+    def converged(self) -> bool:
+        """The change is within the tolerance."""
+        return bool(self.change <= self.tolerance)
+
+
+def walkable_mu_convergence(cycle: Any, method: str, *, factor: int = 2,
+                            tolerance: float = CONVERGENCE_RTOL, rtol: float = 1e-3,
+                            solver: str | None = None, **options: Any) -> Convergence:
+    """:func:`walkable_mu` of ``cycle`` and of the same gait with ``factor`` × the samples
+    (:meth:`forcealloc.GaitCycle.refined`): a cycle metric that moves as the sampling is refined
+    is a property of the grid, not of the method.  ``tolerance``: relative change still counted
+    as converged (default :data:`CONVERGENCE_RTOL`).
+
+    Examples
+    --------
+    >>> import forcealloc as fa
+    >>> c = fa.metrics.walkable_mu_convergence(fa.examples.urdf_trot("go1", 20), "qp_pyramid")
+    >>> c.samples, c.refined_samples, c.converged
+    (20, 40, True)
+    """
+    if not isinstance(cycle, GaitCycle):
+        raise ProblemError("walkable_mu_convergence: takes a GaitCycle made by a gait generator "
+                           f"(it is made again with more samples), got {type(cycle).__name__}")
+    tolerance = _args.number(tolerance, "tolerance", "walkable_mu_convergence", lo=0.0)
+    fine = cycle.refined(factor)
+    a = walkable_mu(cycle, method, solver=solver, rtol=rtol, **options)
+    b = walkable_mu(fine, method, solver=solver, rtol=rtol, **options)
+    return Convergence(method=method, samples=len(cycle), walkable_mu=float(a),
+                       refined_samples=len(fine), refined=float(b), tolerance=float(tolerance))
+
+
 def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | None = None,
             method_options: Mapping[str, Mapping[str, Any]] | None = None,
             walkable: bool | Mapping[str, float] = True, rtol: float = 1e-3, repeats: int = 3,
-            return_solutions: bool = False,
-            progress: bool = False) -> pd.DataFrame | tuple[pd.DataFrame, dict[str, CycleSolution]]:
+            return_solutions: bool = False, progress: bool = False,
+            convergence: bool = False) -> pd.DataFrame | tuple[pd.DataFrame, dict[str, CycleSolution]]:
     """The comparison table: one row per method over one gait cycle.
 
     Columns: ``method, kind, friction_model, equilibrium`` (``exact`` or ``soft``), ``backend,
@@ -417,6 +476,10 @@ def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | N
         Also return {method: CycleSolution}.
     progress:
         Show progress over the methods on stderr (a bar in a terminal, lines in a log).
+    convergence:
+        Also search walkable μ on the same gait with twice the samples (a GaitCycle made by a
+        generator: :meth:`~forcealloc.GaitCycle.refined`): columns ``walkable_mu_2N`` and
+        ``converged`` (they agree to :data:`CONVERGENCE_RTOL`), after ``walkable_mu``.
 
     Examples
     --------
@@ -434,6 +497,7 @@ def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | N
 
     a = _CompareArgs.check(cycle, methods, solver, method_options, walkable, rtol, repeats,
                            return_solutions, progress)
+    convergence = _args.boolean(convergence, "convergence", "compare")
     bar = Progress(len(a.methods), "compare", a.progress)
     rows, sols, efforts, skipped = [], {}, {}, {}
     for m in a.methods:
@@ -456,7 +520,30 @@ def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | N
     df = pd.DataFrame(rows, columns=cols)
     df.attrs["skipped"] = skipped
     df.attrs["units"] = {m.name: m.unit for m in METRICS}
+    if convergence:
+        _convergence_columns(df, cycle, a)
     return (df, sols) if a.return_solutions else df
+
+
+def _convergence_columns(df, cycle, a: "_CompareArgs") -> None:
+    """``walkable_mu_2N`` and ``converged`` of :func:`compare` (in place, after walkable_mu)."""
+    if not isinstance(cycle, GaitCycle):
+        raise ProblemError("compare: convergence=True needs a GaitCycle made by a gait "
+                           f"generator (it is made again with twice the samples), got "
+                           f"{type(cycle).__name__}")
+    fine = cycle.refined(2)
+    refined, ok = [], []
+    for m, base in zip(df["method"], df["walkable_mu"]):
+        spec = get_method(m)
+        opts = dict(a.method_options.get(m, {}))
+        value = walkable_mu(fine, m, solver=a.solver, rtol=a.rtol, **opts) if a.walkable else math.nan
+        c = Convergence(m, len(cycle), float(base), len(fine), float(value), CONVERGENCE_RTOL)
+        refined.append(value)
+        ok.append(c.converged if spec.equilibrium != "soft" else math.nan)
+    at = list(df.columns).index("walkable_mu") + 1
+    df.insert(at, "walkable_mu_2N", refined)
+    df.insert(at + 1, "converged", ok)
+    df.attrs["units"].update({"walkable_mu_2N": "–", "converged": "bool"})
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from ._progress import Progress
-from .errors import ProblemError
+from .errors import ForceAllocError, ProblemError
 
 __all__ = ["sweep", "grid_points"]
 
@@ -349,10 +349,64 @@ def _failed(batch, retries, exc) -> list[tuple[int, dict]]:
     return [(i, {**p, "error": msg, "seconds": math.nan}) for i, p in batch]
 
 
-def record_distributed(client, fn, todo, chunk, retries, record):
-    """Submit ``todo`` in chunks with bounded in-flight tasks; report worker failures as rows."""
-    from dask.distributed import as_completed
+#: A cluster without a single worker for this long [s] cannot finish the sweep: its pending
+#: points would wait forever (a nanny that could not restart a killed worker under load).
+WORKERLESS_GRACE = 120.0
+#: How often [s] the waits look at the cluster.
+_POLL = 2.0
 
+
+class _Watch:
+    """Waits on futures without ever waiting forever: every :data:`_POLL` seconds it looks at
+    the cluster, and raises :class:`~forcealloc.SolverError` once it has had no worker for
+    ``grace`` seconds (the points done so far are stored; ``resume=True`` continues)."""
+
+    def __init__(self, client, grace: float | None = None):
+        self.client, self.since = client, None
+        self.grace = WORKERLESS_GRACE if grace is None else grace
+
+    def check(self) -> None:
+        try:
+            n = len(self.client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a scheduler that does not answer has no workers
+            n = 0
+        now = time.monotonic()
+        if n:
+            self.since = None
+            return
+        self.since = now if self.since is None else self.since
+        if now - self.since >= self.grace:
+            from .errors import SolverError
+
+            raise SolverError(f"sweep: the Dask cluster has had no worker for {self.grace:g} s "
+                              "(every worker died and none restarted); the points done so far "
+                              "are stored — restart the cluster and run again with resume=True")
+
+    def wait_any(self, futures) -> set:
+        """The futures of ``futures`` that are done (at least one)."""
+        import asyncio
+
+        from dask.distributed import wait
+
+        while True:
+            try:
+                done, _ = wait(list(futures), timeout=_POLL, return_when="FIRST_COMPLETED")
+            except (TimeoutError, asyncio.TimeoutError):
+                done = set()
+            if done:
+                return set(done)
+            self.check()
+
+    def result(self, fut):
+        self.wait_any([fut])
+        return fut.result()
+
+
+def record_distributed(client, fn, todo, chunk, retries, record, *,
+                       grace: float | None = None):
+    """Submit ``todo`` in chunks with bounded in-flight tasks; report worker failures as rows;
+    never wait on a cluster left without workers for more than ``grace`` seconds (default
+    :data:`WORKERLESS_GRACE`)."""
     try:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
     except Exception:  # pragma: no cover
@@ -362,6 +416,7 @@ def record_distributed(client, fn, todo, chunk, retries, record):
     in_flight = 2 * n_workers
     pending = {}
     it = iter(batches)
+    watch = _Watch(client, grace)
 
     def submit(b):
         fut = client.submit(_evaluate_chunk, fn, [p for _, p in b], retries=retries, pure=False)
@@ -369,24 +424,25 @@ def record_distributed(client, fn, todo, chunk, retries, record):
 
     for b in itertools.islice(it, in_flight):
         submit(b)
-    ac = as_completed(list(pending))
-    for fut in ac:
-        b = pending.pop(fut)
-        try:
-            rows = fut.result()
-            record(list(zip([i for i, _ in b], rows)))
-        except Exception as exc:  # worker died after every retry, or the task could not run
-            if len(b) == 1:
-                record(_failed(b, retries, exc))
-            else:                 # point by point, one at a time: only the killing point fails
-                for single in ([x] for x in b):
-                    f1 = client.submit(_evaluate_chunk, fn, [single[0][1]], retries=retries,
-                                       pure=False)
-                    try:
-                        record(list(zip([single[0][0]], f1.result())))
-                    except Exception as exc1:  # noqa: BLE001 - this point kills its worker
-                        record(_failed(single, retries, exc1))
-        nxt = next(it, None)
-        if nxt is not None:
-            submit(nxt)
-            ac.add(list(pending)[-1])
+    while pending:
+        for fut in watch.wait_any(pending):
+            b = pending.pop(fut)
+            try:
+                rows = fut.result()
+                record(list(zip([i for i, _ in b], rows)))
+            except Exception as exc:  # worker died after every retry, or the task could not run
+                if len(b) == 1:
+                    record(_failed(b, retries, exc))
+                else:             # point by point, one at a time: only the killing point fails
+                    for single in ([x] for x in b):
+                        f1 = client.submit(_evaluate_chunk, fn, [single[0][1]], retries=retries,
+                                           pure=False)
+                        try:
+                            record(list(zip([single[0][0]], watch.result(f1))))
+                        except Exception as exc1:  # noqa: BLE001 - this point kills its worker
+                            if isinstance(exc1, ForceAllocError):
+                                raise
+                            record(_failed(single, retries, exc1))
+            nxt = next(it, None)
+            if nxt is not None:
+                submit(nxt)

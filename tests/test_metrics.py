@@ -171,3 +171,52 @@ def test_walkable_mu_of_an_array_batch_equals_that_of_its_stances(method):
         batch = fa.StanceBatch.from_arrays(**fa.examples.random_arrays(20, seed=seed))
         assert fa.walkable_mu(batch, method) == fa.walkable_mu(list(batch.stances), method)
         assert 0 < fa.walkable_mu(batch, method) < 10
+
+
+# --- convergence as the sampling is refined -------------------------------------------------
+def test_a_gait_made_again_with_more_samples_is_the_same_gait():
+    """refined(2): the generator's call with twice the samples (same μ after with_mu, same
+    loads at the shared instants); a cycle no generator made says it cannot."""
+    c = fa.examples.chen_crawl("II", samples=20).with_mu(0.3)
+    f = c.refined(2)
+    assert len(f) == 40 and f.name == c.name
+    assert np.all(f.stances[0].mu == 0.3)
+    np.testing.assert_allclose(f.times[::2], c.times)
+    for a, b in zip(c.stances, f.stances[::2]):
+        np.testing.assert_allclose(a.wrench, b.wrench, atol=1e-12)
+        np.testing.assert_allclose(a.positions, b.positions, atol=1e-12)
+    import dataclasses
+    with pytest.raises(fa.ProblemError, match="not made by a gait generator"):
+        dataclasses.replace(c, remake=None).refined()
+    with pytest.raises(fa.ProblemError, match="factor"):
+        c.refined(0)
+
+
+def test_walkable_mu_convergence_flags_a_metric_that_moves_with_the_sampling():
+    """On Chen's crawl the exact cone's walkable μ is a property of the method (40 and 80
+    samples agree); the pseudo-inverse's, the largest friction ratio of forces that ignore μ,
+    peaks between samples near lift-off and moves (3.67 → 6.68): flagged, not hidden."""
+    ch = fa.examples.chen_crawl("II", samples=40)
+    cone = fa.metrics.walkable_mu_convergence(ch, "socp_cone")
+    assert cone.converged and cone.refined_samples == 80
+    pinv = fa.metrics.walkable_mu_convergence(ch, "pseudo_inverse")
+    assert not pinv.converged and pinv.change > 0.1
+    assert pinv.walkable_mu == pytest.approx(fa.walkable_mu(ch, "pseudo_inverse"))
+    with pytest.raises(fa.ProblemError, match="GaitCycle"):
+        fa.metrics.walkable_mu_convergence(list(ch.stances), "socp_cone")
+
+
+def test_compare_reports_convergence_columns():
+    cyc = fa.examples.urdf_crawl("go1", 20)
+    tab = fa.compare(cyc, methods=["socp_cone", "balance_qp"], repeats=1, rtol=1e-2,
+                     convergence=True)
+    cols = list(tab.columns)
+    assert cols[cols.index("walkable_mu") + 1:cols.index("walkable_mu") + 3] == [
+        "walkable_mu_2N", "converged"]
+    row = tab.set_index("method")
+    assert bool(row.loc["socp_cone", "converged"])
+    assert row.loc["socp_cone", "walkable_mu_2N"] == pytest.approx(
+        row.loc["socp_cone", "walkable_mu"], rel=0.01)
+    assert np.isnan(row.loc["balance_qp", "walkable_mu_2N"])      # soft: no walkable μ
+    with pytest.raises(fa.ProblemError, match="convergence"):
+        fa.compare(cyc, methods=["socp_cone"], convergence="yes")

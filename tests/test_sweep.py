@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
 import json
+import time
 import subprocess
 import sys
 
@@ -221,6 +223,28 @@ def test_only_the_point_that_kills_its_worker_fails(client):
     assert bad.tolist() == [x == 4 for x in range(6)]             # chunk-mates 3 and 5 succeed
     assert "worker failure" in df.error[4]
     assert df.double[~bad].tolist() == [0, 2, 4, 6, 10]
+
+
+def test_a_cluster_left_without_workers_fails_the_sweep_instead_of_waiting_forever(
+        tmp_path, monkeypatch):
+    """A CI run hung here: a nanny that cannot restart a killed worker under load leaves the
+    cluster with none, and the pending points waited forever.  With no worker for
+    WORKERLESS_GRACE the sweep raises, saying what to do; what was done is stored."""
+    distributed = pytest.importorskip("dask.distributed")
+    S = importlib.import_module("forcealloc.sweep")      # fa.sweep is the function
+
+    monkeypatch.setattr(S, "WORKERLESS_GRACE", 3.0)
+    cluster = distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0")
+    try:
+        with distributed.Client(cluster) as c:
+            t0 = time.monotonic()
+            with pytest.raises(fa.SolverError, match="no worker for 3 s.*resume=True"):
+                fa.sweep(kills_its_worker, {"x": [1, 2]}, client=c, progress=False,
+                         out=tmp_path / "r.parquet")
+            assert time.monotonic() - t0 < 60
+    finally:
+        cluster.close()
 
 
 def test_the_manifest_records_the_grid(tmp_path):
