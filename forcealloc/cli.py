@@ -221,6 +221,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The real robots of ``compare --robot`` (forcealloc.robots.urdf.KNOWN_ROBOTS).
+_URDF_ROBOTS = ("go1", "solo12", "anymal")
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -229,8 +233,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.out:
         _writable_file(args.out)
 
-    if args.robot in ("go1", "solo12"):
+    if args.robot in _URDF_ROBOTS:
         gait = args.gait or "crawl"
+        if gait not in ("crawl", "trot"):
+            raise SystemExit(f"the {args.robot} robot walks the crawl or trot gait (--gait crawl|trot)")
         make = fa.examples.urdf_crawl if gait == "crawl" else fa.examples.urdf_trot
         cycle = make(args.robot, samples=args.samples if args.samples is not None else 80)
     elif args.robot == "chen":
@@ -333,7 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("compare", help="comparison table of the methods over one gait cycle", description='The comparison table (optimality, continuity, friction, time) of the methods over one gait cycle of a built-in robot.',
                        epilog='Example: forcealloc compare --robot jung_baek --speed 1.2 --methods qp_pyramid socp_cone')
-    p.add_argument("--robot", choices=["chen", "jung_baek", "go1", "solo12"], default="chen")
+    p.add_argument("--robot", choices=["chen", "jung_baek", *_URDF_ROBOTS], default="chen",
+                   help="a paper's robot, or a real one from example-robot-data (its body on a "
+                        "centre-of-mass plan)")
     p.add_argument("--gait", choices=["crawl", "wave", "trot"], default=None)
     p.add_argument("--case", default="II", help="Chen's load case: I, II or fig5")
     p.add_argument("--speed", type=_number(0.0, 10.0), default=1.6, help="wave gait body speed [m/s]")

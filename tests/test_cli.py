@@ -183,3 +183,14 @@ def test_reproduce_imports_cvxpy_without_jax_and_loses_no_solver():
     lines = ours.stdout.splitlines()
     assert lines[0] == plain.stdout.strip() and "HIGHS" in lines[0]
     assert lines[1] == "optimal False" and lines[2] == "2.0"
+
+
+def test_compare_on_a_real_robot_takes_only_its_gaits():
+    """A real robot walks the crawl or the trot; --gait wave was silently a trot before."""
+    from forcealloc.cli import _URDF_ROBOTS
+    from forcealloc.robots.urdf import KNOWN_ROBOTS
+
+    assert set(_URDF_ROBOTS) == set(KNOWN_ROBOTS)
+    proc = subprocess.run([sys.executable, "-m", "forcealloc.cli", "compare", "--robot", "go1",
+                           "--gait", "wave", "--samples", "4"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "crawl or trot" in proc.stderr
