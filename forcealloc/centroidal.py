@@ -36,9 +36,10 @@ second difference c̈_k = 2[(c_{k+1} − c_k)/Δ_k − (c_k − c_{k−1})/Δ_{k
 S_k ⊖ margin is the support polygon shrunk by ``margin`` [m] (each edge moved inward;
 McGhee & Frank's stability margin, "On the stability properties of quadruped creeping gaits",
 Math. Biosci. 3, 1968); with two feet down it is the segment between them less ``margin`` at
-each end (the ZMP must lie *on* the line: an equality).  At a touch-down sample the polygon
-of the phase that ends there is imposed too, so the margin holds on both sides of every
-contact event.  This is the ZMP-constrained body-trajectory QP of M. Kalakrishnan, J. Buchli,
+each end (the ZMP must lie *on* the line: an equality).  At a touch-down sample the region
+of the phase that ends there is imposed instead of the new one (it lies inside it), so the
+margin holds on both sides of every contact event.  This is the ZMP-constrained
+body-trajectory QP of M. Kalakrishnan, J. Buchli,
 P. Pastor, M. Mistry, S. Schaal, "Fast, robust quadruped locomotion over challenging
 terrain", ICRA 2010, Sec. III-C (there quintic splines and a preview horizon; here the
 samples themselves and the whole periodic cycle at once, P.-B. Wieber's formulation,
@@ -50,6 +51,11 @@ strong perturbations", Humanoids 2006).
   ZMP (its loads balance while it moves).
 * ``mode="dynamic"`` (trot, pace: two feet down) — the ZMP alone; the CoM sways across the
   diagonals as the inverted pendulum requires, c̈_⊥ = (g/h) (c − p)_⊥ on a support line.
+
+Scope: crawls, waves and trots.  A pace or a bound (``fa.gaits.trot(pairs=...)`` with lateral
+or fore-aft pairs) has a plan too, but its zero-moment point must cross from one support line
+to the other within the short four-leg phase: on Go1 at β = 0.6 the bound's CoM accelerates at
+8.7 m/s² (beyond μ g at μ = 0.6) — real bounds pitch the body, which this model leaves out.
 
 Deviations: no angular momentum (the body does not pitch or roll), flat ground, massless
 legs (a robot's own leg dynamics add to the load where it models them, as the gaits do);
@@ -170,8 +176,11 @@ def support_region(points: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
 
 
 def _regions(feet: np.ndarray, support: np.ndarray, touchdowns: Sequence[tuple[int, int]]):
-    """Per sample the support masks whose region must hold there: its own, and at a
-    touch-down sample that of the phase ending there (the mask without the legs landing)."""
+    """Per sample the support masks whose region must hold there: its own, except at a
+    touch-down sample, where it is that of the phase ending there (the mask without the legs
+    landing) — a subset of the feet, so its region lies inside the new one, and a point
+    ``margin`` inside it is at least ``margin`` inside the new polygon (or on its edge, when
+    the ending phase is a line: a pace's or a bound's pair)."""
     masks = [[support[k].copy()] for k in range(len(support))]
     landing: dict[int, list[int]] = {}
     for k, leg in touchdowns:
@@ -179,8 +188,8 @@ def _regions(feet: np.ndarray, support: np.ndarray, touchdowns: Sequence[tuple[i
     for k, legs in landing.items():                  # a trot's pair lands together
         before = support[k].copy()
         before[legs] = False
-        if before.any() and not any(np.array_equal(before, m) for m in masks[k]):
-            masks[k].append(before)
+        if before.any():
+            masks[k] = [before]
     return masks
 
 

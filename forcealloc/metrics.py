@@ -396,9 +396,10 @@ class Convergence:
 
     @property
     def change(self) -> float:
-        """|refined − walkable_mu| / refined (0 for two infinities, NaN when undefined)."""
+        """|refined − walkable_mu| / refined (0 when equal — two zeros or two infinities —,
+        NaN when undefined: a NaN, or one of them infinite or zero)."""
         a, b = self.walkable_mu, self.refined
-        if math.isinf(a) and math.isinf(b):
+        if a == b:                        # equal, 0 and 0 or two infinities included
             return 0.0
         if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
             return math.nan
@@ -525,6 +526,22 @@ def compare(cycle: Any, methods: Iterable[str] | None = None, *, solver: str | N
     return (df, sols) if a.return_solutions else df
 
 
+def _join_note(note: str, more: str) -> str:
+    return f"{note}; {more}" if note else more
+
+
+def _moves(c: Convergence, cycle: GaitCycle) -> str:
+    """The note of a walkable μ that moves as the sampling is refined, with its cause where the
+    cycle says it (Chen's δ blend ramps the lifting leg's normal force to zero)."""
+    text = (f"walkable_mu moves with the sampling ({c.walkable_mu:.4g} at {c.samples} samples, "
+            f"{c.refined:.4g} at {c.refined_samples}): the value is the grid's, not the method's")
+    if cycle.blend == "delta":
+        text += (" — the δ blend ramps the lifting leg's normal force to zero at lift-off, and "
+                 "this method keeps tangential force there (or a normal-force floor), so the "
+                 "friction it needs grows as 1 / (time to lift-off)")
+    return text
+
+
 def _convergence_columns(df, cycle, a: "_CompareArgs") -> None:
     """``walkable_mu_2N`` and ``converged`` of :func:`compare` (in place, after walkable_mu)."""
     if not isinstance(cycle, GaitCycle):
@@ -540,6 +557,9 @@ def _convergence_columns(df, cycle, a: "_CompareArgs") -> None:
         c = Convergence(m, len(cycle), float(base), len(fine), float(value), CONVERGENCE_RTOL)
         refined.append(value)
         ok.append(c.converged if spec.equilibrium != "soft" else math.nan)
+        if spec.equilibrium != "soft" and not c.converged:
+            i = int(np.flatnonzero(df["method"].to_numpy() == m)[0])
+            df.at[i, "notes"] = _join_note(df.at[i, "notes"], _moves(c, cycle))
     at = list(df.columns).index("walkable_mu") + 1
     df.insert(at, "walkable_mu_2N", refined)
     df.insert(at + 1, "converged", ok)

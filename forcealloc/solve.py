@@ -204,8 +204,15 @@ def refuse_inapplicable(spec, options, stances) -> None:
     """NotApplicable, before any work, when ``spec``'s statement cannot be solved at the
     friction coefficients of ``stances``' free contacts
     (:meth:`forcealloc.Statement.not_applicable`) — for one stance and for a cycle alike."""
-    mu = [float(np.max(s.mu[s.free])) for s in stances if s.free]
-    why = Statement.of(spec, options).not_applicable(max(mu, default=0.0))
+    st = Statement.of(spec, options)
+    if not st.not_applicable(math.inf):
+        return                                # no μ it cannot take: no stance is read
+    batch = getattr(stances, "batch", None)   # an array batch: its arrays, no stance made
+    if batch is not None:
+        mu_max = float(np.max(batch.mu)) if batch.mu.size else 0.0
+    else:
+        mu_max = max((float(np.max(s.mu[s.free])) for s in stances if s.free), default=0.0)
+    why = st.not_applicable(mu_max)
     if why:
         raise NotApplicable(f"method {spec.name!r}: {why}")
 

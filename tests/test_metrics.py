@@ -220,3 +220,20 @@ def test_compare_reports_convergence_columns():
     assert np.isnan(row.loc["balance_qp", "walkable_mu_2N"])      # soft: no walkable μ
     with pytest.raises(fa.ProblemError, match="convergence"):
         fa.compare(cyc, methods=["socp_cone"], convergence="yes")
+
+
+@pytest.mark.parametrize("make", [lambda: fa.examples.chen_crawl("II"), lambda: fa.examples.jung_baek_wave()],
+                         ids=["chen_crawl_II", "jung_baek_wave"])
+@pytest.mark.parametrize("method", ["socp_cone", "qp_pyramid"])
+def test_the_papers_cycles_walkable_mu_converges_at_the_default_sampling(make, method):
+    """The cone and pyramid methods on the papers' cycles at their default N (200, 240) and
+    2N agree to CONVERGENCE_RTOL (the real robots' cycles: tests/robots/test_centroidal.py)."""
+    c = fa.metrics.walkable_mu_convergence(make(), method)
+    assert c.converged and math.isfinite(c.walkable_mu), c
+
+
+def test_compare_says_why_a_walkable_mu_moves_with_the_sampling():
+    tab = fa.compare(fa.examples.chen_crawl("II", samples=40), methods=["pseudo_inverse"],
+                     repeats=1, rtol=1e-2, convergence=True)
+    assert not tab.converged[0]
+    assert "moves with the sampling" in tab.notes[0] and "δ blend" in tab.notes[0]
