@@ -284,14 +284,19 @@ def _check_body(body: str, margin: float) -> None:
 
 
 @dataclass(frozen=True, eq=False)
-class Remake:
+class Remake(_Frozen):
     """A gait generator's call without its ``samples`` (:meth:`GaitCycle.refined`): calling
-    it with a sample count makes the same gait again (on ground ``mu`` when set)."""
+    it with a sample count makes the same gait again (on ground ``mu`` when set).  Its array
+    arguments are read-only copies, as every array a cycle holds."""
 
     generator: Callable
     arguments: dict
     samples: int
     mu: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "arguments", dict(self.arguments))
+        freeze_arrays(self, copy=True)
 
     def __call__(self, samples: int) -> "GaitCycle":
         cycle = self.generator(**self.arguments, samples=int(samples))
