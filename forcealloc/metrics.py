@@ -396,8 +396,9 @@ class Convergence:
 
     @property
     def change(self) -> float:
-        """|refined − walkable_mu| / refined (0 when equal — two zeros or two infinities —,
-        NaN when undefined: a NaN, or one of them infinite or zero)."""
+        """The relative change abs(refined − walkable_mu) / refined: 0 when equal (two zeros
+        or two infinities included), NaN when undefined (a NaN, or one of them infinite or
+        zero)."""
         a, b = self.walkable_mu, self.refined
         if a == b:                        # equal, 0 and 0 or two infinities included
             return 0.0
