@@ -56,7 +56,7 @@ import numpy as np
 from . import _args
 from .errors import NotApplicable, ProblemError
 from .gaits import GaitCycle, cycle_stances
-from .solution import EXACT_RTOL, Solution
+from .solution import EXACT_RTOL, FEASIBILITY_RTOL, Solution
 from .solve import refuse_inapplicable, solve
 from .stance import Stance, _Frozen, freeze_arrays
 from .statement import Statement
@@ -489,12 +489,12 @@ def _fast(stances: list[Stance], support: np.ndarray, spec, options, gc=None, ch
             st[st == "infeasible"] = B.FALLBACK
         opt = st == "optimal"
         if opt.any():
-            st[opt & ~statement.verify(grp, res.forces)] = B.FALLBACK
-            if spec.confirm_infeasible is not None and statement.exact:
-                # within the tolerance but beyond round-off: the reference path decides it with
-                # a certificate (forcealloc.solve, "One verdict per stance")
-                opt = st == "optimal"
-                st[opt & ~statement.verify(grp, res.forces, rtol=EXACT_RTOL)] = B.FALLBACK
+            # where infeasibility can be proved, an answer exact only to the tolerance goes to
+            # the reference path, which decides it with a certificate (forcealloc.solve, "One
+            # verdict per stance"); elsewhere the truthfulness tolerance
+            exact = spec.confirm_infeasible is not None and statement.exact
+            st[opt & ~statement.verify(grp, res.forces,
+                                       rtol=EXACT_RTOL if exact else FEASIBILITY_RTOL)] = B.FALLBACK
         idx = grp.index
         done = st != B.FALLBACK
         rows = idx[done]

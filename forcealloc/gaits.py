@@ -243,11 +243,19 @@ def _plan_grid(period: float, samples: int, events: np.ndarray) -> tuple[np.ndar
     return np.asarray(fine), np.asarray(flag, dtype=bool)
 
 
-def _planned(robot, feet0, lift, *, swing_time, period, speed, direction, stride, samples,
-             swing_height, landing_heights, load, margin, mode):
-    """The CoM plan over the schedule (on :func:`_plan_grid`), and the schedule at the samples
-    (the uniform ones and the events) relative to the planned CoM:
-    (times, support, p, v, a, events, plan, load)."""
+def _kinematics(body, mode, feet0, lift, *, swing_time, period, speed, direction, stride,
+                samples, swing_height, landing_heights, load, margin):
+    """A gait's samples, foot kinematics and load: (times, support, p, v, a, events, plan,
+    load(t)) — the constant-velocity body on the uniform samples (``plan`` None), or with
+    ``body="planned"`` the CoM plan of ``mode`` over the schedule (on :func:`_plan_grid`) and
+    the schedule at the samples (the uniform ones and the events) relative to the planned CoM."""
+    sched = dict(swing_time=swing_time, period=period, speed=speed, direction=direction,
+                 stride_world=stride, swing_height=swing_height, landing_heights=landing_heights)
+    if body != "planned":
+        times = _times(period, samples)
+        support, p, v, a, events = schedule(feet0, lift, times=times, **sched)
+        return (times, support, p, v, a, events, None,
+                load if callable(load) else ConstantLoad(load))
     from .centroidal import G, plan_com
 
     if callable(load) or not isinstance(load, Wrench):
@@ -257,8 +265,6 @@ def _planned(robot, feet0, lift, *, swing_time, period, speed, direction, stride
         raise ProblemError(f"body='planned': the load's vertical force must be the weight (< 0), "
                            f"got F_z = {load.force[2]}")
     mass = -float(load.force[2]) / G
-    sched = dict(swing_time=swing_time, period=period, speed=speed, direction=direction,
-                 stride_world=stride, swing_height=swing_height, landing_heights=landing_heights)
     grid, is_sample = _plan_grid(period, samples, _event_times(lift, swing_time, period))
     g_support, g_p, _, _, events = schedule(feet0, lift, times=grid, **sched)
     where = {round(float(t) / period, 9): k for k, t in enumerate(grid)}
@@ -456,19 +462,10 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     for k, leg in enumerate(sequence):
         lift[leg] = k * period / L
     speed = stride / period
-    plan = None
-    if body == "planned":
-        times, support, p, v, a, events, plan, load_fn = _planned(
-            robot, feet0, lift, swing_time=swing_time, period=period, speed=speed,
-            direction=direction, stride=stride, samples=samples, swing_height=swing_height,
-            landing_heights=landing_heights, load=load, margin=margin, mode="static")
-    else:
-        times = _times(period, samples)
-        support, p, v, a, events = schedule(
-            feet0, lift, swing_time=swing_time, period=period, speed=speed, direction=direction,
-            stride_world=stride, times=times, swing_height=swing_height,
-            landing_heights=landing_heights)
-        load_fn = load if callable(load) else ConstantLoad(load)
+    times, support, p, v, a, events, plan, load_fn = _kinematics(
+        body, "static", feet0, lift, swing_time=swing_time, period=period, speed=speed,
+        direction=direction, stride=stride, samples=samples, swing_height=swing_height,
+        landing_heights=landing_heights, load=load, margin=margin)
     stance_at = _CrawlStanceAt(robot, feet0, lift, swing_time, period, speed, tuple(direction), stride,
                                swing_height, landing_heights, mu, load_fn, plan)
 
@@ -516,18 +513,10 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
     _check_body(body, margin)
     swing_time = (1 - duty_factor) * period
     speed = stride / period
-    plan = None
-    if body == "planned":
-        times, support, p, v, a, events, plan, load_fn = _planned(
-            robot, feet0, lift, swing_time=swing_time, period=period, speed=speed,
-            direction=direction, stride=stride, samples=samples, swing_height=swing_height,
-            landing_heights=None, load=load, margin=margin, mode="dynamic")
-    else:
-        times = _times(period, samples)
-        support, p, v, a, events = schedule(feet0, lift, swing_time=swing_time, period=period,
-                                            speed=speed, direction=direction, stride_world=stride,
-                                            times=times, swing_height=swing_height)
-        load_fn = load if callable(load) else ConstantLoad(load)
+    times, support, p, v, a, events, plan, load_fn = _kinematics(
+        body, "dynamic", feet0, lift, swing_time=swing_time, period=period, speed=speed,
+        direction=direction, stride=stride, samples=samples, swing_height=swing_height,
+        landing_heights=None, load=load, margin=margin)
     stances = tuple(robot.stance(p[k], mu, load_fn(t), legs=list(np.flatnonzero(support[k])),
                                  time=float(t)) for k, t in enumerate(times))
     remake = Remake(trot, dict(robot=robot, mu=mu, load=load, pairs=pairs, stride=stride,

@@ -549,17 +549,18 @@ def _convergence_columns(df, cycle, a: "_CompareArgs") -> None:
         raise ProblemError("compare: convergence=True needs a GaitCycle made by a gait "
                            f"generator (it is made again with twice the samples), got "
                            f"{type(cycle).__name__}")
+    if not a.walkable:
+        raise ProblemError("compare: convergence=True compares walkable μ; it needs walkable=True")
     fine = cycle.refined(2)
     refined, ok = [], []
-    for m, base in zip(df["method"], df["walkable_mu"]):
-        spec = get_method(m)
-        opts = dict(a.method_options.get(m, {}))
-        value = walkable_mu(fine, m, solver=a.solver, rtol=a.rtol, **opts) if a.walkable else math.nan
+    for i, (m, base) in enumerate(zip(df["method"], df["walkable_mu"])):
+        value = walkable_mu(fine, m, solver=a.solver, rtol=a.rtol,
+                            **a.method_options.get(m, {}))
         c = Convergence(m, len(cycle), float(base), len(fine), float(value), CONVERGENCE_RTOL)
         refined.append(value)
-        ok.append(c.converged if spec.equilibrium != "soft" else math.nan)
-        if spec.equilibrium != "soft" and not c.converged:
-            i = int(np.flatnonzero(df["method"].to_numpy() == m)[0])
+        soft = get_method(m).equilibrium == "soft"             # no walkable μ to converge
+        ok.append(math.nan if soft else c.converged)
+        if not soft and not c.converged:
             df.at[i, "notes"] = _join_note(df.at[i, "notes"], _moves(c, cycle))
     at = list(df.columns).index("walkable_mu") + 1
     df.insert(at, "walkable_mu_2N", refined)

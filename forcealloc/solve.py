@@ -197,9 +197,6 @@ def _confirm_infeasible(stance: Stance, spec, options, extras) -> tuple[str, str
                           f"solver confirms it ({by}); the stance is at the edge of feasibility")
 
 
-_CHECKED = ("equilibrium", "friction", "normal_min", "normal_max", "torque")
-
-
 def refuse_inapplicable(spec, options, stances) -> None:
     """NotApplicable, before any work, when ``spec``'s statement cannot be solved at the
     friction coefficients of ``stances``' free contacts
@@ -221,15 +218,6 @@ def _provable(spec) -> bool:
     """Whether ``spec``'s infeasibility can be decided by a certificate (exact equilibrium and
     a confirmation: without exact equilibrium every stance has an answer)."""
     return spec.confirm_infeasible is not None and spec.equilibrium == "exact"
-
-
-def _beyond_roundoff(stance: Stance, spec, extras: dict, options) -> bool:
-    """Equilibrium or an enforced inequality broken by more than :data:`EXACT_RTOL` × the force
-    scale."""
-    viol = extras.get("violations") or {}
-    enforced = set(Statement.of(spec, options).enforces) | {"equilibrium"}
-    tol = EXACT_RTOL * stance.scale()
-    return any(viol.get(k, 0.0) > tol for k in _CHECKED if k in enforced)
 
 
 def _join(message: str, note: str) -> str:
@@ -327,14 +315,17 @@ def solution_from_raw(stance: Stance, spec, raw: RawResult, t0: float, *, strict
     if status == "optimal":
         status, note = _check_optimal(stance, spec, forces, extras, options)
         message = _join(message, note)
-    if status == "optimal" and _provable(spec) and _beyond_roundoff(stance, spec, extras, options):
+    # equilibrium or an enforced inequality broken beyond round-off, within the tolerance
+    inexact = (Statement.of(spec, options).violated(stance, forces, extras["violations"],
+                                                    rtol=EXACT_RTOL)
+               if status == "optimal" and _provable(spec) else {})
+    if inexact:
         proved, _ = _confirm_infeasible(stance, spec, dict(options or {}), extras)
         if proved == "infeasible":
             extras["within_tolerance_forces"] = forces
-            worst = {k: v for k, v in extras["violations"].items() if k in _CHECKED}
-            fam = max(worst, key=worst.get)
+            fam = max(inexact, key=inexact.get)
             status, message = "infeasible", _join(message, (
-                f"the solver's forces break {fam} by {worst[fam]:.3g} — within its tolerance, but "
+                f"the solver's forces break {fam} by {inexact[fam]:.3g} — within its tolerance, but "
                 f"no distribution satisfies the constraints exactly ({extras['certified']}); "
                 "they are in extras['within_tolerance_forces']"))
             forces = np.full((stance.n, 3), np.nan)

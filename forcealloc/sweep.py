@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from ._progress import Progress
-from .errors import ForceAllocError, ProblemError
+from .errors import ForceAllocError, ProblemError, SolverError
 
 __all__ = ["sweep", "grid_points"]
 
@@ -376,8 +376,6 @@ class _Watch:
             return
         self.since = now if self.since is None else self.since
         if now - self.since >= self.grace:
-            from .errors import SolverError
-
             raise SolverError(f"sweep: the Dask cluster has had no worker for {self.grace:g} s "
                               "(every worker died and none restarted); the points done so far "
                               "are stored — restart the cluster and run again with resume=True")

@@ -90,11 +90,13 @@ METHOD = CasadiMethod(NAME, HARD, SOLVERS, "IPOPT", weights, statement_of=statem
                       batch_solver="SQPMETHOD")
 
 
-def floor_note(mu_min: float, epsilon: float) -> str:
-    """Why a light robot's stance may have no smooth-cone distribution: the normal floor."""
-    return (f"the smooth cone demands f_n ≥ √ε/μ = {math.sqrt(epsilon) / mu_min:.3g} N of every "
+def with_floor_note(message: str, mu_min: float, epsilon: float) -> str:
+    """An infeasible stance's message with why a light robot's stance may have no smooth-cone
+    distribution: the normal floor."""
+    note = (f"the smooth cone demands f_n ≥ √ε/μ = {math.sqrt(epsilon) / mu_min:.3g} N of every "
             f"free foot (ε = {epsilon:g} N², OCS2's value for a 50 kg robot: lower option "
             "epsilon for a lighter one)")
+    return (message or f"no force distribution satisfies the {NAME} constraints") + "; " + note
 
 
 def solve(stance, solver, options):
@@ -103,8 +105,8 @@ def solve(stance, solver, options):
 
     raw = METHOD.solve(stance, solver, options)
     if raw.status == "infeasible" and not options.get("barrier"):
-        note = floor_note(float(np.min(stance.mu[stance.free])), weights(options)["epsilon"])
-        raw = dataclasses.replace(raw, message=(raw.message + "; " if raw.message else "") + note)
+        raw = dataclasses.replace(raw, message=with_floor_note(
+            raw.message, float(np.min(stance.mu[stance.free])), weights(options)["epsilon"]))
     return raw
 
 
@@ -128,11 +130,9 @@ def batch(stance_batch, options):
         mu_min = stance_batch.mu.min(axis=1)
 
         def message(row: int) -> str:
-            text = before(row)
             if res.status[row] != "infeasible":
-                return text
-            return (text + "; " if text else "no force distribution satisfies the smooth_cone "
-                    "constraints; ") + floor_note(float(mu_min[row]), eps)
+                return before(row)
+            return with_floor_note(before(row), float(mu_min[row]), eps)
         res.message = message
     return res
 

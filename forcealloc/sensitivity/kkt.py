@@ -237,14 +237,8 @@ def _differentiate(st: Program, stance, spec, sol, wrt, act_tol, strict_tol,
         _refuse_short_steps(stance, radius, why, st.kinds, wrt, step)
     elif not st.margin:
         raise NotDifferentiable("sensitivity: " + _NOT_UNIQUE)
-    out = _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol)
-    return _with_steps(out, _split(stance, radius, (), wrt))
-
-
-def _with_steps(sens: Sensitivity, steps: dict) -> Sensitivity:
-    import dataclasses
-
-    return dataclasses.replace(sens, valid_step=steps)
+    return _result(stance, spec.name, sol, st.free, st.kinds, point, dx, value_grad, wrt, act_tol,
+                   valid_step=_split(stance, radius, (), wrt))
 
 
 def _valid_step(rv, Jr, Jrt, point: "_Point", kinds, stance, dx, dnu):
@@ -290,8 +284,7 @@ def _refuse_short_steps(stance, radius, why, kinds, wrt, step: float) -> None:
         raise NotDifferentiable(
             f"sensitivity: moving {names[k]} by {radius[k]:.3g} (less than step = {step:g}) "
             f"changes the active set — the {fam} row of {who} {what} — so the derivative "
-            "would describe one "
-            "side of a kink; pass a smaller step to get the local derivative "
+            "would describe one side of a kink; pass a smaller step to get the local derivative "
             "(Sensitivity.valid_step says how far each parameter may move)")
 
 
@@ -372,7 +365,8 @@ def _kkt_point(stance, free, kinds, apex_model, lam, forces, rv, Jr, ev, Je, gra
     return _Point(active, apex, J, nu, mult)
 
 
-def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_tol) -> Sensitivity:
+def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_tol, *,
+            valid_step=None) -> Sensitivity:
     """The Sensitivity of one answer from the solved KKT system (``dx`` (nx, nθ) or None when
     the KKT matrix is singular — only the value then)."""
     sigma = stance.scale()
@@ -400,4 +394,5 @@ def _result(stance, method, sol, free, kinds, point, dx, value_grad, wrt, act_to
     act_list = [("apex", stance.names[i], math.nan) for _, i in point.apex]
     act_list += [(kinds[j][0], kinds[j][1], float(v)) for j, v in zip(point.active, point.mult)]
     return Sensitivity(method=method, forces=np.asarray(sol.forces), objective=float(sol.objective),
-                       derivatives=derivs, value_gradient=out_val, active=act_list, note=note)
+                       derivatives=derivs, value_gradient=out_val, active=act_list, note=note,
+                       valid_step=valid_step or {})

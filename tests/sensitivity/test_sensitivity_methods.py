@@ -279,7 +279,9 @@ def _same(a, b):
         scale = max(1.0, float(np.nanmax(np.abs(y), initial=0.0)))
         assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-8 * scale, name
         # how far each parameter may move: the same rows, rates and multipliers on both paths
-        ra, rb = a.valid_step[name][a.ok], b.valid_step[name][b.ok]
+        # (beyond 1e9 — a rate at round-off on one path, exactly 0 on the other — is "never")
+        ra, rb = (np.where(r > 1e9, np.inf, r) for r in (a.valid_step[name][a.ok],
+                                                          b.valid_step[name][b.ok]))
         assert np.array_equal(np.isinf(ra), np.isinf(rb)), name
         fin = np.isfinite(rb)
         np.testing.assert_allclose(ra[fin], rb[fin], rtol=1e-6, err_msg=name)
