@@ -216,7 +216,9 @@ def plan_com(times, period: float, feet, support, *, height: float, margin: floa
     touchdowns:
         (sample, leg) pairs: leg lands at that sample (the ending phase's region holds there too).
     """
-    import cvxpy as cp
+    from forcealloc._lazy import import_cvxpy
+
+    cp = import_cvxpy()
 
     if mode not in MODES:
         raise ProblemError(f"centroidal plan: mode must be one of {MODES}, got {mode!r}")

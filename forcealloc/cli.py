@@ -123,39 +123,14 @@ def _freeze_imports() -> None:
 
     import forcealloc as fa
 
-    _import_cvxpy_without_jax()
-    fa.method_names()
-    gc.freeze()
+    from forcealloc._lazy import import_cvxpy
 
-
-class _RefuseJax:
-    """A meta-path finder that refuses ``jax`` (see :func:`_import_cvxpy_without_jax`)."""
-
-    def find_spec(self, name, path=None, target=None):
-        if name == "jax" or name.startswith("jax."):
-            raise ModuleNotFoundError(f"{name} is not imported while CVXPY probes its solvers "
-                                      "(mpax is not installed)", name=name)
-        return None
-
-
-def _import_cvxpy_without_jax() -> None:
-    """``import cvxpy`` asks every solver interface whether it is installed; the MPAX one
-    imports jax first (≈ 2 s of a 3.7 s import here; jax is in our ``[dev]`` extra for
-    ``forcealloc.jax``) and only then finds mpax missing.  Where mpax is not installed that
-    answer is known, so jax is refused for the duration of the import — CVXPY's list of
-    installed solvers is the same, and jax stays importable afterwards."""
-    import importlib.util
-
-    if "cvxpy" in sys.modules or "jax" in sys.modules or importlib.util.find_spec("mpax"):
-        return
-    finder = _RefuseJax()
-    sys.meta_path.insert(0, finder)
     try:
-        import cvxpy  # noqa: F401  (imported for its side effect: the solver probe)
+        import_cvxpy()
     except ImportError:            # pragma: no cover - no CVXPY: the registry says so later
         pass
-    finally:
-        sys.meta_path.remove(finder)
+    fa.method_names()
+    gc.freeze()
 
 
 def _usable_cores() -> int:

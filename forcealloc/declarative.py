@@ -39,8 +39,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-import cvxpy as cp
-
+from forcealloc._lazy import lazy_module
 from forcealloc._locks import STDOUT
 from forcealloc.errors import ProblemError, SolverError
 from forcealloc.friction_models import FrictionModel, friction_model
@@ -50,21 +49,25 @@ from forcealloc.stance import Stance
 
 from forcealloc.conic.polish import ConicData, polish
 
+cp = lazy_module("cvxpy")        # imported when a problem is first built (import-time budget)
+
 __all__ = ["Shape", "ParametricProblem", "ProblemCache", "get_problem", "cache_info", "clear_cache",
            "solve_parametric", "solve_quadratic", "conic_data", "quadratic_objective",
            "CVXPY_STATUS"]
 
 
 #: CVXPY status → forcealloc status.
+#: (CVXPY's status constants spelled out, so that this table needs no CVXPY import;
+#: tests/test_imports.py checks them against ``cvxpy.settings``.)
 CVXPY_STATUS = {
-    cp.OPTIMAL: "optimal",
-    cp.OPTIMAL_INACCURATE: "inaccurate",
-    cp.INFEASIBLE: "infeasible",
-    cp.INFEASIBLE_INACCURATE: "inaccurate",
-    cp.UNBOUNDED: "unbounded",
-    cp.UNBOUNDED_INACCURATE: "inaccurate",
-    cp.USER_LIMIT: "inaccurate",
-    cp.SOLVER_ERROR: "error",
+    "optimal": "optimal",
+    "optimal_inaccurate": "inaccurate",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "inaccurate",
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "inaccurate",
+    "user_limit": "inaccurate",
+    "solver_error": "error",
 }
 
 def _osqp_polish_key() -> str:
@@ -415,6 +418,7 @@ def installed_solvers() -> frozenset[str]:
     call (≈ 4 ms, as long as the solve itself — and 2 s the first time where its MPAX probe
     imports jax)."""
     try:
+        cp.Problem  # imports CVXPY through the stand-in (its solver probe without jax)
         from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS
     except ImportError:                  # pragma: no cover - a CVXPY without the constant
         return frozenset(cp.installed_solvers())

@@ -405,7 +405,9 @@ class ExactCone(FrictionModel):
 
     def cvxpy(self, ft1: Any, ft2: Any, mfn: Any, margin: Any = None) -> list:
         """SOC(κ f_n, (ft1, ft2)); no margin form."""
-        import cvxpy as cp
+        from forcealloc._lazy import import_cvxpy
+
+        cp = import_cvxpy()
 
         if margin is not None:
             raise ProblemError("the friction-margin objective is defined for polyhedral friction "

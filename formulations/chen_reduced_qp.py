@@ -55,7 +55,7 @@ import time
 
 import numpy as np
 
-import cvxpy as cp
+from forcealloc._lazy import lazy_module
 
 from forcealloc.batch import group
 from forcealloc.conic.build import inequality_rows
@@ -66,6 +66,8 @@ from forcealloc.stance import grasp_matrix
 
 from forcealloc import declarative as C
 from forcealloc.conic.polish import ConicData, polish
+
+cp = lazy_module("cvxpy")        # imported when a problem is first built
 
 NAME = "chen_reduced_qp"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")

@@ -63,7 +63,7 @@ import threading
 
 import numpy as np
 
-import cvxpy as cp
+from forcealloc._lazy import lazy_module
 
 from forcealloc.linalg import row_reduce
 from forcealloc.friction_models import INSCRIBED_PYRAMID
@@ -72,6 +72,8 @@ from forcealloc.statement import Statement
 
 from forcealloc import declarative as C
 from forcealloc.conic import dispatch
+
+cp = lazy_module("cvxpy")        # imported when a problem is first built
 
 NAME = "compact_dual_lp"
 #: lp_pyramid's problem: the shared statement with the inscribed pyramid and the margin

@@ -57,7 +57,7 @@ import threading
 
 import numpy as np
 
-import cvxpy as cp
+from forcealloc._lazy import lazy_module
 
 from forcealloc.errors import ProblemError
 from forcealloc.registry import MethodSpec, RawResult, register
@@ -65,6 +65,8 @@ from forcealloc.registry import MethodSpec, RawResult, register
 from forcealloc import declarative as C
 from . import _level
 from ._level import horizontal_check, target_normals
+
+cp = lazy_module("cvxpy")        # imported when a problem is first built
 
 NAME = "jung_baek_opt"
 SOLVERS = ("CLARABEL", "OSQP", "SCS")

@@ -160,7 +160,9 @@ def _feasibility(m: int, lo: tuple, hi: tuple, torque_row: tuple, smooth: bool):
     finite bounds, torque rows): (problem, parameters)."""
     key = (m, lo, hi, torque_row, smooth)
     if key not in _FEAS:
-        import cvxpy as cp
+        from forcealloc._lazy import import_cvxpy
+
+        cp = import_cvxpy()
 
         F = cp.Variable((m, 3))
         A, b = cp.Parameter((6, 3 * m)), cp.Parameter(6)
@@ -190,7 +192,9 @@ def confirm(stance, options) -> str:
     as the batch path does); otherwise a second statement of the feasible set, in CVXPY with
     Clarabel: the smooth cone is the second-order cone ‖(t1·f, t2·f, √ε)‖ ≤ μ n·f (no friction constraint with ``barrier``),
     with equilibrium, normal bounds and torque limits (one cached DPP problem per shape)."""
-    import cvxpy as cp
+    from forcealloc._lazy import import_cvxpy
+
+    cp = import_cvxpy()
 
     from forcealloc.batch import group
 

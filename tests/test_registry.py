@@ -16,8 +16,55 @@ def test_core_does_not_import_formulations_at_import_time():
     code = ("import sys, forcealloc; "
             "assert 'forcealloc.formulations' not in sys.modules, 'imported eagerly'; "
             "assert 'cvxpy' not in sys.modules, 'cvxpy imported eagerly'; "
-            "forcealloc.methods(); assert 'forcealloc.formulations' in sys.modules")
+            "forcealloc.methods(); assert 'forcealloc.formulations' in sys.modules; "
+            "heavy = {'cvxpy', 'jax'} & {m.split('.')[0] for m in sys.modules}; "
+            "assert not heavy, f'listing the methods imported {heavy}'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_cvxpy_is_imported_at_the_first_declarative_solve_from_many_threads():
+    """The method modules hold a lazy stand-in for CVXPY: the first solve that needs it
+    imports it — once, with the same module for every thread, and (mpax absent) without jax;
+    the status table spelled out without CVXPY agrees with CVXPY's constants."""
+    code = """
+import sys, threading, importlib.util
+import forcealloc as fa
+stances = fa.examples.random_sequence(8, seed=5)
+out, errors = [], []
+def run(s):
+    try:
+        out.append(fa.solve(s, "compact_dual_lp").status)
+    except Exception as exc:
+        errors.append(repr(exc))
+threads = [threading.Thread(target=run, args=(s,)) for s in stances]
+[t.start() for t in threads]; [t.join() for t in threads]
+assert not errors, errors
+assert out == ["optimal"] * 8, out
+import cvxpy
+from forcealloc import declarative as D
+"""
+    code += """
+assert D.cp.Variable is cvxpy.Variable
+if importlib.util.find_spec("mpax") is None:
+    assert "jax" not in sys.modules, "the lazy CVXPY import pulled in jax"
+import cvxpy.settings as st
+assert set(D.CVXPY_STATUS) == {st.OPTIMAL, st.OPTIMAL_INACCURATE, st.INFEASIBLE,
+    st.INFEASIBLE_INACCURATE, st.UNBOUNDED, st.UNBOUNDED_INACCURATE, st.USER_LIMIT,
+    st.SOLVER_ERROR}
+print("ok")
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
+
+
+def test_lazy_module_stand_in_is_read_only_and_says_what_it_is():
+    from forcealloc._lazy import lazy_module
+
+    m = lazy_module("json")
+    assert "not imported yet" in repr(m)
+    assert m.dumps([1]) == "[1]" and "imported" in repr(m)
+    with pytest.raises(AttributeError, match="lazy stand-in"):
+        m.dumps = None
 
 
 def test_methods_table():
