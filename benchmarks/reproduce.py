@@ -25,6 +25,7 @@ from typing import Callable
 
 import forcealloc as fa
 
+from forcealloc import _coldstart
 from forcealloc._progress import Progress
 
 from .harness import environment, markdown, write_table
@@ -82,21 +83,45 @@ def _run_one(name: str, fn: Callable, out: Path, quick: bool, **kw) -> tuple[lis
         return [Verdict(name, "—", "—", "error", "cannot match", f"{type(exc).__name__}: {exc}")], files
 
 
-def _warm(quick: bool) -> None:
-    """Solve every method once on the cross-method table's cycles before the workers fork
-    (the table's own untimed warm-up, moved ahead): the kernels loaded from numba's cache,
-    the CasADi functions and CVXPY problems built and the stances packed are inherited by
-    every worker instead of being made again in each — and the table's warm-up afterwards
-    is cheap.  Its times are measured after a warm-up either way."""
+def _warm(quick: bool, methods: list[str] | None = None) -> None:
+    """Solve every method (or ``methods``) once on the cross-method table's cycles before the
+    workers fork (the table's own untimed warm-up, moved ahead): the kernels loaded from
+    numba's cache, the CasADi functions and CVXPY problems built and the stances packed are
+    inherited by every worker instead of being made again in each — and the table's warm-up
+    afterwards is cheap.  Its times are measured after a warm-up either way."""
     for _, c in _cross_cycles(quick):
-        for m in fa.method_names():
+        for m in methods or fa.method_names():
             try:
                 fa.solve_cycle(c, m, **CROSS_OPTIONS.get(m, {}))
             except fa.ForceAllocError:        # a method that does not apply: compare says so
                 pass
 
 
-def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
+def _compile_ahead(quick: bool, jobs: int, ctx, status: dict) -> None:
+    """First run (kernels missing from numba's cache): compile them in ``jobs`` processes at
+    once, each writing numba's cache, before this process loads them in :func:`_warm`.
+    Serially the first run spends ≈ 2 min here compiling; the methods that share a fast-path
+    solver (``MethodSpec.batch_solver``: the same kernels) go to the same process, one after
+    the other, so no kernel is compiled twice at the same time."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from forcealloc.registry import get_method
+
+    groups: dict[str, list[str]] = {}
+    for m in fa.method_names():
+        groups.setdefault(get_method(m).batch_solver, []).append(m)
+    tasks = sorted(groups.values(), key=len, reverse=True)
+    status["phase"] = f"compiling fast-path kernels in {jobs} processes: 0 of {len(tasks)} groups done"
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = [pool.submit(_warm, quick, ms) for ms in tasks]
+        for k, fut in enumerate(as_completed(futures), 1):
+            fut.result()
+            status["phase"] = (f"compiling fast-path kernels in {jobs} processes: {k} of "
+                               f"{len(tasks)} groups done")
+    status["phase"] = ""
+
+
+def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar, status: dict) -> dict:
     """Every reproduction of ``todo`` but the cross-method table, and the table's walkable-μ
     searches, in ``jobs`` worker processes; then the table itself here, alone, so that its
     solve times are not measured beside the workers' load.  {name: (verdicts, files)}."""
@@ -110,8 +135,13 @@ def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
     # kernels and the table's cycles (built here first) instead of building them again
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     if cross and ctx is not None:
+        if status.get("cold"):
+            _compile_ahead(quick, jobs, ctx, status)
+        status["phase"] = "solving every method once (kernels loaded, problems built)"
         _warm(quick)
+        status["phase"] = ""
     results, walkable = {}, {}
+    running = status.setdefault("running", [])
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         def draw(figures):           # the table's figures: one here, the others in the workers
             later = [pool.submit(_cross_figure, *fig) for fig in figures[1:]]
@@ -119,21 +149,60 @@ def _in_parallel(todo, out: Path, quick: bool, jobs: int, bar) -> dict:
 
         futures = {pool.submit(_run_one, n, f, out, quick): n for n, f in rest}
         futures.update({pool.submit(_cross_walkable, quick, k, m): (k, m) for k, m in searches})
+        running.extend(n for n, _ in rest)
+        left = len(searches)
+
+        def searching(left: int) -> str:
+            return (f"walkable-μ searches of the cross-method table: {len(searches) - left} of "
+                    f"{len(searches)} done" if left else "")
+        status["phase"] = searching(left)
         try:
             for fut in as_completed(futures):
                 key = futures[fut]
                 if isinstance(key, str):
                     results[key] = fut.result()
+                    running.remove(key)
                     bar.step(key)
-                elif (mu := fut.result()) is not None:
-                    walkable.setdefault(key[0], {})[key[1]] = mu
+                else:
+                    if (mu := fut.result()) is not None:
+                        walkable.setdefault(key[0], {})[key[1]] = mu
+                    left -= 1
+                    status["phase"] = searching(left)
             for n, f in cross:       # the workers are idle: the table's times are its own
+                running.append(n)
                 results[n] = _run_one(n, f, out, quick, walkable=walkable, draw=draw)
+                running.remove(n)
                 bar.step(n)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
     return results
+
+
+def _cold_start(bar: Progress) -> dict:
+    """Say, before anything slow, whether this run compiles the fast-path kernels (a first
+    run: numba's cache has no entry for some of them); the heartbeat's shared state."""
+    fa.method_names()                         # the method modules, and so their kernels
+    missing = _coldstart.uncompiled()
+    cold = bool(missing and missing[0])
+    if cold:
+        where = ", ".join(_coldstart.cache_folders()[:1]) or "numba's cache"
+        bar.say(f"compiling fast-path kernels: {missing[0]} of {missing[1]} are not in numba's "
+                f"cache yet (first run only, about 1–2 min on 2 cores; cached in {where})")
+    return {"cold": cold, "phase": "", "running": []}
+
+
+def _status_line(status: dict, watch) -> str:
+    """The heartbeat's label: what runs, and what compiles."""
+    parts = []
+    if status.get("phase"):
+        parts.append(status["phase"])
+    running = list(status.get("running", ()))
+    if running:
+        parts.append("running " + ", ".join(running[:3]) + (" …" if len(running) > 3 else ""))
+    if watch.current:
+        parts.append(watch.describe())
+    return "; ".join(parts) or "working"
 
 
 def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progress: bool = True,
@@ -159,14 +228,24 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bar = Progress(len(todo), "reproduce", enabled=progress)
-    if jobs > 1 and (len(todo) > 1 or todo[0][1] is cross_method):
-        results = _in_parallel(todo, out, quick, jobs, bar)
-    else:
-        results = {}
-        for name, fn in todo:
-            bar.step(name)
-            results[name] = _run_one(name, fn, out, quick)
-    bar.close()
+    bar.say(f"reproduce: {len(todo)} reproduction(s) into {out}/, {jobs} process(es)"
+            + (" (--quick)" if quick else ""))
+    status = _cold_start(bar)
+    with _coldstart.CompileWatch() as watch:
+        bar.heartbeat(lambda: _status_line(status, watch))
+        try:
+            if jobs > 1 and (len(todo) > 1 or todo[0][1] is cross_method):
+                results = _in_parallel(todo, out, quick, jobs, bar, status)
+            else:
+                results = {}
+                running = status.setdefault("running", [])
+                for name, fn in todo:
+                    running[:] = [name]
+                    results[name] = _run_one(name, fn, out, quick)
+                    running.clear()
+                    bar.step(name)
+        finally:
+            bar.close()
     verdicts: list[Verdict] = []
     files: list[Path] = []
     for name, _ in todo:                      # in the order of REPRODUCTIONS, however run

@@ -197,6 +197,7 @@ def confirm(stance, options) -> str:
     cp = import_cvxpy()
 
     from forcealloc.batch import group
+    from forcealloc.declarative import quiet
 
     w = weights(options)
     b = group([stance])[0]
@@ -217,7 +218,8 @@ def confirm(stance, options) -> str:
         par["Tq"].value = b.torque_map[0] if K else np.zeros((1, 3))
         par["tau"].value = b.tau_max[0] / sigma if K else np.ones(1)
         try:
-            prob.solve(solver="CLARABEL")
+            with quiet():      # "Solution may be inaccurate": the answer below is "unknown"
+                prob.solve(solver="CLARABEL")
         except cp.SolverError:
             return "unknown"
         if prob.status == cp.INFEASIBLE:
