@@ -91,12 +91,39 @@ def solver_options(value: Any, where: str = "") -> dict[str, Any]:
     return dict(value)
 
 
+def _not_an_argument(spec, options: Mapping[str, Any], where: str) -> None:
+    """A keyword that is neither the method's option nor an argument of ``where`` but an
+    argument of the other entry point (``strict`` given to ``solve_cycle``): say so, instead
+    of blaming the method for not having it."""
+    import inspect
+
+    import forcealloc as fa
+
+    entry = {"solve": fa.solve, "solve_cycle": fa.solve_cycle}
+    if where not in entry:
+        return
+    own = set(inspect.signature(entry[where]).parameters)
+    for other, fn in entry.items():
+        if other == where:
+            continue
+        theirs = set(inspect.signature(fn).parameters) - own - set(spec.options)
+        stray = sorted(k for k in options if k in theirs)
+        if stray:
+            args = ", ".join(sorted(k for k in own if k not in ("stance", "cycle", "options")))
+            raise ProblemError(
+                f"{where}() has no argument {', '.join(map(repr, stray))} (that is an argument "
+                f"of forcealloc.{other}(), and not an option of method {spec.name!r}); "
+                f"{where}() takes: {args}, and the method's options "
+                f"({', '.join(sorted(spec.options)) or 'none'})")
+
+
 def method_call(spec, solver: Any, options: dict, where: str, **flags: Any) -> tuple[str | None, dict]:
     """The common checks of a call that runs a method: the solver name, boolean ``flags``
     (name → value), the option names (``spec.check_options``) and ``solver_options``.
     Returns (solver, {flag: bool}); ``options`` is normalised in place."""
     solver = solver_name(solver, where)
     checked = {name: boolean(value, name, where) for name, value in flags.items()}
+    _not_an_argument(spec, options, where)
     spec.check_options(options)
     if "solver_options" in options:
         options["solver_options"] = solver_options(options["solver_options"], where)

@@ -24,9 +24,9 @@ __all__ = ["main"]
 
 
 def _number(lo: float | None = None, hi: float | None = None, *, integer: bool = False,
-            lo_open: bool = False):
+            lo_open: bool = False, hi_open: bool = False):
     """An argparse type: a finite number (an integer with ``integer``) in [lo, hi] (lo
-    excluded with ``lo_open``), checked when the command line is parsed."""
+    excluded with ``lo_open``, hi with ``hi_open``), checked when the command line is parsed."""
     def parse(text: str):
         try:
             v = int(text) if integer else float(text)
@@ -36,8 +36,8 @@ def _number(lo: float | None = None, hi: float | None = None, *, integer: bool =
             raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise argparse.ArgumentTypeError(f"{text} must be {'>' if lo_open else '>='} {lo:g}")
-        if hi is not None and v > hi:
-            raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+        if hi is not None and (v > hi or (hi_open and v == hi)):
+            raise argparse.ArgumentTypeError(f"{text} must be {'<' if hi_open else '<='} {hi:g}")
         return v
     return parse
 
@@ -200,28 +200,45 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 _URDF_ROBOTS = ("go1", "solo12", "anymal")
 
 
+def _only_for(args: argparse.Namespace, attr: str, flag: str, robot: str) -> None:
+    """``flag`` applies to ``robot`` only: given with another robot it is an error, not ignored."""
+    from forcealloc.errors import ProblemError
+
+    if getattr(args, attr) is not None and args.robot != robot:
+        raise ProblemError(f"{flag} applies to --robot {robot} only, not --robot {args.robot}; "
+                           f"leave it out")
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     import pandas as pd
 
     import forcealloc as fa
+    from forcealloc.errors import ProblemError
 
     if args.out:
         _writable_file(args.out)
 
+    _only_for(args, "case", "--case", "chen")
+    _only_for(args, "speed", "--speed", "jung_baek")
+    _only_for(args, "duty_factor", "--duty-factor", "jung_baek")
     if args.robot in _URDF_ROBOTS:
         gait = args.gait or "crawl"
         if gait not in ("crawl", "trot"):
-            raise SystemExit(f"the {args.robot} robot walks the crawl or trot gait (--gait crawl|trot)")
+            raise ProblemError(f"the {args.robot} robot walks the crawl or trot gait "
+                               f"(--gait crawl|trot), not --gait {gait}")
         make = fa.examples.urdf_crawl if gait == "crawl" else fa.examples.urdf_trot
         cycle = make(args.robot, samples=args.samples if args.samples is not None else 80)
     elif args.robot == "chen":
         if args.gait not in (None, "crawl"):
-            raise SystemExit("the chen robot walks the crawl gait (--gait crawl)")
-        cycle = fa.examples.chen_crawl(args.case, samples=args.samples if args.samples is not None else 200)
+            raise ProblemError(f"the chen robot walks the crawl (--gait crawl), not --gait {args.gait}")
+        cycle = fa.examples.chen_crawl(args.case or "II",
+                                       samples=args.samples if args.samples is not None else 200)
     else:
         if args.gait not in (None, "wave"):
-            raise SystemExit("the jung_baek robot walks the wave gait (--gait wave)")
-        cycle = fa.examples.jung_baek_wave(args.speed, args.duty_factor,
+            raise ProblemError(f"the jung_baek robot walks the wave gait (--gait wave), not "
+                               f"--gait {args.gait}")
+        cycle = fa.examples.jung_baek_wave(1.6 if args.speed is None else args.speed,
+                                           2 / 3 if args.duty_factor is None else args.duty_factor,
                                            samples=args.samples if args.samples is not None else 240)
     methods = args.methods or None
     df = fa.compare(cycle, methods=methods, walkable=not args.no_walkable,
@@ -318,10 +335,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a paper's robot, or a real one from example-robot-data (its body on a "
                         "centre-of-mass plan)")
     p.add_argument("--gait", choices=["crawl", "wave", "trot"], default=None)
-    p.add_argument("--case", default="II", help="Chen's load case: I, II or fig5")
-    p.add_argument("--speed", type=_number(0.0, 10.0), default=1.6, help="wave gait body speed [m/s]")
-    p.add_argument("--duty-factor", type=_number(0.0, 1.0, lo_open=True), default=2 / 3,
-                   help="wave gait duty factor in (0, 1]")
+    p.add_argument("--case", default=None, help="Chen's load case: I, II or fig5 (--robot chen; default II)")
+    p.add_argument("--speed", type=_number(0.0, 10.0), default=None,
+                   help="wave gait body speed [m/s] (--robot jung_baek; default 1.6)")
+    p.add_argument("--duty-factor", type=_number(0.5, 1.0, hi_open=True), default=None,
+                   help="wave gait duty factor β, 1/2 <= β < 1 (--robot jung_baek; default 2/3)")
     p.add_argument("--samples", type=_number(2, integer=True), default=None,
                    help="samples per cycle (≥ 2; default per robot)")
     p.add_argument("--methods", nargs="*", help="registry names (default: all applicable)")

@@ -136,6 +136,23 @@ class CycleSolution:
     def __len__(self) -> int:
         return len(self.status)
 
+    def __getitem__(self, k: int | slice) -> "Solution | tuple[Solution, ...]":
+        """The :class:`~forcealloc.Solution` of sample ``k`` (negative counts from the end; a
+        slice gives a tuple)."""
+        if isinstance(k, slice):
+            return self.solutions[k]
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)):
+            raise TypeError(f"a CycleSolution is indexed by sample number (int) or slice, got "
+                            f"{type(k).__name__}; the arrays (forces, status, …) take any index")
+        n = len(self)
+        if not -n <= k < n:
+            raise IndexError(f"sample {k} of a cycle of {n} samples")
+        return self.solutions[int(k)]
+
+    def __iter__(self):
+        """The per-sample :class:`~forcealloc.Solution` objects, in sample order."""
+        return iter(self.solutions)
+
     def plot(self, **kw: Any) -> Figure:
         """Normal forces and friction ratios over the cycle (:func:`forcealloc.plot.plot_cycle`)."""
         from .plot import plot_cycle

@@ -429,7 +429,20 @@ def _times(period: float, samples: int) -> np.ndarray:
 
 
 # --- crawl --------------------------------------------------------------------------------
-def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
+def _default_load(robot, load, gait: str):
+    """``load``, or for None the robot's own weight (``robot.default_load()``); a robot that
+    does not know its mass needs the load given."""
+    if load is not None:
+        return load
+    default = getattr(robot, "default_load", None)
+    if default is None:
+        raise ProblemError(f"{gait}: give load= (a fa.Wrench, e.g. the weight "
+                           f"fa.Wrench(force=(0, 0, -m * 9.81))): this robot "
+                           f"({type(robot).__name__}) has no default_load() to take it from")
+    return default()
+
+
+def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench] | None = None,
           sequence: Sequence[int] | None = None, stride: float = 0.2, duty_factor: float = 0.8,
           period: float = 1.0, samples: int = 200, direction=(0.0, 1.0, 0.0),
           feet0=None, landing_heights=None, swing_height: float = 0.03,
@@ -440,7 +453,8 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     Each swing lasts (1 − β) T; the swings start T/L apart, leaving four-leg phases of
     T/L − (1 − β) T between them (Chen: β = 0.8, swing T/5, four-leg phase T/20).  The body
     moves ``stride`` per cycle along ``direction``; a swinging foot lands ``stride`` further
-    in the world.  ``load`` is one Wrench or a function of time.
+    in the world.  ``load`` is one Wrench or a function of time; None: the robot's own
+    weight, where it knows it (``robot.default_load()``: the URDF robots).
 
     ``body="planned"``: the CoM sways so that it and the zero-moment point stay ``margin``
     metres inside the support polygon (:func:`forcealloc.centroidal.plan_com`, static mode;
@@ -448,6 +462,7 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
     event (module docstring); ``extras["plan"]`` is the plan.
     """
     robot = as_robot(robot)
+    load = _default_load(robot, load, "crawl")
     feet0 = np.asarray(robot.nominal_feet if feet0 is None else feet0, dtype=float)
     L = len(feet0)
     sequence = list(range(L)) if sequence is None else list(sequence)
@@ -485,7 +500,8 @@ def crawl(robot, *, mu: float, load: Wrench | Callable[[float], Wrench],
 
 
 # --- trot ---------------------------------------------------------------------------------
-def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((0, 3), (1, 2)),
+def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench] | None = None,
+         pairs=((0, 3), (1, 2)),
          stride: float = 0.1, duty_factor: float = 0.6, period: float = 0.6, samples: int = 120,
          direction=(1.0, 0.0, 0.0), swing_height: float = 0.03, name: str = "trot",
          body: str = "constant", margin: float = 0.02) -> GaitCycle:
@@ -498,8 +514,9 @@ def trot(robot, *, mu: float, load: Wrench | Callable[[float], Wrench], pairs=((
     :func:`forcealloc.centroidal.plan_com` (dynamic mode) requires, the zero-moment point on
     the diagonal (``margin`` metres from its ends) and inside the four-leg polygons, the
     load the weight plus −m c̈ (``load`` must be the weight); the samples include every
-    contact event."""
+    contact event.  ``load`` None: the robot's own weight (as for :func:`crawl`)."""
     robot = as_robot(robot)
+    load = _default_load(robot, load, "trot")
     feet0 = np.asarray(robot.nominal_feet, dtype=float)
     L = len(feet0)
     if sorted(i for pr in pairs for i in pr) != list(range(L)):

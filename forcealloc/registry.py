@@ -455,8 +455,12 @@ def get_method(name: str) -> MethodSpec:
     except KeyError:
         import difflib
 
-        close = difflib.get_close_matches(name, list(_REGISTRY), n=1)
+        folded = {k.lower(): k for k in _REGISTRY}
+        close = ([folded[name.lower()]] if name.lower() in folded else
+                 difflib.get_close_matches(name.lower(), list(_REGISTRY), n=1))
         hint = f" Did you mean {close[0]!r}?" if close else ""
+        if name.lower() in folded:
+            hint += " (method names are lower case; solver names are not case-sensitive)"
         raise MethodNotFound(
             f"unknown method {name!r}.{hint} Known methods: {', '.join(_REGISTRY)} "
             "(see forcealloc.methods())"

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from .friction_models import FrictionModel, friction_model
 from .stance import Stance, _Frozen, freeze_arrays
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["Solution", "STATUSES", "friction_ratio", "violations"]
 
@@ -180,6 +183,27 @@ class Solution(_Frozen):
         if self.stance is None:
             raise AttributeError("violations needs the solution's stance")
         return violations(self.stance, self.forces, friction=friction)
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per contact: ``contact`` (index), ``name``, ``fx, fy, fz`` (body frame),
+        ``fn`` (along the normal), ``friction_ratio``, ``mu``, ``fixed``, and the solve's
+        ``status``, ``method``, ``solver`` — the long form of
+        :meth:`forcealloc.CycleSolution.to_frame` for one stance."""
+        import pandas as pd
+
+        n = self.forces.shape[0]
+        st = self.stance
+        fixed = set(st.fixed or {}) if st is not None else set()
+        return pd.DataFrame({
+            "contact": np.arange(n),
+            "name": [c.name for c in st.contacts] if st is not None else [""] * n,
+            "fx": self.forces[:, 0], "fy": self.forces[:, 1], "fz": self.forces[:, 2],
+            "fn": self.normal_forces if st is not None else np.full(n, math.nan),
+            "friction_ratio": self.friction_ratio,
+            "mu": [c.mu for c in st.contacts] if st is not None else np.full(n, math.nan),
+            "fixed": [k in fixed for k in range(n)],
+            "status": self.status, "method": self.method, "solver": self.solver,
+        })
 
     def __repr__(self) -> str:
         return (f"Solution({self.method} [{self.solver}]: {self.status}, objective "

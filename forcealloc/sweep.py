@@ -305,7 +305,8 @@ def sweep(fn: Callable[..., Mapping[str, Any]], grid: Mapping[str, Sequence[Any]
         done_keys = {_key({k: r[k] for k in names}) for r in done_rows.to_dict("records")}
     todo = [(i, p) for i, p in enumerate(points) if _key(p) not in done_keys]
     bar = Progress(len(points), "sweep", progress)
-    bar.step("already stored", len(points) - len(todo))
+    if len(todo) < len(points):                  # resumed: the stored points, said as such
+        bar.step("already stored", len(points) - len(todo))
     results: dict[int, dict] = {}
 
     def record(batch: list[tuple[int, dict]]):

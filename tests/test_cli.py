@@ -21,6 +21,11 @@ def _run(*args, timeout=300):
     (["compare", "--methods", "bogus"], 2, "unknown method 'bogus'"),
     (["reproduce", "--only", "nomatch"], 2, "matches no reproduction"),
     (["sweep", "/nonexistent/study.toml"], 2, "does not exist"),
+    # a gait the robot does not walk, a flag of another robot: refused, never ignored
+    (["compare", "--robot", "chen", "--gait", "wave"], 2, "walks the crawl"),
+    (["compare", "--robot", "go1", "--case", "I"], 2, "--case applies to --robot chen only"),
+    (["compare", "--robot", "chen", "--speed", "1.0"], 2, "--speed applies to --robot jung_baek"),
+    (["compare", "--robot", "go1", "--duty-factor", "0.7"], 2, "--duty-factor applies to --robot"),
 ])
 def test_failures_are_one_line_with_an_exit_status(args, status, words, tmp_path):
     proc = _run(*args)
@@ -55,7 +60,9 @@ def test_methods_markdown_needs_no_tabulate():
 
 @pytest.mark.parametrize("args,words", [
     (["compare", "--speed", "nan"], "not a finite number"),
-    (["compare", "--duty-factor", "5"], "must be <= 1"),
+    (["compare", "--duty-factor", "5"], "must be < 1"),
+    (["compare", "--duty-factor", "1.0"], "must be < 1"),     # the help says 1/2 <= β < 1
+    (["compare", "--duty-factor", "0.4"], "must be >= 0.5"),
     (["compare", "--samples", "-5"], "must be >= 2"),
     (["compare", "--samples", "0"], "must be >= 2"),
     (["bench", "--samples", "0"], "must be >= 1"),
@@ -100,6 +107,7 @@ def test_a_sweep_with_failed_points_exits_1_and_logs_progress_as_lines(tmp_path)
     assert "1 of 2 points failed" in proc.stderr
     assert "\r" not in proc.stderr                     # stderr is a file here, not a terminal
     assert sum(line.startswith("sweep ") and "/2 " in line for line in proc.stderr.splitlines()) >= 1
+    assert "already stored" not in proc.stderr          # nothing was: a fresh sweep
 
 
 @pytest.mark.parametrize("content,words", [
@@ -193,4 +201,5 @@ def test_compare_on_a_real_robot_takes_only_its_gaits():
     assert set(_URDF_ROBOTS) == set(KNOWN_ROBOTS)
     proc = subprocess.run([sys.executable, "-m", "forcealloc.cli", "compare", "--robot", "go1",
                            "--gait", "wave", "--samples", "4"], capture_output=True, text=True)
-    assert proc.returncode != 0 and "crawl or trot" in proc.stderr
+    assert proc.returncode == 2 and "crawl or trot" in proc.stderr
+    assert proc.stderr.startswith("forcealloc: error: ")

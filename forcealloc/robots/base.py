@@ -14,7 +14,9 @@ shipped here satisfy it, and so does a user's own class (no base class to inheri
 
 * :class:`Robot` — ``leg_names``, ``nominal_feet`` and ``stance(feet, mu, load, legs, **kw)``
   (``kw``: ``time=``, and for the wave ``tangential=``, passed on to
-  :class:`~forcealloc.Stance`).  Enough for crawl and trot.
+  :class:`~forcealloc.Stance`).  Enough for crawl and trot; an optional
+  ``default_load()`` (the robot's weight as a :class:`~forcealloc.Wrench`) lets those take
+  ``load=None``.
 * :class:`LegDynamicsRobot` — a Robot whose legs' dynamics load the body, for the wave gait:
   ``pitch`` (the hip spacing the stroke defaults to) and ``loads(feet, feet_v, feet_a,
   support, reaction=...)`` returning (one :class:`~forcealloc.Wrench` per sample, states).

@@ -219,6 +219,10 @@ class _UrdfLegged:
         self.nominal_feet = robot.feet_positions(q0)
         self._last = q0
 
+    def default_load(self) -> Wrench:
+        """The robot's weight, F = (0, 0, −m g) at the CoM (what ``stance`` takes for None)."""
+        return Wrench(force=(0.0, 0.0, -self.robot.mass * G))
+
     def stance(self, feet, mu, load, legs=None, **kw) -> Stance:
         q = self.robot.ik(feet, self._last)
         self._last = q
