@@ -29,11 +29,13 @@ sys.path.insert(0, str(HERE))
 
 project = "forcealloc"
 author = "the forcealloc developers"
+copyright = "2026, the forcealloc developers"
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax", "myst_nb",
               "sphinxarg.ext"]
 exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
-html_theme = "alabaster"
+html_theme = "furo"                 # wide tables and equations scroll instead of being cut off
+smartquotes = False                 # "--quick" and "quotes" stay what a user copies
 html_title = "forcealloc"
 autodoc_typehints = "none"
 autodoc_member_order = "bysource"

@@ -284,7 +284,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 _SWEEP_EXAMPLE = """Example: forcealloc sweep study.toml --out results.parquet
-with study.toml:
+with study.toml::
 
     study = "walkable_mu_crawl"
     [grid]

@@ -1,0 +1,25 @@
+"""docs/check_site.py, the built site's check in CI, finds what it is there to find."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("check_site", ROOT / "docs" / "check_site.py")
+check_site = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(check_site)
+
+
+def test_broken_links_en_dashed_options_curly_code_quotes_and_an_empty_footer(tmp_path):
+    (tmp_path / "ok.html").write_text('<p>run <code>forcealloc reproduce --quick</code></p>'
+                                      '<a href="bad.html#x">b</a><img src="fig.png">'
+                                      '<footer>© 2026, us</footer>')
+    (tmp_path / "fig.png").write_bytes(b"")
+    (tmp_path / "bad.html").write_text('<p>use –quick</p><a href="REPORT.md">r</a>'
+                                       '<pre>study = “x”</pre><footer>©. |</footer>')
+    problems = check_site.check(tmp_path)
+    assert all(p.startswith("bad.html:") for p in problems), problems
+    kinds = " ".join(problems)
+    for words in ("'REPORT.md' has no file", "en dash", "curly quote", "no copyright holder"):
+        assert words in kinds, problems
