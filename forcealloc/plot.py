@@ -3,9 +3,11 @@
 * :func:`plot_cycle` (``CycleSolution.plot()``): each leg's normal force over the cycle with
   its support phases shaded, and each leg's friction ratio against the ground's μ.
 * :func:`plot_compare` (``fa.plot.plot_compare(table)``): one small panel per metric of a
-  :func:`forcealloc.compare` table; a log axis where the values span more than two decades;
-  inf drawn as a hatched bar to the panel's edge marked "no μ works" (or "inf"), NaN marked
-  "not computed" — never a zero bar.
+  :func:`forcealloc.compare` table; a log axis where the positive values span more than one
+  decade (``LOG_DECADES``: 0.05 beside 3.67 is not a sliver), where round-off values
+  (≤ ``ROUNDOFF_RTOL`` × the largest) are written "≈ 0", not drawn as bars; times in µs or
+  ms when that small; inf drawn as a hatched bar to the panel's edge marked "no μ works" (or
+  "inf"), NaN marked "not computed" — never a zero bar.
 * :func:`plot_stance` (``Stance.plot()``): the feet, the support polygon, the CoM's
   projection (the origin) and, given forces, their arrows; top view or 3-D.
 
@@ -101,6 +103,32 @@ def plot_cycle(cs: CycleSolution, *, mu: float | None = None, axes: Any = None) 
     return fig
 
 
+#: plot_compare: a log axis where the positive values span more than this many decades
+LOG_DECADES = 1.0
+#: plot_compare: |x| ≤ this × the panel's largest |x| is round-off (drawn as "≈ 0" on a log axis)
+ROUNDOFF_RTOL = 1e-12
+
+
+def _readable_time(v: np.ndarray, metric: str, unit: str) -> tuple[np.ndarray, str]:
+    """Times in seconds shown in ms or µs when they are all that small (tick labels such as
+    0.0001 overlap and read badly)."""
+    if unit != "s" and not (not unit and metric.split("_")[0] in ("time", "wall")):
+        return v, unit
+    fin = np.isfinite(v)
+    top = np.abs(v[fin]).max() if fin.any() else 0.0
+    if 0 < top < 1e-3:
+        return v * 1e6, "µs"
+    if 0 < top < 1.0:
+        return v * 1e3, "ms"
+    return v, "s"
+
+
+def _max_ticks(n: int):
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(nbins=n, steps=[1, 2, 2.5, 5, 10])
+
+
 def _span_decades(v: np.ndarray) -> float:
     pos = v[np.isfinite(v) & (v > 0)]
     return math.log10(pos.max() / pos.min()) if pos.size > 1 else 0.0
@@ -130,13 +158,20 @@ def plot_compare(table: pd.DataFrame, metrics: Sequence[str] = ("walkable_mu", "
     y = np.arange(len(table))
     for ax, m in zip(axes, metrics):
         v = np.asarray(table[m], dtype=float)
+        unit = units.get(m, "")
+        v, unit = _readable_time(v, m, unit)
         fin = np.isfinite(v)
-        log = _span_decades(v) > 2
-        top = v[fin].max() if fin.any() else 1.0
-        lo = v[fin & (v > 0)].min() / 2 if log and (fin & (v > 0)).any() else 0.0
+        top = np.abs(v[fin]).max() if fin.any() else 1.0
+        # round-off (a residual of 1e-15 N beside 4 N): said as such, never a bar of its own
+        roundoff = fin & (v != 0) & (np.abs(v) <= ROUNDOFF_RTOL * top)
+        log = _span_decades(np.where(roundoff, np.nan, v)) > LOG_DECADES
+        shown = fin & ~(log & roundoff)
+        pos = shown & (v > 0)
+        lo = v[pos].min() / 2 if log and pos.any() else 0.0
         edge = top * (3 if log else 1.15) if top > 0 else 1.0
-        ax.barh(y[fin], v[fin] - lo, left=lo, color="C0")
-        for yi, x in zip(y, v):
+        bars = shown & ~roundoff & (v != 0) & ~(log & (v < 0))
+        ax.barh(y[bars], v[bars] - lo, left=lo, color="C0")
+        for yi, x, r in zip(y, v, roundoff):
             if x == math.inf:
                 ax.barh(yi, edge - lo, left=lo, fill=False, hatch="//", edgecolor="C3")
                 ax.text(edge, yi, " " + INF_LABEL.get(m, "inf"), va="center", fontsize=7, color="C3",
@@ -144,13 +179,16 @@ def plot_compare(table: pd.DataFrame, metrics: Sequence[str] = ("walkable_mu", "
             elif not math.isfinite(x):
                 ax.text(lo if log else 0.0, yi, " not computed", va="center", fontsize=7,
                         color="0.4")
-            elif log and x <= 0:                   # a zero has no place on a log axis: say it
-                ax.text(lo, yi, " 0", va="center", fontsize=7)
+            elif r:                                # on either axis an invisible bar: say it
+                ax.text(lo, yi, f" ≈ 0 ({x:.0e}: round-off)", va="center", fontsize=7, color="0.3")
+            elif x == 0 or (log and x < 0):        # no bar to see (or none on a log axis)
+                ax.text(lo, yi, f" {x:g}", va="center", fontsize=7)
         if log:
             ax.set_xscale("log")
             _decade_labels(ax.xaxis)
-        ax.set_xlim(lo if log else 0.0, edge)
-        unit = units.get(m, "")
+        else:
+            ax.xaxis.set_major_locator(_max_ticks(4))      # no overlapping tick labels
+        ax.set_xlim(lo if log else min(0.0, float(v[fin].min()) * 1.15 if fin.any() else 0.0), edge)
         ax.set_title(m + (f" [{unit}]" if unit and unit not in ("–", "count") else ""), fontsize=9)
         ax.grid(alpha=0.3, axis="x")
     axes[0].set_yticks(y, list(table["method"]), fontsize=8)

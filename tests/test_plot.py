@@ -85,3 +85,23 @@ def test_support_polygon_is_the_convex_hull():
     P = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]])
     H = _hull(P)
     assert len(H) == 4 and not any(np.allclose(h, [0.5, 0.5]) for h in H)
+
+
+def test_compare_panels_show_small_values_round_off_and_times_readably():
+    """0.05 beside 3.67 goes on a log axis (a linear one leaves a sliver); a 1e-14 residual
+    beside a 4 N one is written as round-off, not drawn; a zero is written, never an
+    invisible bar; times of microseconds are shown in µs."""
+    table = pd.DataFrame({"method": ["a", "b", "c"],
+                          "walkable_mu": [0.05, 3.67, 1.0],
+                          "residual_max": [4.5e-15, 4.17, 0.0],
+                          "time_median": [9e-6, 2.1e-4, 4e-5]})
+    table.attrs["units"] = {"residual_max": "N or N·m", "time_median": "s"}
+    fig = fa.plot.plot_compare(table, metrics=("walkable_mu", "residual_max", "time_median"))
+    ax_w, ax_r, ax_t = fig.axes
+    assert ax_w.get_xscale() == "log"
+    texts = [t.get_text() for t in ax_r.texts]
+    assert any("round-off" in t and "4e-15" in t for t in texts) and " 0" in texts
+    assert len(ax_r.patches) == 1                      # only the 4.17 N residual is a bar
+    assert ax_t.get_title() == "time_median [µs]"
+    widths = sorted(p.get_width() + p.get_x() for p in ax_t.patches)
+    np.testing.assert_allclose(widths, [9.0, 40.0, 210.0])
