@@ -242,10 +242,20 @@ def plot_stance(stance: Stance, forces: Any = None, *, view: str = "top", ax: An
         for i, name in enumerate(stance.names):
             ax.annotate(name, P[i, :2], textcoords="offset points", xytext=(4, 4), fontsize=7)
         ax.plot([0], [0], "+", color="k", ms=10, label="CoM (projection)")
+        pts = [P[:, :2], np.zeros((1, 2))]
         if F is not None:
-            ax.quiver(P[:, 0], P[:, 1], F[:, 0] * scale, F[:, 1] * scale, angles="xy",
-                      scale_units="xy", scale=1, color="C3", width=0.006, label="f_x, f_y")
-        ax.set_aspect("equal")
+            q = ax.quiver(P[:, 0], P[:, 1], F[:, 0] * scale, F[:, 1] * scale, angles="xy",
+                          scale_units="xy", scale=1, color="C3", width=0.006, label="f_x, f_y")
+            tips = P[:, :2] + np.nan_to_num(F[:, :2]) * scale
+            pts.append(tips)
+            ref = _round_force(0.25 * span / scale)            # a key arrow a quarter span long
+            ax.quiverkey(q, 0.80, 1.03, ref * scale, f"{ref:g} N", labelpos="E",
+                         coordinates="axes", fontproperties={"size": 7})
+        allp = np.vstack(pts)
+        pad = 0.12 * span                                    # the names and arrow heads fit
+        ax.set_xlim(allp[:, 0].min() - pad, allp[:, 0].max() + pad)
+        ax.set_ylim(allp[:, 1].min() - pad, allp[:, 1].max() + pad)
+        ax.set_aspect("equal")                               # the box adapts, not the limits
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
     else:
@@ -264,8 +274,17 @@ def plot_stance(stance: Stance, forces: Any = None, *, view: str = "top", ax: An
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2, frameon=False)
+    fig.tight_layout()
     return fig
+
+
+def _round_force(x: float) -> float:
+    """1, 2 or 5 × 10ⁿ newtons nearest below ``x`` (the arrow key's length)."""
+    if not math.isfinite(x) or x <= 0:
+        return 1.0
+    n = math.floor(math.log10(x))
+    return max(m for m in (1, 2, 5, 10) if m * 10.0 ** n <= x * 1.0000001) * 10.0 ** n
 
 
 def _hull(P: np.ndarray) -> np.ndarray:

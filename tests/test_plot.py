@@ -105,3 +105,24 @@ def test_compare_panels_show_small_values_round_off_and_times_readably():
     assert ax_t.get_title() == "time_median [µs]"
     widths = sorted(p.get_width() + p.get_x() for p in ax_t.patches)
     np.testing.assert_allclose(widths, [9.0, 40.0, 210.0])
+
+
+def test_stance_plot_keeps_arrows_and_names_inside_and_keys_the_arrow_scale():
+    feet = [(-0.2, 0.15, -0.3), (0.2, 0.15, -0.3), (-0.2, -0.15, -0.3), (0.2, -0.15, -0.3)]
+    stance = fa.Stance(contacts=[fa.Contact(p, mu=0.6, name=f"foot {i}") for i, p in enumerate(feet)],
+                       load=fa.Wrench(force=(30.0, -20.0, -150.0)))
+    sol = fa.solve(stance, "socp_cone")
+    fig = stance.plot(sol)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    P = stance.positions[:, :2]
+    q = next(c for c in ax.collections if type(c).__name__ == "Quiver")
+    tips = P + np.column_stack([q.U, q.V])
+    for x, y in np.vstack([P, tips]):
+        assert x0 < x < x1 and y0 < y < y1
+    keys = [a for a in ax.artists if type(a).__name__ == "QuiverKey"]
+    assert len(keys) == 1 and keys[0].text.get_text().endswith(" N")
+    renderer = fig.canvas.get_renderer()
+    box = ax.yaxis.label.get_window_extent(renderer)
+    assert box.x0 >= 0 and box.y0 >= 0                # the y label is not cut off
