@@ -1,7 +1,7 @@
 """Figures of cycles, comparison tables and stances (matplotlib, imported on first use).
 
-* :func:`plot_cycle` (``CycleSolution.plot()``): each leg's normal force over the cycle with
-  its support phases shaded, and each leg's friction ratio against the ground's μ.
+* :func:`plot_cycle` (``CycleSolution.plot()``): a gait diagram of the support phases, each
+  leg's normal force over the cycle, and each leg's friction ratio against the ground's μ.
 * :func:`plot_compare` (``fa.plot.plot_compare(table)``): one small panel per metric of a
   :func:`forcealloc.compare` table; a log axis where the positive values span more than one
   decade (``LOG_DECADES``: 0.05 beside 3.67 is not a sliver), where round-off values
@@ -60,45 +60,56 @@ def _plt():
 
 
 def plot_cycle(cs: CycleSolution, *, mu: float | None = None, axes: Any = None) -> Figure:
-    """Normal force per leg over the cycle (support phases shaded) and friction ratio per leg
-    (the ground's μ dashed: ``mu``, default the cycle's largest μ)."""
+    """A gait diagram (each leg's support phases as bars), the normal force per leg over the
+    cycle and the friction ratio per leg (the ground's μ dashed: ``mu``, default the cycle's
+    largest μ).  ``axes``: three axes to draw into (two: no gait diagram)."""
     if not _has(cs, CYCLE_FIELDS):
         raise ProblemError(f"plot_cycle takes a CycleSolution (from fa.solve_cycle), got "
                            f"{type(cs).__name__}")
     plt = _plt()
+    L = len(cs.legs)
     if axes is None:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(8.5, 6.2 + 0.12 * L), sharex=True,
+                                 gridspec_kw={"height_ratios": [0.35 + 0.12 * L, 3, 2]})
     else:
         fig = axes[0].figure
+    gait, force, friction = (axes if len(axes) == 3 else (None, *axes))
     t = np.asarray(cs.times, dtype=float)
     fn = cs.normal_forces
     ratio = cs.friction_ratio
     for j, leg in enumerate(cs.legs):
-        line, = axes[0].plot(t, fn[:, j], label=leg)
-        axes[1].plot(t, np.where(np.isfinite(ratio[:, j]), ratio[:, j], np.nan), color=line.get_color())
-        down = cs.support[:, j]
-        if down.any() and not down.all():
-            axes[0].fill_between(t, 0, 1, where=down, transform=axes[0].get_xaxis_transform(),
-                                 color=line.get_color(), alpha=0.06, lw=0)
+        line, = force.plot(t, fn[:, j], label=leg)
+        friction.plot(t, np.where(np.isfinite(ratio[:, j]), ratio[:, j], np.nan),
+                      color=line.get_color())
+        if gait is not None:
+            gait.fill_between(t, j - 0.38, j + 0.38, where=cs.support[:, j], step="mid",
+                              color=line.get_color(), lw=0)
+    if gait is not None:
+        gait.set_yticks(range(L), list(cs.legs), fontsize=7)
+        gait.set_ylim(L - 0.5, -0.5)
+        gait.set_title(f"{cs.method}: {len(cs)} samples — bars: the leg supports", fontsize=9)
+        gait.tick_params(axis="x", labelbottom=False)
+    else:
+        force.set_title(f"{cs.method}: {len(cs)} samples")
     if mu is None:
         try:
             mu = float(np.nanmax(cs.stance_arrays.mu))
         except (AttributeError, ValueError):  # pragma: no cover - no stance data
             mu = math.nan
     if math.isfinite(mu):
-        axes[1].axhline(mu, color="k", ls="--", lw=1, label=f"ground μ = {mu:.3g}")
+        friction.axhline(mu, color="k", ls="--", lw=1, label=f"ground μ = {mu:.3g}")
     bad = cs.status != "optimal"
     if bad.any():
-        for ax in axes:
+        for ax in (force, friction):
             ax.plot(t[bad], np.zeros(int(bad.sum())), "x", color="C3", ms=4,
-                    label="not optimal" if ax is axes[0] else None)
-    axes[0].set_ylabel("normal force f_n [N]")
-    axes[1].set_ylabel("|f_t| / f_n")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title(f"{cs.method}: {len(cs)} samples (shaded: the leg supports)")
-    for ax in axes:
+                    label="not optimal" if ax is force else None)
+    force.set_ylabel("normal force f_n [N]")
+    friction.set_ylabel("|f_t| / f_n")
+    friction.set_xlabel("t [s]")
+    for ax in (force, friction):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
     return fig
 

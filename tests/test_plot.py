@@ -63,8 +63,11 @@ def test_cycle_and_stance_plots():
     c = fa.examples.chen_crawl("II", samples=20)
     cs = fa.solve_cycle(c, "socp_cone")
     fig = cs.plot()
-    top, bottom = fig.axes
+    gait, top, bottom = fig.axes
     assert len(top.get_lines()) >= len(c.legs)
+    # the gait diagram: one row of bars per leg, its bars where (and only where) it supports
+    assert [t.get_text() for t in gait.get_yticklabels()] == list(c.legs)
+    assert len(gait.collections) == len(c.legs) and not top.collections
     mu_line = [ln for ln in bottom.get_lines() if ln.get_linestyle() == "--"]
     assert mu_line and mu_line[0].get_ydata()[0] == pytest.approx(0.05)
     s = c.stances[3]
