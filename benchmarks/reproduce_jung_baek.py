@@ -169,7 +169,7 @@ def jb_fig9_12(out, quick, files):
     pi = fa.solve_cycle(w, "pseudo_inverse")
     tv = fa.solve_cycle(w, "jung_baek_target", alpha=0.5)
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    fig, ax = plt.subplots(figsize=(6, 4.0))
     for cs, name in ((pi, "pseudo-inverse"), (tv, "target vector, α = 0.5")):
         ax.plot(w.times / w.period, np.nanmax(cs.friction_ratio, axis=1), label=name)
     ax.axhline(JB_PAPER_MU["pseudo_inverse"], color="C0", ls=":", lw=1,
@@ -179,7 +179,8 @@ def jb_fig9_12(out, quick, files):
     ax.set_xlabel("t / T")
     ax.set_ylabel("max |f_t| / f_z over the feet")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2,
+              frameon=False)                 # below the axes: inside, it hid a peak
     ax.set_title("Jung–Baek Fig. 9: v = 1.6 m/s, β = 2/3")
     _save(fig, out, "jung_baek_fig9", files)
     tab = pd.DataFrame([{"method": m, "paper_mu": JB_PAPER_MU[m], "our_walkable_mu": res[m]}
@@ -406,9 +407,14 @@ def jb_sensitivity(out, quick, files):
             if v == math.inf:                      # no μ ≤ 10 works: a hatched bar to the edge
                 axes[0].barh(yi, cap - floor, 0.27, left=floor, fill=False, hatch="//",
                              edgecolor=f"C{k}")
-                axes[0].text(cap, yi, " inf", va="center", fontsize=6)
             elif not np.isfinite(v):
                 axes[0].text(floor, yi, " n/a", va="center", fontsize=6)
+    values = df[[m for m, _ in JB_METHODS]].to_numpy(dtype=float)
+    for yi, row in zip(y, values):                 # one "inf" label per setting, not per bar
+        inf = [m for (m, _), v in zip(JB_METHODS, row) if v == math.inf]
+        if inf:
+            axes[0].text(cap, yi, " inf: " + ("all" if len(inf) == len(row) else ", ".join(inf)),
+                         va="center", fontsize=6, clip_on=False)
     for m, c in zip(JB_PAPER_MU, ("C0", "C1", "C2")):
         axes[0].axvline(JB_PAPER_MU[m], color=c, ls=":", lw=1)
     axes[0].set_yticks(y, labels, fontsize=7)
@@ -423,16 +429,17 @@ def jb_sensitivity(out, quick, files):
                                                 np.nan), "o-", label="with ε")
     top = 1.2 * max([v for v in list(sweep.walkable_mu) + [none] if np.isfinite(v)] or [1.0])
     bad = ~np.isfinite(sweep.walkable_mu)
-    if bad.any():
-        axes[1].plot(sweep.epsilon_weight[bad], np.full(int(bad.sum()), top), "x", color="C3",
-                     label="inf: every μ fails")
-    axes[1].set_ylim(0, 1.1 * top)
+    if bad.any():                                  # on the top edge, marked: not a μ value
+        axes[1].plot(sweep.epsilon_weight[bad], np.ones(int(bad.sum())), "^", color="C3",
+                     transform=axes[1].get_xaxis_transform(), clip_on=False, ms=7,
+                     label="inf: every μ ≤ 10 fails (drawn on the top edge)")
+    axes[1].set_ylim(0, top)
     if np.isfinite(none):
         axes[1].axhline(none, color="k", ls="--", lw=1, label="without ε")
     axes[1].set_xlabel("ε [fraction of the weight per sample]")
     axes[1].set_ylabel("walkable μ (jung_baek_opt)")
-    axes[1].legend(fontsize=7)
-    axes[1].set_title("ε acts as a switch")
+    axes[1].legend(fontsize=7, loc="lower left")
+    axes[1].set_title("ε acts as a switch", pad=12)
     fig.tight_layout()
     _save(fig, out, "jung_baek_sensitivity", files)
     switch = float(fin.epsilon_weight.min()) if len(fin) else math.nan
