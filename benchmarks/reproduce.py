@@ -187,8 +187,9 @@ def _cold_start(bar: Progress) -> dict:
     cold = bool(missing and missing[0])
     if cold:
         where = ", ".join(_coldstart.cache_folders()[:1]) or "numba's cache"
-        bar.say(f"compiling fast-path kernels: {missing[0]} of {missing[1]} are not in numba's "
-                f"cache yet (first run only, about 1–2 min on 2 cores; cached in {where})")
+        bar.say(f"first run: compiling {missing[0]} of {missing[1]} fast-path kernels "
+                f"(about 1–2 min on 2 cores, once)")
+        bar.say(f"  numba caches them in {where}")
     return {"cold": cold, "phase": "", "running": []}
 
 

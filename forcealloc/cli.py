@@ -142,22 +142,34 @@ def _usable_cores() -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    import pandas as pd
-
     from forcealloc.benchmarks.reproduce import reproduce
 
     _writable_folder(args.out)
     _freeze_imports()
     df, files = reproduce(args.out, quick=args.quick, progress=not args.no_progress, only=args.only,
                           jobs=args.jobs or _usable_cores())
-    with pd.option_context("display.max_colwidth", 60, "display.width", 220):
-        print(df[["figure", "quantity", "paper", "ours", "verdict"]].to_string(index=False))
+    for line in _summary(df):
+        print(line)
     from pathlib import Path
 
     n_png = len(list(Path(args.out).glob("*.png")))
     n_tab = len(list(Path(args.out).glob("*.csv")))
     print(f"\nwrote {n_png} figures and {n_tab} tables to {args.out}/ (REPORT.md has the reasons)")
     return 0
+
+
+def _summary(df, width: int = 100) -> list[str]:
+    """The verdicts as lines of at most ``width`` characters: per row its figure, verdict and
+    quantity, then paper and ours, wrapped (REPORT.md has the table and the reasons)."""
+    import textwrap
+
+    out: list[str] = []
+    for r in df.itertuples(index=False):
+        head = f"{r.figure} — {r.verdict}: {r.quantity}"
+        out += textwrap.wrap(head, width, subsequent_indent="    ")
+        out += textwrap.wrap(f"paper {r.paper}  |  ours {r.ours}", width, initial_indent="    ",
+                             subsequent_indent="    ")
+    return out
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -322,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="regenerate the papers' figures and tables (the main job)", description="Regenerate Chen et al.'s and Jung & Baek's figures and tables with ours beside theirs, and REPORT.md with a verdict and its reason for each.",
                        epilog='Example: forcealloc reproduce --quick --out reproduce-out')
     p.add_argument("--out", default="reproduce-out", help="output folder (default reproduce-out)")
-    p.add_argument("--quick", action="store_true", help="coarse samples and sweeps (about a minute)")
+    p.add_argument("--quick", action="store_true", help="coarse samples and sweeps (about a third of the full run's time)")
     p.add_argument("--only", nargs="*", help="run only reproductions whose name contains these")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--jobs", type=_number(1, integer=True), default=None,

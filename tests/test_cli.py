@@ -203,3 +203,20 @@ def test_compare_on_a_real_robot_takes_only_its_gaits():
                            "--gait", "wave", "--samples", "4"], capture_output=True, text=True)
     assert proc.returncode == 2 and "crawl or trot" in proc.stderr
     assert proc.stderr.startswith("forcealloc: error: ")
+
+
+def test_the_reproduce_summary_fits_a_terminal():
+    """Every verdict of the committed run as lines of at most 100 characters (they reached 302),
+    with the paper's value and ours for each row."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from forcealloc.cli import _summary
+
+    df = pd.read_csv(Path(__file__).parents[1] / "benchmarks/results/reproduce/verdicts.csv")
+    lines = _summary(df)
+    assert max(map(len, lines)) <= 100
+    text = "\n".join(lines)
+    for r in df.itertuples():
+        assert r.figure in text and str(r.verdict) in text
