@@ -36,6 +36,8 @@ exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
 html_theme = "furo"                 # wide tables and equations scroll instead of being cut off
 smartquotes = False                 # "--quick" and "quotes" stay what a user copies
+html_static_path = ["_static"]
+html_css_files = ["forcealloc.css"]     # wide notebook tables and equations scroll
 html_title = "forcealloc"
 autodoc_typehints = "none"
 autodoc_member_order = "bysource"
@@ -144,8 +146,16 @@ def _generate() -> None:
         shutil.copy(f, nb / f.name)
     rep = ROOT / "benchmarks" / "results" / "reproduce"
     (gen / "reproduce").mkdir()
-    for f in [rep / "REPORT.md", *sorted(rep.glob("*.png"))]:
+    for f in sorted(rep.glob("*.png")):
         shutil.copy(f, gen / "reproduce" / f.name)
+    # the tables REPORT.md's reasons name ("jung_baek_sensitivity.md: ..."): on the site as
+    # pages of their own (orphans: reached from the report), the names as links to them
+    report = (rep / "REPORT.md").read_text()
+    for table in sorted({m for m in re.findall(r"\b([\w-]+\.md)\b", report) if (rep / m).exists()}):
+        (gen / "reproduce" / table).write_text("---\norphan: true\n---\n\n# " + table[:-3] + "\n\n"
+                                               + (rep / table).read_text())
+        report = re.sub(rf"(?<![\[(/])\b{re.escape(table)}\b", f"[{table}]({table})", report)
+    (gen / "reproduce" / "REPORT.md").write_text(report)
     for f in ("SOLVE_TIME.md", "PEERS.md", "CASADI.md", "GRADIENTS.md"):
         shutil.copy(ROOT / "benchmarks" / "results" / f, gen / f)
     shutil.copy(ROOT / "CHANGELOG.md", gen / "CHANGELOG.md")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -91,25 +91,33 @@ def solver_options(value: Any, where: str = "") -> dict[str, Any]:
     return dict(value)
 
 
-def _not_an_argument(spec, options: Mapping[str, Any], where: str) -> None:
-    """A keyword that is neither the method's option nor an argument of ``where`` but an
-    argument of the other entry point (``strict`` given to ``solve_cycle``): say so, instead
-    of blaming the method for not having it."""
+#: The keyword arguments of the entry points that run a method ({"solve": {...}, ...}),
+#: registered by their modules (:func:`entry_point`): a keyword one of them takes and another
+#: is given is named as such instead of as a missing method option.
+ENTRY_ARGUMENTS: dict[str, frozenset[str]] = {}
+
+
+def entry_point(fn: Callable) -> Callable:
+    """Register ``fn``'s keyword arguments in :data:`ENTRY_ARGUMENTS` (a decorator)."""
     import inspect
 
-    import forcealloc as fa
+    ENTRY_ARGUMENTS[fn.__name__] = frozenset(
+        name for name, p in inspect.signature(fn).parameters.items()
+        if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL))
+    return fn
 
-    entry = {"solve": fa.solve, "solve_cycle": fa.solve_cycle}
-    if where not in entry:
+
+def _not_an_argument(spec, options: Mapping[str, Any], where: str) -> None:
+    """A keyword that is neither the method's option nor an argument of ``where`` but an
+    argument of another entry point (``strict`` given to ``solve_cycle``): say so, instead
+    of blaming the method for not having it."""
+    own = ENTRY_ARGUMENTS.get(where)
+    if own is None:
         return
-    own = set(inspect.signature(entry[where]).parameters)
-    for other, fn in entry.items():
-        if other == where:
-            continue
-        theirs = set(inspect.signature(fn).parameters) - own - set(spec.options)
-        stray = sorted(k for k in options if k in theirs)
-        if stray:
-            args = ", ".join(sorted(k for k in own if k not in ("stance", "cycle", "options")))
+    for other, theirs in ENTRY_ARGUMENTS.items():
+        stray = sorted(k for k in options if k in theirs and k not in own and k not in spec.options)
+        if other != where and stray:
+            args = ", ".join(sorted(k for k in own if k not in ("stance", "cycle")))
             raise ProblemError(
                 f"{where}() has no argument {', '.join(map(repr, stray))} (that is an argument "
                 f"of forcealloc.{other}(), and not an option of method {spec.name!r}); "

@@ -47,6 +47,7 @@ def _check_stance(stance: Any) -> Stance:
     return stance
 
 
+@_args.entry_point
 def solve(stance: Stance, method: str = "socp_cone", solver: str | None = None,
           strict: bool = False, diagnose: bool = True, **options: Any) -> Solution:
     """Distribute the stance's load over its contacts with one registered method.
