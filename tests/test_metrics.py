@@ -237,3 +237,23 @@ def test_compare_says_why_a_walkable_mu_moves_with_the_sampling():
                      repeats=1, rtol=1e-2, convergence=True)
     assert not tab.converged[0]
     assert "moves with the sampling" in tab.notes[0] and "δ blend" in tab.notes[0]
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e4])          # a threshold in newtons would show
+def test_an_unloaded_foot_has_friction_ratio_zero_and_a_loaded_one_its_ratio(scale):
+    """By hand: feet 1–3 at ratios 0.1, 0.3, 0.2; foot 0 carries nothing, or a tangential
+    force of 1e-9 of the force scale with no normal force (numerically nothing: ratio 0, the
+    documented rule, not 0/0 or inf); a foot loaded tangentially with f_n ≤ 0 needs inf."""
+    s = fa.Stance(contacts=four_feet(mu=0.9),
+                  load=fa.Wrench(force=(0.0, 0.0, -200.0 * scale)))
+    G = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 50.0], [0.0, 21.0, 70.0], [12.0, 0.0, 60.0]]) * scale
+    np.testing.assert_allclose(fa.solution.friction_ratio(s, G), [0.0, 0.1, 0.3, 0.2], rtol=1e-12)
+    G[0] = (1e-9 * s.scale(), 0.0, 0.0)
+    assert fa.solution.friction_ratio(s, G)[0] == 0.0
+    G[0] = (1e-3 * s.scale(), 0.0, 0.0)                # a real tangential load, no normal force
+    assert fa.solution.friction_ratio(s, G)[0] == math.inf
+    G[0] = (0.0, 0.0, 0.0)
+    sol = fa.Solution(forces=G, status="optimal", objective=0.0, method="m", solver="s",
+                      solve_time=0.0, wall_time=0.0, residual=0.0,
+                      friction_ratio=fa.solution.friction_ratio(s, G), stance=s)
+    assert sol.required_mu == pytest.approx(0.3)

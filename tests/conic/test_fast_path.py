@@ -679,3 +679,21 @@ def test_lps_of_many_feet_need_no_dense_path():
         ref = fa.solve(batch.take([k]).stances[0], "lp_pyramid")
         assert ref.status == "optimal"
         assert abs(out.objective[k] - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))
+
+
+@pytest.mark.parametrize("feet", [4, 6])
+def test_the_dense_margin_lp_gives_the_margin_the_reference_lp_gives(feet):
+    """The dense IPM path of the margin LP (the fallback of the contact IPM, and the path of a
+    coupled Q) against the CVXPY statement: the friction margin s itself, not only the forces
+    (a margin entering the rows at another weight leaves the optimal vertex where it is)."""
+    from forcealloc.conic import dispatch
+
+    stances = fa.examples.random_sequence(12, feet=feet, seed=23)
+    batch = B.group(stances)[0]
+    assert batch.B == len(stances)                       # one structure: rows are the stances
+    res = dispatch._solve_reduced(batch, "pyramid", "margin", {})
+    ref = [fa.solve(s, "lp_pyramid") for s in stances]
+    ok = [k for k, r in enumerate(ref) if r.ok and res.status[k] == "optimal"]
+    assert len(ok) >= 8
+    for k in ok:
+        assert res.objective[k] == pytest.approx(ref[k].objective, rel=1e-6, abs=1e-9 * stances[k].scale())
