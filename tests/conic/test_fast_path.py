@@ -697,3 +697,12 @@ def test_the_dense_margin_lp_gives_the_margin_the_reference_lp_gives(feet):
     assert len(ok) >= 8
     for k in ok:
         assert res.objective[k] == pytest.approx(ref[k].objective, rel=1e-6, abs=1e-9 * stances[k].scale())
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.2, 0.9])
+def test_the_target_vector_fast_path_agrees_at_every_alpha(alpha):
+    """Eq. (6)'s mix p = α F_act + (1 − α) A⁺w on the batch path against the per-stance one,
+    away from α = 1/2 (where swapping the two terms changes nothing)."""
+    c = fa.examples.jung_baek_wave(samples=24)
+    _agree(_reference(c, "jung_baek_target", alpha=alpha),
+           fa.solve_cycle(c, "jung_baek_target", alpha=alpha), "jung_baek_target")
