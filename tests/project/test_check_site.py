@@ -23,3 +23,23 @@ def test_broken_links_en_dashed_options_curly_code_quotes_and_an_empty_footer(tm
     kinds = " ".join(problems)
     for words in ("'REPORT.md' has no file", "en dash", "curly quote", "no copyright holder"):
         assert words in kinds, problems
+
+
+def test_the_browser_check_sees_what_overflows_is_cut_off_or_does_not_load(tmp_path):
+    """Rendered in headless Chromium: a table wider than the page and not in a scrolling box,
+    code cut off by a box that hides overflow and a missing image are reported; a wide table
+    in a scrolling box is not."""
+    import pytest
+
+    chrome = check_site.browser()
+    if chrome is None:
+        pytest.skip("no chromium here (Debian: apt-get install chromium); .ci/run installs it")
+    (tmp_path / "p.html").write_text(
+        '<html><body><article style="width:600px"><table style="width:3000px"><tr><td>wide'
+        '</td></tr></table><div style="overflow:hidden;width:500px"><pre style="width:2000px">'
+        'cut</pre></div><div style="overflow-x:auto;width:500px"><table style="width:2000px">'
+        '<tr><td>scrolls</td></tr></table></div><img src="missing.png"></article></body></html>')
+    found = check_site.check_in_browser(tmp_path, chrome)
+    assert sorted(found) == sorted(['p.html: runs past the page: table "wide"',
+                                    'p.html: cut off: pre "cut"',
+                                    "p.html: image not loaded: missing.png"]), found
