@@ -10,6 +10,11 @@
     "F_z = 200 N, F_y = 20 N"; F_z is the weight's magnitude (the cases print −250 for the
     same quantity), so the load is F = (0, 20, −200) N.  Fig. 5 gives no μ: 0.2 is used, above
     the 0.1 global ratio, so that friction-respecting methods have a solution to compare with.
+    Every case, ``fig5`` included, lands on §4's uneven next-foothold heights above, although
+    the paper's Fig. 5 is on plain ground: on level footholds (``fa.gaits.crawl`` with
+    ``landing_heights=None``) the analytical method's minimum f_z of legs 3 and 4 is
+    −7.15 / −7.15 N instead of −7.275 / −7.15 N — both negative, the figure's point either
+    way.
 ``jung_baek_wave(speed, duty_factor, stroke)``
     Jung & Baek's hexapod in a wave gait at constant speed (loads from the pantograph
     legs' dynamics, see :mod:`forcealloc.robots.jung_baek`).

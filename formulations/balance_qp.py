@@ -10,16 +10,25 @@ Mathematics
 -----------
 Over G = [f_1; …; f_m] (the free contacts; fixed ones moved into the load, Chen eq. 14):
 
-    minimise    (A G + W̃)ᵀ S (A G + W̃) + α ‖G − G_prev‖² + ε ‖G‖²         (Focchi eq. 5)
+    minimise    (A G + W̃)ᵀ S (A G + W̃) + ε ‖G‖²  +  α ‖G − G_prev‖²
+                └──── Focchi eq. 5 (ε: its force regulariser) ────┘  └ Cheetah-Software ┘
     subject to  |t_kᵢ·fᵢ| ≤ μᵢ nᵢ·fᵢ,  k = 1, 2                          (Focchi eq. 6)
                 fz_minᵢ ≤ nᵢ·fᵢ ≤ fz_maxᵢ
+
+The wrench-tracking and regularisation terms are Focchi et al.'s eq. (5); the continuity term
+α‖G − G_prev‖² is not in the paper — it is the ``BalanceController``'s (Cheetah-Software),
+which keeps the last solution's forces as ``x_prev``.
 
 A is Chen's grasp matrix (eq. 1, the same A as every method here), W̃ the reduced load,
 S = diag(S) the six wrench weights.  Equilibrium is *soft*: a wrench that cannot be balanced
 inside the friction pyramid is tracked as well as possible; the status stays ``optimal`` and
 the wrench residual ‖A G + W‖∞ is reported (``Solution.residual``, the message, ``compare``'s
-``residual_max``).  Even a balanceable load is matched only up to the ε and α trade-off (with
-S = 1, ε = 10⁻³: a residual of about ε‖G‖/λ(AAᵀ), millinewtons on a 250 N load).
+``residual_max``).  Even a balanceable load is matched only up to the ε and α trade-off, of
+order (ε‖G‖ + α‖G − G_prev‖)/λ_min(AAᵀ).  Measured with the defaults (S = 1, ε = 10⁻³,
+α = 0.1): 0.04–0.11 N on single random level stances of 150–300 N, up to 0.30 N over Chen's
+crawl (250 N) solved sample by sample, and up to 4.2 N on that crawl and 21 N on Jung–Baek's
+wave (674 N) when the samples are chained (``solve_cycle``'s default: the α term pulls each
+sample towards the previous one's forces).
 
 Deviations and choices, stated:
 

@@ -25,7 +25,12 @@ its Farkas certificates; the tests hold the two to each other and to CVXPY.  The
 divided by their largest norm over the stance (the same minimiser, O(1) numbers), and the
 problem is solved in σ-scaled forces.  ``Solution.objective`` is Σ τᵢᵀ qᵢ τᵢ in (N·m)².
 
-Deviations: where a leg's Tᵢ is singular (a leg at a kinematic singularity) the objective
+Deviations: Chen's eq. (16) is f(G) = pᵀG + ½ GᵀQG with pᵀ = [τ̂₁ᵀJ₁ᵀ … τ̂ₙᵀJₙᵀ], τ̂ᵢ the
+joint torques due to leg i's own weight and inertia; the torque maps here carry no leg
+dynamics (a stance's load is the body's), so τ̂ᵢ = 0 and the linear term is dropped — with
+leg masses it would shift each leg's optimum towards cancelling its own gravity torque, and
+``qp_pyramid``/``socp_cone``'s ``p`` option states such a term.  The ½ is dropped too (the
+same minimiser; ``Solution.objective`` is Σ τᵢᵀ qᵢ τᵢ).  Where a leg's Tᵢ is singular (a leg at a kinematic singularity) the objective
 does not fix that leg's force along the null direction and the minimiser need not be
 unique; a stance with a free contact without a torque map raises NotApplicable.
 

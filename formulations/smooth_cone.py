@@ -29,7 +29,10 @@ objective instead of the constraint,
 (options ``barrier_mu`` μ_b, default 0.1, and ``barrier_delta`` δ [N], default 5, OCS2's
 values): C², defined for every h, so a stance whose cone cannot hold still gets forces; the
 cone is then *not* enforced (the truthfulness check skips friction, the physical notes and
-``violations`` report any slip).  Equilibrium stays exact either way.
+``violations`` report any slip).  Only the cone moves into the objective: equilibrium stays
+exact, and the normal-force bounds and torque limits stay hard constraints, as in the hard
+variant (OCS2's MPC has no such rows in this problem; keeping them makes the two variants
+differ in the friction model alone).
 
 Deviations: OCS2 adds a gripper force (0 there, 0 here) and writes the cone in the contact
 frame of its terrain model; here each contact's frame R = [t1 t2 n] (docs/conventions.md).

@@ -78,3 +78,4 @@ def test_gaits_take_the_robots_own_weight_when_load_is_left_out():
             np.testing.assert_allclose(sa.load.vector, sb.load.vector, atol=1e-9)
     with pytest.raises(fa.ProblemError, match="give load="):
         fa.gaits.crawl(fa.robots.chen_quadruped(), mu=0.6, samples=8)
+

@@ -55,11 +55,13 @@ guides' constraint forces and the supporting legs' inertia are neglected.
 slider A, at hip height, no vertical part, every leg's weight at its hip).  Both are kept to
 show how much the reading matters, not as the physics.
 
-Under the literal actuator reading the net x-load of the two swinging legs at 1.6 m/s,
-β = 2/3 reaches 0.62–0.65 of the weight at the peak samples: the supporting feet must then
-carry a tangential force of that fraction of the normal load they share, so no method can be
-walkable below μ ≈ 0.62 (Σ|f_t| ≥ |F_x| and Σ f_n = W give max |f_t|/f_n ≥ |F_x|/W) — the
-paper's 0.537 / 0.561 cannot hold under it; its transfer force must have been smaller.
+Under the literal actuator readings the net x-load of the two swinging legs at 1.6 m/s,
+β = 2/3 reaches 0.87 of the weight (``reaction="actuator"``) and 0.62 (``"actuator_hip"``)
+at the peak samples (the reproduction report's walkable-μ floor row): the supporting feet
+must then carry a tangential force of that fraction of the normal load they share, so no
+method can be walkable below μ ≈ 0.62–0.87 (Σ|f_t| ≥ |F_x| and Σ f_n = W give
+max |f_t|/f_n ≥ |F_x|/W) — the paper's 0.537 / 0.561 cannot hold under either; its transfer
+force must have been smaller.
 """
 
 from __future__ import annotations
