@@ -256,8 +256,14 @@ def reproduce(out: str | Path = "reproduce-out", *, quick: bool = False, progres
     files += write_table(df, out, "verdicts")
     env = environment()
     shown, reasons = _reasons_once(df)
+    shown = shown.assign(criterion=[c or ("no claim of the paper to test" if v in ("table", "study")
+                                          else "") for c, v in zip(shown.criterion, shown.verdict)])
+    shown = shown[["figure", "quantity", "paper", "ours", "verdict", "criterion", "reason"]]
     report = ["# forcealloc reproduction report", "",
-              "Paper values beside ours, with a one-line verdict each.  " +
+              "Paper values beside ours, with a one-line verdict each, decided by the criterion "
+              "beside it (fixed in the code before the number is computed): a tolerance no wider "
+              "than the paper's own reading precision — \"matches\" within it, \"close\" within "
+              "twice it, \"deviates\" beyond — or the test of a qualitative claim.  " +
               (QUICK_NOTE if quick else "Full run."), "",
               markdown(shown), ""]
     if reasons:

@@ -34,7 +34,28 @@ def chen_fig5(out, quick, files):
                     "matches" if mins[2] < 0 and mins[3] < 0 and mins[0] >= -1e-9 and mins[1] >= -1e-9 else "deviates",
                     "at those samples no method has f_z >= 0 either: the 0.1 ratio at 0.243 m height moves "
                     "the centre of pressure 24 mm, past the 20 mm stability margin of the triangle"
-                    if both_infeasible else "")]
+                    if both_infeasible else "",
+                    "legs 3 and 4 reach f_z < 0, legs 1 and 2 do not (on §4's footholds: the "
+                    "examples docstring gives level ground's values)")]
+
+
+def _touchdown_ramps(cs):
+    """Over every δ-blend window of ``cs`` (consecutive samples blending one leg): the largest
+    normal force at a window's first sample, whether the normal force never falls inside a
+    window, and the number of windows."""
+    keys = sorted(cs.blend)
+    windows, start, monotone = [], 0.0, True
+    for k in keys:
+        leg, f = cs.blend[k]
+        if windows and windows[-1][0] == leg and windows[-1][1][-1][0] == k - 1:
+            windows[-1][1].append((k, f[2]))
+        else:
+            windows.append((leg, [(k, f[2])]))
+    for _, w in windows:
+        fz = np.array([v for _, v in w])
+        start = max(start, abs(float(fz[0])))
+        monotone &= bool(np.all(np.diff(fz) >= -1e-9))
+    return start, monotone, len(windows)
 
 
 def _chen_torques(c, cs, leg=1):
@@ -80,19 +101,31 @@ def chen_cases(out, quick, files):
             rows.append(Verdict("Chen Fig. 6", "tangential/normal ratio, case I", "0 at every foot and sample",
                                 f"{_fmt(lo)}–{_fmt(hi)} (max |f_t| {ft:.2g} N)",
                                 "matches" if hi <= 1e-9 else "deviates",
-                                "" if hi <= 1e-9 else
+                                ("" if hi <= 1e-9 else
                                 "zero until legs 4 and 2 land 5 mm lower/higher; then the min-norm QP uses an "
                                 "internal f_x (sum 0, < 0.5 N) to balance pitch between feet at different heights, "
-                                "reaching the band on a nearly unloaded foot; 0 everywhere on level footholds"))
+                                "reaching the band on a nearly unloaded foot; 0 everywhere on level footholds"),
+                                "the largest ratio over loaded feet and samples ≤ 1e-9"))
+            start, monotone, windows = _touchdown_ramps(cs)
+            ramp_ok = windows > 0 and start <= 1e-9 * 250.0 and monotone
             rows.append(Verdict("Chen Fig. 6", "touch-down force", "rises smoothly from 0",
-                                "0 at touch-down, linear δ ramp", "matches"))
+                                f"{windows} touch-downs: {start:.1e} N at touch-down, "
+                                + ("then never falls (δ ramp)" if monotone else "then falls"),
+                                "matches" if ramp_ok else "deviates", "",
+                                "each blended leg's normal force is ≤ 1e-9 of the load at its "
+                                "touch-down sample and does not decrease until its blend ends"))
             rows.append(Verdict("Chen Fig. 7", "leg-2 torques, case I", "within ±40 N·m",
-                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates"))
+                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates",
+                                "", "max |τ| ≤ 40 N·m over the cycle (the figure's axis limits)"))
         else:
             rows.append(Verdict("Chen Fig. 8", "tangential/normal ratio, case II", "0.0427–0.05",
                                 f"{lo:.4f}–{hi:.4f}",
-                                "matches" if abs(lo - 0.0427) < 2e-3 and hi <= 0.05 + 1e-9 else "deviates",
-                                "loaded feet; a foot at δ = 0 carries no force"))
+                                "matches" if abs(lo - 0.0427) <= 1e-3 and abs(hi - 0.05) <= 1e-3
+                                else "deviates",
+                                "loaded feet; a foot at δ = 0 carries no force",
+                                "both ends of the band within 0.001 of the paper's (its axis read "
+                                "to about ±0.001)"))
             rows.append(Verdict("Chen Fig. 9", "leg-2 torques, case II", "within ±40 N·m",
-                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates"))
+                                f"max |τ| = {tmax:.3g} N·m", "matches" if tmax <= 40 else "deviates",
+                                "", "max |τ| ≤ 40 N·m over the cycle (the figure's axis limits)"))
     return rows

@@ -12,7 +12,7 @@ import numpy as np
 import forcealloc as fa
 
 from .harness import write_table
-from .reproduce_common import Verdict, _fmt, _plt, _save
+from .reproduce_common import Verdict, judged, _fmt, _plt, _save
 
 __all__ = ["jb_fig6", "jb_fig7_8", "jb_fig9_12", "jb_bound", "jb_sensitivity",
            "jb_gradient_study", "jb_fig10_11", "JB_EPSILON_WEIGHT"]
@@ -45,9 +45,44 @@ def jb_fig6(out, quick, files):
 
     write_table(pd.DataFrame({"t": w.times, "Qx_leg2": Q[:, leg], "support": w.support[:, leg]}), out,
                 "jung_baek_fig6_actuator")
-    return [Verdict("Jung–Baek Fig. 6", "peak transfer x-actuator force at 2.0 m/s", "≈ 500 N",
-                    f"{peak:.0f} N", "matches" if 350 <= peak <= 650 else "deviates",
-                    "β = 1/2, stroke 0.82 × pitch, Table-1 rods, no slider masses (not given)")]
+    return [judged("Jung–Baek Fig. 6", "peak transfer x-actuator force at 2.0 m/s", "≈ 500 N",
+                   f"{peak:.0f} N", peak, 500.0, 0.05,
+                   "the paper's \"comes up to 500 N\", read to about ±25 N",
+                   "β = 1/2 at the paper's stroke 0.82 × pitch (0.77 m; this model's own optimum "
+                   "is shorter, Fig. 7's row), Table-1 rods, no slider masses (the paper gives "
+                   "none)")]
+
+
+def _optimal_stroke(g) -> float:
+    """The stroke of least μ on one speed's sweep: the vertex of the parabola through the
+    grid's minimum and its two neighbours (the grid's point at an end of the sweep)."""
+    g = g[np.isfinite(g.mu)].sort_values("stroke")
+    if len(g) < 3:
+        return math.nan
+    k = int(np.argmin(g.mu.values))
+    if k in (0, len(g) - 1):
+        return float(g.stroke.values[k])
+    x, y = g.stroke.values[k - 1:k + 2], g.mu.values[k - 1:k + 2]
+    a, b, _ = np.polyfit(x, y, 2)
+    return float(-b / (2 * a)) if a > 0 else float(x[1])
+
+
+def _stroke_trend(half, pitch) -> Verdict:
+    """Fig. 7's second claim: "as the body speed increases, the optimal stroke approaches a
+    certain value, 0.77 m" — tested as: the optimum at the highest speed is nearer 0.77 m than
+    at the lowest (criterion fixed before the sweep is read)."""
+    speeds = sorted(half.speed.unique())
+    best = {v: _optimal_stroke(half[half.speed == v]) for v in speeds}
+    lo, hi = best[speeds[0]], best[speeds[-1]]
+    ok = bool(np.isfinite(lo) and np.isfinite(hi) and abs(hi - 0.77) < abs(lo - 0.77))
+    return Verdict("Jung–Baek Fig. 7", "optimal stroke as the speed rises (β = 1/2)",
+                   "approaches 0.77 m", ", ".join(f"{b:.2f} m at {v:g} m/s" for v, b in best.items()),
+                   "matches" if ok else "deviates",
+                   "" if ok else "in this model the optimum shortens as the speed rises, away "
+                   "from 0.77 m; where it lies depends on the body height and hip layout the "
+                   "paper does not give (the sensitivity table's stroke and geometry rows)",
+                   "the optimum (the parabola through the sweep's three lowest points) at the "
+                   "highest speed is nearer 0.77 m than at the lowest")
 
 
 def jb_fig7_8(out, quick, files):
@@ -100,15 +135,20 @@ def jb_fig7_8(out, quick, files):
         best = finite.loc[finite.mu.idxmin()]
         ratio = best.stroke / 0.94
         interior = finite.mu.idxmin() not in (finite.index[0], finite.index[-1])
-        ok = interior and abs(ratio - 0.82) < 0.15
-        verdicts.append(Verdict("Jung–Baek Fig. 7", f"optimal stroke / pitch at v = {max(speeds)} m/s, β = 1/2",
-                                "≈ 0.82 (0.77 m), convex curve", f"{ratio:.2f} ({best.stroke:.2f} m)",
-                                "matches" if ok else "deviates",
-                                "" if ok else
-                                (f"convex, with its optimum at stroke/pitch {ratio:.2f}: where it lies "
-                                 "depends on the body height and hip layout the paper does not give "
-                                 "(the sensitivity table's stroke and geometry rows)" if interior
-                                 else "no interior minimum on the stroke grid")))
+        quantity = f"optimal stroke / pitch at v = {max(speeds)} m/s, β = 1/2"
+        if interior:
+            verdicts.append(judged(
+                "Jung–Baek Fig. 7", quantity, "≈ 0.82 (0.77 m), convex curve",
+                f"{ratio:.2f} ({best.stroke:.2f} m), convex", ratio, 0.82, 0.05,
+                "the paper's 0.77 m / 0.94 m; the sweep's grid is 0.1 m",
+                f"convex, with its optimum at stroke/pitch {ratio:.2f}: where it lies depends on "
+                "the body height and hip layout the paper does not give (the sensitivity "
+                "table's stroke and geometry rows)"))
+        else:
+            verdicts.append(Verdict("Jung–Baek Fig. 7", quantity, "≈ 0.82 (0.77 m), convex curve",
+                                    f"{ratio:.2f} ({best.stroke:.2f} m), at the sweep's end",
+                                    "deviates", "no interior minimum on the stroke grid",
+                                    "an interior minimum of μ over the strokes (convex)"))
     else:
         slow = half[half.speed == min(speeds)]
         fin = slow[np.isfinite(slow.mu)]
@@ -121,12 +161,26 @@ def jb_fig7_8(out, quick, files):
                                 "to pull (f_z < 0) at these speeds; " + where))
     at1 = df[df.speed == 1.0].groupby("beta").mu.apply(lambda s: float(np.nanmin(s.replace(np.inf, np.nan))))
     order = list(at1.sort_index().values)
+    verdicts.append(_stroke_trend(half, pitch))
+    grows = bool(all(np.diff(order) > 0))
+    falls = {}
+    for b, g in df[(df.speed == 1.0) & (df.beta > 0.5)].groupby("beta"):
+        mu = g.sort_values("stroke").mu.replace(np.inf, np.nan).values
+        falls[b] = bool(np.all(np.isfinite(mu)) and np.all(np.diff(mu) <= 1e-9))
+    both = grows and all(falls.values())
     verdicts.append(Verdict("Jung–Baek Fig. 8", "min μ over strokes for β = 1/2, 2/3, 3/4 (v = 1.0)",
                             "grows with β; decreases with stroke for β > 1/2",
-                            ", ".join(_fmt(x, 3) for x in order),
-                            "matches" if all(np.diff(order) > 0) else "deviates",
-                            "more legs on the ground share the load: the normal force per foot falls "
-                            "faster than the tangential demand" if not all(np.diff(order) > 0) else ""))
+                            ", ".join(_fmt(x, 3) for x in order) + "; falls with stroke for β = "
+                            + (", ".join(f"{b:.3g}: {'yes' if f else 'no'}" for b, f in falls.items())),
+                            "matches" if both else "partial match" if grows or any(falls.values())
+                            else "deviates",
+                            "" if both else
+                            ("more legs on the ground share the load: the normal force per foot "
+                             "falls faster than the tangential demand" if not grows else
+                             "for β > 1/2 the required μ does not fall at every step of the stroke "
+                             "sweep"),
+                            "the least μ over strokes grows with β, and for β = 2/3 and 3/4 μ "
+                            "does not rise at any step of the stroke sweep"))
     return verdicts
 
 
@@ -164,6 +218,10 @@ def jb_fig9_12(out, quick, files):
     rtol = 1e-3 if not quick else 1e-2
     w = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n)
     res = {m: fa.walkable_mu(w, m, rtol=rtol, **opts) for m, opts in JB_METHODS}
+    # the other reading of the tangential forces the paper leaves open (eq. 10's |f_x| could
+    # be the whole tangential force, or its driving part with a lateral rest): min-norm lateral
+    w_lat = fa.examples.jung_baek_wave(1.6, 2 / 3, samples=n, tangential="min-norm")
+    res_lat = {m: fa.walkable_mu(w_lat, m, rtol=rtol, **opts) for m, opts in JB_METHODS}
     extra = {"jung_baek_opt, no ε": fa.walkable_mu(w, "jung_baek_opt", rtol=rtol, alpha=0.5),
              "socp_cone": fa.walkable_mu(w, "socp_cone", rtol=rtol)}
     pi = fa.solve_cycle(w, "pseudo_inverse")
@@ -198,8 +256,6 @@ def jb_fig9_12(out, quick, files):
     ax.legend(fontsize=8)
     ax.set_title("Jung–Baek Fig. 12: v = 1.6 m/s, β = 2/3, α = 0.5")
     _save(fig, out, "jung_baek_fig12", files)
-    close = {m: np.isfinite(res[m]) and abs(res[m] - JB_PAPER_MU[m]) <= 0.1 * JB_PAPER_MU[m]
-             for m in JB_PAPER_MU}
     reason = ("tangential forces along the pantographs' driving direction (eq. 10's |f_x|): M_z "
               "is balanced by f_x alone, which raises every method's need; the sensitivity table "
               "gives the min-norm lateral split (closer to the paper) and the other open "
@@ -211,9 +267,27 @@ def jb_fig9_12(out, quick, files):
     fig9 = Verdict("Jung–Baek Fig. 9", "peak friction need over the cycle: target vs pseudo-inverse",
                    "the target vector lowers it", f"{_fmt(peak_tv, 3)} vs {_fmt(peak_pi, 3)}",
                    "matches" if lower else "deviates",
-                   "" if lower else "the worst sample is one the target vector cannot relieve")
-    v = [fig9] + [Verdict("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),
-                 "matches" if close[m] else "deviates", "" if close[m] else reason) for m in JB_PAPER_MU]
+                   "" if lower else "the worst sample is one the target vector cannot relieve",
+                   "the target vector's peak ratio below the pseudo-inverse's by more than 0.1 %")
+    err = {name: float(np.mean([abs(r[m] - JB_PAPER_MU[m]) / JB_PAPER_MU[m] for m in JB_PAPER_MU]))
+           for name, r in (("driving", res), ("min-norm lateral", res_lat))}
+    closest = min(err, key=err.get)
+    why = ("the paper prints three digits; our walkable μ is converged in the sampling to 1 % "
+           "(fa.metrics.CONVERGENCE_RTOL)")
+    lat_reason = (f"min-norm lateral tangential forces (the reading closest to the paper: mean "
+                  f"error {100 * err['min-norm lateral']:.0f} % against {100 * err['driving']:.0f} % "
+                  "with the driving split): M_z is balanced by lateral forces too, which the "
+                  "driving split cannot use")
+    if closest != "min-norm lateral":
+        lat_reason = "min-norm lateral tangential forces (the driving split is closer to the paper)"
+    v = [fig9]
+    for m in JB_PAPER_MU:
+        v.append(judged("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),
+                        res[m], JB_PAPER_MU[m], 0.01, why, reason))
+        v.append(judged("Jung–Baek Fig. 12", f"walkable μ: {m}, min-norm lateral tangential forces"
+                        + (" (closest reading)" if closest == "min-norm lateral" else ""),
+                        f"{JB_PAPER_MU[m]}", _fmt(res_lat[m], 3), res_lat[m], JB_PAPER_MU[m], 0.01,
+                        why, lat_reason))
     order = sorted(JB_PAPER_MU, key=lambda m: -res[m] if np.isfinite(res[m]) else -math.inf)
     paper_order = ["pseudo_inverse", "jung_baek_opt", "jung_baek_target"]
     verdict = ("matches" if order == paper_order else
@@ -224,7 +298,9 @@ def jb_fig9_12(out, quick, files):
                      verdict, "" if verdict == "matches" else
                      "the pseudo-inverse needs the most friction, as in the paper; the optimised "
                      "and target-vector results are in the other order (the target vector pulls "
-                     "normal forces towards the driving forces without the no-slip bound (10))"))
+                     "normal forces towards the driving forces without the no-slip bound (10))",
+                     "matches: the paper's order of the three walkable μ; partial match: the "
+                     "pseudo-inverse needs the most, the other two swap"))
     return v
 
 
@@ -246,7 +322,9 @@ def jb_bound(out, quick, files):
                     "Σ f_n = −F_z); under the literal actuator readings the two swinging legs' "
                     f"x-load reaches {_fmt(b['actuator_hip'], 2)}–{_fmt(b['actuator'], 2)} of the "
                     "weight, above the paper's 0.537 / 0.561: its transfer force must have been "
-                    f"smaller; the exact momentum load's floor is {_fmt(b['momentum'], 2)}")]
+                    f"smaller; the exact momentum load's floor is {_fmt(b['momentum'], 2)}",
+                    "cannot match when both literal actuator readings' floors exceed the "
+                    "paper's 0.561: no method can then walk where the paper's did")]
 
 
 #: The sensitivity study: (parameter, value, jung_baek_wave keywords, methods' extra options).
@@ -448,7 +526,10 @@ def jb_sensitivity(out, quick, files):
                          f"{_fmt(float(sweep.epsilon_weight[sweep.epsilon_weight < switch].max()), 2) if np.isfinite(switch) and (sweep.epsilon_weight < switch).any() else '—'}"
                          f" and {_fmt(switch, 2)} W", "table",
                     "jung_baek_sensitivity.md: swing height, hip layout, body height, stroke, load "
-                    "reading, W, tangential split, ε and the target's rescaling, one at a time")]
+                    "reading, W, tangential split, ε and the target's rescaling, one at a time; "
+                    f"its rows use {n} samples and walkable μ to {100 * rtol:g} % (18 settings × 3 "
+                    "methods), so its default row differs from Fig. 12's (240 samples, 0.1 %) by "
+                    "that resolution only")]
 
 
 def _best_alpha(g):
@@ -501,10 +582,16 @@ def jb_fig10_11(out, quick, files):
         best, lo_a, hi_a = _best_alpha(g)
         base = g[g.alpha == 0].mu.iloc[0]
         helps = best.mu < base * (1 - 1e-3)            # a gain of 0.1 %, not round-off
-        good = helps and lo_a <= 0.55 and hi_a >= 0.15
+        inside = helps and 0.2 <= lo_a and hi_a <= 0.5
+        meets = helps and lo_a <= 0.5 and hi_a >= 0.2
+        good = inside
         where = f"α = {lo_a:.2g}" if lo_a == hi_a else f"α ∈ [{lo_a:.2g}, {hi_a:.2g}]"
         if good:
             why = ""
+        elif meets:
+            why = (f"the least μ holds on a plateau, {where}: it meets the paper's 0.2–0.5 but "
+                   "extends beyond it (the required μ is set by one sample that α stops changing "
+                   "once the target has unloaded it)")
         elif helps:
             why = (f"the target vector helps, but most at {where}: with the legs' momentum "
                    "rates in the load the tangential demands differ from the paper's actuator forces")
@@ -513,7 +600,10 @@ def jb_fig10_11(out, quick, files):
                    "tangential demand is unloaded by the target, or where A has no null space")
         verdicts.append(Verdict("Jung–Baek Fig. 10", f"best α at v = {v} m/s, β = 3/4", "0.2–0.5 (a suitable α exists)",
                                 f"{where} (μ {_fmt(best.mu, 3)} vs {_fmt(base, 3)} at α = 0)",
-                                "matches" if good else "deviates", why))
+                                "matches" if good else "close" if meets else "deviates", why,
+                                "matches: the α of least μ (its plateau, to the search's "
+                                "tolerance) lies within 0.2–0.5 and beats α = 0 by > 0.1 %; "
+                                "close: the plateau meets 0.2–0.5 but extends beyond it"))
     gain = (df11.pseudo_inverse - df11["target_alpha_0.5"]).values
     gain = np.where(np.abs(gain) < 1e-6, 0.0, gain)      # round-off is no gain
     good = bool(np.all(np.isfinite(gain)) and np.all(np.diff(gain) < 0))
@@ -522,5 +612,7 @@ def jb_fig10_11(out, quick, files):
                             "matches" if good else "deviates",
                             "" if good else "at β = 1/2 three feet support and the vertical subsystem has no "
                             "null space, so the target vector cannot change the normal forces (gain 0); the "
-                            "paper's larger gain there is not reproducible with eq. (5)"))
+                            "paper's larger gain there is not reproducible with eq. (5)",
+                            "the gain (pseudo-inverse's required μ − the target's) strictly falls "
+                            "as β rises"))
     return verdicts
