@@ -85,6 +85,41 @@ def _stroke_trend(half, pitch) -> Verdict:
                    "highest speed is nearer 0.77 m than at the lowest")
 
 
+def _duty_rule(n: int) -> Verdict:
+    """§3.4's rule: "for a six-legged robot, it is possible to sustain the stability in the case
+    that the duty factor is more than 1/2" — tested on the wave gaits themselves: at β = 1/2,
+    2/3, 3/4 every sample has at least three feet down with the CoM's projection (the body
+    origin) inside their support polygon; below 1/2 the lift-off phases leave instants with
+    fewer than three feet down."""
+    from forcealloc.centroidal import support_region
+    from forcealloc.gaits import wave_phases
+
+    margins = {}
+    for beta in (0.5, 2 / 3, 0.75):
+        w = fa.examples.jung_baek_wave(1.0, beta, samples=n)
+        worst = math.inf
+        for s in w:
+            kind, A, b = support_region(s.positions[:, :2])
+            worst = min(worst, float(np.min(b)) if kind == "polygon" else -math.inf)
+        margins[beta] = worst
+    # β < 1/2: the number of feet down at the instants between the lift-offs
+    phases = wave_phases(0.45)
+    t = np.linspace(0.0, 1.0, 2000, endpoint=False)
+    down = ((t[:, None] - phases[None, :]) % 1.0 >= 1 - 0.45).sum(axis=1)
+    fewest = int(down.min())
+    ok = all(m > 0 for m in margins.values()) and fewest < 3
+    return Verdict("Jung–Baek §3.4", "static stability of the wave gait against β",
+                   "stable for β ≥ 1/2",
+                   ", ".join(f"β = {b:.3g}: CoM ≥ {100 * m:.1f} cm inside" for b, m in margins.items())
+                   + f"; β = 0.45: {fewest} feet down at times",
+                   "matches" if ok else "deviates",
+                   "" if ok else "a wave gait with β ≥ 1/2 leaves the CoM outside its support "
+                   "polygon at some sample, or one below 1/2 keeps three feet down",
+                   "for β = 1/2, 2/3, 3/4 the CoM is inside every sample's support polygon (its "
+                   "smallest distance to an edge > 0), and at β = 0.45 some instant has fewer "
+                   "than three feet down")
+
+
 def jb_fig7_8(out, quick, files):
     """Jung–Baek Figs. 7–8: the pseudo-inverse's friction need against stroke, speed and duty factor."""
     import pandas as pd
@@ -162,6 +197,7 @@ def jb_fig7_8(out, quick, files):
     at1 = df[df.speed == 1.0].groupby("beta").mu.apply(lambda s: float(np.nanmin(s.replace(np.inf, np.nan))))
     order = list(at1.sort_index().values)
     verdicts.append(_stroke_trend(half, pitch))
+    verdicts.append(_duty_rule(n))
     grows = bool(all(np.diff(order) > 0))
     falls = {}
     for b, g in df[(df.speed == 1.0) & (df.beta > 0.5)].groupby("beta"):

@@ -68,6 +68,7 @@ def test_the_papers_stated_trends_are_rows(table):
     Fig. 12 under both tangential readings among them."""
     q = set(table.quantity)
     assert "optimal stroke as the speed rises (β = 1/2)" in q
+    assert "static stability of the wave gait against β" in q          # §3.4's rule
     for m in ("pseudo_inverse", "jung_baek_target", "jung_baek_opt"):
         assert f"walkable μ: {m}" in q
         assert any(x.startswith(f"walkable μ: {m}, min-norm lateral") for x in q)
