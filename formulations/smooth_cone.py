@@ -27,7 +27,12 @@ objective instead of the constraint,
     + μ_b Σᵢ B(hᵢ),  B(h) = −ln h (h > δ),  ½((h − 2δ)/δ)² − ½ − ln δ (h ≤ δ)
 
 (options ``barrier_mu`` μ_b, default 0.1, and ``barrier_delta`` δ [N], default 5, OCS2's
-values): C², defined for every h, so a stance whose cone cannot hold still gets forces; the
+values), weighed against the force cost ½ r ‖G‖² with r = ``force_weight`` (default 10⁻³,
+OCS2's input weight R = 10⁻³·I of the contact forces in its legged-robot task): the same
+minimiser as ½‖G‖² + (μ_b / r) ΣB, which is what is solved and what ``Solution.objective``
+reports (N²).  With r = 1 (the barrier against ½‖G‖² in N², this module's first reading) the
+barrier is 1000× weaker relative to the forces and the optimum leaves the cone much further.
+C², defined for every h, so a stance whose cone cannot hold still gets forces; the
 cone is then *not* enforced (the truthfulness check skips friction, the physical notes and
 ``violations`` report any slip).  Only the cone moves into the objective: equilibrium stays
 exact, and the normal-force bounds and torque limits stay hard constraints, as in the hard
@@ -42,7 +47,7 @@ Solved in σ-scaled forces (ε/σ² in those units).  IPOPT (tol 1e-11) by defau
 :func:`forcealloc.codegen` compiles.
 
 Options: ``epsilon`` (> 0, N²), ``barrier`` (bool), ``barrier_mu`` (> 0), ``barrier_delta``
-(> 0, N), ``solver_options`` (dict, passed to nlpsol).
+(> 0, N), ``force_weight`` (> 0; the barrier's r), ``solver_options`` (dict, passed to nlpsol).
 """
 
 from __future__ import annotations
@@ -65,7 +70,7 @@ SOLVERS = ("IPOPT", "SQPMETHOD")
 HARD = K.Statement(friction="smooth", objective="min_norm", equilibrium="exact")
 BARRIER = K.Statement(friction="smooth", objective="min_norm", equilibrium="exact",
                       barrier=True)
-DEFAULTS = {"epsilon": 25.0, "barrier_mu": 0.1, "barrier_delta": 5.0}
+DEFAULTS = {"epsilon": 25.0, "barrier_mu": 0.1, "barrier_delta": 5.0, "force_weight": 1e-3}
 
 
 def weights(options) -> dict:
@@ -81,6 +86,9 @@ def weights(options) -> dict:
     barrier = options.get("barrier", False)
     if not isinstance(barrier, (bool, np.bool_)):
         raise ProblemError(f"{NAME}: option barrier must be True or False, got {barrier!r:.60}")
+    # ½ r ‖G‖² + μ_b ΣB and ½ ‖G‖² + (μ_b / r) ΣB have one minimiser: the statement keeps ½‖G‖²
+    # and takes the barrier weight relative to the force cost (what every path reads)
+    out["barrier_mu"] = out["barrier_mu"] / out["force_weight"]
     return out
 
 
@@ -244,9 +252,11 @@ SPEC = register(MethodSpec(
              "barrier": "relaxed log barrier instead of the hard cone (default False)",
              "barrier_mu": "barrier weight μ_b (default 0.1)",
              "barrier_delta": "barrier relaxation δ [N] (default 5)",
+             "force_weight": "with barrier: the force cost's weight r, ½ r‖G‖² (default 1e-3, OCS2's R)",
              "solver_options": "dict of CasADi nlpsol options"},
     batch=batch, batch_solver="SQPMETHOD",
-    batch_options=("epsilon", "barrier", "barrier_mu", "barrier_delta", "solver_options"),
+    batch_options=("epsilon", "barrier", "barrier_mu", "barrier_delta", "force_weight",
+                   "solver_options"),
     soft_options={"barrier": ("friction",)}, confirm_infeasible=confirm,
     codegen=codegen,
     differentiable="program", symbolic=METHOD.program,

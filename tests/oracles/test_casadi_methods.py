@@ -235,13 +235,16 @@ def test_smooth_cone_barrier_matches_the_log_barrier_where_it_is_inactive():
     s = random_stance(2, n=4, mu=(0.8, 1.0), torque=False, bounds=False)
     sol = fa.solve(s, "smooth_cone", barrier=True, barrier_mu=50.0)
     assert sol.status == "optimal", sol.message
+    unit = fa.solve(s, "smooth_cone", barrier=True, barrier_mu=5e4, force_weight=1.0)
+    assert close(sol.forces, unit.forces, s.scale(), 1e-6)     # only the ratio μ_b / r counts
     G = cp.Variable((s.n, 3))
     A = _A(s)
     W = np.concatenate([s.load.force, s.load.moment])
     hs = []
     for i, (t1, t2, nn) in enumerate(_frames(s)):
         hs.append(s.contacts[i].mu * (nn @ G[i]) - cp.norm(cp.hstack([t1 @ G[i], t2 @ G[i], 5.0])))
-    prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(G) - 50.0 * cp.sum(cp.log(cp.hstack(hs)))),
+    r = 1e-3                                     # OCS2's R, the force cost's default weight
+    prob = cp.Problem(cp.Minimize(0.5 * r * cp.sum_squares(G) - 50.0 * cp.sum(cp.log(cp.hstack(hs)))),
                       [A @ cp.reshape(G, (3 * s.n,), order="C") + W == 0])
     prob.solve(solver="CLARABEL")
     L = s.local_forces(sol.forces)
@@ -538,3 +541,21 @@ def test_a_batch_answer_off_its_kkt_point_is_not_certified():
     flipped[0] = 1.0                                     # a multiplier on an inactive row
     assert list(check(moved, lg)) == [True, False] + [True] * 4
     assert not check(x, flipped).any()
+
+
+def test_smooth_cone_barrier_with_ocs2s_force_weight_stays_nearer_the_cone():
+    """The relaxed barrier lets forces leave the cone; weighed against ½ r‖G‖² with OCS2's
+    r = 1e-3 (the default) it lets them leave it less than against ½‖G‖² (r = 1), on every
+    stance where the weaker barrier leaves it (where neither does there is no order: a
+    barrier rebalances the feet)."""
+    binding = 0
+    for seed in range(8):
+        s = random_stance(seed, n=4, mu=(0.1, 0.2), torque=False, bounds=False)
+        ocs2 = fa.solve(s, "smooth_cone", barrier=True)
+        unit = fa.solve(s, "smooth_cone", barrier=True, force_weight=1.0)
+        assert ocs2.status == unit.status == "optimal"
+        out_ocs2, out_unit = (float(np.max(sol.friction_ratio / s.mu)) for sol in (ocs2, unit))
+        if out_unit > 1.0:
+            binding += 1
+            assert out_ocs2 < out_unit, (seed, out_ocs2, out_unit)
+    assert binding >= 4                # the comparison says something
