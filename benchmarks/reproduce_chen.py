@@ -96,6 +96,12 @@ def chen_cases(out, quick, files):
         loaded = np.linalg.norm(np.nan_to_num(cs.forces), axis=2) > 1e-6
         lo, hi = float(np.min(r[loaded])), float(np.max(r[loaded]))
         tmax = float(np.nanmax(np.abs(tq)))
+        mu = float(np.max(c[0].mu))
+        rows.append(Verdict(f"Chen §4.{1 if case == 'I' else 2}", f"no foot slips, case {case}",
+                            f"ratio below μ = {mu:g} at every foot", f"max ratio {hi:.4f}",
+                            "matches" if hi <= mu * (1 + 1e-9) else "deviates",
+                            "" if hi <= mu * (1 + 1e-9) else "a loaded foot needs more than μ",
+                            "the largest |f_t|/f_n over loaded feet and samples ≤ μ"))
         if case == "I":
             ft = float(np.nanmax(np.abs(cs.forces[..., :2])))
             rows.append(Verdict("Chen Fig. 6", "tangential/normal ratio, case I", "0 at every foot and sample",
