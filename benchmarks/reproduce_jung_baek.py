@@ -313,9 +313,8 @@ def jb_fig9_12(out, quick, files):
     lat_reason = (f"min-norm lateral tangential forces (the reading closest to the paper: mean "
                   f"error {100 * err['min-norm lateral']:.0f} % against {100 * err['driving']:.0f} % "
                   "with the driving split): M_z is balanced by lateral forces too, which the "
-                  "driving split cannot use")
-    if closest != "min-norm lateral":
-        lat_reason = "min-norm lateral tangential forces (the driving split is closer to the paper)"
+                  "driving split cannot use" if closest == "min-norm lateral" else
+                  "min-norm lateral tangential forces (the driving split is closer to the paper)")
     v = [fig9]
     for m in JB_PAPER_MU:
         v.append(judged("Jung–Baek Fig. 12", f"walkable μ: {m}", f"{JB_PAPER_MU[m]}", _fmt(res[m], 3),

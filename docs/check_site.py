@@ -15,6 +15,7 @@ line per problem.
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import shutil
@@ -117,10 +118,10 @@ def browser() -> str | None:
 
 
 def _render(chrome: str, page: Path) -> list[str]:
-    html = page.read_text(encoding="utf-8", errors="replace")
+    text = page.read_text(encoding="utf-8", errors="replace")
     with tempfile.NamedTemporaryFile("w", suffix=".html", dir=page.parent, delete=False,
                                      encoding="utf-8") as tmp:
-        tmp.write(html.replace("</body>", _PROBE + "</body>", 1))
+        tmp.write(text.replace("</body>", _PROBE + "</body>", 1))
     try:
         out = subprocess.run([chrome, "--headless", "--no-sandbox", "--disable-gpu",
                               "--hide-scrollbars", "--window-size=1280,900",
@@ -132,9 +133,7 @@ def _render(chrome: str, page: Path) -> list[str]:
     m = re.search(r'<pre id="site-check">(.*?)</pre>', out.stdout, re.S)
     if not m:
         return ["the page did not finish rendering in the browser"]
-    import html as _html
-
-    return json.loads(_html.unescape(m.group(1)))
+    return json.loads(html.unescape(m.group(1)))
 
 
 def check_in_browser(site: Path, chrome: str, jobs: int = 2) -> list[str]:

@@ -417,8 +417,10 @@ def installed_solvers() -> frozenset[str]:
     chain consults): ``cp.installed_solvers()`` probes every solver's import again on each
     call (≈ 4 ms, as long as the solve itself — and 2 s the first time where its MPAX probe
     imports jax)."""
+    from forcealloc._lazy import import_cvxpy
+
+    import_cvxpy()                       # its solver probe without jax, once
     try:
-        cp.Problem  # imports CVXPY through the stand-in (its solver probe without jax)
         from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS
     except ImportError:                  # pragma: no cover - a CVXPY without the constant
         return frozenset(cp.installed_solvers())

@@ -75,7 +75,7 @@ def urdf_crawl(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride:
     from .robots import load
 
     robot = load(name)
-    return crawl(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), sequence=[2, 0, 3, 1],
+    return crawl(robot, mu=mu, sequence=[2, 0, 3, 1],
                  stride=stride, duty_factor=0.8, period=period, samples=samples, direction=(1.0, 0.0, 0.0),
                  blend="delta", name=f"{name}_crawl", body=body, margin=margin)
 
@@ -92,7 +92,7 @@ def urdf_trot(name: str = "go1", samples: int = 80, *, mu: float = 0.6, stride: 
     from .robots import load
 
     robot = load(name)
-    return trot(robot, mu=mu, load=Wrench(force=(0.0, 0.0, -robot.mass * 9.81)), stride=stride,
+    return trot(robot, mu=mu, stride=stride,
                 duty_factor=duty_factor, period=period, samples=samples, name=f"{name}_trot",
                 body=body, margin=margin)
 

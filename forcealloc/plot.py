@@ -123,7 +123,8 @@ ROUNDOFF_RTOL = 1e-12
 def _readable_time(v: np.ndarray, metric: str, unit: str) -> tuple[np.ndarray, str]:
     """Times in seconds shown in ms or µs when they are all that small (tick labels such as
     0.0001 overlap and read badly)."""
-    if unit != "s" and not (not unit and metric.split("_")[0] in ("time", "wall")):
+    is_time = unit == "s" or (not unit and metric.split("_")[0] in ("time", "wall"))
+    if not is_time:
         return v, unit
     fin = np.isfinite(v)
     top = np.abs(v[fin]).max() if fin.any() else 0.0

@@ -174,7 +174,7 @@ class UrdfRobot:
         unknown = [f for f in names if f not in self.feet]
         if unknown:
             raise ProblemError(f"{self.name}: {unknown} are not feet of this robot; feet: {self.feet}")
-        load = Wrench(force=(0.0, 0.0, -self.mass * G)) if load is None else load
+        load = self.default_load() if load is None else load
         contacts = []
         for f in names:
             i = self.feet.index(f)
@@ -206,6 +206,10 @@ class UrdfRobot:
         raise ProblemError(f"{self.name}: inverse kinematics did not reach the foot targets "
                            f"(error {err_max:.2e} m): they may be out of reach")
 
+    def default_load(self) -> Wrench:
+        """The robot's weight, F = (0, 0, −m g) at the CoM (``stance``'s load for None)."""
+        return Wrench(force=(0.0, 0.0, -self.mass * G))
+
     def legged(self, q0=None) -> "_UrdfLegged":
         """Adapter for :mod:`forcealloc.gaits` (nominal feet from q0, stances by IK)."""
         return _UrdfLegged(self, self.q0 if q0 is None else self._check_q(q0))
@@ -220,8 +224,8 @@ class _UrdfLegged:
         self._last = q0
 
     def default_load(self) -> Wrench:
-        """The robot's weight, F = (0, 0, −m g) at the CoM (what ``stance`` takes for None)."""
-        return Wrench(force=(0.0, 0.0, -self.robot.mass * G))
+        """The robot's weight (:meth:`UrdfRobot.default_load`)."""
+        return self.robot.default_load()
 
     def stance(self, feet, mu, load, legs=None, **kw) -> Stance:
         q = self.robot.ik(feet, self._last)
